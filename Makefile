@@ -1,0 +1,82 @@
+# PrefLab's entry points. Every target that runs code first brings the
+# environment up to date itself (virtual environment, Python packages, the
+# Debian packages for headless rendering and browser tests, the front end's
+# node modules and build), so a fresh Debian machine needs nothing but
+# Python 3.11, Node 20, npm and apt.
+
+PYTHON ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+APT_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri ffmpeg
+export MUJOCO_GL ?= egl
+export PYOPENGL_PLATFORM ?= egl
+
+.PHONY: help serve simulate test lint typecheck pytest frontend-test setup python-env system-packages frontend clean
+
+help:
+	@echo "make serve     start the study server (SQLite, demo study) and print its links"
+	@echo "make test      lint, type-check and run the whole test suite"
+	@echo "make simulate  run the paper's RQ1 simulation at a small size"
+
+# --- set-up ---------------------------------------------------------------
+
+# The stamp holds a hash of pyproject.toml, so an edited dependency list
+# reinstalls and an unchanged one costs nothing.
+$(VENV)/.stamp: pyproject.toml
+	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; PrefLab needs Python 3.11 (set PYTHON=...)"; exit 1; }
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@touch $@
+
+python-env: $(VENV)/.stamp
+
+# apt-get runs only when a package is missing, so repeated runs stay offline.
+system-packages:
+	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  SUDO=""; [ "$$(id -u)" = 0 ] || SUDO=sudo; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $$missing; \
+	fi
+
+frontend/node_modules/.stamp: frontend/package-lock.json
+	cd frontend && npm ci --no-audit --no-fund
+	@touch $@
+
+frontend/dist/index.html: frontend/node_modules/.stamp $(shell find frontend/src frontend/index.html frontend/vite.config.ts frontend/tsconfig.json -type f 2>/dev/null)
+	cd frontend && npm run build
+
+frontend:
+	@if [ -f frontend/package.json ]; then $(MAKE) --no-print-directory frontend/dist/index.html; fi
+
+setup: python-env system-packages frontend
+
+# --- the two quick-start commands ---------------------------------------
+
+serve: setup
+	$(BIN)/preflab serve --dev --demo
+
+test: setup
+	$(MAKE) --no-print-directory lint typecheck frontend-test pytest
+
+# --- parts of the test command ------------------------------------------
+
+lint:
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+typecheck:
+	$(BIN)/mypy backend/preflab/algorithms backend/preflab/simulation
+
+frontend-test:
+	@if [ -f frontend/package.json ]; then cd frontend && npm test; fi
+
+pytest:
+	$(BIN)/pytest
+
+simulate: python-env
+	$(BIN)/preflab simulate --dims 4 8 --users 10 --iterations 30 --k 4 --jobs 2 --out var/simulate
+
+clean:
+	rm -rf $(VENV) frontend/node_modules frontend/dist var
