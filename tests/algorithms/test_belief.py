@@ -1,0 +1,117 @@
+"""ParticleBelief: exact posterior in 2-D, stability at d = 32, resample-move."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from preflab.algorithms import ParticleBelief
+from preflab.algorithms.likelihood import plackett_luce_log_likelihood
+
+
+def _grid_posterior_mean(queries, rankings, beta, n=401):
+    """The exact posterior mean by quadrature on a fine grid over the unit disc."""
+    xs = np.linspace(-1, 1, n)
+    gx, gy = np.meshgrid(xs, xs)
+    pts = np.column_stack([gx.ravel(), gy.ravel()])
+    pts = pts[np.einsum("ij,ij->i", pts, pts) <= 1.0]
+    log_post = np.zeros(len(pts))
+    for q, r in zip(queries, rankings, strict=True):
+        log_post += plackett_luce_log_likelihood(q, np.array(r), pts, beta)
+    w = np.exp(log_post - log_post.max())
+    return (w / w.sum()) @ pts
+
+
+@pytest.mark.parametrize("ess_threshold", [0.0, 0.5])
+def test_posterior_mean_matches_exact_grid_posterior_in_2d(ess_threshold):
+    rng = np.random.default_rng(0)
+    truth = np.array([0.6, -0.3])
+    queries, rankings = [], []
+    belief = ParticleBelief(
+        dim=2, n_particles=20000, rationality=5.0, seed=1, ess_threshold=ess_threshold
+    )
+    for _ in range(8):
+        q = rng.uniform(-1, 1, (3, 2))
+        r = np.argsort(-(q @ truth))
+        belief.update(q, r)
+        queries.append(q)
+        rankings.append(r)
+    exact = _grid_posterior_mean(queries, rankings, 5.0)
+    np.testing.assert_allclose(belief.mean(), exact, atol=0.02)
+
+
+def test_prior_is_uniform_in_the_unit_ball():
+    belief = ParticleBelief(dim=3, n_particles=50000, seed=0)
+    norms = np.linalg.norm(belief.particles, axis=1)
+    assert norms.max() <= 1.0
+    # P(|omega| <= r) = r^d for the uniform ball.
+    for r in (0.5, 0.8):
+        assert np.mean(norms <= r) == pytest.approx(r**3, abs=0.01)
+    np.testing.assert_allclose(belief.mean(), 0.0, atol=0.01)
+
+
+def test_one_hundred_updates_at_d32_stay_finite_and_keep_particles_alive():
+    rng = np.random.default_rng(2)
+    truth = rng.standard_normal(32)
+    truth /= np.linalg.norm(truth)
+    belief = ParticleBelief(dim=32, n_particles=2000, rationality=10.0, seed=3)
+    plain = ParticleBelief(dim=32, n_particles=2000, rationality=10.0, seed=3, ess_threshold=0.0)
+    for _ in range(100):
+        q = rng.uniform(-1, 1, (4, 32))
+        r = np.argsort(-(q @ truth))
+        belief.update(q, r)
+        plain.update(q, r)
+    for b in (belief, plain):
+        assert np.all(np.isfinite(b.log_weights))
+        assert np.all(np.isfinite(b.mean()))
+        assert np.exp(b.log_weights).sum() == pytest.approx(1.0)
+    # Plain importance sampling collapses onto a few particles; resample-move does not.
+    assert plain.ess() < 5
+    assert belief.ess() > 100
+    assert belief.n_resamples > 0
+    assert np.unique(belief.particles, axis=0).shape[0] > 500
+    cos = belief.mean() @ truth / np.linalg.norm(belief.mean())
+    cos_plain = plain.mean() @ truth / np.linalg.norm(plain.mean())
+    assert cos > cos_plain
+    assert cos > 0.8
+
+
+def test_map_and_predicted_best():
+    belief = ParticleBelief(dim=2, n_particles=5000, rationality=10.0, seed=0)
+    q = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0]])
+    for _ in range(5):
+        belief.update(q, [0, 2, 1])
+    assert belief.map()[0] > 0.5
+    features = np.array([[-1.0, 0.0], [0.9, 0.1], [0.0, -1.0]])
+    assert belief.predicted_best(features) == 1  # the argmax, never the argmin
+    with pytest.raises(ValueError, match="2 columns"):
+        belief.predicted_best(np.zeros((3, 3)))
+
+
+def test_update_rejects_bad_input():
+    belief = ParticleBelief(dim=2, n_particles=100, seed=0)
+    q = np.eye(2)
+    with pytest.raises(ValueError, match="permutation"):
+        belief.update(q, [1, 1])
+    with pytest.raises(ValueError, match="shape"):
+        belief.update(np.eye(3), [0, 1, 2])
+    with pytest.raises(ValueError, match="NaN"):
+        belief.update(np.array([[np.nan, 0], [0, 1]]), [0, 1])
+    with pytest.raises(ValueError, match="at least 2 items"):
+        belief.update(np.ones((1, 2)), [0])
+    before = belief.state_dict()
+    with pytest.raises(ValueError):
+        belief.update(q, [0, 2])
+    assert belief.state_dict() == before  # a rejected update changes nothing
+
+
+def test_constructor_rejects_bad_parameters():
+    with pytest.raises(ValueError, match="dim"):
+        ParticleBelief(dim=0)
+    with pytest.raises(ValueError, match="n_particles"):
+        ParticleBelief(dim=2, n_particles=1)
+    with pytest.raises(ValueError, match="rationality"):
+        ParticleBelief(dim=2, rationality=0.0)
+    with pytest.raises(ValueError, match="ess_threshold"):
+        ParticleBelief(dim=2, ess_threshold=1.5)
+    with pytest.raises(ValueError, match="not a ParticleBelief"):
+        ParticleBelief.from_state_dict({"kind": "x", "dim": 2, "n_particles": 10})
