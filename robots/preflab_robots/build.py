@@ -1,0 +1,112 @@
+"""Building a domain file: generate trajectories, learn features, write ``<name>.npz``."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from preflab_robots import domain as domain_file
+from preflab_robots import representation, robots
+
+GENERATOR_VERSION = 1  # bumped when the same seed would generate different trajectories
+
+
+@dataclass
+class BuildResult:
+    path: Path
+    domain: domain_file.Domain
+    seconds: dict[str, float]
+
+
+def build_domain(
+    name: str,
+    *,
+    seed: int,
+    out_dir: Path,
+    n: int | None = None,
+    representation_kind: str = "autoencoder",
+    progress: Callable[[int], None] | None = None,
+) -> BuildResult:
+    """Generate, represent and write the domain ``name``; deterministic in ``seed``."""
+    robot = robots.get(name)
+    n = robot.default_n if n is None else n
+    if n <= robot.latent_dim + 1:
+        raise ValueError(f"n={n} is too small to learn a {robot.latent_dim}-D representation")
+    timings: dict[str, float] = {}
+    started = time.perf_counter()
+    extra: dict[str, Any]
+    if robot.name == "jaco-handover":
+        from preflab_robots.jaco import dataset as jaco_dataset
+
+        jaco = jaco_dataset.generate(n, seed=seed, progress=progress)
+        trajectories, parameters = jaco.trajectories, jaco.parameters
+        extra = {
+            "generation": {**jaco.report.as_dict(), "version": GENERATOR_VERSION},
+            "parameter_names": list(jaco_dataset.PARAMETER_NAMES),
+            "parameter_ranges": {k: list(v) for k, v in jaco_dataset.PARAMETER_RANGES.items()},
+            "home_pose": [float(q) for q in jaco.home],
+            "joint_ranges": _jaco_ranges(),
+        }
+    else:
+        from preflab_robots.blossom import dataset as blossom_dataset
+        from preflab_robots.blossom import kinematics
+
+        blossom = blossom_dataset.generate(n, seed=seed, progress=progress)
+        trajectories, parameters = blossom.trajectories, blossom.parameters
+        extra = {
+            "generation": {**blossom.report, "version": GENERATOR_VERSION},
+            "parameter_names": list(blossom_dataset.PARAMETER_NAMES),
+            "named_poses": {k: list(v) for k, v in blossom_dataset.NAMED_POSES.items()},
+            "rest_pose": [float(v) for v in kinematics.REST_MOTORS_DEG],
+            "joint_ranges": kinematics.motor_ranges().tolist(),
+        }
+    timings["generate_s"] = time.perf_counter() - started
+
+    started = time.perf_counter()
+    rep = representation.learn(
+        trajectories, dim=robot.latent_dim, kind=representation_kind, seed=seed
+    )
+    timings["represent_s"] = time.perf_counter() - started
+
+    metadata = {
+        "name": robot.name,
+        "dim": robot.latent_dim,
+        "n_items": len(trajectories),
+        "variants": list(robot.variants),
+        "synthetic": False,
+        "has_clips": True,
+        "robot": robot.robot,
+        "description": robot.description,
+        "duration_s": robot.duration_s,
+        "frame_rate": 30,
+        "n_states": robot.n_states,
+        "state_rate_hz": (robot.n_states - 1) / robot.duration_s,
+        "interpolation": robot.interpolation,
+        "joint_names": list(robot.joint_names),
+        "joint_units": robot.joint_units,
+        "seed": int(seed),
+        "representation": rep.info,
+        **extra,
+    }
+    built = domain_file.Domain(
+        features=rep.features,
+        trajectories=trajectories,
+        metadata=metadata,
+        parameters=parameters,
+    )
+    path = domain_file.write(domain_file.path_for(out_dir, robot.name), built)
+    return BuildResult(path=path, domain=built, seconds=timings)
+
+
+def _jaco_ranges() -> list[list[float | None]]:
+    """Joint ranges of the arm model (None for the continuous joints)."""
+    from preflab_robots.jaco import scene
+
+    jaco = scene.load(scene.VARIANTS[0])
+    return [
+        [float(lo), float(hi)] if limited else [None, None]
+        for (lo, hi), limited in zip(jaco.ranges, jaco.limited, strict=True)
+    ]

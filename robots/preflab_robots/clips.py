@@ -1,0 +1,271 @@
+"""The clip service: render-on-first-request video clips with a content-addressed cache.
+
+The study server asks :meth:`ClipService.clip_path` for the file of a
+(domain, variant, trajectory id) and serves it; after creating a query it
+calls :meth:`ClipService.prefetch` with the query's k trajectory ids so the
+clips are rendered in the background, usually before the participant clicks.
+
+- Rendering happens in a small pool of worker processes (``spawn``ed, each
+  with its own headless GL context); this process never imports MuJoCo.
+- A clip's file name is the SHA-256 of everything that determines its pixels
+  (renderer version, domain, variant, the trajectory's joint states, the
+  render settings), so a rebuilt domain or changed settings can never be
+  served a stale clip, and identical clips are rendered once.
+- Concurrent requests for the same clip share one render (in-process, a
+  table of in-flight futures; across processes, an exclusive lock file).
+- An id that is not in the domain raises :class:`KeyError` (the server's
+  404); ids are never used as file-system paths.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+import threading
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from preflab_robots import RENDERER_VERSION, robots
+from preflab_robots import domain as domain_file
+from preflab_robots.render import RenderSettings
+
+_ID = re.compile(r"^[0-9]{1,9}$")
+_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
+
+
+@dataclass
+class ClipStats:
+    """Counters of what the service did (read by tests and the benchmark)."""
+
+    cache_hits: int = 0
+    renders_submitted: int = 0
+    renders_finished: int = 0
+    renders_failed: int = 0
+
+
+@dataclass(frozen=True)
+class _Loaded:
+    trajectories: np.ndarray
+    variants: tuple[str, ...]
+    stamp: tuple[float, int]  # mtime and size of the file it was read from
+
+
+class ClipService:
+    """Renders and caches clips; see the module docstring.
+
+    >>> service = ClipService(cache_dir="var/clips", domains_dir="var/domains")  # doctest: +SKIP
+    >>> service.prefetch("blossom-gesture", "happy", [3, 14, 159])  # doctest: +SKIP
+    >>> service.clip_path("blossom-gesture", "happy", 14)  # doctest: +SKIP
+    PosixPath('var/clips/blossom-gesture/3f1c...e2.mp4')
+    """
+
+    def __init__(
+        self,
+        *,
+        cache_dir: Path | str,
+        domains_dir: Path | str,
+        jobs: int = 2,
+        settings: RenderSettings | None = None,
+    ) -> None:
+        if jobs < 1:
+            raise ValueError(f"jobs must be at least 1, not {jobs}")
+        self.cache_dir = Path(cache_dir)
+        self.domains_dir = Path(domains_dir)
+        self.jobs = jobs
+        self.settings = settings or RenderSettings()
+        self.stats = ClipStats()
+        self._lock = threading.Lock()
+        self._inflight: dict[Path, Future[dict[str, float]]] = {}
+        self._domains: dict[str, _Loaded] = {}
+        self._pool: ProcessPoolExecutor | None = None
+        self._closed = False
+
+    # -- lookup -------------------------------------------------------------
+
+    def _domain(self, name: str) -> _Loaded:
+        if not isinstance(name, str) or not _NAME.match(name) or name not in robots.names():
+            raise KeyError(f"no clips for domain {name!r}")
+        path = domain_file.path_for(self.domains_dir, name)
+        try:
+            stat = path.stat()
+        except FileNotFoundError:
+            raise KeyError(f"domain {name!r} is not built in {self.domains_dir}") from None
+        stamp = (stat.st_mtime, stat.st_size)
+        with self._lock:
+            loaded = self._domains.get(name)
+        if loaded is None or loaded.stamp != stamp:
+            domain = domain_file.read(path)
+            if domain.trajectories is None or not domain.metadata.get("has_clips"):
+                raise KeyError(f"domain {name!r} has no clips")
+            loaded = _Loaded(domain.trajectories, tuple(domain.variants), stamp)
+            with self._lock:
+                self._domains[name] = loaded
+        return loaded
+
+    @staticmethod
+    def _index(trajectory_id: int | str, n: int) -> int:
+        if isinstance(trajectory_id, bool):
+            raise KeyError(f"trajectory id {trajectory_id!r} is not an integer")
+        numeric = isinstance(trajectory_id, (int, np.integer))
+        if numeric or (isinstance(trajectory_id, str) and _ID.match(trajectory_id)):
+            index = int(trajectory_id)
+        else:
+            raise KeyError(f"trajectory id {trajectory_id!r} is not a non-negative integer")
+        if not 0 <= index < n:
+            raise KeyError(f"trajectory id {index} is outside 0..{n - 1}")
+        return index
+
+    def _job(self, domain: str, variant: str, trajectory_id: int | str) -> tuple[Path, np.ndarray]:
+        loaded = self._domain(domain)
+        if variant not in loaded.variants:
+            raise KeyError(f"domain {domain!r} has no variant {variant!r}")
+        index = self._index(trajectory_id, len(loaded.trajectories))
+        trajectory = np.ascontiguousarray(loaded.trajectories[index], dtype=np.float64)
+        return self._path(domain, variant, trajectory), trajectory
+
+    def _path(self, domain: str, variant: str, trajectory: np.ndarray) -> Path:
+        key = {
+            "renderer": RENDERER_VERSION,
+            "domain": domain,
+            "variant": variant,
+            "settings": self.settings.as_dict(),
+            "states": hashlib.sha256(trajectory.tobytes()).hexdigest(),
+            "shape": list(trajectory.shape),
+        }
+        digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
+        return self.cache_dir / domain / f"{digest}.mp4"
+
+    # -- rendering ----------------------------------------------------------
+
+    def _executor(self) -> ProcessPoolExecutor:
+        if self._closed:
+            raise RuntimeError("the clip service is closed")
+        if self._pool is None:
+            import multiprocessing
+
+            # spawn, not fork: the server is multi-threaded, and each worker must
+            # pick its GL back end before importing MuJoCo.
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.jobs,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=_worker_init,
+            )
+        return self._pool
+
+    def _submit(self, domain: str, variant: str, path: Path, trajectory: np.ndarray) -> Future[Any]:
+        """The in-flight render of ``path``, started if needed. Call with the lock held."""
+        future = self._inflight.get(path)
+        if future is not None:
+            return future
+        try:
+            future = self._executor().submit(
+                _render_job, domain, variant, trajectory, self.settings.as_dict(), str(path)
+            )
+        except BrokenProcessPool:
+            # A worker died (e.g. the GL driver crashed); start a fresh pool once.
+            self._pool = None
+            future = self._executor().submit(
+                _render_job, domain, variant, trajectory, self.settings.as_dict(), str(path)
+            )
+        self.stats.renders_submitted += 1
+        self._inflight[path] = future
+        future.add_done_callback(lambda f, p=path: self._finished(p, f))
+        return future
+
+    def _finished(self, path: Path, future: Future[Any]) -> None:
+        with self._lock:
+            self._inflight.pop(path, None)
+            if future.cancelled() or future.exception() is not None:
+                self.stats.renders_failed += 1
+                if isinstance(future.exception(), BrokenProcessPool):
+                    self._pool = None
+            else:
+                self.stats.renders_finished += 1
+
+    def clip_path(self, domain: str, variant: str, trajectory_id: int | str) -> Path:
+        """The clip's file, rendering it first if it is not cached (blocks until it exists).
+
+        Raises :class:`KeyError` for an unknown domain, variant or trajectory id.
+        """
+        path, trajectory = self._job(domain, variant, trajectory_id)
+        if path.is_file():
+            with self._lock:
+                self.stats.cache_hits += 1
+            return path
+        with self._lock:
+            if path.is_file():  # finished while we waited for the lock
+                self.stats.cache_hits += 1
+                return path
+            future = self._submit(domain, variant, path, trajectory)
+        future.result()
+        return path
+
+    def prefetch(self, domain: str, variant: str, trajectory_ids: Any) -> None:
+        """Queue the clips for rendering in the background and return at once.
+
+        Every id is checked first, so a bad one (KeyError) queues nothing.
+        """
+        jobs = [self._job(domain, variant, t) for t in trajectory_ids]
+        with self._lock:
+            for path, trajectory in jobs:
+                if not path.is_file():
+                    self._submit(domain, variant, path, trajectory)
+
+    def close(self) -> None:
+        """Stop the worker processes (queued renders are dropped, running ones finish)."""
+        with self._lock:
+            self._closed = True
+            pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> ClipService:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# -- worker side ------------------------------------------------------------
+
+_renderer: Any = None
+
+
+def _worker_init() -> None:
+    from preflab_robots.gl import configure_headless_gl
+
+    configure_headless_gl()
+
+
+def _render_job(
+    domain: str, variant: str, trajectory: np.ndarray, settings: dict[str, Any], path: str
+) -> dict[str, float]:
+    """Render one clip in a worker; a lock file makes concurrent processes render it once."""
+    import fcntl
+
+    from preflab_robots.render import ClipRenderer
+
+    global _renderer
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with open(target.with_name(f".{target.name}.lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if target.is_file():
+            return {"cached": 1.0}
+        if _renderer is None:
+            _renderer = ClipRenderer()
+        timing = _renderer.render_clip(
+            robots.get(domain), variant, trajectory, target, RenderSettings(**settings)
+        )
+    return {
+        "frames": float(timing.frames),
+        "render_s": timing.render_s,
+        "encode_s": timing.encode_s,
+        "setup_s": timing.setup_s,
+    }

@@ -1,0 +1,125 @@
+"""Learned representation spaces of trajectory datasets.
+
+The paper searches a low-dimensional latent space learned by an autoencoder
+(4-D for the JACO, 6-D for Blossom). Here the autoencoder is scikit-learn's
+:class:`~sklearn.neural_network.MLPRegressor` trained to reproduce its input
+through a bottleneck layer of ``dim`` tanh units; the latent code of a
+trajectory is that layer's activation. PCA is available as a linear
+alternative. Inputs are the flattened trajectories with each joint
+standardised over the whole dataset (so joints in radians and degrees, near
+and far from their means, weigh alike).
+
+Features are the latent codes centred on their mean and divided by the
+largest norm, so every item lies in the unit ball and the farthest on its
+surface (the belief's prior and the query generators live in that ball).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+KINDS = ("autoencoder", "pca")
+
+
+@dataclass
+class Representation:
+    features: np.ndarray  # (n, dim), max norm 1
+    info: dict[str, Any]  # goes into the domain's metadata["representation"]
+
+
+def _standardise(trajectories: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    mean = trajectories.mean(axis=(0, 1))
+    std = trajectories.std(axis=(0, 1))
+    std = np.where(std > 1e-12, std, 1.0)
+    x = ((trajectories - mean) / std).reshape(len(trajectories), -1)
+    return x, mean, std
+
+
+def _encode(mlp: Any, x: np.ndarray, bottleneck_layer: int) -> np.ndarray:
+    """Activations of hidden layer ``bottleneck_layer`` (tanh, as trained)."""
+    h = x
+    for layer in range(bottleneck_layer + 1):
+        h = np.tanh(h @ mlp.coefs_[layer] + mlp.intercepts_[layer])
+    return h
+
+
+def learn(
+    trajectories: np.ndarray,
+    *,
+    dim: int,
+    kind: str = "autoencoder",
+    seed: int = 0,
+    hidden: int = 128,
+    max_iter: int = 400,
+) -> Representation:
+    """Learn a ``dim``-dimensional representation of ``trajectories`` (n, T, J)."""
+    if kind not in KINDS:
+        raise ValueError(f"representation must be one of {KINDS}, not {kind!r}")
+    trajectories = np.asarray(trajectories, dtype=np.float64)
+    if trajectories.ndim != 3:
+        raise ValueError(f"trajectories must be (n, T, J), got shape {trajectories.shape}")
+    n = len(trajectories)
+    if not 1 <= dim < min(n, trajectories[0].size):
+        raise ValueError(f"dim={dim} must be at least 1 and below both n={n} and T*J")
+    from threadpoolctl import threadpool_limits
+
+    x, mean, std = _standardise(trajectories)
+    info: dict[str, Any] = {"kind": kind, "dim": dim, "input": "per-joint standardised, flattened"}
+    # One BLAS thread: the same seed then gives the same bytes on any core count.
+    with threadpool_limits(limits=1):
+        if kind == "pca":
+            from sklearn.decomposition import PCA
+
+            pca = PCA(n_components=dim, svd_solver="full", random_state=seed).fit(x)
+            codes = pca.transform(x)
+            reconstruction = pca.inverse_transform(codes)
+            info["explained_variance_ratio"] = [float(v) for v in pca.explained_variance_ratio_]
+        else:
+            import warnings
+
+            from sklearn.exceptions import ConvergenceWarning
+            from sklearn.neural_network import MLPRegressor
+
+            mlp = MLPRegressor(
+                hidden_layer_sizes=(hidden, dim, hidden),
+                activation="tanh",
+                solver="adam",
+                alpha=1e-4,
+                batch_size=64,
+                learning_rate_init=1e-3,
+                max_iter=max_iter,
+                tol=1e-6,
+                n_iter_no_change=25,
+                random_state=seed,
+                shuffle=True,
+            )
+            with warnings.catch_warnings():
+                # Stopping at max_iter is our budget, not an error; the error is reported.
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                mlp.fit(x, x)
+            codes = _encode(mlp, x, bottleneck_layer=1)
+            reconstruction = mlp.predict(x)
+            info.update(
+                hidden_layers=[hidden, dim, hidden],
+                activation="tanh",
+                iterations=int(mlp.n_iter_),
+                final_loss=float(mlp.loss_),
+            )
+    residual = (reconstruction - x).reshape(trajectories.shape)
+    # Normalised MSE: 0 is perfect, 1 is no better than predicting the mean trajectory.
+    info["reconstruction_error"] = float(np.mean(residual**2) / np.mean(x**2))
+    # The same residual in each joint's own units (radians or degrees).
+    info["reconstruction_rmse_per_joint"] = [
+        float(v) for v in np.sqrt(np.mean((residual * std) ** 2, axis=(0, 1)))
+    ]
+    center = codes.mean(axis=0)
+    radius = float(np.max(np.linalg.norm(codes - center, axis=1)))
+    if radius <= 0:
+        raise ValueError("all trajectories map to one latent point; the dataset has no variety")
+    features = (codes - center) / radius
+    info["scaling"] = {"center": [float(c) for c in center], "radius": radius}
+    info["normalisation"] = {"mean": [float(v) for v in mean], "std": [float(v) for v in std]}
+    return Representation(features=features.astype(np.float64), info=info)
