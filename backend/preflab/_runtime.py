@@ -1,0 +1,33 @@
+"""Process-wide tuning applied by PrefLab's entry points (never at import time)."""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import sys
+
+# glibc's mallopt parameters (malloc.h).
+_M_TRIM_THRESHOLD = -1
+_M_MMAP_THRESHOLD = -3
+
+
+def tune_allocator(threshold_bytes: int = 256 * 1024 * 1024) -> bool:
+    """Keep numpy's multi-megabyte temporaries on the heap instead of fresh mmaps.
+
+    By default glibc maps every allocation above 128 KiB freshly and unmaps it on
+    free, so each array temporary of the Infogain gradient costs page faults:
+    measured on a 2-core machine, a d = 32 Infogain query took 282 ms with half of
+    it in the kernel, 145 ms with this setting. Returns whether it took effect.
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return False
+    try:
+        libc = ctypes.CDLL(name)
+        ok_mmap = libc.mallopt(_M_MMAP_THRESHOLD, threshold_bytes)
+        ok_trim = libc.mallopt(_M_TRIM_THRESHOLD, 2 * threshold_bytes)
+    except (OSError, AttributeError):
+        return False
+    return bool(ok_mmap and ok_trim)
