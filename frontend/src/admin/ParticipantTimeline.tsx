@@ -1,0 +1,165 @@
+/** One participant's time-ordered events: rankings, plays, favorites, predicted-best views. */
+import { useCallback, useMemo, useState } from "react";
+import type { TimelineEvent } from "../api";
+import { type AdminContext, usePolling } from "./AdminApp";
+import { formatTime } from "./format";
+
+const KIND_NAMES: Record<string, string> = {
+  ranking: "Ranking",
+  play: "Play",
+  favorite: "Favorite",
+  predicted_best: "Predicted best",
+  questionnaire: "Questionnaire",
+  block_ranking: "Block ranking",
+  consent: "Consent",
+  instructions: "Instructions",
+  finish_trial: "Finished trial",
+  trial_finished: "Trial finished",
+  done: "Completed",
+};
+
+export function kindName(kind: string): string {
+  return KIND_NAMES[kind] ?? kind.replace(/_/g, " ");
+}
+
+/** The detail of an event as short "key: value" text, arrays joined by " > " (rankings read best first). */
+export function describeDetail(detail: Record<string, unknown> | null | undefined): string {
+  if (!detail) return "";
+  return Object.entries(detail)
+    .filter(([, v]) => v !== null && v !== undefined && v !== "")
+    .map(([k, v]) => `${k.replace(/_/g, " ")}: ${Array.isArray(v) ? v.join(" > ") : typeof v === "object" ? JSON.stringify(v) : String(v)}`)
+    .join("; ");
+}
+
+export function ParticipantTimeline({
+  ctx,
+  studyId,
+  participantId,
+}: {
+  ctx: AdminContext;
+  studyId: string;
+  participantId: string;
+}) {
+  const load = useCallback(() => ctx.api.timeline(studyId, participantId), [ctx.api, studyId, participantId]);
+  const { data, error } = usePolling(load, 5_000, ctx.onUnauthorized);
+  const [filter, setFilter] = useState<string>("all");
+  const events: TimelineEvent[] = useMemo(() => data?.events ?? [], [data]);
+  const kinds = useMemo(() => [...new Set(events.map((e) => e.kind))].sort(), [events]);
+  const shown = filter === "all" ? events : events.filter((e) => e.kind === filter);
+
+  return (
+    <main className="page wide" data-step="admin-timeline">
+      <nav aria-label="Breadcrumb" className="crumbs">
+        <a
+          href="/admin"
+          onClick={(e) => {
+            e.preventDefault();
+            ctx.navigate({ name: "studies" });
+          }}
+        >
+          Studies
+        </a>{" "}
+        ›{" "}
+        <a
+          href={`/admin/studies/${studyId}`}
+          onClick={(e) => {
+            e.preventDefault();
+            ctx.navigate({ name: "study", study_id: studyId });
+          }}
+        >
+          Study {studyId}
+        </a>{" "}
+        › Participant {data?.label ?? participantId}
+      </nav>
+      <h1>Timeline of participant {data?.label ?? participantId}</h1>
+      {error && (
+        <p className="error" role="alert">
+          The timeline could not be loaded: {error}
+        </p>
+      )}
+      {data && (
+        <>
+          <div className="field inline">
+            <label htmlFor="kind-filter">Show</label>
+            <select id="kind-filter" value={filter} onChange={(e) => setFilter(e.target.value)}>
+              <option value="all">all events ({events.length})</option>
+              {kinds.map((k) => (
+                <option key={k} value={k}>
+                  {kindName(k)} ({events.filter((e) => e.kind === k).length})
+                </option>
+              ))}
+            </select>
+          </div>
+          <EventStrip events={events} />
+          <table className="data-table" data-testid="timeline-table">
+            <thead>
+              <tr>
+                <th scope="col">Time</th>
+                <th scope="col">Event</th>
+                <th scope="col">Block / trial / iteration</th>
+                <th scope="col">Detail</th>
+              </tr>
+            </thead>
+            <tbody>
+              {shown.map((e, i) => (
+                <tr key={i} data-kind={e.kind}>
+                  <td>{formatTime(e.at)}</td>
+                  <td>{kindName(e.kind)}</td>
+                  <td>
+                    {[e.block_index, e.trial_index, e.iteration]
+                      .map((v) => (v === null || v === undefined ? "–" : String(v + 1)))
+                      .join(" / ")}
+                  </td>
+                  <td>{describeDetail(e.detail)}</td>
+                </tr>
+              ))}
+            </tbody>
+          </table>
+        </>
+      )}
+    </main>
+  );
+}
+
+const STRIP_COLORS: Record<string, string> = {
+  ranking: "#0072B2",
+  play: "#999999",
+  favorite: "#E69F00",
+  predicted_best: "#009E73",
+};
+
+/** Events on a time axis, one lane per kind, so the rhythm of a session shows at a glance. */
+function EventStrip({ events }: { events: TimelineEvent[] }) {
+  const times = events.map((e) => new Date(e.at).getTime()).filter((t) => Number.isFinite(t));
+  if (times.length < 2) return null;
+  const t0 = Math.min(...times);
+  const t1 = Math.max(...times);
+  const lanes = ["ranking", "play", "favorite", "predicted_best"];
+  const W = 760;
+  const laneH = 22;
+  const left = 110;
+  const x = (t: number): number => left + ((t - t0) / Math.max(1, t1 - t0)) * (W - left - 10);
+  return (
+    <figure className="chart strip">
+      <figcaption>
+        Session from {new Date(t0).toLocaleTimeString()} to {new Date(t1).toLocaleTimeString()} (
+        {Math.round((t1 - t0) / 60000)} min)
+      </figcaption>
+      <svg viewBox={`0 0 ${W} ${laneH * lanes.length + 8}`} role="img" aria-label="Events over time; the table below lists them">
+        {lanes.map((lane, i) => (
+          <g key={lane}>
+            <text x={0} y={i * laneH + 16} className="tick">
+              {kindName(lane)}
+            </text>
+            <line x1={left} x2={W - 10} y1={i * laneH + 12} y2={i * laneH + 12} className="grid" />
+            {events
+              .filter((e) => e.kind === lane)
+              .map((e, j) => (
+                <rect key={j} x={x(new Date(e.at).getTime()) - 1.5} y={i * laneH + 4} width={3} height={16} fill={STRIP_COLORS[lane]} />
+              ))}
+          </g>
+        ))}
+      </svg>
+    </figure>
+  );
+}

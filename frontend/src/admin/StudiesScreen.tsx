@@ -1,0 +1,205 @@
+/** The studies list and the form that creates a study from a protocol. */
+import { useCallback, useEffect, useState } from "react";
+import { ApiError, type FieldProblem, type ProtocolFile, type StudyPublic } from "../api";
+import { type AdminContext, usePolling } from "./AdminApp";
+import { formatTime } from "./format";
+
+export function StudiesScreen({ ctx }: { ctx: AdminContext }) {
+  const load = useCallback(() => ctx.api.studies(), [ctx.api]);
+  const { data: studies, error, reload } = usePolling(load, 10_000, ctx.onUnauthorized);
+
+  return (
+    <main className="page wide" data-step="admin-studies">
+      <h1>Studies</h1>
+      {error && (
+        <p className="error" role="alert">
+          The studies could not be loaded: {error}
+        </p>
+      )}
+      {studies === null ? (
+        <p aria-busy="true">Loading…</p>
+      ) : studies.length === 0 ? (
+        <p>No studies yet. Create the first one below.</p>
+      ) : (
+        <table className="data-table" data-testid="studies-table">
+          <thead>
+            <tr>
+              <th scope="col">Study</th>
+              <th scope="col">Protocol</th>
+              <th scope="col">Participants</th>
+              <th scope="col">Created</th>
+            </tr>
+          </thead>
+          <tbody>
+            {studies.map((s) => (
+              <tr key={s.id} data-study-id={s.id}>
+                <td>
+                  <a
+                    href={`/admin/studies/${s.id}`}
+                    onClick={(e) => {
+                      e.preventDefault();
+                      ctx.navigate({ name: "study", study_id: String(s.id) });
+                    }}
+                  >
+                    {s.name}
+                  </a>
+                </td>
+                <td>{s.protocol_name ?? "–"}</td>
+                <td>{participantCount(s)}</td>
+                <td>{formatTime(s.created_at)}</td>
+              </tr>
+            ))}
+          </tbody>
+        </table>
+      )}
+      <CreateStudy
+        ctx={ctx}
+        onCreated={(study) => {
+          reload();
+          ctx.navigate({ name: "study", study_id: String(study.id) });
+        }}
+      />
+    </main>
+  );
+}
+
+function participantCount(study: StudyPublic): string {
+  if (typeof study.n_participants === "number") return String(study.n_participants);
+  return Array.isArray(study.participants) ? String(study.participants.length) : "–";
+}
+
+function CreateStudy({ ctx, onCreated }: { ctx: AdminContext; onCreated: (s: StudyPublic) => void }) {
+  const [protocols, setProtocols] = useState<ProtocolFile[] | null>(null);
+  const [source, setSource] = useState<"file" | "yaml">("file");
+  const [file, setFile] = useState("");
+  const [yaml, setYaml] = useState("");
+  const [name, setName] = useState("");
+  const [busy, setBusy] = useState(false);
+  const [error, setError] = useState<{ message: string; problems: FieldProblem[] } | null>(null);
+
+  useEffect(() => {
+    let cancelled = false;
+    ctx.api
+      .protocols()
+      .then((list) => {
+        if (cancelled) return;
+        setProtocols(list);
+        if (list[0]) setFile((f) => f || list[0]?.file || "");
+      })
+      .catch(() => {
+        if (!cancelled) setProtocols([]);
+      });
+    return () => {
+      cancelled = true;
+    };
+  }, [ctx.api]);
+
+  const submit = async (): Promise<void> => {
+    const protocol = source === "file" ? file.trim() : yaml;
+    if (!protocol.trim()) {
+      setError({ message: source === "file" ? "Choose a protocol file." : "Paste a protocol.", problems: [] });
+      return;
+    }
+    setBusy(true);
+    setError(null);
+    try {
+      const study = await ctx.api.createStudy({ protocol, name: name.trim() || defaultName(protocol, source) });
+      setBusy(false);
+      onCreated(study);
+    } catch (e) {
+      setBusy(false);
+      if (e instanceof ApiError) {
+        if (e.status === 401) return ctx.onUnauthorized();
+        setError({ message: e.message, problems: e.problems });
+      } else {
+        setError({ message: e instanceof Error ? e.message : String(e), problems: [] });
+      }
+    }
+  };
+
+  return (
+    <section className="card" aria-labelledby="create-title">
+      <h2 id="create-title">Create a study</h2>
+      <form
+        className="create-study"
+        onSubmit={(e) => {
+          e.preventDefault();
+          void submit();
+        }}
+      >
+        <fieldset className="inline-radios">
+          <legend>Protocol</legend>
+          <label>
+            <input type="radio" name="source" checked={source === "file"} onChange={() => setSource("file")} /> A file in{" "}
+            <code>study_protocols/</code>
+          </label>
+          <label>
+            <input type="radio" name="source" checked={source === "yaml"} onChange={() => setSource("yaml")} data-testid="protocol-source-yaml" /> Paste YAML
+          </label>
+        </fieldset>
+        {source === "file" ? (
+          <div className="field">
+            <label htmlFor="protocol-file">Protocol file</label>
+            {protocols && protocols.length > 0 ? (
+              <select id="protocol-file" value={file} onChange={(e) => setFile(e.target.value)} data-testid="protocol-file">
+                {protocols.map((p) => (
+                  <option key={p.file} value={p.file}>
+                    {p.file}
+                    {p.title ? ` — ${p.title}` : ""}
+                  </option>
+                ))}
+              </select>
+            ) : (
+              <input
+                id="protocol-file"
+                value={file}
+                placeholder="quick-pilot.yaml"
+                onChange={(e) => setFile(e.target.value)}
+                data-testid="protocol-file"
+              />
+            )}
+          </div>
+        ) : (
+          <div className="field">
+            <label htmlFor="protocol-yaml">Protocol (YAML)</label>
+            <textarea
+              id="protocol-yaml"
+              rows={14}
+              spellCheck={false}
+              value={yaml}
+              onChange={(e) => setYaml(e.target.value)}
+              data-testid="protocol-yaml"
+            />
+          </div>
+        )}
+        <div className="field">
+          <label htmlFor="study-name">Study name</label>
+          <input id="study-name" value={name} onChange={(e) => setName(e.target.value)} placeholder="e.g. Pilot, lab 2, March" data-testid="study-name" />
+        </div>
+        {error && (
+          <div className="error" role="alert" data-testid="create-error">
+            <p>{error.message}</p>
+            {error.problems.length > 0 && (
+              <ul className="problems">
+                {error.problems.map((p, i) => (
+                  <li key={i}>
+                    {p.path && <code>{p.path}</code>} {p.message}
+                  </li>
+                ))}
+              </ul>
+            )}
+          </div>
+        )}
+        <button type="submit" className="primary" data-testid="create-study" disabled={busy}>
+          {busy ? "Creating…" : "Create study"}
+        </button>
+      </form>
+    </section>
+  );
+}
+
+function defaultName(protocol: string, source: "file" | "yaml"): string {
+  if (source === "file") return protocol.replace(/\.ya?ml$/, "");
+  const m = /^name:\s*(\S+)/m.exec(protocol);
+  return m?.[1] ?? "New study";
+}

@@ -1,0 +1,388 @@
+/**
+ * One study: participants (links, condition order, live progress), adding
+ * participants, the live plots, exports and the domain inspectors.
+ */
+import { useCallback, useEffect, useState } from "react";
+import {
+  ApiError,
+  type DomainPublic,
+  EXPORT_TABLES,
+  type ExportTable,
+  type ParticipantPublic,
+  type StudySummary,
+} from "../api";
+import { BarChart, type BarGroup, LineChart } from "../components/charts";
+import { useAnnounce } from "../components/LiveRegion";
+import { type AdminContext, usePolling } from "./AdminApp";
+import { absoluteUrl, formatAgo, formatConditionOrder, formatProgress, formatTime } from "./format";
+import { QrCode } from "./QrCode";
+
+export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: string }) {
+  const loadStudy = useCallback(() => ctx.api.study(studyId), [ctx.api, studyId]);
+  const loadSummary = useCallback(() => ctx.api.summary(studyId), [ctx.api, studyId]);
+  const study = usePolling(loadStudy, 5_000, ctx.onUnauthorized);
+  const summary = usePolling(loadSummary, 10_000, ctx.onUnauthorized);
+  const [domains, setDomains] = useState<DomainPublic[] | null>(null);
+
+  useEffect(() => {
+    ctx.api
+      .domains()
+      .then(setDomains)
+      .catch(() => setDomains([]));
+  }, [ctx.api]);
+
+  const s = study.data;
+  if (!s) {
+    return (
+      <main className="page wide" data-step="admin-study">
+        <h1>Study {studyId}</h1>
+        {study.error ? (
+          <p className="error" role="alert">
+            The study could not be loaded: {study.error}
+          </p>
+        ) : (
+          <p aria-busy="true">Loading…</p>
+        )}
+      </main>
+    );
+  }
+
+  const usedDomains = domains?.filter((d) => (s.domains ?? []).includes(d.name)) ?? [];
+  return (
+    <main className="page wide" data-step="admin-study" data-study-id={s.id}>
+      <nav aria-label="Breadcrumb" className="crumbs">
+        <a
+          href="/admin"
+          onClick={(e) => {
+            e.preventDefault();
+            ctx.navigate({ name: "studies" });
+          }}
+        >
+          Studies
+        </a>{" "}
+        › {s.name}
+      </nav>
+      <h1>{s.name}</h1>
+      <p className="meta">
+        Protocol <code>{s.protocol_name ?? "?"}</code> · created {formatTime(s.created_at)}
+        {study.updatedAt && <> · updated {study.updatedAt.toLocaleTimeString()}</>}
+      </p>
+      {study.error && (
+        <p className="error" role="alert">
+          Live updates failed: {study.error}
+        </p>
+      )}
+
+      <ParticipantsSection
+        ctx={ctx}
+        studyId={studyId}
+        participants={s.participants ?? []}
+        onAdded={study.reload}
+      />
+
+      <section className="card" aria-labelledby="plots-title">
+        <h2 id="plots-title">Results so far</h2>
+        {summary.error && (
+          <p className="error" role="alert">
+            The summary could not be loaded: {summary.error}
+          </p>
+        )}
+        {summary.data ? <SummaryPlots summary={summary.data} /> : !summary.error && <p aria-busy="true">Loading…</p>}
+      </section>
+
+      <ExportSection ctx={ctx} studyId={studyId} />
+
+      <section className="card" aria-labelledby="domains-title">
+        <h2 id="domains-title">Domains</h2>
+        {usedDomains.length === 0 ? (
+          <p>{domains === null ? "Loading…" : (s.domains ?? []).join(", ") || "–"}</p>
+        ) : (
+          <ul className="domain-list">
+            {usedDomains.map((d) => (
+              <li key={d.name}>
+                <strong>{d.name}</strong>
+                {d.synthetic ? " (synthetic)" : ""} — {d.n_items} items, {d.dim}-D, variants{" "}
+                {d.variants.join(", ")}.{" "}
+                {d.inspector_url ? (
+                  <a href={d.inspector_url} target="_blank" rel="noreferrer" data-testid="inspector-link">
+                    Open the inspector
+                  </a>
+                ) : (
+                  <span className="hint">
+                    Inspector: run <code>preflab inspect {d.name}</code>
+                  </span>
+                )}
+              </li>
+            ))}
+          </ul>
+        )}
+      </section>
+    </main>
+  );
+}
+
+function ParticipantsSection({
+  ctx,
+  studyId,
+  participants,
+  onAdded,
+}: {
+  ctx: AdminContext;
+  studyId: string;
+  participants: ParticipantPublic[];
+  onAdded: () => void;
+}) {
+  const announce = useAnnounce();
+  const [count, setCount] = useState(1);
+  const [labels, setLabels] = useState("");
+  const [busy, setBusy] = useState(false);
+  const [error, setError] = useState<string | null>(null);
+  const [qrFor, setQrFor] = useState<string | null>(null);
+  const origin = window.location.origin;
+
+  const add = async (): Promise<void> => {
+    const labelList = labels
+      .split(/[\n,]/)
+      .map((l) => l.trim())
+      .filter(Boolean);
+    const n = labelList.length > 0 ? labelList.length : count;
+    if (!Number.isInteger(n) || n < 1 || n > 500) {
+      setError("Add between 1 and 500 participants at a time.");
+      return;
+    }
+    setBusy(true);
+    setError(null);
+    try {
+      const added = await ctx.api.addParticipants(studyId, labelList.length > 0 ? { count: n, labels: labelList } : { count: n });
+      announce(`${added.length} participant${added.length === 1 ? "" : "s"} ready.`);
+      setLabels("");
+      onAdded();
+    } catch (e) {
+      if (e instanceof ApiError && e.status === 401) return ctx.onUnauthorized();
+      setError(e instanceof Error ? e.message : String(e));
+    } finally {
+      setBusy(false);
+    }
+  };
+
+  const copy = async (text: string, label: string): Promise<void> => {
+    try {
+      await navigator.clipboard.writeText(text);
+      announce(`Link for ${label} copied.`);
+    } catch {
+      announce("Copying is blocked here; select the link and copy it by hand.", "assertive");
+    }
+  };
+
+  return (
+    <section className="card" aria-labelledby="participants-title">
+      <h2 id="participants-title">Participants ({participants.length})</h2>
+      {participants.length === 0 ? (
+        <p>No participants yet.</p>
+      ) : (
+        <div className="table-scroll">
+          <table className="data-table" data-testid="participants-table">
+            <thead>
+              <tr>
+                <th scope="col">Label</th>
+                <th scope="col">Link</th>
+                <th scope="col">Condition order</th>
+                <th scope="col">Progress</th>
+                <th scope="col">Last activity</th>
+                <th scope="col">Timeline</th>
+              </tr>
+            </thead>
+            <tbody>
+              {participants.map((p) => {
+                const url = absoluteUrl(p.url, origin);
+                return (
+                  <tr key={p.id} data-testid="participant-row" data-participant-id={p.id} data-label={p.label}>
+                    <th scope="row">{p.label}</th>
+                    <td className="link-cell">
+                      <a href={url} target="_blank" rel="noreferrer" data-testid="participant-link">
+                        {url}
+                      </a>
+                      <div className="row-buttons">
+                        <button type="button" className="small" onClick={() => void copy(url, p.label)} aria-label={`Copy the link for ${p.label}`}>
+                          Copy
+                        </button>
+                        <button
+                          type="button"
+                          className="small secondary"
+                          aria-expanded={qrFor === String(p.id)}
+                          aria-label={`QR code for ${p.label}`}
+                          onClick={() => setQrFor((q) => (q === String(p.id) ? null : String(p.id)))}
+                        >
+                          QR
+                        </button>
+                      </div>
+                      {qrFor === String(p.id) && <QrCode text={url} label={`Link for ${p.label}`} />}
+                    </td>
+                    <td>
+                      {formatConditionOrder(p.condition_order).map((line, i) => (
+                        <div key={i} className="condition-line">
+                          {line}
+                        </div>
+                      ))}
+                    </td>
+                    <td data-testid="participant-progress">{formatProgress(p.progress)}</td>
+                    <td title={formatTime(p.last_activity_at)}>{formatAgo(p.last_activity_at)}</td>
+                    <td>
+                      <a
+                        href={`/admin/studies/${studyId}/participants/${p.id}`}
+                        onClick={(e) => {
+                          e.preventDefault();
+                          ctx.navigate({ name: "participant", study_id: studyId, participant_id: String(p.id) });
+                        }}
+                      >
+                        Timeline
+                      </a>
+                    </td>
+                  </tr>
+                );
+              })}
+            </tbody>
+          </table>
+        </div>
+      )}
+      <form
+        className="add-participants"
+        onSubmit={(e) => {
+          e.preventDefault();
+          void add();
+        }}
+      >
+        <h3>Add participants</h3>
+        <div className="field inline">
+          <label htmlFor="add-count">How many</label>
+          <input
+            id="add-count"
+            type="number"
+            min={1}
+            max={500}
+            value={count}
+            onChange={(e) => setCount(Number(e.target.value))}
+            data-testid="add-count"
+            disabled={labels.trim() !== ""}
+          />
+        </div>
+        <div className="field">
+          <label htmlFor="add-labels">Or their labels (one per line or comma-separated; an existing label returns that participant)</label>
+          <textarea id="add-labels" rows={2} value={labels} onChange={(e) => setLabels(e.target.value)} data-testid="add-labels" />
+        </div>
+        {error && (
+          <p className="error" role="alert">
+            {error}
+          </p>
+        )}
+        <button type="submit" className="primary" disabled={busy} data-testid="add-participants">
+          {busy ? "Adding…" : "Add"}
+        </button>
+      </form>
+    </section>
+  );
+}
+
+function SummaryPlots({ summary }: { summary: StudySummary }) {
+  const algorithms = [
+    ...new Set([
+      ...Object.keys(summary.reward_by_iteration ?? {}),
+      ...Object.keys(summary.questionnaire ?? {}),
+      ...Object.keys(summary.block_rank ?? {}),
+    ]),
+  ].sort();
+  const rewardSeries = algorithms
+    .filter((a) => summary.reward_by_iteration?.[a])
+    .map((a) => ({
+      name: a,
+      points: (summary.reward_by_iteration[a] ?? []).map((p) => ({ x: p.iteration + 1, mean: p.mean, se: p.se, n: p.n })),
+    }));
+  const constructs = [...new Set(Object.values(summary.questionnaire ?? {}).flatMap((c) => Object.keys(c)))].sort();
+  const questionnaireGroups: BarGroup[] = constructs.map((c) => ({
+    name: c,
+    values: Object.fromEntries(algorithms.map((a) => [a, summary.questionnaire?.[a]?.[c]])),
+  }));
+  const rankGroups: BarGroup[] = [
+    { name: "mean block rank", values: Object.fromEntries(algorithms.map((a) => [a, summary.block_rank?.[a]])) },
+  ];
+  return (
+    <div className="plots">
+      <LineChart
+        title="Estimated reward of the shown queries, by iteration (mean ± SE over participants)"
+        series={rewardSeries}
+        xLabel="iteration"
+        yLabel="estimated reward"
+        testId="plot-reward"
+      />
+      <BarChart
+        title="Questionnaire constructs (mean ± SE)"
+        groups={questionnaireGroups}
+        seriesNames={algorithms}
+        yLabel="score"
+        yRange={summary.scale ? { min: summary.scale.min, max: summary.scale.max } : undefined}
+        testId="plot-questionnaire"
+      />
+      <BarChart
+        title="Block ranking (0 = lowest; mean ± SE)"
+        groups={rankGroups}
+        seriesNames={algorithms}
+        yLabel="rank"
+        testId="plot-block-rank"
+      />
+    </div>
+  );
+}
+
+function ExportSection({ ctx, studyId }: { ctx: AdminContext; studyId: string }) {
+  const announce = useAnnounce();
+  const [busy, setBusy] = useState<string | null>(null);
+  const [error, setError] = useState<string | null>(null);
+
+  const download = async (table: ExportTable | "zip"): Promise<void> => {
+    setBusy(table);
+    setError(null);
+    try {
+      const blob = await ctx.api.download(studyId, table);
+      const url = URL.createObjectURL(blob);
+      const a = document.createElement("a");
+      a.href = url;
+      a.download = table === "zip" ? `study-${studyId}.zip` : `study-${studyId}-${table}.csv`;
+      document.body.append(a);
+      a.click();
+      a.remove();
+      // Give the browser time to start the download before the blob goes away.
+      window.setTimeout(() => URL.revokeObjectURL(url), 60_000);
+      announce(`Downloading ${a.download}.`);
+    } catch (e) {
+      if (e instanceof ApiError && e.status === 401) return ctx.onUnauthorized();
+      setError(`The export failed: ${e instanceof Error ? e.message : String(e)}`);
+    } finally {
+      setBusy(null);
+    }
+  };
+
+  return (
+    <section className="card" aria-labelledby="export-title">
+      <h2 id="export-title">Export</h2>
+      <p>
+        <button type="button" className="primary" data-testid="export-zip" disabled={busy !== null} onClick={() => void download("zip")}>
+          {busy === "zip" ? "Preparing…" : "Everything (zip: all tables, data dictionary, protocol)"}
+        </button>
+      </p>
+      <ul className="export-list">
+        {EXPORT_TABLES.map((t) => (
+          <li key={t}>
+            <button type="button" className="secondary small" data-testid={`export-${t}`} disabled={busy !== null} onClick={() => void download(t)}>
+              {t}.csv
+            </button>
+          </li>
+        ))}
+      </ul>
+      {error && (
+        <p className="error" role="alert">
+          {error}
+        </p>
+      )}
+    </section>
+  );
+}

@@ -1,0 +1,136 @@
+import { describe, expect, it } from "vitest";
+import { ClipStore, describeProgress, progressFraction } from "./clips";
+
+function streamResponse(chunks: Uint8Array[], { status = 200, length = true } = {}): Response {
+  const total = chunks.reduce((n, c) => n + c.byteLength, 0);
+  const body = new ReadableStream<Uint8Array>({
+    start(controller) {
+      chunks.forEach((c) => controller.enqueue(c));
+      controller.close();
+    },
+  });
+  const headers = new Headers({ "Content-Type": "video/mp4" });
+  if (length) headers.set("Content-Length", String(total));
+  return new Response(body, { status, headers });
+}
+
+function makeStore(fetchFn: (url: string) => Promise<Response>, errors: string[] = []) {
+  const created: Blob[] = [];
+  const revoked: string[] = [];
+  const store = new ClipStore({
+    fetchFn: (url) => fetchFn(url),
+    createObjectUrl: (blob) => {
+      created.push(blob);
+      return `blob:${created.length}`;
+    },
+    revokeObjectUrl: (u) => revoked.push(u),
+    concurrency: 2,
+    onError: (url, message) => errors.push(`${url}: ${message}`),
+  });
+  return { store, created, revoked };
+}
+
+async function settle(store: ClipStore, urls: string[]): Promise<void> {
+  for (let i = 0; i < 200; i += 1) {
+    if (urls.every((u) => store.get(u)?.status !== "loading")) return;
+    await new Promise((r) => setTimeout(r, 1));
+  }
+  throw new Error("clips did not settle");
+}
+
+describe("ClipStore", () => {
+  it("loads a clip completely into a blob and reports progress on the way", async () => {
+    const seen: string[] = [];
+    const { store, created } = makeStore(async () => streamResponse([new Uint8Array(300), new Uint8Array(700)]));
+    store.subscribe(() => seen.push(describeProgress(store.get("/clips/a.mp4"))));
+    store.preload(["/clips/a.mp4"]);
+    await settle(store, ["/clips/a.mp4"]);
+    const state = store.get("/clips/a.mp4");
+    expect(state).toEqual({ status: "loaded", object_url: "blob:1", bytes: 1000 });
+    expect(store.isLoaded("/clips/a.mp4")).toBe(true);
+    expect(created[0]?.size).toBe(1000);
+    expect(seen).toContain("Loading 30%");
+    expect(seen.at(-1)).toBe("Loaded");
+  });
+
+  it("marks a missing clip as failed, names the cause and logs it", async () => {
+    const errors: string[] = [];
+    const { store } = makeStore(async () => new Response("nope", { status: 404 }), errors);
+    store.preload(["/clips/missing.mp4"]);
+    await settle(store, ["/clips/missing.mp4"]);
+    expect(store.get("/clips/missing.mp4")).toEqual({ status: "error", message: "the clip was not found (HTTP 404)" });
+    expect(errors).toEqual(["/clips/missing.mp4: the clip was not found (HTTP 404)"]);
+  });
+
+  it("treats a dropped connection and an empty body as failures", async () => {
+    const { store } = makeStore(async (url) => {
+      if (url.includes("drop")) throw new TypeError("Failed to fetch");
+      return streamResponse([]);
+    });
+    store.preload(["/drop.mp4", "/empty.mp4"]);
+    await settle(store, ["/drop.mp4", "/empty.mp4"]);
+    expect(store.get("/drop.mp4")).toEqual({ status: "error", message: "the connection failed" });
+    expect(store.get("/empty.mp4")).toEqual({ status: "error", message: "the clip is empty" });
+  });
+
+  it("retries a failed clip and succeeds when the server recovers", async () => {
+    let calls = 0;
+    const { store } = makeStore(async () => {
+      calls += 1;
+      return calls === 1 ? new Response("", { status: 500 }) : streamResponse([new Uint8Array(10)]);
+    });
+    store.preload(["/c.mp4"]);
+    await settle(store, ["/c.mp4"]);
+    expect(store.get("/c.mp4")?.status).toBe("error");
+    store.retry("/c.mp4");
+    await settle(store, ["/c.mp4"]);
+    expect(store.get("/c.mp4")?.status).toBe("loaded");
+    expect(calls).toBe(2);
+  });
+
+  it("fetches each clip once, however often it is preloaded", async () => {
+    let calls = 0;
+    const { store } = makeStore(async () => {
+      calls += 1;
+      return streamResponse([new Uint8Array(5)]);
+    });
+    store.preload(["/x.mp4", "/x.mp4", null, undefined]);
+    store.preload(["/x.mp4"]);
+    await settle(store, ["/x.mp4"]);
+    expect(calls).toBe(1);
+  });
+
+  it("never runs more downloads at once than its concurrency", async () => {
+    let active = 0;
+    let peak = 0;
+    const { store } = makeStore(async () => {
+      active += 1;
+      peak = Math.max(peak, active);
+      await new Promise((r) => setTimeout(r, 5));
+      active -= 1;
+      return streamResponse([new Uint8Array(1)]);
+    });
+    const urls = ["/1", "/2", "/3", "/4", "/5"];
+    store.preload(urls);
+    await settle(store, urls);
+    expect(peak).toBe(2);
+    expect(urls.every((u) => store.isLoaded(u))).toBe(true);
+  });
+
+  it("release frees the blobs of clips no longer shown", async () => {
+    const { store, revoked } = makeStore(async () => streamResponse([new Uint8Array(3)]));
+    store.preload(["/keep", "/drop"]);
+    await settle(store, ["/keep", "/drop"]);
+    store.release(["/keep"]);
+    expect(store.get("/drop")).toBeUndefined();
+    expect(store.isLoaded("/keep")).toBe(true);
+    expect(revoked).toHaveLength(1);
+  });
+
+  it("shows progress without a Content-Length as bytes", () => {
+    expect(describeProgress({ status: "loading", loaded_bytes: 2048, total_bytes: null })).toBe("Loading 2 kB");
+    expect(describeProgress({ status: "loading", loaded_bytes: 0, total_bytes: null })).toBe("Preparing clip");
+    expect(progressFraction({ status: "loading", loaded_bytes: 5, total_bytes: 10 })).toBe(0.5);
+    expect(progressFraction({ status: "loading", loaded_bytes: 5, total_bytes: null })).toBeNull();
+  });
+});

@@ -1,0 +1,187 @@
+/**
+ * Clip preloading. Each clip is fetched once into a Blob and played from an
+ * object URL, so "loaded" means the whole file is in the browser: the
+ * participant can compare candidates without waiting for buffering, and a
+ * candidate can be ranked only once its clip is really there.
+ *
+ * The store is a small observable (for React's useSyncExternalStore): one
+ * entry per clip URL with its state and byte progress.
+ */
+import type { Fetch } from "../api";
+
+export type ClipState =
+  | { status: "loading"; loaded_bytes: number; total_bytes: number | null }
+  | { status: "loaded"; object_url: string; bytes: number }
+  | { status: "error"; message: string };
+
+export interface ClipStoreOptions {
+  fetchFn?: Fetch;
+  createObjectUrl?: (blob: Blob) => string;
+  revokeObjectUrl?: (url: string) => void;
+  /** Clips fetched at the same time; more would only split the bandwidth. */
+  concurrency?: number;
+  onError?: (clipUrl: string, message: string) => void;
+}
+
+export function describeProgress(state: ClipState | undefined): string {
+  if (!state) return "Waiting to load";
+  switch (state.status) {
+    case "loaded":
+      return "Loaded";
+    case "error":
+      return `Failed: ${state.message}`;
+    case "loading": {
+      if (state.total_bytes && state.total_bytes > 0) {
+        return `Loading ${Math.floor((100 * state.loaded_bytes) / state.total_bytes)}%`;
+      }
+      return state.loaded_bytes > 0
+        ? `Loading ${Math.round(state.loaded_bytes / 1024)} kB`
+        : "Preparing clip";
+    }
+  }
+}
+
+/** Fraction 0..1 for a progress bar, or null when the size is unknown. */
+export function progressFraction(state: ClipState | undefined): number | null {
+  if (!state) return 0;
+  if (state.status === "loaded") return 1;
+  if (state.status === "error") return null;
+  if (!state.total_bytes) return null;
+  return Math.min(1, state.loaded_bytes / state.total_bytes);
+}
+
+export class ClipStore {
+  private readonly states = new Map<string, ClipState>();
+  private readonly listeners = new Set<() => void>();
+  private readonly waiting: string[] = [];
+  private readonly controllers = new Map<string, AbortController>();
+  private active = 0;
+  private version = 0;
+  private readonly fetchFn: Fetch;
+  private readonly createObjectUrl: (blob: Blob) => string;
+  private readonly revokeObjectUrl: (url: string) => void;
+  private readonly concurrency: number;
+
+  constructor(private readonly options: ClipStoreOptions = {}) {
+    this.fetchFn = options.fetchFn ?? ((input, init) => globalThis.fetch(input, init));
+    this.createObjectUrl = options.createObjectUrl ?? ((blob) => URL.createObjectURL(blob));
+    this.revokeObjectUrl = options.revokeObjectUrl ?? ((url) => URL.revokeObjectURL(url));
+    this.concurrency = options.concurrency ?? 3;
+  }
+
+  subscribe = (listener: () => void): (() => void) => {
+    this.listeners.add(listener);
+    return () => this.listeners.delete(listener);
+  };
+
+  /** Changes whenever any clip's state changes (the useSyncExternalStore snapshot). */
+  getVersion = (): number => this.version;
+
+  get(url: string): ClipState | undefined {
+    return this.states.get(url);
+  }
+
+  isLoaded(url: string): boolean {
+    return this.states.get(url)?.status === "loaded";
+  }
+
+  private set(url: string, state: ClipState): void {
+    this.states.set(url, state);
+    this.version += 1;
+    this.listeners.forEach((l) => l());
+  }
+
+  /** Queue clips for loading; ones already loaded or loading are left alone. */
+  preload(urls: readonly (string | null | undefined)[]): void {
+    for (const url of urls) {
+      if (!url || this.states.has(url)) continue;
+      this.set(url, { status: "loading", loaded_bytes: 0, total_bytes: null });
+      this.waiting.push(url);
+    }
+    this.pump();
+  }
+
+  /** Load a failed clip again. */
+  retry(url: string): void {
+    const state = this.states.get(url);
+    if (state && state.status !== "error") return;
+    this.states.delete(url);
+    this.preload([url]);
+  }
+
+  /** Forget every clip not in `keep`, freeing its memory and cancelling its download. */
+  release(keep: readonly (string | null | undefined)[]): void {
+    const kept = new Set(keep.filter((u): u is string => !!u));
+    for (const [url, state] of [...this.states]) {
+      if (kept.has(url)) continue;
+      this.controllers.get(url)?.abort();
+      if (state.status === "loaded") this.revokeObjectUrl(state.object_url);
+      this.states.delete(url);
+      const i = this.waiting.indexOf(url);
+      if (i >= 0) this.waiting.splice(i, 1);
+    }
+    this.version += 1;
+    this.listeners.forEach((l) => l());
+  }
+
+  private pump(): void {
+    while (this.active < this.concurrency && this.waiting.length > 0) {
+      const url = this.waiting.shift() as string;
+      this.active += 1;
+      void this.load(url).finally(() => {
+        this.active -= 1;
+        this.pump();
+      });
+    }
+  }
+
+  private async load(url: string): Promise<void> {
+    const controller = new AbortController();
+    this.controllers.set(url, controller);
+    try {
+      const response = await this.fetchFn(url, { signal: controller.signal });
+      if (!response.ok) {
+        throw new Error(
+          response.status === 404 ? "the clip was not found (HTTP 404)" : `HTTP ${response.status}`,
+        );
+      }
+      const header = response.headers.get("Content-Length");
+      const total = header && Number(header) > 0 ? Number(header) : null;
+      const type = response.headers.get("Content-Type") ?? "video/mp4";
+      const chunks: Uint8Array[] = [];
+      let loaded = 0;
+      if (response.body) {
+        const reader = response.body.getReader();
+        for (;;) {
+          const { done, value } = await reader.read();
+          if (done) break;
+          chunks.push(value);
+          loaded += value.byteLength;
+          if (this.states.has(url)) {
+            this.set(url, { status: "loading", loaded_bytes: loaded, total_bytes: total });
+          }
+        }
+      } else {
+        const buffer = new Uint8Array(await response.arrayBuffer());
+        chunks.push(buffer);
+        loaded = buffer.byteLength;
+      }
+      if (loaded === 0) throw new Error("the clip is empty");
+      if (!this.states.has(url)) return; // released while loading
+      const blob = new Blob(chunks as BlobPart[], { type });
+      this.set(url, { status: "loaded", object_url: this.createObjectUrl(blob), bytes: loaded });
+    } catch (error) {
+      if (controller.signal.aborted || !this.states.has(url)) return;
+      const message =
+        error instanceof TypeError
+          ? "the connection failed"
+          : error instanceof Error
+            ? error.message
+            : String(error);
+      this.set(url, { status: "error", message });
+      this.options.onError?.(url, message);
+    } finally {
+      this.controllers.delete(url);
+    }
+  }
+}

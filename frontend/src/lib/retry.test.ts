@@ -1,0 +1,125 @@
+import { describe, expect, it, vi } from "vitest";
+import { ApiError, NetworkError } from "../api";
+import { Outbox, backoffDelay, retryUntilAnswered } from "./retry";
+
+const instant = { sleep: () => Promise.resolve(), waitForOnline: () => new Promise<void>(() => undefined) };
+
+describe("retryUntilAnswered", () => {
+  it("resends the same attempt through network errors and reports recovery once", async () => {
+    const bodies: string[] = [];
+    let calls = 0;
+    const onRetry = vi.fn();
+    const onRecovered = vi.fn();
+    const result = await retryUntilAnswered(
+      async () => {
+        calls += 1;
+        bodies.push("event-1");
+        if (calls < 3) throw new NetworkError("down");
+        return "ok";
+      },
+      { ...instant, onRetry, onRecovered },
+    );
+    expect(result).toBe("ok");
+    expect(calls).toBe(3);
+    expect(new Set(bodies)).toEqual(new Set(["event-1"]));
+    expect(onRetry.mock.calls.map((c) => c[0])).toEqual([1, 2]);
+    expect(onRecovered).toHaveBeenCalledTimes(1);
+  });
+
+  it("retries gateway errors but not answers from the application", async () => {
+    let calls = 0;
+    await expect(
+      retryUntilAnswered(async () => {
+        calls += 1;
+        if (calls === 1) throw new ApiError(503, "unavailable", [], null);
+        throw new ApiError(422, "not a permutation", [], null);
+      }, instant),
+    ).rejects.toMatchObject({ status: 422 });
+    expect(calls).toBe(2);
+  });
+
+  it("does not report recovery when the first attempt succeeds", async () => {
+    const onRecovered = vi.fn();
+    await retryUntilAnswered(async () => 1, { ...instant, onRecovered });
+    expect(onRecovered).not.toHaveBeenCalled();
+  });
+
+  it("wakes up early when the browser comes back online", async () => {
+    let calls = 0;
+    let goOnline: () => void = () => undefined;
+    const online = new Promise<void>((resolve) => {
+      goOnline = resolve;
+    });
+    const done = retryUntilAnswered(
+      async () => {
+        calls += 1;
+        if (calls === 1) throw new NetworkError("down");
+        return "ok";
+      },
+      { sleep: () => new Promise<void>(() => undefined), waitForOnline: () => online },
+    );
+    await Promise.resolve();
+    goOnline();
+    await expect(done).resolves.toBe("ok");
+  });
+
+  it("stops when aborted", async () => {
+    const controller = new AbortController();
+    const done = retryUntilAnswered(
+      async () => {
+        controller.abort();
+        throw new NetworkError("down");
+      },
+      { ...instant, signal: controller.signal },
+    );
+    await expect(done).rejects.toThrow();
+  });
+
+  it("backs off exponentially up to ten seconds", () => {
+    expect([1, 2, 3, 4, 5, 6, 7, 10].map(backoffDelay)).toEqual([500, 1000, 2000, 4000, 8000, 10000, 10000, 10000]);
+  });
+});
+
+describe("Outbox", () => {
+  it("sends events in order, one at a time, through outages", async () => {
+    const sent: string[] = [];
+    let failNext = true;
+    let inFlight = 0;
+    const outbox = new Outbox(instant);
+    for (const name of ["play A", "favorite B", "play C"]) {
+      outbox.push(name, async () => {
+        inFlight += 1;
+        expect(inFlight).toBe(1);
+        await Promise.resolve();
+        inFlight -= 1;
+        if (failNext) {
+          failNext = false;
+          throw new NetworkError("down");
+        }
+        sent.push(name);
+      });
+    }
+    await outbox.idle();
+    expect(sent).toEqual(["play A", "favorite B", "play C"]);
+    expect(outbox.pending).toBe(0);
+  });
+
+  it("reports and drops an event the server refuses, then carries on", async () => {
+    const sent: string[] = [];
+    const rejected: string[] = [];
+    const outbox = new Outbox({ ...instant, onRejected: (label) => rejected.push(label) });
+    outbox.push("stale play", async () => {
+      throw new ApiError(409, "query moved on", [], null);
+    });
+    outbox.push("favorite", async () => {
+      sent.push("favorite");
+    });
+    await outbox.idle();
+    expect(rejected).toEqual(["stale play"]);
+    expect(sent).toEqual(["favorite"]);
+  });
+
+  it("is idle at once when nothing is queued", async () => {
+    await expect(new Outbox(instant).idle()).resolves.toBeUndefined();
+  });
+});

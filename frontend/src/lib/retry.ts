@@ -1,0 +1,153 @@
+/**
+ * Retrying requests through a lost connection.
+ *
+ * A submit must reach the server exactly once: the caller builds the body
+ * (with its `client_event_id`) once, and `retryUntilAnswered` resends that
+ * same body until the server answers, so the server's idempotency makes a
+ * resend after a lost response harmless. Errors the server answered with
+ * (4xx) are not retried; they are the caller's to show.
+ */
+import { isRetryable } from "../api";
+
+export interface RetryHooks {
+  /** Called before each wait, with the attempt number (1 = first retry) and the delay. */
+  onRetry?: (attempt: number, delayMs: number, error: unknown) => void;
+  /** Called once when an attempt succeeds after at least one failure. */
+  onRecovered?: () => void;
+  signal?: AbortSignal;
+  /** Resolves early when the browser reports it is back online (injectable for tests). */
+  waitForOnline?: (signal: AbortSignal) => Promise<void>;
+  sleep?: (ms: number, signal: AbortSignal) => Promise<void>;
+}
+
+/** 0.5 s, 1 s, 2 s, ... capped at 10 s: quick after a blip, gentle during an outage. */
+export function backoffDelay(attempt: number): number {
+  return Math.min(10_000, 500 * 2 ** Math.max(0, attempt - 1));
+}
+
+function abortError(): DOMException {
+  return new DOMException("aborted", "AbortError");
+}
+
+export function sleep(ms: number, signal: AbortSignal): Promise<void> {
+  return new Promise((resolve, reject) => {
+    if (signal.aborted) return reject(abortError());
+    const timer = setTimeout(() => {
+      signal.removeEventListener("abort", onAbort);
+      resolve();
+    }, ms);
+    const onAbort = (): void => {
+      clearTimeout(timer);
+      reject(abortError());
+    };
+    signal.addEventListener("abort", onAbort, { once: true });
+  });
+}
+
+export function browserOnline(signal: AbortSignal): Promise<void> {
+  return new Promise((resolve) => {
+    if (typeof window === "undefined") return;
+    const done = (): void => {
+      window.removeEventListener("online", done);
+      signal.removeEventListener("abort", done);
+      resolve();
+    };
+    window.addEventListener("online", done, { once: true });
+    signal.addEventListener("abort", done, { once: true });
+  });
+}
+
+export async function retryUntilAnswered<T>(
+  attempt: () => Promise<T>,
+  hooks: RetryHooks = {},
+): Promise<T> {
+  const controller = new AbortController();
+  const outer = hooks.signal;
+  if (outer) {
+    if (outer.aborted) throw abortError();
+    outer.addEventListener("abort", () => controller.abort(), { once: true });
+  }
+  const doSleep = hooks.sleep ?? sleep;
+  const online = hooks.waitForOnline ?? browserOnline;
+  let failures = 0;
+  for (;;) {
+    try {
+      const result = await attempt();
+      if (failures > 0) hooks.onRecovered?.();
+      return result;
+    } catch (error) {
+      if (!isRetryable(error) || controller.signal.aborted) throw error;
+      failures += 1;
+      const delay = backoffDelay(failures);
+      hooks.onRetry?.(failures, delay, error);
+      // Whichever comes first: the back-off delay or the browser going online.
+      const wake = new AbortController();
+      const stop = (): void => wake.abort();
+      controller.signal.addEventListener("abort", stop, { once: true });
+      try {
+        await Promise.race([
+          doSleep(delay, wake.signal).catch(() => undefined),
+          online(wake.signal),
+        ]);
+      } finally {
+        wake.abort();
+        controller.signal.removeEventListener("abort", stop);
+      }
+      if (controller.signal.aborted) throw abortError();
+    }
+  }
+}
+
+/**
+ * A first-in-first-out queue of fire-and-forget events (plays, favorite
+ * changes): each is sent in order and resent through outages; an event the
+ * server rejects is reported and dropped so it cannot block the ones behind.
+ */
+export class Outbox {
+  private readonly queue: Array<{ send: () => Promise<unknown>; label: string }> = [];
+  private running = false;
+  private idleWaiters: Array<() => void> = [];
+
+  constructor(
+    private readonly hooks: RetryHooks & { onRejected?: (label: string, error: unknown) => void },
+  ) {}
+
+  get pending(): number {
+    return this.queue.length;
+  }
+
+  push(label: string, send: () => Promise<unknown>): void {
+    this.queue.push({ send, label });
+    void this.drain();
+  }
+
+  /** Resolves when everything queued so far has been sent (or rejected). */
+  idle(): Promise<void> {
+    if (!this.running && this.queue.length === 0) return Promise.resolve();
+    return new Promise((resolve) => this.idleWaiters.push(resolve));
+  }
+
+  private async drain(): Promise<void> {
+    if (this.running) return;
+    this.running = true;
+    try {
+      while (this.queue.length > 0) {
+        const next = this.queue[0] as { send: () => Promise<unknown>; label: string };
+        try {
+          await retryUntilAnswered(next.send, this.hooks);
+        } catch (error) {
+          if (error instanceof DOMException && error.name === "AbortError") return;
+          this.hooks.onRejected?.(next.label, error);
+        }
+        this.queue.shift();
+      }
+    } finally {
+      this.running = false;
+      if (this.queue.length === 0) {
+        const waiters = this.idleWaiters;
+        this.idleWaiters = [];
+        waiters.forEach((w) => w());
+      }
+    }
+  }
+}

@@ -1,0 +1,160 @@
+/**
+ * The forced ranking of a block's trials, shown as "Trial 1/2/3" (never by
+ * algorithm), on the same drag-to-rank widget as the candidates. Produces
+ * `{ranking: [trial ids, most preferred first]}`.
+ */
+import { useEffect, useMemo, useState } from "react";
+import { ApiError, type SessionDoc } from "../api";
+import { DragBoard } from "../components/dnd";
+import { useAnnounce } from "../components/LiveRegion";
+import { type BoardItem, RankBoardView, applyDrop } from "../components/RankBoardView";
+import { loadDraft, prune, saveDraft } from "../lib/draft";
+import {
+  type BoardState,
+  filledCount,
+  isComplete,
+  rankingMostPreferredFirst,
+  reset,
+  restore,
+} from "../lib/rankBoard";
+import { type ParticipantContext, describeError, sessionFromConflict } from "./context";
+
+export function BlockRankingScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
+  const announce = useAnnounce();
+  const trials = doc.block_ranking?.trials ?? [];
+  const screenId = `block_ranking:${doc.block?.id ?? "?"}`;
+  const ids = useMemo(() => trials.map((t) => t.id), [trials]);
+  const [board, setBoard] = useState<BoardState | null>(() =>
+    ids.length > 0 ? restore(ids, loadDraft(ctx.storage, ctx.token, screenId)?.slots ?? []) : null,
+  );
+  const [busy, setBusy] = useState(false);
+  const [error, setError] = useState<string | null>(null);
+
+  useEffect(() => {
+    prune(ctx.storage, ctx.token, screenId);
+  }, [ctx, screenId]);
+  useEffect(() => {
+    if (board) {
+      saveDraft(ctx.storage, ctx.token, screenId, {
+        slots: [...board.slots],
+        plays: {},
+        elapsed_ms: 0,
+        pending_submit: null,
+      });
+    }
+  }, [ctx, screenId, board]);
+
+  if (!board) {
+    return (
+      <main className="page narrow" data-step="block_ranking">
+        <h1>Rank the trials</h1>
+        <p role="alert">The trials of this block could not be loaded.</p>
+        <button type="button" onClick={() => void ctx.refresh()}>
+          Try again
+        </button>
+      </main>
+    );
+  }
+
+  const items = new Map<string, BoardItem>(
+    trials.map((t) => [t.id, { id: t.id, label: t.label, rankable: true }]),
+  );
+  const change = (next: BoardState, announcement: string): void => {
+    setBoard(next);
+    setError(null);
+    announce(announcement);
+  };
+
+  const submit = async (): Promise<void> => {
+    if (!isComplete(board)) return;
+    setBusy(true);
+    setError(null);
+    try {
+      const next = await ctx.send(() => ctx.api.submitBlockRanking(rankingMostPreferredFirst(board)));
+      prune(ctx.storage, ctx.token, null);
+      announce("Ranking received.");
+      ctx.setDoc(next);
+    } catch (e) {
+      setBusy(false);
+      const current = sessionFromConflict(e);
+      if (current) {
+        ctx.setDoc(current);
+        return;
+      }
+      const message =
+        e instanceof ApiError && e.status === 422
+          ? `The ranking was not accepted: ${e.message}`
+          : `The ranking could not be sent: ${describeError(e)}`;
+      setError(message);
+      announce(message, "assertive");
+    }
+  };
+
+  const complete = isComplete(board);
+  return (
+    <main className="page block-ranking" data-step="block_ranking">
+      <h1>Which trials did you prefer?</h1>
+      <p>
+        Think about how teaching the robot went in each trial of this block. Put the trial you liked{" "}
+        <strong>least on the left</strong> and the one you liked <strong>most on the right</strong>.
+      </p>
+      <DragBoard
+        onDrop={(itemId, zone) => {
+          const result = applyDrop(board, itemId, zone, items);
+          if (result) change(result.board, result.announcement);
+        }}
+        itemLabel={(id) => items.get(id)?.label ?? id}
+        zoneLabel={(zone) => (zone === "pool" ? "the unranked row" : `position ${Number(zone.split(":")[1]) + 1}`)}
+        renderOverlay={(id) => (
+          <div className="box overlay" aria-hidden="true">
+            <span className="box-label">{items.get(id)?.label}</span>
+          </div>
+        )}
+      >
+        <RankBoardView
+          board={board}
+          items={items}
+          testIds={{ item: "block-item", slot: "block-slot", itemIdAttr: "data-trial-id" }}
+          onChange={change}
+          onBlocked={(message) => announce(message, "assertive")}
+          poolTitle="Trials of this block"
+          helpId="block-help"
+          disabled={busy}
+        />
+      </DragBoard>
+      <p id="block-help" className="keys-help">
+        Keyboard: Tab to a trial, <kbd>1</kbd>–<kbd>{board.slots.length}</kbd> put it in that
+        position, <kbd>0</kbd> takes it out, <kbd>←</kbd> <kbd>→</kbd> shift it.
+      </p>
+      {error && (
+        <p className="error" role="alert">
+          {error}
+        </p>
+      )}
+      <div className="actions">
+        <button
+          type="button"
+          className="secondary"
+          data-testid="reset"
+          disabled={busy || filledCount(board) === 0}
+          onClick={() => change(reset(board), "All trials are back in the unranked row.")}
+        >
+          Reset
+        </button>
+        <span className="submit-hint" id="block-submit-hint">
+          {complete ? "Ready to submit." : `Fill every position to submit (${filledCount(board)} of ${board.slots.length} filled).`}
+        </span>
+        <button
+          type="button"
+          className="primary"
+          data-testid="submit"
+          disabled={!complete || busy}
+          aria-describedby="block-submit-hint"
+          onClick={() => void submit()}
+        >
+          {busy ? "Sending…" : "Submit ranking"}
+        </button>
+      </div>
+    </main>
+  );
+}

@@ -1,0 +1,185 @@
+/** The text pages of a session: consent, instructions, and the completion screen. */
+import { useEffect, useState } from "react";
+import type { SessionDoc } from "../api";
+import { useAnnounce } from "../components/LiveRegion";
+import { TextBlock } from "../components/TextBlock";
+import { type ParticipantContext, describeError, sessionFromConflict } from "./context";
+
+function useAction(ctx: ParticipantContext) {
+  const [busy, setBusy] = useState(false);
+  const [error, setError] = useState<string | null>(null);
+  const run = async (attempt: () => Promise<SessionDoc>): Promise<void> => {
+    setBusy(true);
+    setError(null);
+    try {
+      ctx.setDoc(await ctx.send(attempt));
+    } catch (e) {
+      const current = sessionFromConflict(e);
+      if (current) ctx.setDoc(current);
+      else setError(describeError(e));
+    } finally {
+      setBusy(false);
+    }
+  };
+  return { busy, error, run };
+}
+
+export function ConsentScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
+  const { busy, error, run } = useAction(ctx);
+  const [declined, setDeclined] = useState(false);
+  const page = doc.consent;
+  if (declined) {
+    return (
+      <main className="page narrow" data-step="consent">
+        <h1>Thank you</h1>
+        <p>
+          You chose not to take part, and nothing has been recorded. You can close this window. If
+          you change your mind, open your link again.
+        </p>
+        <button type="button" onClick={() => setDeclined(false)}>
+          Back to the consent form
+        </button>
+      </main>
+    );
+  }
+  return (
+    <main className="page narrow" data-step="consent">
+      <h1>{page?.title || "Consent to take part"}</h1>
+      <div className="prose">
+        <TextBlock text={page?.text ?? ""} />
+      </div>
+      {error && (
+        <p className="error" role="alert">
+          {error}
+        </p>
+      )}
+      <div className="actions">
+        <button type="button" className="secondary" onClick={() => setDeclined(true)}>
+          I do not agree
+        </button>
+        <button
+          type="button"
+          className="primary"
+          data-testid="consent-agree"
+          disabled={busy}
+          onClick={() => void run(() => ctx.api.consent())}
+        >
+          I agree to take part
+        </button>
+      </div>
+    </main>
+  );
+}
+
+export function InstructionsScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
+  const { busy, error, run } = useAction(ctx);
+  const page = doc.instructions;
+  return (
+    <main className="page narrow" data-step="instructions">
+      <h1>{page?.title || "Instructions"}</h1>
+      <div className="prose">
+        <TextBlock text={page?.text ?? ""} />
+      </div>
+      <section className="howto" aria-labelledby="howto-title">
+        <h2 id="howto-title">Using the ranking screen</h2>
+        <ul>
+          <li>Click or tap a box to play its clip in the large viewer.</li>
+          <li>
+            Drag the boxes into the ranking row: the one you like <strong>least on the left</strong>,
+            the one you like <strong>most on the right</strong>.
+          </li>
+          <li>
+            Drag a box onto <strong>Favorite</strong> (or press its ☆ button) to keep a copy you can
+            replay later; the favorite stays for the rest of the trial and you can replace it.
+          </li>
+          <li>
+            <strong>View Predicted Best</strong> plays the clip the robot currently thinks you like
+            most.
+          </li>
+          <li>
+            Without a mouse: Tab to a box, press Enter to play it, a number key (1, 2, 3…) to put it
+            in that position, 0 to take it out, the arrow keys to shift it left or right, and F to
+            make it your favorite. Each box also has buttons for the positions.
+          </li>
+        </ul>
+      </section>
+      {error && (
+        <p className="error" role="alert">
+          {error}
+        </p>
+      )}
+      <div className="actions">
+        <button
+          type="button"
+          className="primary"
+          data-testid="instructions-done"
+          disabled={busy}
+          onClick={() => void run(() => ctx.api.instructionsDone())}
+        >
+          I have read the instructions — start
+        </button>
+      </div>
+    </main>
+  );
+}
+
+/** Long enough to read and copy the code before the study platform takes over. */
+const REDIRECT_SECONDS = 10;
+
+export function DoneScreen({ doc }: { doc: SessionDoc }) {
+  const announce = useAnnounce();
+  const completion = doc.completion;
+  const redirect = completion?.redirect_url ?? null;
+  const [seconds, setSeconds] = useState(redirect ? REDIRECT_SECONDS : 0);
+  const [copied, setCopied] = useState(false);
+
+  useEffect(() => {
+    if (!redirect) return;
+    announce(`The study is complete. You will be taken back in ${REDIRECT_SECONDS} seconds.`);
+    const timer = window.setInterval(() => setSeconds((s) => Math.max(0, s - 1)), 1000);
+    return () => window.clearInterval(timer);
+  }, [redirect, announce]);
+
+  useEffect(() => {
+    if (redirect && seconds === 0) window.location.assign(redirect);
+  }, [redirect, seconds]);
+
+  const copy = async (): Promise<void> => {
+    if (!completion?.code) return;
+    try {
+      await navigator.clipboard.writeText(completion.code);
+      setCopied(true);
+      announce("Completion code copied.");
+    } catch {
+      announce("Copying is not allowed here; please select the code and copy it by hand.");
+    }
+  };
+
+  return (
+    <main className="page narrow" data-step="done">
+      <h1>Thank you — the study is complete</h1>
+      <p>All your answers have been received. Thank you for taking part.</p>
+      {completion?.code && (
+        <section className="completion" aria-labelledby="code-title">
+          <h2 id="code-title">Your completion code</h2>
+          <p className="code" data-testid="completion-code">
+            {completion.code}
+          </p>
+          <button type="button" onClick={() => void copy()}>
+            {copied ? "Copied" : "Copy the code"}
+          </button>
+        </section>
+      )}
+      {redirect && (
+        <p>
+          You will be taken back in {seconds} s, or{" "}
+          <a href={redirect} data-testid="completion-redirect">
+            continue now
+          </a>
+          .
+        </p>
+      )}
+      {!redirect && <p>You can close this window.</p>}
+    </main>
+  );
+}

@@ -1,0 +1,176 @@
+/**
+ * The participant's study app at /p/{token}: loads the session document and
+ * shows the screen for its step. The server decides the step; a reload asks
+ * it again, so a reopened tab lands on the same screen (and the draft in
+ * localStorage restores what was on it).
+ */
+import { useCallback, useEffect, useMemo, useRef, useState } from "react";
+import { ApiError, ParticipantApi, type SessionDoc } from "../api";
+import { useAnnounce } from "../components/LiveRegion";
+import { ClipStore } from "../lib/clips";
+import { Outbox, retryUntilAnswered } from "../lib/retry";
+import { type ParticipantContext, describeError } from "./context";
+import { BlockRankingScreen } from "./BlockRankingScreen";
+import { ConsentScreen, DoneScreen, InstructionsScreen } from "./PageScreens";
+import { QuestionnaireScreen } from "./QuestionnaireScreen";
+import { RankingScreen } from "./RankingScreen";
+
+function screenKey(doc: SessionDoc): string {
+  switch (doc.step) {
+    case "ranking":
+      return `ranking:${doc.trial?.id}:${doc.query?.id}`;
+    case "questionnaire":
+      return `questionnaire:${doc.trial?.id}`;
+    case "block_ranking":
+      return `block_ranking:${doc.block?.id}`;
+    default:
+      return doc.step;
+  }
+}
+
+export function ParticipantApp({ token }: { token: string }) {
+  const announce = useAnnounce();
+  const [doc, setDocState] = useState<SessionDoc | null>(null);
+  const [fatal, setFatal] = useState<string | null>(null);
+  const [offline, setOffline] = useState<{ attempt: number; delayMs: number } | null>(null);
+  const heading = useRef<string>("");
+
+  const api = useMemo(() => new ParticipantApi(token), [token]);
+  const hooks = useMemo(
+    () => ({
+      onRetry: (attempt: number, delayMs: number) => setOffline({ attempt, delayMs }),
+      onRecovered: () => {
+        setOffline(null);
+        announce("The connection is back.");
+      },
+    }),
+    [announce],
+  );
+  const outbox = useMemo(
+    () =>
+      new Outbox({
+        ...hooks,
+        onRejected: (label, error) => {
+          // An event the server refused (e.g. a play for a query that has moved on) is dropped,
+          // so it cannot hold back the ones behind it.
+          console.error(`PrefLab: the server refused ${label}:`, error);
+        },
+      }),
+    [hooks],
+  );
+  const clips = useMemo(
+    () =>
+      new ClipStore({
+        onError: (clipUrl, message) => {
+          console.error(`PrefLab: clip ${clipUrl} failed to load: ${message}`);
+        },
+      }),
+    [],
+  );
+
+  const send = useCallback(
+    <T,>(attempt: () => Promise<T>): Promise<T> => retryUntilAnswered(attempt, hooks),
+    [hooks],
+  );
+
+  const setDoc = useCallback((next: SessionDoc) => {
+    setDocState(next);
+  }, []);
+
+  const refresh = useCallback(async () => {
+    try {
+      setDocState(await send(() => api.session()));
+    } catch (error) {
+      setFatal(describeError(error));
+    }
+  }, [api, send]);
+
+  useEffect(() => {
+    void refresh();
+  }, [refresh]);
+
+  // Move focus to the new screen's heading, so keyboard and screen-reader users start at its top.
+  const key = doc ? screenKey(doc) : "";
+  useEffect(() => {
+    if (!key || heading.current === key) return;
+    const first = heading.current === "";
+    heading.current = key;
+    const h = document.querySelector<HTMLElement>("main h1, main h2");
+    if (h && !first) {
+      h.setAttribute("tabindex", "-1");
+      h.focus();
+    }
+  }, [key]);
+
+  useEffect(() => {
+    // Clips of earlier queries are no longer needed once the study moves on.
+    if (!doc) return;
+    const keep = [
+      ...(doc.query?.candidates.map((c) => c.clip_url) ?? []),
+      doc.favorite?.clip_url ?? null,
+    ];
+    if (doc.step !== "ranking") clips.release(keep);
+  }, [doc, clips]);
+
+  if (fatal) {
+    return (
+      <main className="page narrow" data-step="error">
+        <h1>We could not open the study</h1>
+        <p role="alert">{fatal}</p>
+        <button type="button" onClick={() => window.location.reload()}>
+          Try again
+        </button>
+      </main>
+    );
+  }
+
+  const ctx: ParticipantContext = {
+    api,
+    token,
+    clips,
+    outbox,
+    storage: window.localStorage,
+    send,
+    setDoc,
+    refresh,
+  };
+
+  return (
+    <>
+      {offline && (
+        <div className="banner offline" role="status" data-testid="connection-banner">
+          <strong>Connection lost.</strong> Retrying (attempt {offline.attempt}); nothing you did
+          is lost, and it will be sent as soon as the server answers.
+        </div>
+      )}
+      {!doc ? (
+        <main className="page narrow" data-step="loading" aria-busy="true">
+          <p>Loading the study…</p>
+        </main>
+      ) : (
+        <Screen key={key} doc={doc} ctx={ctx} />
+      )}
+    </>
+  );
+}
+
+function Screen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
+  switch (doc.step) {
+    case "consent":
+      return <ConsentScreen doc={doc} ctx={ctx} />;
+    case "instructions":
+      return <InstructionsScreen doc={doc} ctx={ctx} />;
+    case "ranking":
+      return <RankingScreen doc={doc} ctx={ctx} />;
+    case "questionnaire":
+      return <QuestionnaireScreen doc={doc} ctx={ctx} />;
+    case "block_ranking":
+      return <BlockRankingScreen doc={doc} ctx={ctx} />;
+    case "done":
+      return <DoneScreen doc={doc} />;
+    default: {
+      const step: never = doc.step;
+      throw new ApiError(500, `unknown step ${String(step)}`, [], null);
+    }
+  }
+}

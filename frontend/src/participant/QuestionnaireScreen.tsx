@@ -1,0 +1,166 @@
+/**
+ * The questionnaire after each trial: the protocol's Likert items, every one
+ * required, on the protocol's scale. Produces `{answers: {item id: value}}`.
+ */
+import { useEffect, useMemo, useRef, useState } from "react";
+import { ApiError, type SessionDoc } from "../api";
+import { useAnnounce } from "../components/LiveRegion";
+import { loadAnswers, prune, saveAnswers } from "../lib/draft";
+import { anchorLabels, cleanAnswers, scaleValues, unanswered } from "../lib/likert";
+import { type ParticipantContext, describeError, sessionFromConflict } from "./context";
+
+export function QuestionnaireScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
+  const q = doc.questionnaire;
+  const announce = useAnnounce();
+  const screenId = `questionnaire:${doc.trial?.id ?? "?"}`;
+  const [answers, setAnswers] = useState<Record<string, number>>(() =>
+    q ? cleanAnswers(q, loadAnswers(ctx.storage, ctx.token, screenId)) : {},
+  );
+  const [busy, setBusy] = useState(false);
+  const [error, setError] = useState<string | null>(null);
+  const [showMissing, setShowMissing] = useState(false);
+  const shownAt = useRef(performance.now());
+
+  useEffect(() => {
+    prune(ctx.storage, ctx.token, screenId);
+  }, [ctx, screenId]);
+  useEffect(() => {
+    saveAnswers(ctx.storage, ctx.token, screenId, answers);
+  }, [ctx, screenId, answers]);
+
+  const values = useMemo(() => (q ? scaleValues(q.scale) : []), [q]);
+  const anchors = useMemo(() => (q ? anchorLabels(q.scale) : new Map<number, string>()), [q]);
+
+  if (!q) {
+    return (
+      <main className="page narrow" data-step="questionnaire">
+        <h1>Questionnaire</h1>
+        <p role="alert">The questionnaire could not be loaded.</p>
+        <button type="button" onClick={() => void ctx.refresh()}>
+          Try again
+        </button>
+      </main>
+    );
+  }
+
+  const missing = unanswered(q, answers);
+  const submit = async (): Promise<void> => {
+    if (missing.length > 0) {
+      setShowMissing(true);
+      const first = document.querySelector<HTMLInputElement>(
+        `[data-testid="likert-${CSS.escape(missing[0] as string)}"] input`,
+      );
+      first?.focus();
+      announce(`${missing.length} statements still need an answer.`, "assertive");
+      return;
+    }
+    setBusy(true);
+    setError(null);
+    try {
+      await ctx.outbox.idle();
+      const next = await ctx.send(() => ctx.api.submitQuestionnaire(answers));
+      prune(ctx.storage, ctx.token, null);
+      announce("Answers received.");
+      ctx.setDoc(next);
+    } catch (e) {
+      setBusy(false);
+      const current = sessionFromConflict(e);
+      if (current) {
+        ctx.setDoc(current);
+        return;
+      }
+      const message =
+        e instanceof ApiError && e.status === 422
+          ? `The answers were not accepted: ${e.message}`
+          : `The answers could not be sent: ${describeError(e)}`;
+      setError(message);
+      announce(message, "assertive");
+    }
+  };
+
+  return (
+    <main className="page questionnaire" data-step="questionnaire">
+      <h1>About the trial you just finished</h1>
+      <p>
+        How much do you agree with each statement? Choose one number per statement, from{" "}
+        {q.scale.min}
+        {anchors.get(q.scale.min) ? ` (${anchors.get(q.scale.min)})` : ""} to {q.scale.max}
+        {anchors.get(q.scale.max) ? ` (${anchors.get(q.scale.max)})` : ""}. All statements are
+        required.
+      </p>
+      <form
+        onSubmit={(e) => {
+          e.preventDefault();
+          void submit();
+        }}
+        data-elapsed-start={Math.round(shownAt.current)}
+      >
+        {q.items.map((item, n) => {
+          const isMissing = showMissing && missing.includes(item.id);
+          return (
+            <fieldset
+              key={item.id}
+              className={`likert${isMissing ? " missing" : ""}`}
+              data-testid={`likert-${item.id}`}
+              aria-invalid={isMissing || undefined}
+              aria-describedby={isMissing ? `${item.id}-missing` : undefined}
+            >
+              <legend>
+                <span className="likert-number">{n + 1}.</span> {item.text}
+              </legend>
+              <div className="likert-scale" role="radiogroup" aria-label={item.text}>
+                {values.map((v) => {
+                  const anchor = anchors.get(v);
+                  return (
+                    <label key={v} className="likert-option">
+                      <input
+                        type="radio"
+                        name={`likert-${item.id}`}
+                        value={v}
+                        checked={answers[item.id] === v}
+                        aria-label={anchor ? `${v}, ${anchor}` : String(v)}
+                        onChange={() => setAnswers((a) => ({ ...a, [item.id]: v }))}
+                      />
+                      <span className="likert-value" aria-hidden="true">
+                        {v}
+                      </span>
+                      {anchor && (
+                        <span className="likert-anchor" aria-hidden="true">
+                          {anchor}
+                        </span>
+                      )}
+                    </label>
+                  );
+                })}
+              </div>
+              {isMissing && (
+                <p className="missing-note" id={`${item.id}-missing`}>
+                  Please answer this statement.
+                </p>
+              )}
+            </fieldset>
+          );
+        })}
+        {error && (
+          <p className="error" role="alert">
+            {error}
+          </p>
+        )}
+        <div className="actions">
+          <span className="submit-hint" id="q-progress">
+            {q.items.length - missing.length} of {q.items.length} answered
+          </span>
+          <button
+            type="submit"
+            className="primary"
+            data-testid="submit"
+            disabled={busy}
+            aria-describedby="q-progress"
+          >
+            {busy ? "Sending…" : "Continue"}
+          </button>
+        </div>
+      </form>
+    </main>
+  );
+}

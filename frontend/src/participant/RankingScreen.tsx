@@ -1,0 +1,537 @@
+/**
+ * The ranking screen (the paper's interface): k candidate boxes, a large
+ * viewer, the ranking row (lowest left, highest right), a Favorite box, View
+ * Predicted Best, Submit / Reset / Finish this trial.
+ *
+ * Produces one ranking per query: `{query_id, ranking (most preferred first),
+ * client_event_id, plays, elapsed_ms}`. Plays, favorite changes and
+ * predicted-best views are sent as they happen through the outbox.
+ */
+import { useCallback, useEffect, useMemo, useRef, useState, useSyncExternalStore } from "react";
+import { ApiError, type Candidate, type ClipRef, type RankingSubmit, type SessionDoc } from "../api";
+import { DragBoard, DropZone } from "../components/dnd";
+import { useAnnounce } from "../components/LiveRegion";
+import { type BoardItem, RankBoardView, applyDrop } from "../components/RankBoardView";
+import { Viewer, type ViewerItem, syntheticName } from "../components/Viewer";
+import { describeProgress, progressFraction } from "../lib/clips";
+import { type PendingSubmit, loadDraft, prune, saveDraft, uuid4 } from "../lib/draft";
+import {
+  type BoardState,
+  filledCount,
+  isComplete,
+  rankingMostPreferredFirst,
+  reset,
+  restore,
+} from "../lib/rankBoard";
+import { type ParticipantContext, describeError, sessionFromConflict } from "./context";
+
+export const FAVORITE_ZONE = "favorite";
+
+export function candidateLabel(index: number): string {
+  return `Candidate ${String.fromCharCode(65 + index)}`;
+}
+
+export function RankingScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
+  const query = doc.query;
+  const trial = doc.trial;
+  if (!query || !trial) {
+    return (
+      <main className="page narrow" data-step="ranking">
+        <h1>Preparing the next query…</h1>
+        <button type="button" onClick={() => void ctx.refresh()}>
+          Check again
+        </button>
+      </main>
+    );
+  }
+  return <RankingBoard doc={doc} ctx={ctx} />;
+}
+
+function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
+  const query = doc.query as NonNullable<SessionDoc["query"]>;
+  const trial = doc.trial as NonNullable<SessionDoc["trial"]>;
+  const announce = useAnnounce();
+  const screenId = `query:${query.id}`;
+  const ids = useMemo(() => query.candidates.map((c) => c.id), [query]);
+  const byId = useMemo(() => new Map(query.candidates.map((c) => [c.id, c])), [query]);
+  const labels = useMemo(
+    () => new Map(query.candidates.map((c, i) => [c.id, candidateLabel(i)])),
+    [query],
+  );
+
+  // What this screen had before a reload, if anything.
+  const initial = useMemo(() => loadDraft(ctx.storage, ctx.token, screenId), [ctx, screenId]);
+  const [board, setBoard] = useState<BoardState>(() => restore(ids, initial?.slots ?? []));
+  const [plays, setPlays] = useState<Record<string, number>>(() => ({
+    ...Object.fromEntries(ids.map((id) => [id, 0])),
+    ...(initial?.plays ?? {}),
+  }));
+  const [favorite, setFavorite] = useState<ClipRef | null>(doc.favorite);
+  const [viewer, setViewer] = useState<ViewerItem | null>(null);
+  const [viewerLoading, setViewerLoading] = useState<string | null>(null);
+  const [pending, setPending] = useState<PendingSubmit | null>(initial?.pending_submit ?? null);
+  const [busy, setBusy] = useState<"submit" | "finish" | null>(null);
+  const [error, setError] = useState<string | null>(null);
+  const elapsedBefore = useRef(initial?.elapsed_ms ?? 0);
+  const shownAt = useRef(performance.now());
+  const playSerial = useRef(0);
+
+  const elapsed = useCallback(
+    () => Math.round(elapsedBefore.current + performance.now() - shownAt.current),
+    [],
+  );
+
+  // Re-render on clip progress.
+  useSyncExternalStore(ctx.clips.subscribe, ctx.clips.getVersion);
+
+  // Preload every clip of the query (and the favorite) as soon as the query arrives.
+  useEffect(() => {
+    const urls = [...query.candidates.map((c) => c.clip_url), doc.favorite?.clip_url ?? null];
+    ctx.clips.release(urls);
+    ctx.clips.preload(urls);
+    prune(ctx.storage, ctx.token, screenId);
+  }, [ctx, query, doc.favorite, screenId]);
+
+  useEffect(() => {
+    if (favorite?.clip_url) ctx.clips.preload([favorite.clip_url]);
+  }, [ctx, favorite]);
+
+  // Keep the draft current, and save the time spent when the page goes away.
+  useEffect(() => {
+    saveDraft(ctx.storage, ctx.token, screenId, {
+      slots: [...board.slots],
+      plays,
+      elapsed_ms: elapsed(),
+      pending_submit: pending,
+    });
+  }, [ctx, screenId, board, plays, pending, elapsed]);
+  useEffect(() => {
+    const save = (): void =>
+      saveDraft(ctx.storage, ctx.token, screenId, {
+        slots: [...board.slots],
+        plays,
+        elapsed_ms: elapsed(),
+        pending_submit: pending,
+      });
+    window.addEventListener("pagehide", save);
+    return () => window.removeEventListener("pagehide", save);
+  }, [ctx, screenId, board, plays, pending, elapsed]);
+
+  const clipOf = (c: { clip_url: string | null }) =>
+    c.clip_url ? ctx.clips.get(c.clip_url) : undefined;
+  const isReady = (c: Candidate): boolean => c.clip_url === null || ctx.clips.isLoaded(c.clip_url);
+  const allReady = query.candidates.every(isReady);
+
+  const items = new Map<string, BoardItem>(
+    query.candidates.map((c) => {
+      const label = labels.get(c.id) as string;
+      const state = clipOf(c);
+      const ready = isReady(c);
+      const isFavorite = favorite !== null && favorite.trajectory_id === c.trajectory_id;
+      return [
+        c.id,
+        {
+          id: c.id,
+          label,
+          rankable: ready,
+          blockedReason:
+            state?.status === "error"
+              ? `${label}'s clip failed to load; use its Try again button.`
+              : `${label}'s clip is still loading; it can be ranked once it has loaded.`,
+          badge: isFavorite ? (
+            <span className="fav-badge" aria-label="(your favorite)" title="Your favorite">
+              ★
+            </span>
+          ) : undefined,
+          detail: <CandidateStatus candidate={c} ctx={ctx} />,
+          footer:
+            state?.status === "error" && c.clip_url ? (
+              <button
+                type="button"
+                className="retry"
+                data-testid="retry-clip"
+                onClick={() => {
+                  if (c.clip_url) ctx.clips.retry(c.clip_url);
+                  announce(`Loading ${label}'s clip again.`);
+                }}
+              >
+                Try loading the clip again
+              </button>
+            ) : undefined,
+        },
+      ];
+    }),
+  );
+
+  const logPlay = (event: Parameters<typeof ctx.api.logPlay>[0], label: string): void => {
+    ctx.outbox.push(label, () => ctx.api.logPlay(event));
+  };
+
+  const playCandidate = (candidateId: string): void => {
+    const c = byId.get(candidateId);
+    if (!c) return;
+    const label = labels.get(candidateId) as string;
+    playSerial.current += 1;
+    setViewerLoading(null);
+    setViewer({
+      kind: "candidate",
+      title: label,
+      trajectory_id: c.trajectory_id,
+      clip_url: c.clip_url,
+      play_count: playSerial.current,
+    });
+    setPlays((p) => ({ ...p, [candidateId]: (p[candidateId] ?? 0) + 1 }));
+    logPlay({ candidate_id: candidateId, kind: "candidate" }, `the play of ${label}`);
+    const state = clipOf(c);
+    announce(
+      c.clip_url === null
+        ? `Showing ${label}: ${syntheticName(c.trajectory_id)}.`
+        : state?.status === "loaded"
+          ? `Playing ${label}.`
+          : `${label}: ${describeProgress(state)}.`,
+    );
+  };
+
+  const playFavorite = (): void => {
+    if (!favorite) return;
+    playSerial.current += 1;
+    setViewerLoading(null);
+    setViewer({
+      kind: "favorite",
+      title: "Your favorite",
+      trajectory_id: favorite.trajectory_id,
+      clip_url: favorite.clip_url,
+      play_count: playSerial.current,
+    });
+    logPlay({ trajectory_id: favorite.trajectory_id, kind: "favorite" }, "the play of the favorite");
+    announce(favorite.clip_url ? "Playing your favorite." : `Showing your favorite: ${syntheticName(favorite.trajectory_id)}.`);
+  };
+
+  const playPredictedBest = async (): Promise<void> => {
+    setViewerLoading("Asking for the predicted best…");
+    announce("Loading the predicted best.");
+    try {
+      const best = await ctx.send(() => ctx.api.predictedBest());
+      if (best.clip_url) ctx.clips.preload([best.clip_url]);
+      playSerial.current += 1;
+      setViewer({
+        kind: "predicted_best",
+        title: "Predicted best",
+        trajectory_id: best.trajectory_id,
+        clip_url: best.clip_url,
+        play_count: playSerial.current,
+      });
+      logPlay(
+        { trajectory_id: best.trajectory_id, kind: "predicted_best" },
+        "the predicted-best view",
+      );
+      announce(
+        best.clip_url
+          ? "Playing the predicted best."
+          : `Predicted best: ${syntheticName(best.trajectory_id)}.`,
+      );
+    } catch (e) {
+      setError(`The predicted best could not be loaded: ${describeError(e)}`);
+    } finally {
+      setViewerLoading(null);
+    }
+  };
+
+  const makeFavorite = (candidateId: string): void => {
+    const c = byId.get(candidateId);
+    if (!c) return;
+    const label = labels.get(candidateId) as string;
+    if (favorite && favorite.trajectory_id === c.trajectory_id) {
+      announce(`${label} is already your favorite.`);
+      return;
+    }
+    const replacing = favorite !== null;
+    setFavorite({ trajectory_id: c.trajectory_id, clip_url: c.clip_url });
+    ctx.outbox.push(`the favorite ${label}`, () => ctx.api.setFavorite(candidateId));
+    announce(`${label} is now your favorite${replacing ? ", replacing the previous one" : ""}.`);
+  };
+
+  const changeBoard = (next: BoardState, announcement: string): void => {
+    setBoard(next);
+    setError(null);
+    announce(announcement);
+  };
+
+  const onDrop = (itemId: string, zone: string): void => {
+    if (busy) return;
+    if (zone === FAVORITE_ZONE) {
+      makeFavorite(itemId);
+      return;
+    }
+    const item = items.get(itemId);
+    if (item && !item.rankable) {
+      announce(item.blockedReason ?? "", "assertive");
+      return;
+    }
+    const result = applyDrop(board, itemId, zone, items);
+    if (result) changeBoard(result.board, result.announcement);
+  };
+
+  const submit = useCallback(
+    async (resume: PendingSubmit | null): Promise<void> => {
+      let body: PendingSubmit;
+      if (resume) {
+        body = resume;
+      } else {
+        if (!isComplete(board)) return;
+        body = {
+          client_event_id: uuid4(),
+          ranking: rankingMostPreferredFirst(board),
+          plays,
+          elapsed_ms: elapsed(),
+        };
+      }
+      setPending(body);
+      setBusy("submit");
+      setError(null);
+      // The draft holds the submit before it is sent, so a reload resends the same event id.
+      saveDraft(ctx.storage, ctx.token, screenId, {
+        slots: [...board.slots],
+        plays,
+        elapsed_ms: body.elapsed_ms,
+        pending_submit: body,
+      });
+      announce("Submitting your ranking…");
+      try {
+        // Favorite changes and plays go first, so the server sees events in the order they happened.
+        await ctx.outbox.idle();
+        const request: RankingSubmit = { query_id: query.id, ...body };
+        const next = await ctx.send(() => ctx.api.submitRanking(request));
+        prune(ctx.storage, ctx.token, null);
+        announce(
+          next.step === "ranking"
+            ? "Ranking received. Here is the next query."
+            : "Ranking received. This trial is over.",
+        );
+        ctx.setDoc(next);
+      } catch (e) {
+        setBusy(null);
+        setPending(null);
+        const current = sessionFromConflict(e);
+        if (current) {
+          announce("The study had already moved on; showing the current screen.", "assertive");
+          ctx.setDoc(current);
+          return;
+        }
+        const message =
+          e instanceof ApiError && e.status === 422
+            ? `The ranking was not accepted: ${e.message}`
+            : `The ranking could not be sent: ${describeError(e)}`;
+        setError(message);
+        announce(message, "assertive");
+      }
+    },
+    [announce, board, ctx, elapsed, plays, query.id, screenId],
+  );
+
+  // A submit pressed before a reload (or a closed tab) and never acknowledged is resent as it was.
+  const resumed = useRef(false);
+  useEffect(() => {
+    if (resumed.current || !initial?.pending_submit) return;
+    resumed.current = true;
+    void submit(initial.pending_submit);
+  }, [initial, submit]);
+
+  const finishTrial = async (): Promise<void> => {
+    setBusy("finish");
+    setError(null);
+    try {
+      await ctx.outbox.idle();
+      const next = await ctx.send(() => ctx.api.finishTrial());
+      prune(ctx.storage, ctx.token, null);
+      announce("Trial finished.");
+      ctx.setDoc(next);
+    } catch (e) {
+      setBusy(null);
+      const current = sessionFromConflict(e);
+      if (current && current.step !== "ranking") {
+        ctx.setDoc(current);
+        return;
+      }
+      const message = `The trial could not be finished yet: ${describeError(e)}`;
+      setError(message);
+      announce(message, "assertive");
+    }
+  };
+
+  const resetBoard = (): void => {
+    changeBoard(reset(board), "All boxes are back in the unranked row.");
+  };
+
+  const complete = isComplete(board);
+  const canSubmit = complete && allReady && busy === null;
+  const submitHint = !complete
+    ? `Fill every position to submit (${filledCount(board)} of ${board.slots.length} filled).`
+    : !allReady
+      ? "Waiting for every clip to load."
+      : busy === "submit"
+        ? "Sending…"
+        : "Ready to submit.";
+  const favoriteMatch = favorite
+    ? query.candidates.findIndex((c) => c.trajectory_id === favorite.trajectory_id)
+    : -1;
+  const viewerClip = viewer?.clip_url ? ctx.clips.get(viewer.clip_url) : undefined;
+  const helpId = `help-${query.id}`;
+  const position = trial.iteration + 1;
+
+  return (
+    <main className="page ranking" data-step="ranking" aria-busy={busy !== null}>
+      <header className="trial-header">
+        <h1>
+          {doc.block ? `Block ${doc.block.index + 1} of ${doc.block.n_blocks} · ` : ""}
+          Trial {trial.index + 1}
+          {doc.block ? ` of ${doc.block.n_trials}` : ""}
+        </h1>
+        <p className="iteration" data-testid="iteration" aria-live="polite">
+          Query {position} of at most {trial.max_iterations}
+          {trial.can_finish
+            ? " · you may finish this trial whenever you are satisfied"
+            : ` · you can finish after ${trial.min_iterations} queries`}
+        </p>
+      </header>
+
+      <DragBoard
+        onDrop={onDrop}
+        itemLabel={(id) => labels.get(id) ?? id}
+        zoneLabel={(zone) =>
+          zone === FAVORITE_ZONE
+            ? "the Favorite box"
+            : zone === "pool"
+              ? "the unranked row"
+              : `position ${Number(zone.split(":")[1]) + 1}`
+        }
+        renderOverlay={(id) => (
+          <div className="box overlay" aria-hidden="true">
+            <span className="box-label">{labels.get(id)}</span>
+          </div>
+        )}
+      >
+        <div className="stage">
+          <Viewer
+            item={viewer}
+            clip={viewerClip}
+            loading={viewerLoading}
+            onRetry={(url) => ctx.clips.retry(url)}
+          />
+          <aside className="side" aria-label="Favorite and predicted best">
+            <DropZone
+              id={FAVORITE_ZONE}
+              className={`favorite${favorite ? " has-favorite" : ""}`}
+              testId="favorite"
+              label="Favorite"
+            >
+              <h2 className="side-title">Favorite</h2>
+              {favorite ? (
+                <div className="favorite-copy" data-testid="favorite-item" data-trajectory-id={favorite.trajectory_id}>
+                  <span className="favorite-name">
+                    {favoriteMatch >= 0
+                      ? `Same as ${candidateLabel(favoriteMatch)}`
+                      : "From an earlier query"}
+                    {favorite.clip_url === null && <> · {syntheticName(favorite.trajectory_id)}</>}
+                  </span>
+                  <button type="button" data-testid="play-favorite" onClick={playFavorite}>
+                    ▶ Play favorite
+                  </button>
+                </div>
+              ) : (
+                <p className="favorite-empty">
+                  Drag a box here, or press its ☆ button, to keep it for later. It stays for the whole
+                  trial.
+                </p>
+              )}
+            </DropZone>
+            <button
+              type="button"
+              className="predicted"
+              data-testid="predicted-best"
+              disabled={viewerLoading !== null}
+              onClick={() => void playPredictedBest()}
+            >
+              View Predicted Best
+            </button>
+          </aside>
+        </div>
+
+        <RankBoardView
+          board={board}
+          items={items}
+          testIds={{ item: "candidate", slot: "rank-slot", itemIdAttr: "data-candidate-id" }}
+          onChange={changeBoard}
+          onBlocked={(message) => announce(message, "assertive")}
+          onActivate={playCandidate}
+          onFavorite={makeFavorite}
+          poolTitle="Candidates (click to play)"
+          helpId={helpId}
+          disabled={busy !== null}
+        />
+      </DragBoard>
+
+      <p id={helpId} className="keys-help">
+        Keyboard: Tab to a box, <kbd>Enter</kbd> plays it, <kbd>1</kbd>–<kbd>{board.slots.length}</kbd>{" "}
+        put it in that position, <kbd>0</kbd> takes it out, <kbd>←</kbd> <kbd>→</kbd> shift it,{" "}
+        <kbd>F</kbd> makes it your favorite.
+      </p>
+
+      {error && (
+        <p className="error" role="alert" data-testid="error">
+          {error}
+        </p>
+      )}
+
+      <div className="actions">
+        <button type="button" className="secondary" data-testid="reset" onClick={resetBoard} disabled={busy !== null || filledCount(board) === 0}>
+          Reset
+        </button>
+        <span className="submit-hint" id={`${helpId}-submit`}>
+          {submitHint}
+        </span>
+        <button
+          type="button"
+          className="primary"
+          data-testid="submit"
+          disabled={!canSubmit}
+          aria-describedby={`${helpId}-submit`}
+          onClick={() => void submit(null)}
+        >
+          {busy === "submit" ? "Submitting…" : "Submit ranking"}
+        </button>
+        <button
+          type="button"
+          className="finish"
+          data-testid="finish-trial"
+          disabled={!trial.can_finish || busy !== null}
+          title={trial.can_finish ? undefined : `Available after ${trial.min_iterations} queries`}
+          onClick={() => void finishTrial()}
+        >
+          Finish this trial
+        </button>
+      </div>
+      {pending && busy === "submit" && <p className="sr-only">Sending your ranking.</p>}
+    </main>
+  );
+}
+
+function CandidateStatus({ candidate, ctx }: { candidate: Candidate; ctx: ParticipantContext }) {
+  if (candidate.clip_url === null) {
+    return <span className="box-detail">{syntheticName(candidate.trajectory_id)}</span>;
+  }
+  const state = ctx.clips.get(candidate.clip_url);
+  if (state?.status === "loaded") {
+    return <span className="box-detail ready">Clip ready</span>;
+  }
+  if (state?.status === "error") {
+    return <span className="box-detail failed">Clip failed to load: {state.message}</span>;
+  }
+  const fraction = progressFraction(state);
+  return (
+    <span className="box-detail loading" data-testid="clip-progress">
+      {describeProgress(state)}
+      <progress max={1} value={fraction ?? undefined} aria-hidden="true" />
+    </span>
+  );
+}

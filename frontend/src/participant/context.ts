@@ -1,0 +1,62 @@
+/**
+ * What every participant screen gets from the app shell: the API, a way to
+ * send a request through outages, the event outbox, the clip store, and the
+ * session document setter. Screens are like jsPsych plugins: each shows one
+ * step of the session document and produces one answer.
+ */
+import { ApiError, type ParticipantApi, type SessionDoc } from "../api";
+import type { ClipStore } from "../lib/clips";
+import type { KeyValueStore } from "../lib/draft";
+import type { Outbox } from "../lib/retry";
+
+export interface ParticipantContext {
+  api: ParticipantApi;
+  token: string;
+  clips: ClipStore;
+  outbox: Outbox;
+  storage: KeyValueStore;
+  /** Send a request, retrying through lost connections (the banner shows meanwhile). */
+  send: <T>(attempt: () => Promise<T>) => Promise<T>;
+  /** Adopt a session document the server sent. */
+  setDoc: (doc: SessionDoc) => void;
+  /** Reload the session document from the server. */
+  refresh: () => Promise<void>;
+}
+
+export function looksLikeSessionDoc(value: unknown): value is SessionDoc {
+  return (
+    typeof value === "object" &&
+    value !== null &&
+    typeof (value as Record<string, unknown>).step === "string"
+  );
+}
+
+/**
+ * A 409 carries the current session document (the participant's page was
+ * behind, e.g. a second tab moved on); take it from the body, either bare or
+ * under `session`.
+ */
+export function sessionFromConflict(error: unknown): SessionDoc | null {
+  if (!(error instanceof ApiError) || error.status !== 409) return null;
+  const body = error.body;
+  if (looksLikeSessionDoc(body)) return body;
+  if (typeof body === "object" && body !== null) {
+    const record = body as Record<string, unknown>;
+    for (const key of ["session", "detail"]) {
+      if (looksLikeSessionDoc(record[key])) return record[key] as SessionDoc;
+    }
+  }
+  return null;
+}
+
+/** A sentence for the participant about an error (never a stack trace). */
+export function describeError(error: unknown): string {
+  if (error instanceof ApiError) {
+    if (error.status === 401 || error.status === 403) {
+      return "This study link is not valid. Please check the link you were given.";
+    }
+    return error.message;
+  }
+  if (error instanceof Error) return error.message;
+  return String(error);
+}
