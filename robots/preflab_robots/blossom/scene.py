@@ -43,7 +43,7 @@ KNIT_DARK = (0.78, 0.62, 0.55, 1.0)
 BASE_WOOD = (0.70, 0.56, 0.42, 1.0)
 
 #: A three-quarter front view, a little above the head, framing the full yaw.
-CAMERA = CameraView(lookat=(0.0, 0.0, 0.115), distance=0.62, azimuth=-150.0, elevation=-12.0)
+CAMERA = CameraView(lookat=(0.0, 0.0, 0.11), distance=0.5, azimuth=-150.0, elevation=-10.0)
 
 
 def label(variant: str) -> str:

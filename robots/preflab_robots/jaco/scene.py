@@ -57,7 +57,7 @@ class CameraView:
 
 #: From the robot's left, slightly behind it, so the arm, the object and the
 #: person's hand are all in view during the whole motion.
-CAMERA = CameraView(lookat=(0.5, 0.0, 0.98), distance=1.9, azimuth=72.0, elevation=-14.0)
+CAMERA = CameraView(lookat=(0.55, 0.0, 1.0), distance=1.62, azimuth=74.0, elevation=-13.0)
 
 
 def _geom(body: Any, spec: Any, kind: str, **kwargs: Any) -> Any:

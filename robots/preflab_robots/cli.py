@@ -1,0 +1,229 @@
+"""``preflab robots build``, ``preflab clips prerender`` and ``preflab inspect``.
+
+Heavy libraries (MuJoCo, scikit-learn, viser) are imported inside the
+handlers, so ``preflab --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+DEFAULT_DOMAINS_DIR = Path("var/domains")
+DEFAULT_CLIPS_DIR = Path("var/clips")
+
+
+def register(subparsers: Any) -> None:
+    robots_parser = subparsers.add_parser(
+        "robots", help="build the robot domains (trajectory datasets and representations)"
+    )
+    robots_sub = robots_parser.add_subparsers(
+        dest="robots_command", metavar="ACTION", required=True
+    )
+    build = robots_sub.add_parser(
+        "build", help="generate trajectories, learn features and write <domain>.npz files"
+    )
+    build.add_argument("--domain", choices=("jaco", "blossom", "all"), default="all")
+    build.add_argument("--seed", type=int, default=0, help="generator and training seed")
+    build.add_argument(
+        "--n",
+        type=int,
+        default=None,
+        help="trajectories per domain (default: the paper's 1000 JACO, 1500 Blossom)",
+    )
+    build.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_DOMAINS_DIR,
+        help=f"folder for the domain files (default {DEFAULT_DOMAINS_DIR})",
+    )
+    build.add_argument("--representation", choices=("autoencoder", "pca"), default="autoencoder")
+    build.add_argument(
+        "--stills",
+        type=Path,
+        default=None,
+        help="also write two PNG stills per domain into this folder",
+    )
+    build.set_defaults(handler=_build)
+
+    clips = subparsers.add_parser("clips", help="manage the rendered video clips")
+    clips_sub = clips.add_subparsers(dest="clips_command", metavar="ACTION", required=True)
+    pre = clips_sub.add_parser("prerender", help="render clips into the cache ahead of a study")
+    pre.add_argument("--domain", required=True, help="jaco-handover or blossom-gesture")
+    pre.add_argument("--variant", default="all", help="one variant, or 'all' (default)")
+    pre.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    pre.add_argument(
+        "--ids", default=None, help="trajectory ids, e.g. '0-99,120' (default: every trajectory)"
+    )
+    pre.add_argument("--quality", choices=("default", "high"), default="default")
+    pre.add_argument("--size", default="320x240", help="WIDTHxHEIGHT (default 320x240)")
+    pre.add_argument("--domains-dir", type=Path, default=DEFAULT_DOMAINS_DIR)
+    pre.add_argument("--cache-dir", type=Path, default=DEFAULT_CLIPS_DIR)
+    pre.set_defaults(handler=_prerender)
+
+    inspect = subparsers.add_parser(
+        "inspect", help="3-D inspector of a robot domain in the browser (viser)"
+    )
+    inspect.add_argument("domain", help="jaco-handover or blossom-gesture")
+    inspect.add_argument("--port", type=int, default=8080)
+    inspect.add_argument("--host", default="127.0.0.1")
+    inspect.add_argument("--variant", default=None, help="scene variant (default: the first)")
+    inspect.add_argument("--domains-dir", type=Path, default=DEFAULT_DOMAINS_DIR)
+    inspect.add_argument(
+        "--study",
+        type=int,
+        default=None,
+        help="overlay this study's recorded queries (needs --participant)",
+    )
+    inspect.add_argument("--participant", type=int, default=None)
+    inspect.add_argument(
+        "--database-url", default=None, help="the study server's database (default: its settings)"
+    )
+    inspect.set_defaults(handler=_inspect)
+
+
+def _error(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def _build(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from preflab_robots import robots
+    from preflab_robots.build import build_domain
+
+    if args.seed < 0:
+        return _error("--seed must be non-negative")
+    if args.n is not None and args.n < 10:
+        return _error("--n must be at least 10")
+    names = robots.names() if args.domain == "all" else (robots.ALIASES[args.domain],)
+    for name in names:
+        robot = robots.get(name)
+        total = args.n or robot.default_n
+        with tqdm(total=total, desc=f"{name}: trajectories", unit="traj", file=sys.stderr) as bar:
+            result = build_domain(
+                name,
+                seed=args.seed,
+                out_dir=args.out,
+                n=args.n,
+                representation_kind=args.representation,
+                progress=bar.update,
+            )
+        meta = result.domain.metadata
+        rep = meta["representation"]
+        gen = meta["generation"]
+        print(
+            f"{name}: {meta['n_items']} trajectories ({gen['attempts']} drawn), "
+            f"{rep['kind']} {rep['dim']}-D, reconstruction error {rep['reconstruction_error']:.3f} "
+            f"(generate {result.seconds['generate_s']:.1f} s, "
+            f"represent {result.seconds['represent_s']:.1f} s) -> {result.path}"
+        )
+        if args.stills is not None:
+            from preflab_robots.stills import write_stills
+
+            for path in write_stills(name, result.domain, args.stills):
+                print(f"  still {path}")
+    return 0
+
+
+def parse_ids(text: str | None, n: int) -> list[int]:
+    """'0-9,20' -> [0..9, 20]; None -> every id. Raises ValueError naming the bad part."""
+    if text is None:
+        return list(range(n))
+    ids: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        try:
+            if "-" in part:
+                lo, hi = (int(x) for x in part.split("-", 1))
+                ids.extend(range(lo, hi + 1))
+            else:
+                ids.append(int(part))
+        except ValueError:
+            raise ValueError(f"bad trajectory id range {part!r}") from None
+    bad = [i for i in ids if not 0 <= i < n]
+    if bad:
+        raise ValueError(f"trajectory ids outside 0..{n - 1}: {bad[:5]}")
+    return sorted(set(ids))
+
+
+def _prerender(args: argparse.Namespace) -> int:
+    import time
+
+    from tqdm import tqdm
+
+    from preflab_robots import domain as domain_file
+    from preflab_robots import robots
+    from preflab_robots.clips import ClipService
+    from preflab_robots.render import RenderSettings
+
+    try:
+        robot = robots.get(args.domain)
+        width, height = (int(v) for v in args.size.lower().split("x"))
+        settings = RenderSettings(width=width, height=height, quality=args.quality)
+        loaded = domain_file.read(
+            domain_file.path_for(args.domains_dir, robot.name), trajectories=False
+        )
+        ids = parse_ids(args.ids, loaded.n_items)
+    except (KeyError, ValueError) as error:
+        return _error(str(error).strip("'\""))
+    if args.jobs < 1:
+        return _error("--jobs must be at least 1")
+    variants = loaded.variants if args.variant == "all" else [args.variant]
+    unknown = [v for v in variants if v not in loaded.variants]
+    if unknown:
+        return _error(f"{robot.name} has no variant {unknown[0]!r} ({', '.join(loaded.variants)})")
+    started = time.perf_counter()
+    with ClipService(
+        cache_dir=args.cache_dir, domains_dir=args.domains_dir, jobs=args.jobs, settings=settings
+    ) as service:
+        total = len(ids) * len(variants)
+        with tqdm(total=total, desc=f"{robot.name} clips", unit="clip", file=sys.stderr) as bar:
+            # Keep a bounded window in flight so the progress bar tracks real completions.
+            window = 4 * args.jobs
+            pending = [(v, i) for v in variants for i in ids]
+            for start in range(0, len(pending), window):
+                chunk = pending[start : start + window]
+                for variant in {v for v, _ in chunk}:
+                    service.prefetch(robot.name, variant, [i for v, i in chunk if v == variant])
+                for variant, i in chunk:
+                    service.clip_path(robot.name, variant, i)
+                    bar.update(1)
+        stats = service.stats
+    elapsed = time.perf_counter() - started
+    print(
+        f"{total} clips in {elapsed:.1f} s: {stats.renders_finished} rendered, "
+        f"{stats.cache_hits} already cached -> {args.cache_dir / robot.name}"
+    )
+    return 0
+
+
+def _inspect(args: argparse.Namespace) -> int:
+    from preflab_robots import inspector
+
+    if (args.study is None) != (args.participant is None):
+        return _error("--study and --participant go together")
+    try:
+        handle = inspector.start(
+            args.domain,
+            domains_dir=args.domains_dir,
+            host=args.host,
+            port=args.port,
+            variant=args.variant,
+            study_id=args.study,
+            participant_id=args.participant,
+            database_url=args.database_url,
+        )
+    except (KeyError, ValueError, inspector.OverlayUnavailable) as error:
+        return _error(str(error).strip("'\""))
+    print(f"inspector for {handle.domain_name} at http://{args.host}:{handle.port} (Ctrl-C stops)")
+    try:
+        handle.wait()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        handle.stop()
+    return 0
