@@ -1,0 +1,150 @@
+"""Reading protocol files: YAML text -> validated :class:`Protocol`.
+
+Every failure becomes one :class:`~preflab.errors.ProtocolError` whose message
+names the file, each offending field by its dotted path (``blocks.0.domain``)
+with its line in the file, and what is wrong with it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+
+from preflab.errors import NotFound, ProtocolError
+from preflab.protocols.schema import Protocol
+
+# A protocol file name is a bare file name inside the protocols folder; this
+# keeps a request from reading arbitrary files through `../`.
+_MAX_BYTES = 512 * 1024
+
+
+@dataclass(frozen=True)
+class LoadedProtocol:
+    protocol: Protocol
+    text: str  # the YAML exactly as read, stored with the study and exported
+    source: str  # the file name, or "<inline>" for YAML text sent in a request
+
+
+def parse_protocol(text: str, *, source: str) -> Protocol:
+    """Validate protocol YAML ``text``; ``source`` names it in error messages."""
+    if len(text.encode("utf-8")) > _MAX_BYTES:
+        raise _error(source, [("", f"file is larger than {_MAX_BYTES // 1024} KiB")])
+    try:
+        data = yaml.safe_load(text)
+        root = yaml.compose(text)
+    except yaml.YAMLError as exc:
+        where = ""
+        mark = getattr(exc, "problem_mark", None)
+        if mark is not None:
+            where = f" (line {mark.line + 1}, column {mark.column + 1})"
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise _error(source, [("", f"not valid YAML{where}: {problem}")]) from None
+    if not isinstance(data, dict):
+        raise _error(source, [("", "the file must hold a mapping of protocol fields")])
+    try:
+        return Protocol.model_validate(data)
+    except ValidationError as exc:
+        problems = []
+        for err in exc.errors():
+            loc = tuple(part for part in err["loc"] if not _is_internal(part))
+            path = ".".join(str(part) for part in loc)
+            line = _line_of(root, loc)
+            where = f"{path} (line {line})" if line else path
+            problems.append((where, _message(err)))
+        raise _error(source, problems) from None
+
+
+def load_protocol_file(path: Path) -> LoadedProtocol:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise NotFound(f"protocol file {path} does not exist") from None
+    except UnicodeDecodeError:
+        raise _error(str(path), [("", "file is not UTF-8 text")]) from None
+    return LoadedProtocol(
+        protocol=parse_protocol(text, source=str(path)), text=text, source=path.name
+    )
+
+
+def resolve_protocol(spec: str, *, protocols_dir: Path) -> LoadedProtocol:
+    """``spec`` is a file name in ``protocols_dir`` (``quick-pilot`` or ``quick-pilot.yaml``)
+    or the YAML text of a protocol."""
+    stripped = spec.strip()
+    if "\n" in stripped or ":" in stripped:
+        return LoadedProtocol(
+            protocol=parse_protocol(spec, source="<inline>"), text=spec, source="<inline>"
+        )
+    name = stripped if stripped.endswith((".yaml", ".yml")) else f"{stripped}.yaml"
+    if "/" in name or "\\" in name or name.startswith("."):
+        raise NotFound(f"protocol {spec!r} is not a file name in {protocols_dir}")
+    path = protocols_dir / name
+    if not path.is_file():
+        available = ", ".join(p.name for p in list_protocol_files(protocols_dir)) or "none"
+        raise NotFound(f"no protocol file {name!r} in {protocols_dir} (available: {available})")
+    return load_protocol_file(path)
+
+
+def list_protocol_files(protocols_dir: Path) -> list[Path]:
+    if not protocols_dir.is_dir():
+        return []
+    return sorted(p for p in protocols_dir.iterdir() if p.suffix in {".yaml", ".yml"})
+
+
+def _error(source: str, problems: list[tuple[str, str]]) -> ProtocolError:
+    lines = [f"  {field}: {msg}" if field else f"  {msg}" for field, msg in problems]
+    count = f"{len(problems)} problem" + ("s" if len(problems) != 1 else "")
+    return ProtocolError(
+        f"{source}: invalid protocol ({count}):\n" + "\n".join(lines),
+        source=source,
+        problems=[{"field": field, "message": msg} for field, msg in problems],
+    )
+
+
+def _is_internal(part: Any) -> bool:
+    # pydantic inserts the tag of a union member or a validator name into `loc`.
+    return isinstance(part, str) and ("[" in part or part.startswith("function-"))
+
+
+def _message(err: Any) -> str:
+    msg = str(err["msg"])
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, ") :]
+    if err["type"] == "extra_forbidden":
+        msg = "unknown field (check the spelling; see study_protocols/README.md)"
+    elif err["type"] == "missing":
+        msg = "required field is missing"
+    elif "input" in err and err["type"] not in {"model_type", "dict_type"}:
+        shown = repr(err["input"])
+        if len(shown) <= 60:
+            msg = f"{msg} (got {shown})"
+    return msg
+
+
+def _line_of(node: yaml.Node | None, loc: tuple[Any, ...]) -> int | None:
+    """The 1-based line of the YAML node at ``loc``, or of its nearest existing parent."""
+    line = None
+    for part in loc:
+        if node is None:
+            break
+        line = node.start_mark.line + 1
+        child = None
+        if isinstance(node, yaml.MappingNode):
+            for key, value in node.value:
+                if key.value == str(part):
+                    child = value
+                    line = key.start_mark.line + 1
+                    break
+        elif (
+            isinstance(node, yaml.SequenceNode)
+            and isinstance(part, int)
+            and 0 <= part < len(node.value)
+        ):
+            child = node.value[part]
+        node = child
+    if node is not None:
+        line = node.start_mark.line + 1
+    return line

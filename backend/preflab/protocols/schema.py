@@ -1,0 +1,236 @@
+"""The schema of a study protocol file (``study_protocols/*.yaml``).
+
+A protocol is everything a study needs besides its data: the pages a
+participant reads, the blocks of trials (which domain, which algorithms, which
+task variants), the optimizer's settings, the questionnaire and the end-of-block
+ranking. Unknown keys are errors, so a typo cannot silently fall back to a
+default.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+# The query generators of the numerical core (``preflab.algorithms.make_generator``).
+ALGORITHMS: tuple[str, ...] = ("cmaes-ig", "cmaes", "infogain", "random")
+
+Algorithm = Literal["cmaes-ig", "cmaes", "infogain", "random"]
+Slug = Annotated[
+    str,
+    Field(
+        pattern=r"^[a-z0-9][a-z0-9_.-]*$",
+        max_length=64,
+        description="lower-case letters, digits, '-', '_', '.'",
+    ),
+]
+Text = Annotated[str, Field(min_length=1)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Page(_Model):
+    """A page of text the participant reads and confirms."""
+
+    title: Text
+    text: Text
+    button_label: Text = "Continue"
+
+
+class Consent(Page):
+    button_label: Text = "I agree"
+    decline_label: Text = "I do not agree"
+
+
+class Variant(_Model):
+    """A task variant (e.g. the object handed over); its prompt tells the participant the goal."""
+
+    name: Slug
+    prompt: str = ""
+
+
+class Block(_Model):
+    name: Slug
+    title: Text
+    description: str = ""
+    domain: Slug = Field(description="a registered domain, e.g. synthetic-d6 or jaco-handover")
+    algorithms: list[Algorithm] = Field(min_length=1)
+    variants: list[Variant] = Field(min_length=1)
+
+    @field_validator("variants", mode="before")
+    @classmethod
+    def _variant_names(cls, value: Any) -> Any:
+        # A bare string is shorthand for a variant without a prompt.
+        if isinstance(value, list):
+            return [{"name": v} if isinstance(v, str) else v for v in value]
+        return value
+
+    @model_validator(mode="after")
+    def _pairing(self) -> Block:
+        if len(set(self.algorithms)) != len(self.algorithms):
+            raise ValueError("algorithms: each algorithm may appear once per block")
+        names = [v.name for v in self.variants]
+        if len(set(names)) != len(names):
+            raise ValueError("variants: variant names must be distinct")
+        if len(self.variants) != len(self.algorithms):
+            raise ValueError(
+                f"every trial pairs one algorithm with one variant, so the block needs as many "
+                f"variants as algorithms ({len(self.algorithms)}), not {len(self.variants)}"
+            )
+        return self
+
+    @property
+    def n_trials(self) -> int:
+        return len(self.algorithms)
+
+
+class Optimizer(_Model):
+    """Settings of each trial's query generator and belief (the paper's user-study values)."""
+
+    k: int = Field(3, ge=2, le=8, description="candidates per query")
+    n_particles: int = Field(10_000, ge=100, le=200_000)
+    rationality: float = Field(10.0, gt=0, description="Plackett-Luce rationality (beta)")
+    sigma: float = Field(0.5, gt=0, description="initial CMA-ES step size")
+    n_samples: int = Field(200, ge=2, description="CMA-ES-IG draws per query")
+    bounds: tuple[float, float] = (-1.0, 1.0)
+
+    @model_validator(mode="after")
+    def _check(self) -> Optimizer:
+        lo, hi = self.bounds
+        if not lo < hi:
+            raise ValueError(f"bounds: lower bound {lo} must be below upper bound {hi}")
+        if self.n_samples < self.k:
+            raise ValueError(f"n_samples ({self.n_samples}) must be at least k ({self.k})")
+        return self
+
+
+class Trials(_Model):
+    min_iterations: int = Field(6, ge=1, description="rankings before 'finish' is allowed")
+    max_iterations: int = Field(10, ge=1, description="rankings after which the trial ends")
+
+    @model_validator(mode="after")
+    def _order(self) -> Trials:
+        if self.min_iterations > self.max_iterations:
+            raise ValueError(
+                f"min_iterations ({self.min_iterations}) exceeds max_iterations "
+                f"({self.max_iterations})"
+            )
+        return self
+
+
+class Counterbalancing(_Model):
+    method: Literal["balanced_latin_square", "random"] = "balanced_latin_square"
+
+
+class ScaleLabel(_Model):
+    value: int
+    label: Text
+
+
+class Scale(_Model):
+    min: int
+    max: int
+    labels: list[ScaleLabel] = Field(default_factory=list)
+
+    @field_validator("labels", mode="before")
+    @classmethod
+    def _mapping(cls, value: Any) -> Any:
+        # YAML authors write `labels: {0: Strongly disagree, 8: Strongly agree}`.
+        if isinstance(value, dict):
+            return [{"value": k, "label": v} for k, v in value.items()]
+        return value
+
+    @model_validator(mode="after")
+    def _check(self) -> Scale:
+        if self.min >= self.max:
+            raise ValueError(f"min ({self.min}) must be below max ({self.max})")
+        values = [label.value for label in self.labels]
+        if len(set(values)) != len(values):
+            raise ValueError("labels: each scale value may be labelled once")
+        outside = [v for v in values if not self.min <= v <= self.max]
+        if outside:
+            raise ValueError(f"labels: values {outside} lie outside {self.min}..{self.max}")
+        return self
+
+
+class Item(_Model):
+    id: Slug
+    # Named `construct` in the file and on the wire; the attribute differs only
+    # because pydantic models already have a `construct` method.
+    construct_name: Text = Field(alias="construct")
+    text: Text
+
+
+class Questionnaire(_Model):
+    title: Text = "About this trial"
+    prompt: str = ""
+    scale: Scale
+    items: list[Item] = Field(min_length=1)
+    shuffle_items: bool = Field(False, description="show items in a per-participant order")
+
+    @model_validator(mode="after")
+    def _unique(self) -> Questionnaire:
+        ids = [item.id for item in self.items]
+        dupes = sorted({i for i in ids if ids.count(i) > 1})
+        if dupes:
+            raise ValueError(f"items: duplicate item ids {dupes}")
+        return self
+
+
+class BlockRanking(_Model):
+    enabled: bool = True
+    title: Text = "Compare the trials"
+    prompt: Text = "Rank the trials of this part from most to least preferred."
+
+
+class Completion(_Model):
+    message: Text = "Thank you for taking part."
+    code: str | None = Field(None, description="completion code shown (e.g. for Prolific)")
+    redirect_url: str | None = Field(
+        None, description="where to send the participant; '{code}' is replaced by the code"
+    )
+
+    @field_validator("redirect_url")
+    @classmethod
+    def _http(cls, value: str | None) -> str | None:
+        if value is not None and not value.startswith(("https://", "http://")):
+            raise ValueError("must start with https:// or http://")
+        return value
+
+
+class Protocol(_Model):
+    """One study's design. See ``study_protocols/README.md`` for an annotated example."""
+
+    name: Slug
+    title: Text = Field(description="shown to participants")
+    description: str = ""
+    seed: int | None = Field(None, ge=0, description="study seed (default: drawn at creation)")
+    consent: Consent
+    instructions: Page
+    optimizer: Optimizer = Optimizer()
+    trials: Trials = Trials()
+    counterbalancing: Counterbalancing = Counterbalancing()
+    blocks: list[Block] = Field(min_length=1)
+    questionnaire: Questionnaire | None = None
+    block_ranking: BlockRanking = BlockRanking()
+    completion: Completion = Completion()
+
+    @model_validator(mode="after")
+    def _unique_blocks(self) -> Protocol:
+        names = [b.name for b in self.blocks]
+        if len(set(names)) != len(names):
+            raise ValueError("blocks: block names must be distinct")
+        return self
+
+    @property
+    def n_trials(self) -> int:
+        return sum(b.n_trials for b in self.blocks)
+
+    def block(self, name: str) -> Block:
+        for block in self.blocks:
+            if block.name == name:
+                return block
+        raise KeyError(name)
