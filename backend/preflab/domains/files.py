@@ -1,0 +1,99 @@
+"""Reading and writing domain files (``<name>.npz``).
+
+The format is the contract between the robots package (which writes the
+JACO and Blossom domains) and the server (which only reads ``features`` and
+``metadata``; it never loads ``trajectories`` and never imports MuJoCo).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from preflab.domains.model import Domain
+from preflab.errors import DomainError
+
+_REQUIRED_METADATA = ("name", "dim", "n_items", "variants", "synthetic", "has_clips")
+# Features are scaled into the unit ball; allow for float rounding of the scaling.
+_BALL_TOLERANCE = 1e-6
+
+
+def read_domain_file(path: Path) -> Domain:
+    """Read and check one domain file; every problem raises :class:`DomainError` naming it."""
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            if "features" not in npz.files or "metadata" not in npz.files:
+                missing = [k for k in ("features", "metadata") if k not in npz.files]
+                raise DomainError(f"{path}: missing array(s) {missing} (has {npz.files})")
+            features = npz["features"]
+            raw_metadata = npz["metadata"]
+    except DomainError:
+        raise
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise DomainError(f"{path}: not a readable .npz file ({exc})") from None
+
+    if raw_metadata.shape != () or raw_metadata.dtype.kind != "U":
+        raise DomainError(
+            f"{path}: metadata must be a 0-d unicode array holding JSON, "
+            f"got dtype {raw_metadata.dtype} shape {raw_metadata.shape}"
+        )
+    try:
+        metadata = json.loads(str(raw_metadata[()]))
+    except json.JSONDecodeError as exc:
+        raise DomainError(f"{path}: metadata is not valid JSON ({exc})") from None
+    if not isinstance(metadata, dict):
+        raise DomainError(f"{path}: metadata must be a JSON object")
+    missing = [key for key in _REQUIRED_METADATA if key not in metadata]
+    if missing:
+        raise DomainError(f"{path}: metadata lacks {missing}")
+
+    if features.ndim != 2 or features.dtype.kind != "f":
+        raise DomainError(
+            f"{path}: features must be a 2-D float array (n, d), "
+            f"got dtype {features.dtype} shape {features.shape}"
+        )
+    n, d = features.shape
+    if n < 2 or d < 1:
+        raise DomainError(f"{path}: features shape {features.shape} is too small")
+    if not np.all(np.isfinite(features)):
+        raise DomainError(f"{path}: features hold NaN or infinite values")
+    norms = np.linalg.norm(features, axis=1)
+    if norms.max() > 1.0 + _BALL_TOLERANCE:
+        row = int(norms.argmax())
+        raise DomainError(
+            f"{path}: features must lie in the unit ball; row {row} has norm {norms[row]:.6f}"
+        )
+    name = metadata["name"]
+    if name != path.stem:
+        raise DomainError(f"{path}: metadata name {name!r} differs from the file name")
+    if metadata["dim"] != d or metadata["n_items"] != n:
+        raise DomainError(
+            f"{path}: metadata says dim={metadata['dim']}, n_items={metadata['n_items']} "
+            f"but features have shape {features.shape}"
+        )
+    variants = metadata["variants"]
+    if not isinstance(variants, list) or not all(isinstance(v, str) for v in variants):
+        raise DomainError(f"{path}: metadata variants must be a list of strings")
+    if metadata["has_clips"] and not variants:
+        raise DomainError(f"{path}: a domain with clips must list its variants")
+    return Domain(
+        name=name, features=features.astype(np.float64), metadata=metadata, source=str(path)
+    )
+
+
+def write_domain_file(domain: Domain, path: Path) -> Path:
+    """Write ``domain`` as a domain file (atomically: a reader never sees half a file)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays: dict[str, Any] = {
+        "features": np.asarray(domain.features, dtype=np.float64),
+        "metadata": np.array(json.dumps(domain.metadata)),
+    }
+    tmp = path.with_name(f".{path.stem}.tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+    return path
