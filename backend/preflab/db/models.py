@@ -1,0 +1,306 @@
+"""The study database.
+
+What participants do is stored as append-only event rows (responses, plays,
+favorite changes, predicted-best views, questionnaire and block-ranking
+answers); rows that describe *where* a participant is (``Participant.step``,
+``Trial.status``, the latest optimizer state) are updated in place and can be
+re-derived from the events. Participant-facing ids (trials, queries,
+candidates) are random strings; researcher-facing ids (studies,
+participants) are integers.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, ClassVar
+
+from sqlalchemy import (
+    JSON,
+    BigInteger,
+    ForeignKey,
+    Index,
+    LargeBinary,
+    MetaData,
+    String,
+    Text,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+from preflab.db.types import UTCDateTime, utcnow
+
+# Named constraints, so that Alembic's batch mode (SQLite) can alter them.
+NAMING_CONVENTION = {
+    "ix": "ix_%(column_0_label)s",
+    "uq": "uq_%(table_name)s_%(column_0_N_name)s",
+    "ck": "ck_%(table_name)s_%(constraint_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+
+class Base(DeclarativeBase):
+    metadata = MetaData(naming_convention=NAMING_CONVENTION)
+    type_annotation_map: ClassVar[dict[Any, Any]] = {
+        datetime: UTCDateTime(),
+        dict[str, Any]: JSON,
+        list[Any]: JSON,
+    }
+
+
+def _id(prefix: str) -> str:
+    import secrets
+
+    return f"{prefix}_{secrets.token_hex(8)}"
+
+
+def new_trial_id() -> str:
+    return _id("t")
+
+
+def new_query_id() -> str:
+    return _id("q")
+
+
+def new_candidate_id() -> str:
+    return _id("c")
+
+
+class AdminToken(Base):
+    """A researcher token; only its SHA-256 is stored."""
+
+    __tablename__ = "admin_tokens"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(100))
+    token_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    last_used_at: Mapped[datetime | None]
+    revoked_at: Mapped[datetime | None]
+
+
+class Study(Base):
+    __tablename__ = "studies"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(200))
+    protocol_name: Mapped[str] = mapped_column(String(64))
+    protocol_source: Mapped[str] = mapped_column(String(255))
+    protocol_yaml: Mapped[str] = mapped_column(Text)
+    # The validated protocol as JSON: what the server runs from (the YAML file
+    # may be edited later; a study keeps the version it was created with).
+    protocol: Mapped[dict[str, Any]]
+    seed: Mapped[int] = mapped_column(BigInteger)
+    # domain name -> fingerprint of its feature matrix at creation
+    domains: Mapped[dict[str, Any]]
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    # Bumped by every participant creation: serialises condition assignment.
+    version: Mapped[int] = mapped_column(default=0)
+
+
+class Participant(Base):
+    __tablename__ = "participants"
+    __table_args__ = (
+        UniqueConstraint("study_id", "label"),
+        UniqueConstraint("study_id", "number"),
+    )
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id"), index=True)
+    number: Mapped[int]  # 0-based creation order within the study
+    label: Mapped[str] = mapped_column(String(100))
+    # Kept in clear (unlike researcher tokens): it is re-issued in the
+    # participant's link whenever the researcher lists participants, and it
+    # only grants access to that participant's own session.
+    token: Mapped[str] = mapped_column(String(64), unique=True)
+    condition_index: Mapped[int | None]
+    condition_key: Mapped[str] = mapped_column(Text)
+    condition_order: Mapped[dict[str, Any]]
+    step: Mapped[str] = mapped_column(String(20), default="consent")
+    trial_position: Mapped[int] = mapped_column(default=0)  # current trial (0-based overall)
+    consented_at: Mapped[datetime | None]
+    consent_declined_at: Mapped[datetime | None]
+    instructions_done_at: Mapped[datetime | None]
+    completed_at: Mapped[datetime | None]
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    last_seen_at: Mapped[datetime | None]
+    # Optimistic concurrency: every change of this participant's state bumps it
+    # with `UPDATE ... WHERE version = <read>`, so two requests (or two server
+    # processes) can never both apply a change computed from the same state.
+    version: Mapped[int] = mapped_column(default=0)
+
+
+class Trial(Base):
+    __tablename__ = "trials"
+    __table_args__ = (UniqueConstraint("participant_id", "position"),)
+
+    id: Mapped[str] = mapped_column(String(24), primary_key=True, default=new_trial_id)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    position: Mapped[int]  # 0-based over the participant's whole session
+    block_position: Mapped[int]  # 0-based position of the block in this participant's order
+    block_name: Mapped[str] = mapped_column(String(64))
+    trial_index: Mapped[int]  # 0-based within the block ("Trial 1" is index 0)
+    algorithm: Mapped[str] = mapped_column(String(32))
+    variant: Mapped[str] = mapped_column(String(64))
+    domain: Mapped[str] = mapped_column(String(64))
+    seed: Mapped[int] = mapped_column(BigInteger)
+    status: Mapped[str] = mapped_column(String(16), default="pending")  # pending|active|finished
+    iterations: Mapped[int] = mapped_column(default=0)  # rankings received
+    started_at: Mapped[datetime | None]
+    finished_at: Mapped[datetime | None]
+    finish_reason: Mapped[str | None] = mapped_column(String(32))  # participant|max_iterations
+    favorite_candidate_id: Mapped[str | None] = mapped_column(String(24))
+    favorite_trajectory_id: Mapped[int | None]
+    belief_mean: Mapped[list[Any] | None]  # posterior mean after the latest ranking
+    predicted_best: Mapped[int | None]  # argmax of features @ belief_mean
+    questionnaire_done_at: Mapped[datetime | None]
+    # Bumped with every write of the optimizer state (see OptimizerStatePart).
+    state_version: Mapped[int] = mapped_column(default=0)
+
+
+class Query(Base):
+    __tablename__ = "queries"
+    __table_args__ = (UniqueConstraint("trial_id", "iteration"),)
+
+    id: Mapped[str] = mapped_column(String(24), primary_key=True, default=new_query_id)
+    trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"), index=True)
+    iteration: Mapped[int]  # rankings the trial had received when this query was made
+    # The generator's query in feature space (k x d) before projection.
+    points: Mapped[list[Any]]
+    status: Mapped[str] = mapped_column(String(16), default="pending")  # pending|answered|closed
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class Candidate(Base):
+    __tablename__ = "candidates"
+    __table_args__ = (UniqueConstraint("query_id", "position"),)
+
+    id: Mapped[str] = mapped_column(String(24), primary_key=True, default=new_candidate_id)
+    query_id: Mapped[str] = mapped_column(ForeignKey("queries.id"), index=True)
+    position: Mapped[int]  # order of display
+    trajectory_id: Mapped[int]  # row of the domain's feature matrix
+    features: Mapped[list[Any]]  # that row, as shown and as told to the optimizer
+
+
+class Ranking(Base):
+    """One ranking response, exactly as received. Never updated."""
+
+    __tablename__ = "rankings"
+    __table_args__ = (UniqueConstraint("participant_id", "client_event_id"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"), index=True)
+    query_id: Mapped[str] = mapped_column(ForeignKey("queries.id"), unique=True)
+    iteration: Mapped[int]
+    client_event_id: Mapped[str] = mapped_column(String(100))
+    ranking: Mapped[list[Any]]  # candidate ids, most preferred first
+    plays: Mapped[dict[str, Any]]  # candidate id -> times played (as the client counted)
+    elapsed_ms: Mapped[int | None] = mapped_column(BigInteger)
+    received_at: Mapped[datetime] = mapped_column(default=utcnow)
+    belief_mean: Mapped[list[Any]]  # posterior mean after this ranking
+    predicted_best: Mapped[int]
+    # The session document returned for this ranking: a resubmission with the
+    # same client_event_id gets exactly this answer back.
+    answer: Mapped[dict[str, Any]]
+
+
+class OptimizerStatePart(Base):
+    """The latest optimizer state of a trial, one row per top-level part of its state dict.
+
+    Only parts whose content changed are rewritten (the belief's particles,
+    for instance, are written once), each compressed; see docs/server.md.
+    """
+
+    __tablename__ = "optimizer_state_parts"
+
+    trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"), primary_key=True)
+    name: Mapped[str] = mapped_column(String(64), primary_key=True)  # e.g. belief.particles
+    digest: Mapped[str] = mapped_column(String(32))
+    data: Mapped[bytes] = mapped_column(LargeBinary)  # zlib-compressed JSON of the part
+    updated_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class PlayEvent(Base):
+    __tablename__ = "play_events"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"), index=True)
+    query_id: Mapped[str | None] = mapped_column(String(24))
+    iteration: Mapped[int]
+    kind: Mapped[str] = mapped_column(String(16))  # candidate|favorite|predicted_best
+    candidate_id: Mapped[str | None] = mapped_column(String(24))
+    trajectory_id: Mapped[int]
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class FavoriteEvent(Base):
+    __tablename__ = "favorite_events"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"), index=True)
+    query_id: Mapped[str | None] = mapped_column(String(24))
+    iteration: Mapped[int]
+    candidate_id: Mapped[str | None] = mapped_column(String(24))  # None: favorite cleared
+    trajectory_id: Mapped[int | None]
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class PredictedBestView(Base):
+    __tablename__ = "predicted_best_views"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"), index=True)
+    iteration: Mapped[int]
+    trajectory_id: Mapped[int]
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class QuestionnaireAnswer(Base):
+    __tablename__ = "questionnaire_answers"
+    __table_args__ = (UniqueConstraint("trial_id", "item_id"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"), index=True)
+    item_id: Mapped[str] = mapped_column(String(64))
+    construct: Mapped[str] = mapped_column(String(64))
+    display_position: Mapped[int]  # where the item was shown (items may be shuffled)
+    value: Mapped[int]
+    submitted_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class BlockRankingAnswer(Base):
+    __tablename__ = "block_ranking_answers"
+    __table_args__ = (
+        UniqueConstraint("participant_id", "block_position", "position"),
+        Index("ix_block_ranking_answers_trial", "trial_id", unique=True),
+    )
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    block_position: Mapped[int]
+    block_name: Mapped[str] = mapped_column(String(64))
+    trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"))
+    position: Mapped[int]  # 0 = most preferred
+    submitted_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+__all__ = [
+    "AdminToken",
+    "Base",
+    "BlockRankingAnswer",
+    "Candidate",
+    "FavoriteEvent",
+    "OptimizerStatePart",
+    "Participant",
+    "PlayEvent",
+    "PredictedBestView",
+    "QuestionnaireAnswer",
+    "Ranking",
+    "Study",
+    "Trial",
+]

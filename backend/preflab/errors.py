@@ -1,0 +1,120 @@
+"""Errors of the study server, as types.
+
+Services raise these; one handler in :mod:`preflab.api.errors` turns them into
+HTTP responses, so a service never needs to know about HTTP and a route never
+needs a ``try``. Each class carries the status it maps to and a stable
+machine-readable ``code`` that clients can branch on (the human ``message``
+may change wording; the code does not).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+
+class PrefLabError(Exception):
+    """Base class: a failure with a message meant for the person who caused it."""
+
+    status_code: ClassVar[int] = 400
+    code: ClassVar[str] = "bad_request"
+
+    def __init__(self, message: str, *, extra: dict[str, Any] | None = None) -> None:
+        super().__init__(message)
+        self.message = message
+        # Extra fields merged into the JSON error body (e.g. the current session
+        # document on a participant conflict, so the client can re-render).
+        self.extra: dict[str, Any] = dict(extra or {})
+
+    def body(self) -> dict[str, Any]:
+        return {"detail": self.message, "code": self.code, **self.extra}
+
+
+class NotFound(PrefLabError):
+    status_code = 404
+    code = "not_found"
+
+
+class Unauthorized(PrefLabError):
+    status_code = 401
+    code = "unauthorized"
+
+
+class Conflict(PrefLabError):
+    """The request is well formed but does not fit the current state."""
+
+    status_code = 409
+    code = "conflict"
+
+
+class WrongStep(Conflict):
+    """A participant action that belongs to another step of the study."""
+
+    code = "wrong_step"
+
+
+class StaleQuery(Conflict):
+    """A ranking for a query that is no longer the pending one."""
+
+    code = "stale_query"
+
+
+class TooEarlyToFinish(Conflict):
+    code = "too_early_to_finish"
+
+
+class ConcurrentUpdate(Conflict):
+    """Another request for the same participant kept winning the race."""
+
+    code = "concurrent_update"
+
+
+class InvalidInput(PrefLabError):
+    """Input that can never be valid, whatever the state (HTTP 422)."""
+
+    status_code = 422
+    code = "invalid_input"
+
+
+class InvalidRanking(InvalidInput):
+    code = "invalid_ranking"
+
+
+class InvalidAnswers(InvalidInput):
+    code = "invalid_answers"
+
+
+class ProtocolError(InvalidInput):
+    """A protocol file that does not validate; the message names file and field."""
+
+    code = "invalid_protocol"
+
+    def __init__(self, message: str, *, source: str, problems: list[dict[str, str]]) -> None:
+        super().__init__(message, extra={"source": source, "problems": problems})
+        self.source = source
+        self.problems = problems
+
+
+class DomainError(InvalidInput):
+    """A domain file that cannot be used, or a reference to a missing domain."""
+
+    code = "invalid_domain"
+
+
+class DomainChanged(PrefLabError):
+    """A study's domain file no longer holds the data the study was created with."""
+
+    status_code = 409
+    code = "domain_changed"
+
+
+class ConfigurationError(PrefLabError):
+    """The server cannot start (or a command cannot run) with these settings."""
+
+    status_code = 500
+    code = "configuration_error"
+
+
+class DatabaseNotReady(ConfigurationError):
+    """The database schema is not at the revision this code needs."""
+
+    code = "database_not_ready"

@@ -1,0 +1,57 @@
+"""Server settings, read from ``PREFLAB_*`` environment variables.
+
+A :class:`Settings` object is built explicitly (by ``preflab serve`` or a test)
+and handed to :func:`preflab.app.create_app`; nothing reads the environment at
+import time. The defaults run on a laptop: SQLite under ``var/``, protocols in
+``study_protocols/``, the front end from ``frontend/dist``. Relative paths are
+taken relative to the working directory the server starts in.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+DEFAULT_DATABASE_URL = "sqlite:///var/preflab.db"
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="PREFLAB_", extra="ignore")
+
+    database_url: str = Field(
+        DEFAULT_DATABASE_URL,
+        description="SQLAlchemy URL: sqlite:///path.db or postgresql+psycopg://user@host/db",
+    )
+    admin_token: SecretStr | None = Field(
+        None, description="A researcher token accepted besides those made by `preflab admin`"
+    )
+    dev: bool = Field(False, description="Development mode: allows running with a generated token")
+    auto_migrate: bool = Field(
+        True, description="Apply Alembic migrations on start (else refuse an outdated database)"
+    )
+    protocols_dir: Path = Field(Path("study_protocols"), description="Protocol YAML files")
+    domains_dir: Path = Field(Path("var/domains"), description="Domain .npz files to register")
+    frontend_dist: Path = Field(Path("frontend/dist"), description="The built front end")
+    clips_enabled: bool = Field(True, description="Serve robot clips when the renderer is present")
+    clip_cache_dir: Path = Field(Path("var/clips"), description="Rendered clip cache")
+    clip_jobs: int = Field(2, ge=1, description="Clip rendering worker processes")
+    public_url: str | None = Field(
+        None, description="Base URL put in participant links (default: the request's own)"
+    )
+    optimizer_cache_size: int = Field(
+        64, ge=0, description="Live optimizer states kept in memory per process (0 = none)"
+    )
+    submit_retries: int = Field(
+        8, ge=1, description="Attempts for a participant write that races another process"
+    )
+
+    @field_validator("public_url")
+    @classmethod
+    def _strip_slash(cls, value: str | None) -> str | None:
+        return value.rstrip("/") if value else value
+
+    @property
+    def is_sqlite(self) -> bool:
+        return self.database_url.startswith("sqlite")
