@@ -1,0 +1,77 @@
+"""Researcher tokens: created by `preflab admin create-token`, stored as SHA-256 hashes."""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import secrets
+from typing import Any
+
+from preflab.db.engine import Database
+from preflab.db.models import AdminToken
+from preflab.db.types import utcnow
+from preflab.errors import NotFound, Unauthorized
+from preflab.settings import Settings
+from sqlalchemy import func, select
+
+TOKEN_PREFIX = "pfl_"
+
+
+def hash_token(token: str) -> str:
+    return hashlib.sha256(token.encode("utf-8")).hexdigest()
+
+
+def new_token() -> str:
+    return TOKEN_PREFIX + secrets.token_urlsafe(32)
+
+
+def create_admin_token(*, db: Database, name: str) -> tuple[int, str]:
+    """A new researcher token; the clear token is returned once and never stored."""
+    token = new_token()
+    with db.write() as s:
+        row = AdminToken(name=name, token_hash=hash_token(token), created_at=utcnow())
+        s.add(row)
+        s.flush()
+        return row.id, token
+
+
+def list_admin_tokens(*, db: Database) -> list[dict[str, Any]]:
+    with db.read() as s:
+        rows = s.scalars(select(AdminToken).order_by(AdminToken.id))
+        return [
+            {"id": r.id, "name": r.name, "created_at": r.created_at, "revoked_at": r.revoked_at}
+            for r in rows
+        ]
+
+
+def revoke_admin_token(*, db: Database, token_id: int) -> None:
+    with db.write() as s:
+        row = s.get(AdminToken, token_id)
+        if row is None:
+            raise NotFound(f"no researcher token with id {token_id}")
+        if row.revoked_at is None:
+            row.revoked_at = utcnow()
+
+
+def count_active_tokens(*, db: Database) -> int:
+    with db.read() as s:
+        return int(
+            s.scalar(select(func.count(AdminToken.id)).where(AdminToken.revoked_at.is_(None))) or 0
+        )
+
+
+def verify_researcher(*, db: Database, settings: Settings, token: str | None) -> None:
+    """Accept the configured token or any unrevoked stored one; else :class:`Unauthorized`."""
+    if not token:
+        raise Unauthorized("researcher endpoints need 'Authorization: Bearer <token>'")
+    configured = settings.admin_token.get_secret_value() if settings.admin_token else None
+    if configured and hmac.compare_digest(token.encode(), configured.encode()):
+        return
+    with db.read() as s:
+        found = s.scalar(
+            select(AdminToken.id).where(
+                AdminToken.token_hash == hash_token(token), AdminToken.revoked_at.is_(None)
+            )
+        )
+    if found is None:
+        raise Unauthorized("the researcher token is not valid (unknown or revoked)")

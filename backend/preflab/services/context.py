@@ -1,0 +1,92 @@
+"""What the services share within one server process."""
+
+from __future__ import annotations
+
+import logging
+import threading
+import weakref
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+from preflab.db.engine import Database
+from preflab.db.models import Study
+from preflab.domains import Domain, DomainRegistry
+from preflab.errors import DomainChanged
+from preflab.protocols import Protocol
+from preflab.services.clips import ClipProvider, clip_url
+from preflab.services.optimizer import OptimizerCache
+from preflab.settings import Settings
+
+log = logging.getLogger(__name__)
+
+
+class ParticipantLocks:
+    """One lock per participant within this process.
+
+    Two requests of the same participant (a double click, a retry) then wait
+    for each other instead of both computing a step that only one can commit.
+    Correctness across processes does not rest on this lock but on the
+    participant's version column (see services.session).
+    """
+
+    def __init__(self) -> None:
+        self._locks: weakref.WeakValueDictionary[str, threading.Lock] = (
+            weakref.WeakValueDictionary()
+        )
+        self._guard = threading.Lock()
+
+    @contextmanager
+    def hold(self, key: str) -> Iterator[None]:
+        """Hold the lock of the participant with this token."""
+        with self._guard:
+            lock = self._locks.get(key)
+            if lock is None:
+                lock = threading.Lock()
+                self._locks[key] = lock
+        with lock:
+            yield
+
+
+@dataclass
+class ServerContext:
+    settings: Settings
+    db: Database
+    domains: DomainRegistry
+    clips: ClipProvider | None = None
+    optimizers: OptimizerCache = field(default_factory=lambda: OptimizerCache(64))
+    locks: ParticipantLocks = field(default_factory=ParticipantLocks)
+    _protocols: dict[int, Protocol] = field(default_factory=dict)
+
+    def protocol_of(self, study: Study) -> Protocol:
+        """The study's protocol (parsed once per process; a study's protocol never changes)."""
+        protocol = self._protocols.get(study.id)
+        if protocol is None:
+            protocol = Protocol.model_validate(study.protocol)
+            self._protocols[study.id] = protocol
+        return protocol
+
+    def domain_of(self, study: Study, name: str) -> Domain:
+        """A domain of the study, checked to hold the data the study was created with."""
+        domain = self.domains.get(name)
+        expected = study.domains.get(name)
+        if expected is not None and expected != domain.fingerprint:
+            raise DomainChanged(
+                f"domain {name!r} has changed since study {study.id} was created "
+                f"(fingerprint {domain.fingerprint}, expected {expected}); restore the "
+                "original domain file to continue this study"
+            )
+        return domain
+
+    def clip_url(self, domain: Domain, variant: str, trajectory_id: int) -> str | None:
+        if self.clips is None or not domain.has_clips:
+            return None
+        return clip_url(domain.name, variant, trajectory_id)
+
+    def prefetch(self, domain: Domain, variant: str, trajectory_ids: list[int]) -> None:
+        if self.clips is None or not domain.has_clips:
+            return
+        try:
+            self.clips.prefetch(domain.name, variant, trajectory_ids)
+        except Exception:  # a failed prefetch only means the clip renders on request
+            log.exception("clip prefetch failed for %s/%s %s", domain.name, variant, trajectory_ids)

@@ -1,0 +1,109 @@
+"""Checking a study's stored optimizer states against a replay from the trial seeds.
+
+The stored rankings fully determine each trial: rebuilding its generator and
+belief from the trial seed and telling them the stored rankings in order must
+reproduce every stored query and, bit for bit, the stored latest state.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+from preflab.db.models import Candidate, Participant, Query, Ranking, Study, Trial
+from preflab.errors import NotFound
+from preflab.services.context import ServerContext
+from preflab.services.optimizer import join_parts, replay
+from preflab.services.session import load_state_parts
+from sqlalchemy import select
+
+
+def verify_trial(*, ctx: ServerContext, trial_id: str) -> dict[str, Any]:
+    """Replay one trial; report whether its queries and stored state match."""
+    with ctx.db.read() as s:
+        trial = s.get(Trial, trial_id)
+        if trial is None:
+            raise NotFound(f"no trial {trial_id!r}")
+        participant = s.get(Participant, trial.participant_id)
+        assert participant is not None
+        study = s.get(Study, participant.study_id)
+        assert study is not None
+        protocol = ctx.protocol_of(study)
+        queries = list(
+            s.scalars(select(Query).where(Query.trial_id == trial.id).order_by(Query.iteration))
+        )
+        shown = {
+            q.id: [
+                c.trajectory_id
+                for c in s.scalars(
+                    select(Candidate).where(Candidate.query_id == q.id).order_by(Candidate.position)
+                )
+            ]
+            for q in queries
+        }
+        positions = {
+            q.id: {
+                c.id: c.position
+                for c in s.scalars(select(Candidate).where(Candidate.query_id == q.id))
+            }
+            for q in queries
+        }
+        rankings = list(
+            s.scalars(
+                select(Ranking).where(Ranking.trial_id == trial.id).order_by(Ranking.iteration)
+            )
+        )
+        stored = load_state_parts(s, trial.id)
+    report: dict[str, Any] = {
+        "trial_id": trial_id,
+        "algorithm": trial.algorithm,
+        "n_queries": len(queries),
+        "n_rankings": len(rankings),
+    }
+    if not queries:
+        report.update(match=True, problems=[])
+        return report
+    domain = ctx.domain_of(study, trial.domain)
+    replayed = replay(
+        algorithm=trial.algorithm,
+        dim=domain.dim,
+        settings=protocol.optimizer,
+        seed=trial.seed,
+        features=domain.features,
+        rankings=[[positions[r.query_id][cid] for cid in r.ranking] for r in rankings],
+        n_queries=len(queries),
+    )
+    problems = []
+    for q, items in zip(queries, replayed.queries, strict=True):
+        if shown[q.id] != items:
+            problems.append(f"query {q.iteration}: stored items {shown[q.id]}, replay {items}")
+        if not np.array_equal(np.asarray(q.points), np.asarray(replayed.points[q.iteration])):
+            problems.append(f"query {q.iteration}: stored generator points differ from the replay")
+    stored_state = join_parts({name: data for name, (_, data) in stored.items()})
+    replay_state = json.loads(json.dumps(replayed.optimizer.state_dicts()))
+    for owner in ("generator", "belief"):
+        if stored_state.get(owner) != replay_state[owner]:
+            keys = sorted(
+                k
+                for k in set(stored_state.get(owner, {})) | set(replay_state[owner])
+                if stored_state.get(owner, {}).get(k) != replay_state[owner].get(k)
+            )
+            problems.append(f"stored {owner} state differs from the replay in {keys}")
+    report.update(match=not problems, problems=problems)
+    return report
+
+
+def verify_study(*, ctx: ServerContext, study_id: int) -> list[dict[str, Any]]:
+    with ctx.db.read() as s:
+        if s.get(Study, study_id) is None:
+            raise NotFound(f"no study with id {study_id}")
+        trial_ids = list(
+            s.scalars(
+                select(Trial.id)
+                .join(Participant, Trial.participant_id == Participant.id)
+                .where(Participant.study_id == study_id, Trial.status != "pending")
+                .order_by(Participant.number, Trial.position)
+            )
+        )
+    return [verify_trial(ctx=ctx, trial_id=t) for t in trial_ids]
