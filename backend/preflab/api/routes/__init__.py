@@ -1,0 +1,1 @@
+"""API routers: participant v1, researcher v1, clips, the front end."""

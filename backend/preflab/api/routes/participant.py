@@ -1,0 +1,119 @@
+"""Participant API v1. Auth: the token of the participant's link in ``X-Participant-Token``.
+
+Every route is a plain ``def``: FastAPI runs it in its thread pool, so the
+optimizer work inside a ranking submit never blocks the event loop.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+
+from preflab.api.deps import ContextDep, ParticipantToken
+from preflab.api.schemas.participant import (
+    BlockRankingIn,
+    ConflictBody,
+    ConsentIn,
+    ErrorBody,
+    FavoriteIn,
+    PlayIn,
+    PlayOut,
+    PredictedBestOut,
+    QuestionnaireIn,
+    RankingIn,
+    SessionDocument,
+)
+from preflab.services import session
+
+_ERRORS: dict[int | str, dict[str, Any]] = {
+    401: {"model": ErrorBody, "description": "missing or unknown participant token"},
+    409: {
+        "model": ConflictBody,
+        "description": "not possible at this step; the body carries the current session document",
+    },
+    422: {"model": ErrorBody, "description": "the request names the problem"},
+}
+
+router = APIRouter(prefix="/api/v1/session", tags=["participant"], responses=_ERRORS)
+
+
+@router.get("", response_model=SessionDocument)
+def get_session(ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+    """The participant's current step and everything needed to show it."""
+    return session.get_session(ctx=ctx, token=token)
+
+
+@router.post("/consent", response_model=SessionDocument)
+def consent(body: ConsentIn, ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+    """Agree (continue to the instructions) or decline (the session ends)."""
+    return session.give_consent(ctx=ctx, token=token, agree=body.agree)
+
+
+@router.post("/instructions/done", response_model=SessionDocument)
+def instructions_done(ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+    """Confirm the instructions; the first trial begins."""
+    return session.finish_instructions(ctx=ctx, token=token)
+
+
+@router.post("/rankings", response_model=SessionDocument)
+def submit_ranking(body: RankingIn, ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+    """Rank the pending query (most preferred first); returns the next session document.
+
+    Resending the same ``client_event_id`` returns the same answer and changes
+    nothing. A ``query_id`` that is not the pending query gives 409 with the
+    current session document.
+    """
+    return session.submit_ranking(
+        ctx=ctx,
+        token=token,
+        query_id=body.query_id,
+        ranking=body.ranking,
+        client_event_id=body.client_event_id,
+        plays=body.plays,
+        elapsed_ms=body.elapsed_ms,
+    )
+
+
+@router.post("/plays", response_model=PlayOut, status_code=201)
+def log_play(body: PlayIn, ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+    """Log that a clip was played: a candidate, the favorite or the predicted best."""
+    return session.log_play(
+        ctx=ctx,
+        token=token,
+        kind=body.kind,
+        candidate_id=body.candidate_id,
+        trajectory_id=body.trajectory_id,
+    )
+
+
+@router.post("/favorite", response_model=SessionDocument)
+def set_favorite(body: FavoriteIn, ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+    """Mark a candidate of the current query as the favorite (replacing any earlier one)."""
+    return session.set_favorite(ctx=ctx, token=token, candidate_id=body.candidate_id)
+
+
+@router.get("/predicted-best", response_model=PredictedBestOut)
+def predicted_best(ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+    """The item with the highest estimated reward under the current belief (the view is logged)."""
+    return session.view_predicted_best(ctx=ctx, token=token)
+
+
+@router.post("/finish-trial", response_model=SessionDocument)
+def finish_trial(ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+    """End the current trial (allowed once it has min_iterations rankings; else 409)."""
+    return session.finish_trial(ctx=ctx, token=token)
+
+
+@router.post("/questionnaire", response_model=SessionDocument)
+def questionnaire(
+    body: QuestionnaireIn, ctx: ContextDep, token: ParticipantToken
+) -> dict[str, Any]:
+    """Answer every item of the trial's questionnaire."""
+    return session.answer_questionnaire(ctx=ctx, token=token, answers=body.answers)
+
+
+@router.post("/block-ranking", response_model=SessionDocument)
+def block_ranking(body: BlockRankingIn, ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+    """Rank the block's trials (their ids, most preferred first)."""
+    return session.rank_block(ctx=ctx, token=token, ranking=body.ranking)

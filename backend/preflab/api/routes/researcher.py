@@ -1,0 +1,138 @@
+"""Researcher API v1. Auth: ``Authorization: Bearer <researcher token>``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, Depends, Path
+from fastapi.responses import Response
+
+from preflab.api.deps import BaseUrl, ContextDep, require_researcher
+from preflab.api.schemas.participant import ErrorBody
+from preflab.api.schemas.researcher import (
+    DomainDetail,
+    DomainPublic,
+    ParticipantProgress,
+    ParticipantPublic,
+    ParticipantsCreate,
+    ProtocolFile,
+    StudyCreate,
+    StudyDetail,
+    StudyPublic,
+    StudySummary,
+    Timeline,
+)
+from preflab.services import export, studies, summary
+
+_ERRORS: dict[int | str, dict[str, Any]] = {
+    401: {"model": ErrorBody, "description": "missing or invalid researcher token"},
+    404: {"model": ErrorBody, "description": "no such study, participant, domain or table"},
+    422: {"model": ErrorBody, "description": "the request names the problem"},
+}
+
+router = APIRouter(
+    prefix="/api/v1",
+    tags=["researcher"],
+    dependencies=[Depends(require_researcher)],
+    responses=_ERRORS,
+)
+
+TableName = Path(description="one of: " + ", ".join(export.TABLE_NAMES))
+
+
+@router.get("/protocols", response_model=list[ProtocolFile])
+def list_protocols(ctx: ContextDep) -> list[dict[str, Any]]:
+    """Protocol files in the protocols folder, each with its validation result."""
+    return studies.list_protocols(ctx=ctx)
+
+
+@router.post("/studies", response_model=StudyPublic, status_code=201)
+def create_study(body: StudyCreate, ctx: ContextDep) -> dict[str, Any]:
+    """Create a study from a protocol file name or protocol YAML (validated first)."""
+    return studies.create_study(ctx=ctx, protocol=body.protocol, name=body.name)
+
+
+@router.get("/studies", response_model=list[StudyPublic])
+def list_studies(ctx: ContextDep) -> list[dict[str, Any]]:
+    """All studies, with participant counts per step."""
+    return studies.list_studies(ctx=ctx)
+
+
+@router.get("/studies/{study_id}", response_model=StudyDetail)
+def get_study(study_id: int, ctx: ContextDep, base: BaseUrl) -> dict[str, Any]:
+    """A study with each participant's progress and the fill of each condition order."""
+    return studies.get_study(ctx=ctx, study_id=study_id, base_url=base)
+
+
+@router.post(
+    "/studies/{study_id}/participants", response_model=list[ParticipantPublic], status_code=201
+)
+def create_participants(
+    study_id: int, body: ParticipantsCreate, ctx: ContextDep, base: BaseUrl
+) -> list[dict[str, Any]]:
+    """Create participants (counterbalanced, least-filled condition first); a label that
+    already exists returns that participant."""
+    return studies.create_participants(
+        ctx=ctx, study_id=study_id, count=body.count, labels=body.labels, base_url=base
+    )
+
+
+@router.get("/studies/{study_id}/participants", response_model=list[ParticipantProgress])
+def list_participants(study_id: int, ctx: ContextDep, base: BaseUrl) -> list[dict[str, Any]]:
+    """The study's participants with their links and progress."""
+    return studies.list_participants(ctx=ctx, study_id=study_id, base_url=base)
+
+
+@router.get("/studies/{study_id}/participants/{participant_id}/timeline", response_model=Timeline)
+def participant_timeline(study_id: int, participant_id: int, ctx: ContextDep) -> dict[str, Any]:
+    """Everything one participant did, in time order."""
+    return summary.participant_timeline(ctx=ctx, study_id=study_id, participant_id=participant_id)
+
+
+@router.get("/studies/{study_id}/summary", response_model=StudySummary)
+def study_summary(study_id: int, ctx: ContextDep) -> dict[str, Any]:
+    """Per algorithm: estimated reward of ranked queries by iteration, questionnaire
+    constructs and end-of-block rank (paper coding), each as mean, standard error and n."""
+    return summary.study_summary(ctx=ctx, study_id=study_id)
+
+
+@router.get(
+    "/studies/{study_id}/export/{table}.csv",
+    response_class=Response,
+    responses={200: {"content": {"text/csv": {}}}},
+)
+def export_table(study_id: int, ctx: ContextDep, table: str = TableName) -> Response:
+    """One table of the study's data as CSV (see data_dictionary.md in the zip)."""
+    text = export.export_table(ctx=ctx, study_id=study_id, table=table)
+    return Response(
+        text,
+        media_type="text/csv; charset=utf-8",
+        headers={"Content-Disposition": f'attachment; filename="study-{study_id}-{table}.csv"'},
+    )
+
+
+@router.get(
+    "/studies/{study_id}/export.zip",
+    response_class=Response,
+    responses={200: {"content": {"application/zip": {}}}},
+)
+def export_zip(study_id: int, ctx: ContextDep) -> Response:
+    """All tables, data_dictionary.md, the protocol file and study.json in one zip."""
+    data = export.export_zip(ctx=ctx, study_id=study_id)
+    return Response(
+        data,
+        media_type="application/zip",
+        headers={"Content-Disposition": f'attachment; filename="study-{study_id}.zip"'},
+    )
+
+
+@router.get("/domains", response_model=list[DomainPublic])
+def list_domains(ctx: ContextDep) -> list[dict[str, Any]]:
+    """Registered domains (files and built-in synthetic ones)."""
+    return studies.list_domains(ctx=ctx)
+
+
+@router.get("/domains/{name}", response_model=DomainDetail)
+def get_domain(name: str, ctx: ContextDep) -> dict[str, Any]:
+    """A domain with its feature matrix (row i = trajectory_id i)."""
+    return studies.get_domain(ctx=ctx, name=name)

@@ -1,0 +1,203 @@
+"""Wire schemas of the participant API v1 (fixed: other clients rely on these names)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr
+
+Step = Literal["consent", "instructions", "ranking", "questionnaire", "block_ranking", "done"]
+
+
+class _Out(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class _In(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+# ------------------------------------------------------------ session document
+
+
+class StudyInfo(_Out):
+    title: str
+
+
+class PageText(_Out):
+    title: str
+    text: str = Field(description="Markdown-like plain text; paragraphs separated by blank lines")
+    button_label: str
+
+
+class ConsentPage(PageText):
+    decline_label: str
+
+
+class BlockInfo(_Out):
+    index: int = Field(description="0-based position of the block in this participant's order")
+    name: str
+    title: str
+    description: str
+    n_blocks: int
+    n_trials: int = Field(description="trials in this block")
+
+
+class TrialInfo(_Out):
+    id: str
+    index: int = Field(description="0-based position of the trial within its block")
+    label: str = Field(description="how to name the trial to the participant, e.g. 'Trial 1'")
+    variant: str
+    prompt: str = Field(description="what the participant is asked to rank for this variant")
+    domain: str
+    iteration: int = Field(description="rankings submitted so far in this trial")
+    min_iterations: int
+    max_iterations: int
+    can_finish: bool = Field(description="whether 'finish' is allowed now")
+
+
+class CandidateOut(_Out):
+    id: str = Field(description="opaque candidate id, used in rankings, plays and favorites")
+    trajectory_id: int = Field(description="row of the domain's feature matrix")
+    clip_url: str | None = Field(description="the clip of this item; null without clips")
+
+
+class QueryOut(_Out):
+    id: str
+    candidates: list[CandidateOut]
+
+
+class FavoriteOut(_Out):
+    candidate_id: str | None
+    trajectory_id: int
+    clip_url: str | None
+
+
+class QuestionnaireItem(_Out):
+    id: str
+    text: str
+    # `construct` on the wire (the attribute name avoids BaseModel.construct).
+    construct_name: str = Field(alias="construct")
+
+
+class ScaleLabel(_Out):
+    value: int
+    label: str
+
+
+class Scale(_Out):
+    min: int
+    max: int
+    labels: list[ScaleLabel] = Field(description="anchor labels for some scale values")
+
+
+class QuestionnaireOut(_Out):
+    trial_id: str
+    title: str
+    prompt: str
+    items: list[QuestionnaireItem]
+    scale: Scale
+
+
+class BlockRankingTrial(_Out):
+    id: str
+    label: str
+
+
+class BlockRankingOut(_Out):
+    title: str
+    prompt: str
+    trials: list[BlockRankingTrial]
+
+
+class Completion(_Out):
+    status: Literal["completed", "declined"]
+    message: str
+    code: str | None
+    redirect_url: str | None
+
+
+class Progress(_Out):
+    trials_completed: int
+    n_trials: int
+
+
+class SessionDocument(_Out):
+    """Everything the client shows at the participant's current step; fields of other steps are
+    null."""
+
+    step: Step
+    study: StudyInfo
+    consent: ConsentPage | None
+    instructions: PageText | None
+    block: BlockInfo | None
+    trial: TrialInfo | None
+    query: QueryOut | None
+    favorite: FavoriteOut | None
+    questionnaire: QuestionnaireOut | None
+    block_ranking: BlockRankingOut | None
+    completion: Completion | None
+    progress: Progress
+
+
+class ErrorBody(BaseModel):
+    detail: str
+    code: str
+
+
+class ConflictBody(ErrorBody):
+    """A 409 answer: besides detail and code, the fields of the current session document."""
+
+    model_config = ConfigDict(extra="allow")
+
+
+# ------------------------------------------------------------------- requests
+
+
+class ConsentIn(_In):
+    agree: bool
+
+
+class RankingIn(_In):
+    query_id: str
+    ranking: list[StrictStr] = Field(description="candidate ids, most preferred first")
+    client_event_id: str = Field(
+        min_length=1, max_length=100, description="a fresh UUID per ranking; resending it is safe"
+    )
+    plays: dict[str, StrictInt] = Field(
+        default_factory=dict, description="candidate id -> times played before submitting"
+    )
+    elapsed_ms: int | None = Field(None, ge=0, description="time from showing to submitting")
+
+
+class PlayIn(_In):
+    kind: Literal["candidate", "favorite", "predicted_best"]
+    candidate_id: str | None = None
+    trajectory_id: int | None = None
+
+
+class PlayOut(_Out):
+    id: int
+    kind: str
+    candidate_id: str | None
+    trajectory_id: int
+    iteration: int
+    created_at: datetime
+
+
+class FavoriteIn(_In):
+    candidate_id: str | None = Field(description="a candidate of the current query; null clears")
+
+
+class PredictedBestOut(_Out):
+    trajectory_id: int
+    clip_url: str | None
+
+
+class QuestionnaireIn(_In):
+    answers: dict[str, StrictInt] = Field(description="item id -> answer on the scale; all items")
+
+
+class BlockRankingIn(_In):
+    ranking: list[StrictStr] = Field(description="the block's trial ids, most preferred first")

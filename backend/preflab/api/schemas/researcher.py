@@ -1,0 +1,180 @@
+"""Wire schemas of the researcher API v1."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class _Out(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class _In(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class ProtocolFile(_Out):
+    file: str
+    name: str | None
+    title: str | None
+    description: str | None
+    error: str | None = Field(description="why the file cannot be used now, else null")
+
+
+class StudyCreate(_In):
+    protocol: str = Field(
+        description="a protocol file name in study_protocols/ (e.g. 'quick-pilot') or YAML text"
+    )
+    name: str | None = Field(None, description="the study's name (default: protocol title)")
+
+
+class BlockSummary(_Out):
+    name: str
+    title: str
+    domain: str
+    algorithms: list[str]
+    variants: list[str]
+
+
+class StudyPublic(_Out):
+    id: int
+    name: str
+    protocol_name: str
+    protocol_source: str
+    title: str
+    description: str
+    seed: int
+    created_at: datetime
+    counterbalancing: str
+    blocks: list[BlockSummary]
+    domains: dict[str, str] = Field(description="domain name -> fingerprint at creation")
+    n_participants: int
+    participants_by_step: dict[str, int]
+
+
+class ParticipantsCreate(_In):
+    count: int | None = Field(None, ge=1, le=1000)
+    labels: list[str] | None = Field(
+        None, description="labels for the participants; an existing label returns that participant"
+    )
+
+
+class ParticipantPublic(_Out):
+    id: int
+    label: str
+    token: str
+    url: str = Field(description="the participant's link")
+    condition_index: int | None
+    condition_key: str
+    condition_order: dict[str, Any]
+    created_at: datetime
+
+
+class ParticipantProgress(ParticipantPublic):
+    step: str
+    block_index: int | None
+    block_name: str | None
+    trial_id: str | None
+    trial_index: int | None
+    algorithm: str | None
+    variant: str | None
+    iteration: int | None
+    trials_completed: int
+    n_trials: int
+    consented_at: datetime | None
+    completed_at: datetime | None
+    last_seen_at: datetime | None
+
+
+class ConditionFill(_Out):
+    index: int | None
+    key: str
+    participants: int
+
+
+class StudyDetail(StudyPublic):
+    participants: list[ParticipantProgress]
+    conditions: list[ConditionFill]
+
+
+class DomainPublic(_Out):
+    name: str
+    dim: int
+    n_items: int
+    variants: list[str]
+    synthetic: bool
+    has_clips: bool
+    description: str
+    source: str
+    fingerprint: str
+
+
+class DomainDetail(DomainPublic):
+    metadata: dict[str, Any]
+    features: list[list[float]] = Field(description="n_items rows of dim features")
+
+
+class MeanSE(_Out):
+    mean: float | None
+    se: float | None = Field(description="standard error over participants; null for n < 2")
+    n: int = Field(description="participants contributing")
+
+
+class IterationReward(MeanSE):
+    iteration: int
+
+
+class ConstructScore(MeanSE):
+    # `construct` on the wire (the attribute name avoids BaseModel.construct).
+    construct_name: str = Field(alias="construct")
+
+
+class AlgorithmSummary(_Out):
+    algorithm: str
+    n_trials_started: int
+    n_trials_finished: int
+    reward_by_iteration: list[IterationReward]
+    likert: list[ConstructScore]
+    block_rank: MeanSE
+
+
+class StudySummary(_Out):
+    study_id: int
+    n_participants: int
+    n_completed: int
+    reward_definition: str
+    block_rank_coding: str
+    algorithms: list[AlgorithmSummary]
+
+
+class TimelineEvent(_Out):
+    at: datetime
+    kind: str = Field(
+        description="created, consent, instructions_done, trial_started, query_shown, ranking, "
+        "play, favorite, predicted_best, trial_finished, questionnaire, block_ranking, completed"
+    )
+    trial_id: str | None
+    trial_label: str | None
+    block_name: str | None
+    algorithm: str | None
+    variant: str | None
+    iteration: int | None
+    data: dict[str, Any]
+
+
+class Timeline(_Out):
+    participant_id: int
+    label: str
+    step: str
+    condition_key: str
+    events: list[TimelineEvent]
+
+
+class Health(_Out):
+    status: str
+    version: str
+    database: str
+    clips: bool

@@ -1,0 +1,111 @@
+"""The study server: :func:`create_app` builds the FastAPI application from a Settings object."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+from preflab import __version__
+from preflab.api.errors import install_error_handlers
+from preflab.api.routes import clips, participant, researcher
+from preflab.api.routes.frontend import mount_frontend
+from preflab.api.schemas.researcher import Health
+from preflab.db.engine import Database
+from preflab.db.migrate import ensure_schema
+from preflab.domains import DomainRegistry
+from preflab.errors import ConfigurationError
+from preflab.services.auth import count_active_tokens
+from preflab.services.clips import ClipProvider, load_clip_service
+from preflab.services.context import ServerContext
+from preflab.services.optimizer import OptimizerCache
+from preflab.settings import Settings
+
+log = logging.getLogger(__name__)
+
+DESCRIPTION = """\
+PrefLab runs human-in-the-loop preference-learning user studies: participants rank
+short clips of robot behaviours and a query algorithm (CMA-ES-IG, CMA-ES, Infogain)
+proposes new ones after every ranking.
+
+* **Participant API** (`/api/v1/session...`): authenticated by the token of the
+  participant's link in the `X-Participant-Token` header. Algorithm names never
+  appear in it.
+* **Researcher API** (everything else under `/api/v1`): `Authorization: Bearer <token>`
+  with a token from `preflab admin create-token` (or `PREFLAB_ADMIN_TOKEN`).
+* **Errors** are JSON `{"detail": "...", "code": "..."}`; 409 answers of the
+  participant API also carry the current session document.
+"""
+
+
+def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None) -> FastAPI:
+    """Build the server: migrate (or check) the database, register domains, wire the routes.
+
+    ``clip_provider`` replaces the robots package's clip service (used by tests).
+    Raises :class:`~preflab.errors.ConfigurationError` when the server must not start.
+    """
+    db = Database(settings.database_url)
+    try:
+        ensure_schema(db.engine, settings.database_url, auto_migrate=settings.auto_migrate)
+        if not settings.dev and settings.admin_token is None and count_active_tokens(db=db) == 0:
+            raise ConfigurationError(
+                "no researcher token is configured: set PREFLAB_ADMIN_TOKEN or create one with "
+                "`preflab admin create-token`, or start in development mode (--dev)"
+            )
+        domains = DomainRegistry(settings.domains_dir)
+    except BaseException:
+        db.dispose()
+        raise
+    clips_service = clip_provider
+    if clips_service is None and settings.clips_enabled:
+        clips_service = load_clip_service(
+            cache_dir=settings.clip_cache_dir,
+            domains_dir=settings.domains_dir,
+            jobs=settings.clip_jobs,
+        )
+    context = ServerContext(
+        settings=settings,
+        db=db,
+        domains=domains,
+        clips=clips_service if settings.clips_enabled or clip_provider else None,
+        optimizers=OptimizerCache(settings.optimizer_cache_size),
+    )
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        yield
+        if context.clips is not None:
+            context.clips.close()
+        db.dispose()
+
+    app = FastAPI(
+        title="PrefLab study server",
+        version=__version__,
+        description=DESCRIPTION,
+        lifespan=lifespan,
+    )
+    app.state.context = context
+    install_error_handlers(app)
+    app.include_router(participant.router)
+    app.include_router(researcher.router)
+    app.include_router(clips.router)
+
+    @app.get("/api/v1/health", response_model=Health, tags=["meta"])
+    def health() -> dict[str, object]:
+        """Liveness: the server answers and knows its database."""
+        return {
+            "status": "ok",
+            "version": __version__,
+            "database": db.dialect,
+            "clips": context.clips is not None,
+        }
+
+    mount_frontend(app, settings.frontend_dist)
+    return app
+
+
+def create_app_from_env() -> FastAPI:
+    """Factory for ``uvicorn --factory`` (and ``preflab serve``): settings from PREFLAB_* vars."""
+    return create_app(Settings())
