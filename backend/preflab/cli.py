@@ -13,7 +13,11 @@ import sys
 from collections.abc import Sequence
 
 # Modules that contribute sub-commands, in the order ``--help`` lists them.
-COMMAND_MODULES: tuple[str, ...] = ("preflab.simulation.cli", "preflab_robots.cli")
+COMMAND_MODULES: tuple[str, ...] = (
+    "preflab.simulation.cli",
+    "preflab_robots.cli",
+    "preflab.server_cli",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
