@@ -67,6 +67,8 @@ def learn(
     from threadpoolctl import threadpool_limits
 
     x, mean, std = _standardise(trajectories)
+    if not np.any(x):
+        raise ValueError("all trajectories are identical; the dataset has no variety to learn")
     info: dict[str, Any] = {"kind": kind, "dim": dim, "input": "per-joint standardised, flattened"}
     # One BLAS thread: the same seed then gives the same bytes on any core count.
     with threadpool_limits(limits=1):
@@ -88,7 +90,7 @@ def learn(
                 activation="tanh",
                 solver="adam",
                 alpha=1e-4,
-                batch_size=64,
+                batch_size=min(64, n),
                 learning_rate_init=1e-3,
                 max_iter=max_iter,
                 tol=1e-6,

@@ -23,3 +23,13 @@ def domains_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     for name, n in SMALL_N.items():
         build_domain(name, seed=SEED, out_dir=folder, n=n)
     return folder
+
+
+@pytest.fixture(scope="session")
+def build_seed() -> int:
+    return SEED
+
+
+@pytest.fixture(scope="session")
+def small_n() -> dict[str, int]:
+    return dict(SMALL_N)

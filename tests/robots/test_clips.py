@@ -1,0 +1,130 @@
+"""The clip service: render once, cache by content, refuse unknown ids, stay MuJoCo-free."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from preflab_robots.clips import ClipService
+from preflab_robots.render import RenderSettings
+
+
+@pytest.fixture
+def service(domains_dir: Path, tmp_path: Path) -> ClipService:
+    with ClipService(cache_dir=tmp_path / "clips", domains_dir=domains_dir, jobs=2) as s:
+        yield s
+
+
+def test_concurrent_requests_render_a_clip_once(service: ClipService) -> None:
+    results: list[Path] = []
+    errors: list[BaseException] = []
+
+    def ask() -> None:
+        try:
+            results.append(service.clip_path("blossom-gesture", "happy", 3))
+        except BaseException as error:  # pragma: no cover - reported below
+            errors.append(error)
+
+    threads = [threading.Thread(target=ask) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert not errors
+    assert len(results) == 8 and len(set(results)) == 1
+    assert results[0].is_file() and results[0].stat().st_size > 1000
+    assert service.stats.renders_submitted == 1
+    assert service.stats.renders_finished == 1
+
+
+def test_a_cached_clip_is_served_without_rendering(service: ClipService) -> None:
+    first = service.clip_path("jaco-handover", "cup", 2)
+    mtime = first.stat().st_mtime_ns
+    submitted = service.stats.renders_submitted
+    again = service.clip_path("jaco-handover", "cup", "2")  # ids arrive as URL text too
+    assert again == first and again.stat().st_mtime_ns == mtime
+    assert service.stats.renders_submitted == submitted
+    assert service.stats.cache_hits >= 1
+
+
+def test_clip_names_are_content_addressed(
+    service: ClipService, domains_dir: Path, tmp_path: Path
+) -> None:
+    path = service._job("blossom-gesture", "sad", 5)[0]
+    assert path.parent.name == "blossom-gesture"
+    assert len(path.stem) == 64 and int(path.stem, 16) >= 0  # a SHA-256, not the id
+    assert path.stem != "5" and "sad" not in path.name
+    assert service._job("blossom-gesture", "happy", 5)[0] != path
+    assert service._job("blossom-gesture", "sad", 6)[0] != path
+    larger = ClipService(
+        cache_dir=tmp_path / "clips",
+        domains_dir=domains_dir,
+        settings=RenderSettings(width=640, height=480),
+    )
+    assert larger._job("blossom-gesture", "sad", 5)[0] != path
+    # The same request from another service instance maps to the same file.
+    twin = ClipService(cache_dir=service.cache_dir, domains_dir=domains_dir)
+    assert twin._job("blossom-gesture", "sad", 5)[0] == path
+
+
+@pytest.mark.parametrize(
+    ("domain", "variant", "trajectory_id"),
+    [
+        ("nope", "happy", 0),
+        ("../blossom-gesture", "happy", 0),
+        ("blossom-gesture", "marker", 0),
+        ("blossom-gesture", "happy", 40),  # the small test domain has ids 0..39
+        ("blossom-gesture", "happy", -1),
+        ("blossom-gesture", "happy", "../../etc/passwd"),
+        ("blossom-gesture", "happy", "1.5"),
+        ("blossom-gesture", "happy", True),
+    ],
+)
+def test_unknown_ids_raise_key_error(
+    service: ClipService, domain: str, variant: str, trajectory_id: object
+) -> None:
+    with pytest.raises(KeyError):
+        service.clip_path(domain, variant, trajectory_id)  # type: ignore[arg-type]
+    assert service.stats.renders_submitted == 0
+
+
+def test_prefetch_returns_at_once_and_the_clips_appear(service: ClipService) -> None:
+    started = time.perf_counter()
+    service.prefetch("blossom-gesture", "sad", [0, 1, 2])
+    assert time.perf_counter() - started < 0.5
+    assert service.stats.renders_submitted == 3
+    paths = [service._job("blossom-gesture", "sad", i)[0] for i in range(3)]
+    for path in paths:
+        assert service.clip_path("blossom-gesture", "sad", paths.index(path)) == path
+    assert all(p.is_file() for p in paths)
+    assert service.stats.renders_submitted == 3  # the requests joined the prefetched renders
+    with pytest.raises(KeyError):
+        service.prefetch("blossom-gesture", "sad", [1, 99])
+
+
+def test_the_service_process_never_imports_mujoco(domains_dir: Path, tmp_path: Path) -> None:
+    script = f"""
+import sys
+from preflab_robots.clips import ClipService
+with ClipService(cache_dir={str(tmp_path)!r}, domains_dir={str(domains_dir)!r}, jobs=1) as s:
+    path = s.clip_path("blossom-gesture", "angry", 0)
+    assert path.is_file()
+assert "mujoco" not in sys.modules, "mujoco was imported by the service process"
+print("ok")
+"""
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "ok"
+
+
+def test_a_closed_service_refuses_work(domains_dir: Path, tmp_path: Path) -> None:
+    s = ClipService(cache_dir=tmp_path, domains_dir=domains_dir)
+    s.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        s.clip_path("blossom-gesture", "happy", 0)
