@@ -156,9 +156,10 @@ def load_overlay(
 ) -> list[OverlayQuery]:
     """The participant's queries in ``domain``, read through ``preflab.db``."""
     try:
+        from sqlalchemy import select
+
         from preflab.db.engine import Database
         from preflab.db.models import Candidate, Participant, Query, Ranking, Trial
-        from sqlalchemy import select
     except ImportError as error:
         raise OverlayUnavailable(f"the study database layer is not available: {error}") from error
     if database_url is None:

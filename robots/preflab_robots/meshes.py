@@ -159,3 +159,87 @@ def add_shape(
         rgba=list(rgba),
         **geom_kwargs,
     )
+
+
+def _quat_matrix(quat: Any) -> np.ndarray:
+    w, x, y, z = np.asarray(quat, dtype=float) / np.linalg.norm(quat)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])  # fmt: skip
+
+
+class StaticBatch:
+    """Static scenery drawn as one mesh per colour, collided as exact primitives.
+
+    Why: on Mesa's CPU renderer each drawn geom has a fixed cost, so a person
+    proxy of twenty-odd parts costs more than its triangles. Each part added
+    here becomes (a) an analytic collision geom in group 3, which is never
+    drawn, and (b) triangles appended to a per-colour visual mesh, which
+    never collides. Call :meth:`finish` once, after the last part.
+    """
+
+    COLLISION_GROUP = 3
+
+    def __init__(self, spec: Any, body: Any, prefix: str) -> None:
+        self.spec, self.body, self.prefix = spec, body, prefix
+        self._parts: dict[tuple[float, ...], list[Mesh]] = {}
+
+    def add(
+        self,
+        kind: str,
+        *,
+        name: str,
+        size: tuple[float, ...] | list[float],
+        rgba: tuple[float, ...] | list[float],
+        pos: Any = (0.0, 0.0, 0.0),
+        quat: Any = (1.0, 0.0, 0.0, 0.0),
+        fromto: Any = None,
+        **geom_kwargs: Any,
+    ) -> Any:
+        import mujoco
+
+        size = tuple(float(s) for s in size)
+        if fromto is not None:
+            a, b = np.asarray(fromto[:3], float), np.asarray(fromto[3:], float)
+            pos, quat = (a + b) / 2, quat_z_to(b - a)
+            size = (size[0], float(np.linalg.norm(b - a)) / 2)
+        vertices, faces = shape_mesh(kind, size)
+        world = vertices @ _quat_matrix(quat).T + np.asarray(pos, dtype=float)
+        self._parts.setdefault(tuple(float(c) for c in rgba), []).append((world, faces))
+        geom_type = getattr(mujoco.mjtGeom, f"mjGEOM_{kind.upper()}")
+        padded = list(size) + [0.0] * (3 - len(size))
+        return self.body.add_geom(
+            name=name,
+            type=geom_type,
+            size=padded,
+            pos=list(pos),
+            quat=list(quat),
+            rgba=list(rgba),
+            group=self.COLLISION_GROUP,
+            **geom_kwargs,
+        )
+
+    def finish(self) -> None:
+        import mujoco
+
+        for i, (rgba, parts) in enumerate(self._parts.items()):
+            offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
+            vertices = np.vstack([v for v, _ in parts])
+            faces = np.vstack([f + o for (_, f), o in zip(parts, offsets, strict=True)])
+            mesh_name = f"{self.prefix}_visual_{i}"
+            self.spec.add_mesh(
+                name=mesh_name, uservert=vertices.ravel().tolist(), userface=faces.ravel().tolist()
+            )
+            self.body.add_geom(
+                name=mesh_name,
+                type=mujoco.mjtGeom.mjGEOM_MESH,
+                meshname=mesh_name,
+                rgba=list(rgba),
+                contype=0,
+                conaffinity=0,
+                group=0,
+                density=0,
+            )
+        self._parts.clear()

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
+
 from preflab_robots.clips import ClipService
 from preflab_robots.render import RenderSettings
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from preflab_robots.blossom import dataset as blossom
 from preflab_robots.blossom import kinematics as kin
 from preflab_robots.jaco import dataset as jaco

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from preflab_robots import domain as domain_file
 from preflab_robots import representation
 from preflab_robots.build import build_domain

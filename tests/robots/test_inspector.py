@@ -9,6 +9,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
+
 from preflab_robots import inspector, robots
 
 

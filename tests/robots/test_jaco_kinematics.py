@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from preflab_robots.jaco import dataset, scene
 from preflab_robots.jaco.kinematics import approach_rotation, grip_pose, solve_ik
 

@@ -7,6 +7,7 @@ from pathlib import Path
 import imageio_ffmpeg
 import numpy as np
 import pytest
+
 from preflab_robots import domain as domain_file
 from preflab_robots import robots
 from preflab_robots.render import ClipRenderer, RenderSettings

@@ -88,7 +88,7 @@ def build_spec(variant: str, *, quality: str = "default") -> Any:
         name="table",
         size=[0.6, 0.6, 0.01],
         pos=[0, 0, -0.01],
-        rgba=[0.55, 0.42, 0.32, 1],
+        rgba=[0.74, 0.60, 0.46, 1],
     )
     add_shape(
         spec,

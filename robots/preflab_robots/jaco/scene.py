@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from preflab_robots.assets import kinova_dir
-from preflab_robots.meshes import add_shape
+from preflab_robots.meshes import StaticBatch, add_shape
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import mujoco
@@ -61,11 +61,14 @@ CAMERA = CameraView(lookat=(0.55, 0.0, 1.0), distance=1.62, azimuth=74.0, elevat
 
 
 def _geom(body: Any, spec: Any, kind: str, **kwargs: Any) -> Any:
+    """A part on ``body``: a StaticBatch (scenery) or an MjSpec body (moving parts)."""
+    if isinstance(body, StaticBatch):
+        return body.add(kind, **kwargs)
     return add_shape(spec, body, kind, **kwargs)
 
 
 def _add_environment(spec: Any) -> None:
-    world = spec.worldbody
+    world = room = StaticBatch(spec, spec.worldbody, "room")
     # Floor and walls are thin boxes: MuJoCo draws planes as fine grids, slow on a CPU.
     _geom(
         world,
@@ -96,7 +99,8 @@ def _add_environment(spec: Any) -> None:
         rgba=[0.80, 0.82, 0.84, 1],
     )
     # Table: top and four legs. Contacts are checked against the top.
-    table = world.add_body(name="table", pos=[*TABLE_CENTER, TABLE_TOP_Z])
+    table_body = spec.worldbody.add_body(name="table", pos=[*TABLE_CENTER, TABLE_TOP_Z])
+    table = StaticBatch(spec, table_body, "table")
     _geom(
         table, spec, "box", name="table_top", size=[*TABLE_HALF, 0.02], pos=[0, 0, -0.02], rgba=WOOD
     )
@@ -125,12 +129,13 @@ def _add_environment(spec: Any) -> None:
         pos=[-TABLE_CENTER[0], 0, 0.006 - 0.0005],
         rgba=[0.55, 0.55, 0.58, 1],
     )
+    room.finish()
+    table.finish()
 
 
 def _add_person(spec: Any) -> None:
     """A seated adult (proportions of a ~1.7 m person) reaching out an open right hand."""
-    world = spec.worldbody
-    person = world.add_body(name="person", pos=[0, 0, 0])
+    person = StaticBatch(spec, spec.worldbody.add_body(name="person", pos=[0, 0, 0]), "person")
     seat_x, seat_z = 1.18, 0.46
     # Chair.
     _geom(
@@ -322,6 +327,7 @@ def _add_person(spec: Any) -> None:
         fromto=[*thumb, *(thumb + np.array([-0.03, -0.025, 0.008]))],
         rgba=SKIN,
     )
+    person.finish()
 
 
 def _add_object(spec: Any, hand_body: Any, variant: str) -> None:
@@ -438,11 +444,34 @@ def build_spec(variant: str, *, quality: str = "default") -> mujoco.MjSpec:
 
     arm = mujoco.MjSpec.from_file(str(folder / "jaco_arm.xml"))
     hand = mujoco.MjSpec.from_file(str(folder / "jaco_hand.xml"))
+    _rings_as_meshes(arm)
     arm.site("wristsite").attach_body(hand.body("hand"), "hand_", "")
     _add_object(arm, arm.body("hand_hand"), variant)
     mount = spec.worldbody.add_frame(pos=[0, 0, TABLE_TOP_Z])
     mount.attach_body(arm.body("b_base"), PREFIX, "")
     return spec
+
+
+def _rings_as_meshes(arm: Any) -> None:
+    """Swap the arm's analytic ring cylinders for mesh cylinders of the same size.
+
+    The six grey rings cost as much to draw on a CPU renderer as the rest of
+    the arm; the shape (and its contacts, as a convex hull) stays the same.
+    """
+    import mujoco
+
+    from preflab_robots.meshes import cylinder
+
+    for geom in arm.geoms:
+        if geom.type != mujoco.mjtGeom.mjGEOM_CYLINDER:
+            continue
+        vertices, faces = cylinder(float(geom.size[0]), float(geom.size[1]), segments=20)
+        mesh_name = f"mesh_{geom.name}"
+        arm.add_mesh(
+            name=mesh_name, uservert=vertices.ravel().tolist(), userface=faces.ravel().tolist()
+        )
+        geom.type = mujoco.mjtGeom.mjGEOM_MESH
+        geom.meshname = mesh_name
 
 
 def _set_visual(spec: Any, quality: str) -> None:
