@@ -44,6 +44,9 @@ def _configure_sqlite(engine: Engine) -> None:
         # (the module would otherwise run SELECTs outside any transaction).
         dbapi_connection.isolation_level = None
         cursor = dbapi_connection.cursor()
+        # Larger pages suit the ~1 MB optimizer states written per ranking; this only
+        # takes effect when the file is created (it must precede WAL mode).
+        cursor.execute("PRAGMA page_size=16384")
         cursor.execute("PRAGMA journal_mode=WAL")  # readers never block the writer
         cursor.execute("PRAGMA synchronous=NORMAL")  # durable at WAL checkpoints; fast commits
         cursor.execute("PRAGMA foreign_keys=ON")

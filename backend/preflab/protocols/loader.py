@@ -32,29 +32,26 @@ class LoadedProtocol:
 def parse_protocol(text: str, *, source: str) -> Protocol:
     """Validate protocol YAML ``text``; ``source`` names it in error messages."""
     if len(text.encode("utf-8")) > _MAX_BYTES:
-        raise _error(source, [("", f"file is larger than {_MAX_BYTES // 1024} KiB")])
+        raise _error(source, [("", f"file is larger than {_MAX_BYTES // 1024} KiB", None)])
     try:
         data = yaml.safe_load(text)
         root = yaml.compose(text)
     except yaml.YAMLError as exc:
-        where = ""
         mark = getattr(exc, "problem_mark", None)
-        if mark is not None:
-            where = f" (line {mark.line + 1}, column {mark.column + 1})"
+        line = mark.line + 1 if mark is not None else None
+        column = f", column {mark.column + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc)
-        raise _error(source, [("", f"not valid YAML{where}: {problem}")]) from None
+        raise _error(source, [("", f"not valid YAML{column}: {problem}", line)]) from None
     if not isinstance(data, dict):
-        raise _error(source, [("", "the file must hold a mapping of protocol fields")])
+        raise _error(source, [("", "the file must hold a mapping of protocol fields", None)])
     try:
         return Protocol.model_validate(data)
     except ValidationError as exc:
         problems = []
         for err in exc.errors():
             loc = tuple(part for part in err["loc"] if not _is_internal(part))
-            path = ".".join(str(part) for part in loc)
-            line = _line_of(root, loc)
-            where = f"{path} (line {line})" if line else path
-            problems.append((where, _message(err)))
+            problems.append((".".join(str(part) for part in loc), _message(err),
+                             _line_of(root, loc)))
         raise _error(source, problems) from None
 
 
@@ -64,7 +61,7 @@ def load_protocol_file(path: Path) -> LoadedProtocol:
     except FileNotFoundError:
         raise NotFound(f"protocol file {path} does not exist") from None
     except UnicodeDecodeError:
-        raise _error(str(path), [("", "file is not UTF-8 text")]) from None
+        raise _error(str(path), [("", "file is not UTF-8 text", None)]) from None
     return LoadedProtocol(
         protocol=parse_protocol(text, source=str(path)), text=text, source=path.name
     )
@@ -94,13 +91,18 @@ def list_protocol_files(protocols_dir: Path) -> list[Path]:
     return sorted(p for p in protocols_dir.iterdir() if p.suffix in {".yaml", ".yml"})
 
 
-def _error(source: str, problems: list[tuple[str, str]]) -> ProtocolError:
-    lines = [f"  {field}: {msg}" if field else f"  {msg}" for field, msg in problems]
+def _error(source: str, problems: list[tuple[str, str, int | None]]) -> ProtocolError:
+    """One error for all problems; each is (dotted field path, message, line or None)."""
+    lines = []
+    for field, msg, line in problems:
+        where = f"{field} (line {line})" if field and line else field or (
+            f"line {line}" if line else "")
+        lines.append(f"  {where}: {msg}" if where else f"  {msg}")
     count = f"{len(problems)} problem" + ("s" if len(problems) != 1 else "")
     return ProtocolError(
         f"{source}: invalid protocol ({count}):\n" + "\n".join(lines),
         source=source,
-        problems=[{"field": field, "message": msg} for field, msg in problems],
+        problems=[{"field": field, "line": line, "message": msg} for field, msg, line in problems],
     )
 
 

@@ -12,11 +12,12 @@ from dataclasses import dataclass, field
 from preflab.db.engine import Database
 from preflab.db.models import Study
 from preflab.domains import Domain, DomainRegistry
-from preflab.errors import DomainChanged
+from preflab.errors import DomainChanged, NotFound
 from preflab.protocols import Protocol
 from preflab.services.clips import ClipProvider, clip_url
 from preflab.services.optimizer import OptimizerCache
 from preflab.settings import Settings
+from sqlalchemy.orm import Session
 
 log = logging.getLogger(__name__)
 
@@ -57,6 +58,18 @@ class ServerContext:
     optimizers: OptimizerCache = field(default_factory=lambda: OptimizerCache(64))
     locks: ParticipantLocks = field(default_factory=ParticipantLocks)
     _protocols: dict[int, Protocol] = field(default_factory=dict)
+    _studies: dict[int, Study] = field(default_factory=dict)
+
+    def study(self, s: Session, study_id: int) -> Study:
+        """A study row, read once per process: what sessions use of it never changes."""
+        study = self._studies.get(study_id)
+        if study is None:
+            study = s.get(Study, study_id)
+            if study is None:
+                raise NotFound(f"no study with id {study_id}")
+            s.expunge(study)  # detached, with its loaded attributes, shared read-only
+            self._studies[study_id] = study
+        return study
 
     def protocol_of(self, study: Study) -> Protocol:
         """The study's protocol (parsed once per process; a study's protocol never changes)."""

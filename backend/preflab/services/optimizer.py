@@ -8,9 +8,9 @@ seed and stored rankings (which must reproduce the stored state exactly).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import threading
+import zlib
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -107,13 +107,34 @@ class TrialOptimizer:
         return {"generator": self.generator.state_dict(), "belief": self.belief.state_dict()}
 
 
+def _encode(value: Any) -> bytes:
+    """Compact JSON of one state entry.
+
+    A packed array (``{"dtype", "shape", "data": <base64>}``) is assembled
+    directly: base64 text needs no JSON escaping, and scanning a large string
+    for characters to escape is most of the cost of ``json.dumps`` here.
+    """
+    if (
+        isinstance(value, dict)
+        and value.keys() == {"dtype", "shape", "data"}
+        and isinstance(value["data"], str)
+        and len(value["data"]) > _PART_THRESHOLD
+    ):
+        data = value["data"].encode("ascii")  # base64 is ASCII; anything else fails loudly
+        if b'"' in data or b"\\" in data:
+            raise ValueError("packed array data is not base64")
+        head = json.dumps({"dtype": value["dtype"], "shape": value["shape"]}, separators=(",", ":"))
+        return head[:-1].encode() + b',"data":"' + data + b'"}'
+    return json.dumps(value, separators=(",", ":")).encode()
+
+
 def split_parts(states: dict[str, dict[str, Any]]) -> dict[str, bytes]:
     """State dicts -> named JSON parts: big entries on their own, the rest together."""
     parts: dict[str, bytes] = {}
     for owner, state in states.items():
         rest: dict[str, Any] = {}
         for key, value in state.items():
-            encoded = json.dumps(value, separators=(",", ":")).encode()
+            encoded = _encode(value)
             if len(encoded) > _PART_THRESHOLD:
                 parts[f"{owner}.{key}"] = encoded
             else:
@@ -134,15 +155,16 @@ def join_parts(parts: dict[str, bytes]) -> dict[str, dict[str, Any]]:
     return states
 
 
-def digest(data: bytes) -> str:
-    return hashlib.blake2b(data, digest_size=16).hexdigest()
+def checksum(data: bytes) -> str:
+    """A cheap integrity check of a stored part (CRC-32; change detection compares bytes)."""
+    return f"crc32:{zlib.crc32(data):08x}"
 
 
 @dataclass
 class CachedOptimizer:
     version: int  # the trial's state_version this object is at
     optimizer: TrialOptimizer
-    digests: dict[str, str] = field(default_factory=dict)  # of the stored parts
+    parts: dict[str, bytes] = field(default_factory=dict)  # as stored, to see what changes
 
 
 class OptimizerCache:

@@ -80,7 +80,7 @@ def verify_trial(*, ctx: ServerContext, trial_id: str) -> dict[str, Any]:
             problems.append(f"query {q.iteration}: stored items {shown[q.id]}, replay {items}")
         if not np.array_equal(np.asarray(q.points), np.asarray(replayed.points[q.iteration])):
             problems.append(f"query {q.iteration}: stored generator points differ from the replay")
-    stored_state = join_parts({name: data for name, (_, data) in stored.items()})
+    stored_state = join_parts(stored)
     replay_state = json.loads(json.dumps(replayed.optimizer.state_dicts()))
     for owner in ("generator", "belief"):
         if stored_state.get(owner) != replay_state[owner]:

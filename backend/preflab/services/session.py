@@ -63,7 +63,7 @@ from preflab.errors import (
 )
 from preflab.protocols import Protocol
 from preflab.services.context import ServerContext
-from preflab.services.optimizer import CachedOptimizer, TrialOptimizer, digest, split_parts
+from preflab.services.optimizer import CachedOptimizer, TrialOptimizer, checksum, split_parts
 from sqlalchemy import delete, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
@@ -96,27 +96,23 @@ class _State:
             return self.trials[self.participant.trial_position]
         return None
 
+    def rows(self) -> list[Any]:
+        """The ORM rows of this state (the study is shared, read-only, and not among them)."""
+        rows: list[Any] = [self.participant, *self.trials, *self.candidates]
+        return rows if self.query is None else [*rows, self.query]
+
     def block_trials(self, block_position: int) -> list[Trial]:
         return [t for t in self.trials if t.block_position == block_position]
 
 
-def _load(
-    s: Session, ctx: ServerContext, *, token: str | None = None, participant_id: int | None = None
-) -> _State:
-    if participant_id is not None:
-        participant = s.get(Participant, participant_id, populate_existing=True)
-    else:
-        participant = s.scalar(select(Participant).where(Participant.token == token))
+def _load(s: Session, ctx: ServerContext, *, token: str) -> _State:
+    participant = s.scalar(select(Participant).where(Participant.token == token))
     if participant is None:
         raise Unauthorized("unknown participant token; use the link you were given")
-    study = s.get(Study, participant.study_id)
-    assert study is not None
+    study = ctx.study(s, participant.study_id)
     trials = list(
         s.scalars(
-            select(Trial)
-            .where(Trial.participant_id == participant.id)
-            .order_by(Trial.position)
-            .execution_options(populate_existing=True)
+            select(Trial).where(Trial.participant_id == participant.id).order_by(Trial.position)
         )
     )
     query = None
@@ -336,7 +332,6 @@ class _TrialStart:
     mean: list[float] = field(default_factory=list)
     best: int = 0
     parts: dict[str, bytes] = field(default_factory=dict)
-    digests: dict[str, str] = field(default_factory=dict)
     state_version: int = 1
 
     def compute(self) -> None:
@@ -349,7 +344,6 @@ class _TrialStart:
         self.mean, self.best = opt.estimate(self.domain.features)
         self.points, self.items = opt.ask(self.domain.features)
         self.parts = split_parts(opt.state_dicts())
-        self.digests = {name: digest(data) for name, data in self.parts.items()}
         self.optimizer = opt
 
     def apply(self, s: Session, st: _State, now: datetime) -> None:
@@ -358,7 +352,7 @@ class _TrialStart:
         trial.started_at = now
         trial.belief_mean = self.mean
         trial.predicted_best = self.best
-        _add_query(
+        st.query, st.candidates = _add_query(
             s,
             trial_id=trial.id,
             iteration=0,
@@ -367,7 +361,7 @@ class _TrialStart:
             features=self.domain.features,
             now=now,
         )
-        _write_parts(s, trial.id, self.parts, self.digests, old={}, now=now)
+        _write_parts(s, trial.id, self.parts, old={}, now=now)
         trial.state_version = self.state_version = trial.state_version + 1
         st.participant.step = "ranking"
         st.participant.trial_position = trial.position
@@ -375,7 +369,7 @@ class _TrialStart:
     def after_commit(self) -> None:
         assert self.optimizer is not None
         self.ctx.optimizers.put(
-            self.trial_id, CachedOptimizer(self.state_version, self.optimizer, self.digests)
+            self.trial_id, CachedOptimizer(self.state_version, self.optimizer, self.parts)
         )
         self.ctx.prefetch(self.domain, self.variant, self.items)
 
@@ -395,15 +389,14 @@ class _RankingStep:
     elapsed_ms: int | None
     client_event_id: str
     cached: CachedOptimizer | None
-    stored: dict[str, tuple[str, bytes]] | None  # part -> (digest, data), when not cached
+    stored: dict[str, bytes] | None  # the stored state parts, when not cached
     optimizer: TrialOptimizer | None = None
     mean: list[float] = field(default_factory=list)
     best: int = 0
     next_points: list[list[float]] | None = None
     next_items: list[int] | None = None
     parts: dict[str, bytes] = field(default_factory=dict)
-    digests: dict[str, str] = field(default_factory=dict)
-    old_digests: dict[str, str] = field(default_factory=dict)
+    old_parts: dict[str, bytes] = field(default_factory=dict)
     state_version: int = 0
     row: Ranking | None = None
 
@@ -413,16 +406,16 @@ class _RankingStep:
 
     def compute(self) -> None:
         if self.cached is not None:
-            opt, self.old_digests = self.cached.optimizer, self.cached.digests
+            opt, self.old_parts = self.cached.optimizer, self.cached.parts
         else:
             assert self.stored is not None
             opt = TrialOptimizer.from_parts(
                 algorithm=self.trial.algorithm,
                 dim=self.domain.dim,
                 k=self.protocol.optimizer.k,
-                parts={name: data for name, (_, data) in self.stored.items()},
+                parts=self.stored,
             )
-            self.old_digests = {name: d for name, (d, _) in self.stored.items()}
+            self.old_parts = self.stored
         shown = np.array([c.features for c in self.candidates], dtype=np.float64)
         order = [c.id for c in self.candidates]
         opt.tell(shown, [order.index(cid) for cid in self.ranking])
@@ -430,7 +423,6 @@ class _RankingStep:
         if not self.is_last:
             self.next_points, self.next_items = opt.ask(self.domain.features)
         self.parts = split_parts(opt.state_dicts())
-        self.digests = {name: digest(data) for name, data in self.parts.items()}
         self.optimizer = opt
 
     def apply(self, s: Session, st: _State, now: datetime) -> None:
@@ -457,7 +449,7 @@ class _RankingStep:
         trial.predicted_best = self.best
         if self.next_items is not None:
             assert self.next_points is not None
-            _add_query(
+            st.query, st.candidates = _add_query(
                 s,
                 trial_id=trial.id,
                 iteration=trial.iterations,
@@ -467,10 +459,11 @@ class _RankingStep:
                 now=now,
             )
         else:
+            st.query, st.candidates = None, []
             trial.status = "finished"
             trial.finished_at = now
             trial.finish_reason = "max_iterations"
-        _write_parts(s, trial.id, self.parts, self.digests, old=self.old_digests, now=now)
+        _write_parts(s, trial.id, self.parts, old=self.old_parts, now=now)
         trial.state_version = self.state_version = trial.state_version + 1
 
     def finalize(self, doc: dict[str, Any]) -> None:
@@ -483,7 +476,7 @@ class _RankingStep:
             self.ctx.optimizers.discard(self.trial.id)
             return
         self.ctx.optimizers.put(
-            self.trial.id, CachedOptimizer(self.state_version, self.optimizer, self.digests)
+            self.trial.id, CachedOptimizer(self.state_version, self.optimizer, self.parts)
         )
         self.ctx.prefetch(self.domain, self.trial.variant, self.next_items)
 
@@ -513,7 +506,7 @@ class _Plan:
         elif self.transition is not None:
             step, _ = self.transition
             st.participant.step = step
-            if step == "done":
+            if step == "done" and st.participant.consent_declined_at is None:
                 st.participant.completed_at = now
 
     def abandon(self) -> None:
@@ -581,10 +574,13 @@ def _run(
                     if not _claim(s, participant_id, version, now):
                         plan.abandon()
                         continue
-                    fresh = _load(s, ctx, participant_id=participant_id)
-                    plan.apply(s, fresh, now)
+                    # The claim proves that nothing of this participant changed since
+                    # the snapshot, so its objects are attached here as they were read
+                    # (no second load) and the document is built from them once changed.
+                    s.add_all(st.rows())
+                    plan.apply(s, st, now)
                     s.flush()
-                    doc = _document(ctx, _load(s, ctx, participant_id=participant_id))
+                    doc = _document(ctx, st)
                     if plan.ranking is not None:
                         plan.ranking.finalize(doc)
             except IntegrityError:
@@ -628,7 +624,7 @@ def _add_query(
     items: list[int],
     features: np.ndarray,
     now: datetime,
-) -> None:
+) -> tuple[Query, list[Candidate]]:
     query = Query(
         id=new_query_id(),
         trial_id=trial_id,
@@ -639,42 +635,43 @@ def _add_query(
     )
     s.add(query)
     s.flush()  # the candidates refer to it (no ORM relationship orders the inserts)
-    for position, item in enumerate(items):
-        s.add(
-            Candidate(
-                id=new_candidate_id(),
-                query_id=query.id,
-                position=position,
-                trajectory_id=item,
-                features=features[item].tolist(),
-            )
+    candidates = [
+        Candidate(
+            id=new_candidate_id(),
+            query_id=query.id,
+            position=position,
+            trajectory_id=item,
+            features=features[item].tolist(),
         )
+        for position, item in enumerate(items)
+    ]
+    s.add_all(candidates)
+    return query, candidates
 
 
 def _write_parts(
     s: Session,
     trial_id: str,
     parts: Mapping[str, bytes],
-    digests: Mapping[str, str],
     *,
-    old: Mapping[str, str],
+    old: Mapping[str, bytes],
     now: datetime,
 ) -> None:
-    """Store the parts that changed; drop parts that no longer exist."""
+    """Store the parts that changed (byte comparison); drop parts that no longer exist."""
     for name, data in parts.items():
-        if old.get(name) == digests[name]:
+        if old.get(name) == data:
             continue
         if name in old:
             s.execute(
                 update(OptimizerStatePart)
                 .where(OptimizerStatePart.trial_id == trial_id, OptimizerStatePart.name == name)
-                .values(digest=digests[name], data=data, updated_at=now)
+                .values(digest=checksum(data), data=data, updated_at=now)
                 .execution_options(synchronize_session=False)
             )
         else:
             s.add(
                 OptimizerStatePart(
-                    trial_id=trial_id, name=name, digest=digests[name], data=data, updated_at=now
+                    trial_id=trial_id, name=name, digest=checksum(data), data=data, updated_at=now
                 )
             )
     gone = [name for name in old if name not in parts]
@@ -686,13 +683,20 @@ def _write_parts(
         )
 
 
-def load_state_parts(s: Session, trial_id: str) -> dict[str, tuple[str, bytes]]:
+def load_state_parts(s: Session, trial_id: str) -> dict[str, bytes]:
+    """A trial's stored optimizer state parts, each checked against its checksum."""
     rows = s.execute(
         select(OptimizerStatePart.name, OptimizerStatePart.digest, OptimizerStatePart.data).where(
             OptimizerStatePart.trial_id == trial_id
         )
     )
-    return {name: (d, bytes(data)) for name, d, data in rows}
+    parts = {}
+    for name, check, data in rows:
+        data = bytes(data)
+        if checksum(data) != check:
+            raise RuntimeError(f"stored optimizer state {name!r} of trial {trial_id} is corrupt")
+        parts[name] = data
+    return parts
 
 
 # ------------------------------------------------------------ public actions

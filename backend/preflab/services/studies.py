@@ -86,7 +86,7 @@ def _check_domains(ctx: ServerContext, loaded: LoadedProtocol) -> dict[str, str]
         raise ProtocolError(
             f"{loaded.source}: protocol does not fit the registered domains:\n{lines}",
             source=loaded.source,
-            problems=[{"field": f, "message": m} for f, m in problems],
+            problems=[{"field": f, "line": None, "message": m} for f, m in problems],
         )
     return fingerprints
 
