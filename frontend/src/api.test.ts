@@ -47,7 +47,7 @@ describe("ParticipantApi", () => {
     const { calls, fetchFn } = recorder(() => json({}));
     const api = new ParticipantApi("t", fetchFn);
     await api.session();
-    await api.consent();
+    await api.consent(true);
     await api.instructionsDone();
     await api.logPlay({ candidate_id: "c1", kind: "candidate" });
     await api.setFavorite("c2");
@@ -94,7 +94,7 @@ describe("ParticipantApi", () => {
 
   it("falls back to the HTTP status when the error body is not JSON", async () => {
     const { fetchFn } = recorder(() => new Response("<html>gateway</html>", { status: 500 }));
-    const error = (await new ParticipantApi("t", fetchFn).consent().catch((e: unknown) => e)) as ApiError;
+    const error = (await new ParticipantApi("t", fetchFn).consent(true).catch((e: unknown) => e)) as ApiError;
     expect(error.message).toBe("<html>gateway</html>");
     expect(error.status).toBe(500);
   });

@@ -19,8 +19,10 @@ export const STEPS: readonly Step[] = [
 ];
 
 export interface BlockInfo {
-  id: string;
   index: number;
+  name: string;
+  title: string;
+  description: string;
   n_blocks: number;
   n_trials: number;
 }
@@ -28,7 +30,11 @@ export interface BlockInfo {
 export interface TrialInfo {
   id: string;
   index: number;
+  /** "Trial 1", "Trial 2", ... (never the algorithm). */
+  label: string;
   variant: string;
+  /** What to rank for (the variant's prompt in the protocol); may be empty. */
+  prompt: string;
   domain: string;
   /** Rankings already submitted in this trial (0 while the first query is pending). */
   iteration: number;
@@ -48,10 +54,15 @@ export interface Query {
   candidates: Candidate[];
 }
 
-/** An item shown outside a query: the favorite or the predicted best. */
+/** An item shown outside a query: the predicted best. */
 export interface ClipRef {
   trajectory_id: number;
   clip_url: string | null;
+}
+
+/** The favorite: a copy of a candidate, kept across the trial's queries. */
+export interface Favorite extends ClipRef {
+  candidate_id: string | null;
 }
 
 export interface LikertItem {
@@ -60,14 +71,22 @@ export interface LikertItem {
   construct: string;
 }
 
+export interface ScaleLabel {
+  value: number;
+  label: string;
+}
+
 export interface LikertScale {
   min: number;
   max: number;
-  /** Anchor labels keyed by scale value (usually the two ends, sometimes every point). */
-  labels: Record<string, string>;
+  /** Anchor labels (usually the two ends, sometimes every point). */
+  labels: ScaleLabel[];
 }
 
 export interface QuestionnaireInfo {
+  trial_id: string;
+  title: string;
+  prompt: string;
   items: LikertItem[];
   scale: LikertScale;
 }
@@ -78,32 +97,42 @@ export interface BlockRankingTrial {
 }
 
 export interface BlockRankingInfo {
+  title: string;
+  prompt: string;
   trials: BlockRankingTrial[];
 }
 
 export interface CompletionInfo {
+  status: "completed" | "declined";
+  message: string;
   code: string | null;
   redirect_url: string | null;
 }
 
-/** Text pages of the protocol (consent form, instructions), shown before the first trial. */
+/** A text page of the protocol (consent form, instructions). */
 export interface PageInfo {
   title: string;
   text: string;
+  button_label: string;
+}
+
+export interface ConsentInfo extends PageInfo {
+  decline_label: string;
 }
 
 export interface SessionDoc {
   step: Step;
-  study_name: string | null;
-  consent: PageInfo | null;
+  study: { title: string } | null;
+  consent: ConsentInfo | null;
   instructions: PageInfo | null;
   block: BlockInfo | null;
   trial: TrialInfo | null;
   query: Query | null;
-  favorite: ClipRef | null;
+  favorite: Favorite | null;
   questionnaire: QuestionnaireInfo | null;
   block_ranking: BlockRankingInfo | null;
   completion: CompletionInfo | null;
+  progress: { trials_completed: number; n_trials: number } | null;
 }
 
 export interface RankingSubmit {
@@ -120,47 +149,70 @@ export type PlayEvent =
   | { candidate_id: string; kind: "candidate" | "favorite" }
   | { trajectory_id: number; kind: PlayKind };
 
-export interface ClipErrorReport {
-  clip_url: string;
-  trajectory_id: number;
-  message: string;
-}
-
 // ------------------------------------------------------------------ researcher
 
-export interface ParticipantProgress {
-  block_index: number | null;
-  trial_index: number | null;
-  iteration: number | null;
-  step: Step;
+/** A participant as the researcher sees it, with where they are now. */
+export interface ParticipantPublic {
+  id: number;
+  label: string;
+  token: string;
+  url: string;
+  condition_index: number | null;
+  condition_key: string;
+  condition_order: unknown;
+  created_at: string | null;
+  // Progress (present in study and participant listings):
+  step?: Step;
+  block_index?: number | null;
+  block_name?: string | null;
+  trial_id?: string | null;
+  trial_index?: number | null;
+  algorithm?: string | null;
+  variant?: string | null;
+  iteration?: number | null;
+  trials_completed?: number;
+  n_trials?: number;
+  consented_at?: string | null;
+  completed_at?: string | null;
+  last_seen_at?: string | null;
 }
 
-export interface ParticipantPublic {
-  id: string;
-  label: string;
-  url: string;
-  token: string | null;
-  condition_order: unknown;
-  progress: ParticipantProgress | null;
-  created_at: string | null;
-  last_activity_at: string | null;
+export interface StudyBlock {
+  name: string;
+  title: string;
+  domain: string;
+  algorithms: string[];
+  variants: string[];
 }
 
 export interface StudyPublic {
-  id: string;
+  id: number;
   name: string;
-  protocol_name: string | null;
+  title: string;
+  description: string;
+  protocol_name: string;
+  protocol_source: string;
+  seed: number;
   created_at: string | null;
-  domains: string[];
-  n_participants?: number;
+  counterbalancing: string;
+  blocks: StudyBlock[];
+  /** domain name -> fingerprint of its features at creation */
+  domains: Record<string, string>;
+  n_participants: number;
+  participants_by_step: Record<string, number>;
+  /** Only in `GET /api/v1/studies/{id}`. */
   participants?: ParticipantPublic[];
+  conditions?: Array<{ index: number | null; key: string; participants: number }>;
 }
 
 export interface ProtocolFile {
   /** File name in study_protocols/, what `POST /api/v1/studies` takes as `protocol`. */
   file: string;
-  name: string;
+  name: string | null;
   title: string | null;
+  description: string | null;
+  /** Why the file cannot be used as it is (validation error), else null. */
+  error: string | null;
 }
 
 export interface DomainPublic {
@@ -169,11 +221,17 @@ export interface DomainPublic {
   n_items: number;
   variants: string[];
   synthetic: boolean;
-  inspector_url: string | null;
+  has_clips: boolean;
+  description: string;
+  source: string;
+  fingerprint: string;
+  inspector_url?: string | null;
 }
 
 export interface MeanSe {
-  mean: number;
+  /** null when no participant contributes yet */
+  mean: number | null;
+  /** standard error over participants; null for n < 2 */
   se: number | null;
   n: number;
 }
@@ -182,29 +240,49 @@ export interface RewardPoint extends MeanSe {
   iteration: number;
 }
 
+export interface ConstructScore extends MeanSe {
+  construct: string;
+}
+
+export interface AlgorithmSummary {
+  algorithm: string;
+  n_trials_started: number;
+  n_trials_finished: number;
+  /** mean estimated reward of the shown items, by iteration (0-based) */
+  reward_by_iteration: RewardPoint[];
+  likert: ConstructScore[];
+  /** end-of-block rank, 0 = lowest */
+  block_rank: MeanSe;
+}
+
 export interface StudySummary {
-  /** algorithm -> per-iteration mean estimated reward of the shown items. */
-  reward_by_iteration: Record<string, RewardPoint[]>;
-  /** algorithm -> construct -> mean and SE of the per-participant construct score. */
-  questionnaire: Record<string, Record<string, MeanSe>>;
-  /** algorithm -> mean block rank (0 = lowest). */
-  block_rank: Record<string, MeanSe>;
-  /** The questionnaire's scale, for the axis of its plot. */
-  scale?: { min: number; max: number } | null;
+  study_id: number;
+  n_participants: number;
+  n_completed: number;
+  reward_definition: string;
+  block_rank_coding: string;
+  algorithms: AlgorithmSummary[];
 }
 
 export interface TimelineEvent {
   at: string;
+  /** created, consent, instructions_done, trial_started, query_shown, ranking, play, favorite,
+   * predicted_best, trial_finished, questionnaire, block_ranking, completed */
   kind: string;
-  block_index: number | null;
-  trial_index: number | null;
+  trial_id: string | null;
+  trial_label: string | null;
+  block_name: string | null;
+  algorithm: string | null;
+  variant: string | null;
   iteration: number | null;
-  detail: Record<string, unknown>;
+  data: Record<string, unknown>;
 }
 
 export interface Timeline {
-  participant_id: string;
-  label?: string;
+  participant_id: number;
+  label: string;
+  step: string;
+  condition_key: string;
   events: TimelineEvent[];
 }
 
@@ -365,8 +443,8 @@ export class ParticipantApi {
     return json<SessionDoc>(this.fetchFn, "/api/v1/session", { headers: this.headers });
   }
 
-  consent(): Promise<SessionDoc> {
-    return this.post<SessionDoc>("/api/v1/session/consent", { agree: true });
+  consent(agree: boolean): Promise<SessionDoc> {
+    return this.post<SessionDoc>("/api/v1/session/consent", { agree });
   }
 
   instructionsDone(): Promise<SessionDoc> {
@@ -381,8 +459,8 @@ export class ParticipantApi {
     return this.post("/api/v1/session/plays", event);
   }
 
-  setFavorite(candidateId: string): Promise<unknown> {
-    return this.post("/api/v1/session/favorite", { candidate_id: candidateId });
+  setFavorite(candidateId: string | null): Promise<SessionDoc> {
+    return this.post<SessionDoc>("/api/v1/session/favorite", { candidate_id: candidateId });
   }
 
   predictedBest(): Promise<ClipRef> {
@@ -401,9 +479,6 @@ export class ParticipantApi {
     return this.post<SessionDoc>("/api/v1/session/block-ranking", { ranking });
   }
 
-  reportClipError(report: ClipErrorReport): Promise<unknown> {
-    return this.post("/api/v1/session/client-errors", { kind: "clip_load_failed", ...report });
-  }
 }
 
 // ------------------------------------------------------------ researcher client

@@ -5,17 +5,19 @@ import { type AdminContext, usePolling } from "./AdminApp";
 import { formatTime } from "./format";
 
 const KIND_NAMES: Record<string, string> = {
+  created: "Created",
+  consent: "Consent",
+  instructions_done: "Read the instructions",
+  trial_started: "Trial started",
+  query_shown: "Query shown",
   ranking: "Ranking",
   play: "Play",
   favorite: "Favorite",
   predicted_best: "Predicted best",
+  trial_finished: "Trial finished",
   questionnaire: "Questionnaire",
   block_ranking: "Block ranking",
-  consent: "Consent",
-  instructions: "Instructions",
-  finish_trial: "Finished trial",
-  trial_finished: "Trial finished",
-  done: "Completed",
+  completed: "Completed",
 };
 
 export function kindName(kind: string): string {
@@ -90,13 +92,18 @@ export function ParticipantTimeline({
               ))}
             </select>
           </div>
+          <p className="meta">
+            Now at step <strong>{data.step}</strong> · condition order <code>{data.condition_key}</code>
+          </p>
           <EventStrip events={events} />
           <table className="data-table" data-testid="timeline-table">
             <thead>
               <tr>
                 <th scope="col">Time</th>
                 <th scope="col">Event</th>
-                <th scope="col">Block / trial / iteration</th>
+                <th scope="col">Block</th>
+                <th scope="col">Trial</th>
+                <th scope="col">Iteration</th>
                 <th scope="col">Detail</th>
               </tr>
             </thead>
@@ -105,12 +112,19 @@ export function ParticipantTimeline({
                 <tr key={i} data-kind={e.kind}>
                   <td>{formatTime(e.at)}</td>
                   <td>{kindName(e.kind)}</td>
+                  <td>{e.block_name ?? "–"}</td>
                   <td>
-                    {[e.block_index, e.trial_index, e.iteration]
-                      .map((v) => (v === null || v === undefined ? "–" : String(v + 1)))
-                      .join(" / ")}
+                    {e.trial_label ?? "–"}
+                    {e.algorithm && (
+                      <span className="hint">
+                        {" "}
+                        ({e.algorithm}
+                        {e.variant ? ` × ${e.variant}` : ""})
+                      </span>
+                    )}
                   </td>
-                  <td>{describeDetail(e.detail)}</td>
+                  <td>{e.iteration === null ? "–" : e.iteration + 1}</td>
+                  <td>{describeDetail(e.data)}</td>
                 </tr>
               ))}
             </tbody>

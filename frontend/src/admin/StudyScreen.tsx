@@ -11,7 +11,7 @@ import {
   type ParticipantPublic,
   type StudySummary,
 } from "../api";
-import { BarChart, type BarGroup, LineChart } from "../components/charts";
+import { BarChart, type BarGroup, LineChart, hasMean } from "../components/charts";
 import { useAnnounce } from "../components/LiveRegion";
 import { type AdminContext, usePolling } from "./AdminApp";
 import { absoluteUrl, formatAgo, formatConditionOrder, formatProgress, formatTime } from "./format";
@@ -47,7 +47,8 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
     );
   }
 
-  const usedDomains = domains?.filter((d) => (s.domains ?? []).includes(d.name)) ?? [];
+  const studyDomains = Object.keys(s.domains ?? {});
+  const usedDomains = domains?.filter((d) => studyDomains.includes(d.name)) ?? [];
   return (
     <main className="page wide" data-step="admin-study" data-study-id={s.id}>
       <nav aria-label="Breadcrumb" className="crumbs">
@@ -95,7 +96,7 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
       <section className="card" aria-labelledby="domains-title">
         <h2 id="domains-title">Domains</h2>
         {usedDomains.length === 0 ? (
-          <p>{domains === null ? "Loading…" : (s.domains ?? []).join(", ") || "–"}</p>
+          <p>{domains === null ? "Loading…" : studyDomains.join(", ") || "–"}</p>
         ) : (
           <ul className="domain-list">
             {usedDomains.map((d) => (
@@ -225,8 +226,15 @@ function ParticipantsSection({
                         </div>
                       ))}
                     </td>
-                    <td data-testid="participant-progress">{formatProgress(p.progress)}</td>
-                    <td title={formatTime(p.last_activity_at)}>{formatAgo(p.last_activity_at)}</td>
+                    <td data-testid="participant-progress">
+                      {formatProgress(p)}
+                      {typeof p.n_trials === "number" && p.n_trials > 0 && (
+                        <div className="hint">
+                          {p.trials_completed ?? 0} of {p.n_trials} trials done
+                        </div>
+                      )}
+                    </td>
+                    <td title={formatTime(p.last_seen_at)}>{formatAgo(p.last_seen_at)}</td>
                     <td>
                       <a
                         href={`/admin/studies/${studyId}/participants/${p.id}`}
@@ -284,52 +292,67 @@ function ParticipantsSection({
 }
 
 function SummaryPlots({ summary }: { summary: StudySummary }) {
-  const algorithms = [
-    ...new Set([
-      ...Object.keys(summary.reward_by_iteration ?? {}),
-      ...Object.keys(summary.questionnaire ?? {}),
-      ...Object.keys(summary.block_rank ?? {}),
-    ]),
-  ].sort();
-  const rewardSeries = algorithms
-    .filter((a) => summary.reward_by_iteration?.[a])
-    .map((a) => ({
-      name: a,
-      points: (summary.reward_by_iteration[a] ?? []).map((p) => ({ x: p.iteration + 1, mean: p.mean, se: p.se, n: p.n })),
-    }));
-  const constructs = [...new Set(Object.values(summary.questionnaire ?? {}).flatMap((c) => Object.keys(c)))].sort();
+  const algorithms = summary.algorithms.map((a) => a.algorithm);
+  const rewardSeries = summary.algorithms.map((a) => ({
+    name: a.algorithm,
+    points: a.reward_by_iteration
+      .filter(hasMean)
+      .map((p) => ({ x: p.iteration + 1, mean: p.mean, se: p.se, n: p.n })),
+  }));
+  const constructs = [...new Set(summary.algorithms.flatMap((a) => a.likert.map((l) => l.construct)))];
   const questionnaireGroups: BarGroup[] = constructs.map((c) => ({
     name: c,
-    values: Object.fromEntries(algorithms.map((a) => [a, summary.questionnaire?.[a]?.[c]])),
+    values: Object.fromEntries(
+      summary.algorithms.map((a) => {
+        const score = a.likert.find((l) => l.construct === c);
+        return [a.algorithm, hasMean(score) ? score : undefined];
+      }),
+    ),
   }));
   const rankGroups: BarGroup[] = [
-    { name: "mean block rank", values: Object.fromEntries(algorithms.map((a) => [a, summary.block_rank?.[a]])) },
+    {
+      name: "mean block rank",
+      values: Object.fromEntries(
+        summary.algorithms.map((a) => [a.algorithm, hasMean(a.block_rank) ? a.block_rank : undefined]),
+      ),
+    },
   ];
   return (
-    <div className="plots">
-      <LineChart
-        title="Estimated reward of the shown queries, by iteration (mean ± SE over participants)"
-        series={rewardSeries}
-        xLabel="iteration"
-        yLabel="estimated reward"
-        testId="plot-reward"
-      />
-      <BarChart
-        title="Questionnaire constructs (mean ± SE)"
-        groups={questionnaireGroups}
-        seriesNames={algorithms}
-        yLabel="score"
-        yRange={summary.scale ? { min: summary.scale.min, max: summary.scale.max } : undefined}
-        testId="plot-questionnaire"
-      />
-      <BarChart
-        title="Block ranking (0 = lowest; mean ± SE)"
-        groups={rankGroups}
-        seriesNames={algorithms}
-        yLabel="rank"
-        testId="plot-block-rank"
-      />
-    </div>
+    <>
+      <p className="meta" data-testid="summary-counts">
+        {summary.n_participants} participants, {summary.n_completed} completed.{" "}
+        {summary.algorithms
+          .map((a) => `${a.algorithm}: ${a.n_trials_finished} of ${a.n_trials_started} trials finished`)
+          .join("; ")}
+        .
+      </p>
+      <div className="plots">
+        <LineChart
+          title="Estimated reward of the shown queries, by iteration (mean ± SE over participants)"
+          series={rewardSeries}
+          xLabel="iteration"
+          yLabel="estimated reward"
+          testId="plot-reward"
+        />
+        <BarChart
+          title="Questionnaire constructs (mean ± SE over participants)"
+          groups={questionnaireGroups}
+          seriesNames={algorithms}
+          yLabel="score"
+          testId="plot-questionnaire"
+        />
+        <BarChart
+          title="End-of-block rank (mean ± SE)"
+          groups={rankGroups}
+          seriesNames={algorithms}
+          yLabel="rank"
+          testId="plot-block-rank"
+        />
+      </div>
+      <p className="hint">
+        {summary.reward_definition} {summary.block_rank_coding}
+      </p>
+    </>
   );
 }
 

@@ -1,5 +1,7 @@
 /** Text for the dashboard's tables. */
-import type { ParticipantProgress } from "../api";
+import type { ParticipantPublic } from "../api";
+
+export type Progress = Pick<ParticipantPublic, "step" | "block_index" | "trial_index" | "iteration">;
 
 export function formatTime(iso: string | null | undefined): string {
   if (!iso) return "–";
@@ -29,8 +31,8 @@ const STEP_NAMES: Record<string, string> = {
   done: "done",
 };
 
-export function formatProgress(p: ParticipantProgress | null | undefined): string {
-  if (!p) return "–";
+export function formatProgress(p: Progress | null | undefined): string {
+  if (!p || !p.step) return "–";
   const step = STEP_NAMES[p.step] ?? p.step;
   if (p.step === "consent" || p.step === "instructions" || p.step === "done") return step;
   const parts: string[] = [];

@@ -37,6 +37,8 @@ export interface BoardItem {
   badge?: ReactNode;
   /** Controls below the box (e.g. retry a failed clip); clicks there never play or drag. */
   footer?: ReactNode;
+  /** Extra data-* attributes on the box (e.g. data-trajectory-id). */
+  data?: Record<string, string | number>;
 }
 
 export interface BoardTestIds {
@@ -271,10 +273,12 @@ function RankBox({ item, board, testIds, helpId, disabled, ...handlers }: RankBo
     <div
       ref={drag.ref}
       {...drag.listeners}
+      data-drag-id={drag.dragId}
       className={`box${drag.isDragging ? " is-dragging" : ""}${item.rankable ? "" : " is-blocked"}`}
       data-testid={testIds.item}
       {...{ [testIds.itemIdAttr]: item.id }}
       data-rankable={item.rankable ? "true" : "false"}
+      {...item.data}
       data-slot={current >= 0 ? current + 1 : undefined}
       onClick={(e) => {
         // Clicks on the small buttons are theirs; a click anywhere else plays the clip.

@@ -7,6 +7,17 @@
 import type { MeanSe } from "../api";
 import { extentWithErrors, formatNumber, linear, niceTicks } from "../lib/chart";
 
+/** A summary statistic that has a value (charts skip the ones without participants yet). */
+export interface Stat {
+  mean: number;
+  se: number | null;
+  n: number;
+}
+
+export function hasMean<T extends MeanSe>(m: T | null | undefined): m is T & Stat {
+  return !!m && typeof m.mean === "number" && Number.isFinite(m.mean);
+}
+
 // Colour-blind-safe categorical palette (Okabe-Ito).
 export const SERIES_COLORS = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#D55E00", "#56B4E9"];
 
@@ -16,7 +27,7 @@ const M = { top: 16, right: 16, bottom: 40, left: 56 };
 
 export interface LineSeries {
   name: string;
-  points: Array<{ x: number } & MeanSe>;
+  points: Array<{ x: number } & Stat>;
 }
 
 export function LineChart({
@@ -126,7 +137,7 @@ export function LineChart({
 export interface BarGroup {
   name: string;
   /** series name -> value */
-  values: Record<string, MeanSe | undefined>;
+  values: Record<string, Stat | undefined>;
 }
 
 export function BarChart({
@@ -145,7 +156,7 @@ export function BarChart({
   yRange?: { min: number; max: number };
   testId?: string;
 }) {
-  const values = groups.flatMap((g) => seriesNames.map((s) => g.values[s]).filter((v): v is MeanSe => !!v));
+  const values = groups.flatMap((g) => seriesNames.map((s) => g.values[s]).filter((v): v is Stat => !!v));
   const extent = yRange ?? extentWithErrors([...values, { mean: 0, se: 0 }]);
   const ticks = niceTicks(extent, 5);
   const domain = yRange ?? { min: Math.min(extent.min, ticks[0] as number), max: Math.max(extent.max, ticks[ticks.length - 1] as number) };

@@ -92,6 +92,58 @@ function usePointerTracker(): React.MutableRefObject<{ x: number; y: number } | 
   return last;
 }
 
+/**
+ * dnd-kit swallows every click for a moment after a drag (so that the drop
+ * itself cannot click whatever is under the pointer). A deliberate click on
+ * another button in that moment (a quick participant, a test driver pressing
+ * Submit right after the last drop) would be lost; this notices a click that
+ * never reached the page and replays it once, a little later. Clicks on the
+ * box that was dragged are left alone: those are the drop's own.
+ */
+const REPLAY_WINDOW_MS = 1000;
+const REPLAY_DELAY_MS = 25;
+const MAX_REPLAYS = 10;
+
+function useClickReplay(): { dragEnded: (box: Element | null) => void } {
+  const ended = useRef<{ at: number; box: Element | null }>({ at: -Infinity, box: null });
+  useEffect(() => {
+    const delivered = new WeakSet<Event>();
+    const replays = new WeakMap<Event, number>();
+    const onWindowCapture = (e: MouseEvent): void => {
+      if (!(e.target instanceof Element)) return;
+      const button = e.target.closest("button");
+      if (!button) return;
+      const tries = replays.get(e) ?? 0;
+      if (tries === 0) {
+        const recent = performance.now() - ended.current.at < REPLAY_WINDOW_MS;
+        if (!recent || ended.current.box?.contains(button)) return;
+      }
+      window.setTimeout(() => {
+        if (delivered.has(e) || tries >= MAX_REPLAYS) return;
+        if (button.disabled || !button.isConnected) return;
+        const again = new MouseEvent("click", { bubbles: true, cancelable: true, view: window });
+        replays.set(again, tries + 1);
+        button.dispatchEvent(again);
+      }, REPLAY_DELAY_MS);
+    };
+    // dnd-kit stops the click at the document, so reaching the body means it was delivered.
+    const onBodyCapture = (e: MouseEvent): void => {
+      delivered.add(e);
+    };
+    window.addEventListener("click", onWindowCapture, { capture: true });
+    document.body.addEventListener("click", onBodyCapture, { capture: true });
+    return () => {
+      window.removeEventListener("click", onWindowCapture, { capture: true });
+      document.body.removeEventListener("click", onBodyCapture, { capture: true });
+    };
+  }, []);
+  return {
+    dragEnded: (box) => {
+      ended.current = { at: performance.now(), box };
+    },
+  };
+}
+
 const collision: CollisionDetection = (args) => {
   const within = pointerWithin(args);
   return within.length > 0 ? within : rectIntersection(args);
@@ -109,6 +161,7 @@ export interface DragBoardProps {
 export function DragBoard({ children, onDrop, itemLabel, zoneLabel, renderOverlay }: DragBoardProps) {
   const [active, setActive] = useState<string | null>(null);
   const pointer = usePointerTracker();
+  const replay = useClickReplay();
   const sensors = useSensors(
     // A few pixels of travel before a drag starts, so a click still plays the clip.
     useSensor(BoardMouseSensor, { activationConstraint: { distance: 4 } }),
@@ -127,8 +180,12 @@ export function DragBoard({ children, onDrop, itemLabel, zoneLabel, renderOverla
     onDragCancel: ({ active: a }) => `Moving ${itemLabel(String(a.id))} was cancelled.`,
   };
 
+  const activeBox = (id: string): Element | null =>
+    document.querySelector(`[data-drag-id="${CSS.escape(id)}"]`);
+
   const handleEnd = (event: DragEndEvent): void => {
     setActive(null);
+    replay.dragEnded(activeBox(String(event.active.id)));
     const itemId = String(event.active.id);
     const at = pointer.current;
     const zone = (at ? zoneAtPoint(at.x, at.y) : null) ?? (event.over ? String(event.over.id) : null);
@@ -148,7 +205,10 @@ export function DragBoard({ children, onDrop, itemLabel, zoneLabel, renderOverla
       }}
       onDragStart={(e: DragStartEvent) => setActive(String(e.active.id))}
       onDragEnd={handleEnd}
-      onDragCancel={() => setActive(null)}
+      onDragCancel={(e) => {
+        setActive(null);
+        replay.dragEnded(activeBox(String(e.active.id)));
+      }}
     >
       {children}
       <DragOverlay dropAnimation={null} className="drag-overlay">
@@ -192,5 +252,5 @@ export function DropZone({
 /** Wires a box to the drag system; the caller renders the box and spreads what this returns. */
 export function useDragBox(id: string, disabled: boolean) {
   const { setNodeRef, listeners, isDragging } = useDraggable({ id, disabled });
-  return { ref: setNodeRef, listeners: listeners ?? {}, isDragging };
+  return { ref: setNodeRef, listeners: listeners ?? {}, isDragging, dragId: id };
 }

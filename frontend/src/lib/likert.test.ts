@@ -6,7 +6,14 @@ const q = {
     { id: "ba1", text: "x", construct: "BA" },
     { id: "eou1", text: "y", construct: "EOU" },
   ],
-  scale: { min: 0, max: 8, labels: { "0": "Strongly disagree", "8": "Strongly agree" } },
+  scale: {
+    min: 0,
+    max: 8,
+    labels: [
+      { value: 0, label: "Strongly disagree" },
+      { value: 8, label: "Strongly agree" },
+    ],
+  },
 };
 
 describe("Likert scales", () => {
@@ -16,11 +23,12 @@ describe("Likert scales", () => {
     expect(() => scaleValues({ min: 3, max: 3 })).toThrow(/min < max/);
   });
 
-  it("reads anchor labels from a map, a full list, or a pair of ends", () => {
+  it("reads anchor labels as the server sends them, or as a map, a full list, a pair of ends", () => {
     expect([...anchorLabels(q.scale)]).toEqual([
       [0, "Strongly disagree"],
       [8, "Strongly agree"],
     ]);
+    expect(anchorLabels({ min: 0, max: 8, labels: { "0": "no", "8": "yes" } }).get(8)).toBe("yes");
     expect(anchorLabels({ min: 1, max: 3, labels: ["low", "mid", "high"] }).get(2)).toBe("mid");
     const ends = anchorLabels({ min: 1, max: 7, labels: ["disagree", "agree"] });
     expect([ends.get(1), ends.get(7), ends.get(4)]).toEqual(["disagree", "agree", undefined]);

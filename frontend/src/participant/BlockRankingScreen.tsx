@@ -22,7 +22,7 @@ import { type ParticipantContext, describeError, sessionFromConflict } from "./c
 export function BlockRankingScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
   const announce = useAnnounce();
   const trials = doc.block_ranking?.trials ?? [];
-  const screenId = `block_ranking:${doc.block?.id ?? "?"}`;
+  const screenId = `block_ranking:${doc.block?.index ?? "?"}`;
   const ids = useMemo(() => trials.map((t) => t.id), [trials]);
   const [board, setBoard] = useState<BoardState | null>(() =>
     ids.length > 0 ? restore(ids, loadDraft(ctx.storage, ctx.token, screenId)?.slots ?? []) : null,
@@ -93,10 +93,11 @@ export function BlockRankingScreen({ doc, ctx }: { doc: SessionDoc; ctx: Partici
   const complete = isComplete(board);
   return (
     <main className="page block-ranking" data-step="block_ranking">
-      <h1>Which trials did you prefer?</h1>
+      <h1>{doc.block_ranking?.title || "Which trials did you prefer?"}</h1>
+      {doc.block_ranking?.prompt && <p className="task-prompt">{doc.block_ranking.prompt}</p>}
       <p>
-        Think about how teaching the robot went in each trial of this block. Put the trial you liked{" "}
-        <strong>least on the left</strong> and the one you liked <strong>most on the right</strong>.
+        Put the trial you liked <strong>least on the left</strong> and the one you liked{" "}
+        <strong>most on the right</strong>.
       </p>
       <DragBoard
         onDrop={(itemId, zone) => {

@@ -26,22 +26,9 @@ function useAction(ctx: ParticipantContext) {
 
 export function ConsentScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
   const { busy, error, run } = useAction(ctx);
-  const [declined, setDeclined] = useState(false);
+  const [confirmDecline, setConfirmDecline] = useState(false);
   const page = doc.consent;
-  if (declined) {
-    return (
-      <main className="page narrow" data-step="consent">
-        <h1>Thank you</h1>
-        <p>
-          You chose not to take part, and nothing has been recorded. You can close this window. If
-          you change your mind, open your link again.
-        </p>
-        <button type="button" onClick={() => setDeclined(false)}>
-          Back to the consent form
-        </button>
-      </main>
-    );
-  }
+  const declineLabel = page?.decline_label || "I do not agree";
   return (
     <main className="page narrow" data-step="consent">
       <h1>{page?.title || "Consent to take part"}</h1>
@@ -53,20 +40,46 @@ export function ConsentScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantC
           {error}
         </p>
       )}
-      <div className="actions">
-        <button type="button" className="secondary" onClick={() => setDeclined(true)}>
-          I do not agree
-        </button>
-        <button
-          type="button"
-          className="primary"
-          data-testid="consent-agree"
-          disabled={busy}
-          onClick={() => void run(() => ctx.api.consent())}
-        >
-          I agree to take part
-        </button>
-      </div>
+      {confirmDecline ? (
+        <div className="confirm" role="group" aria-labelledby="decline-q">
+          <p id="decline-q">
+            <strong>Not take part?</strong> The study ends here and this link cannot be used again.
+          </p>
+          <div className="actions">
+            <button type="button" className="secondary" onClick={() => setConfirmDecline(false)}>
+              Back to the consent form
+            </button>
+            <button
+              type="button"
+              data-testid="consent-decline-confirm"
+              disabled={busy}
+              onClick={() => void run(() => ctx.api.consent(false))}
+            >
+              Yes, I do not want to take part
+            </button>
+          </div>
+        </div>
+      ) : (
+        <div className="actions">
+          <button
+            type="button"
+            className="secondary"
+            data-testid="consent-decline"
+            onClick={() => setConfirmDecline(true)}
+          >
+            {declineLabel}
+          </button>
+          <button
+            type="button"
+            className="primary"
+            data-testid="consent-agree"
+            disabled={busy}
+            onClick={() => void run(() => ctx.api.consent(true))}
+          >
+            {page?.button_label || "I agree"}
+          </button>
+        </div>
+      )}
     </main>
   );
 }
@@ -116,7 +129,7 @@ export function InstructionsScreen({ doc, ctx }: { doc: SessionDoc; ctx: Partici
           disabled={busy}
           onClick={() => void run(() => ctx.api.instructionsDone())}
         >
-          I have read the instructions — start
+          {page?.button_label || "Start"}
         </button>
       </div>
     </main>
@@ -129,6 +142,7 @@ const REDIRECT_SECONDS = 10;
 export function DoneScreen({ doc }: { doc: SessionDoc }) {
   const announce = useAnnounce();
   const completion = doc.completion;
+  const declined = completion?.status === "declined";
   const redirect = completion?.redirect_url ?? null;
   const [seconds, setSeconds] = useState(redirect ? REDIRECT_SECONDS : 0);
   const [copied, setCopied] = useState(false);
@@ -157,8 +171,10 @@ export function DoneScreen({ doc }: { doc: SessionDoc }) {
 
   return (
     <main className="page narrow" data-step="done">
-      <h1>Thank you — the study is complete</h1>
-      <p>All your answers have been received. Thank you for taking part.</p>
+      <h1>{declined ? "Thank you for your time" : "The study is complete"}</h1>
+      <div className="prose">
+        <TextBlock text={completion?.message || (declined ? "" : "All your answers have been received. Thank you for taking part.")} />
+      </div>
       {completion?.code && (
         <section className="completion" aria-labelledby="code-title">
           <h2 id="code-title">Your completion code</h2>

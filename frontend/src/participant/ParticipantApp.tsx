@@ -22,7 +22,7 @@ function screenKey(doc: SessionDoc): string {
     case "questionnaire":
       return `questionnaire:${doc.trial?.id}`;
     case "block_ranking":
-      return `block_ranking:${doc.block?.id}`;
+      return `block_ranking:${doc.block?.index}`;
     default:
       return doc.step;
   }

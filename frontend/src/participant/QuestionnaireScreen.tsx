@@ -80,10 +80,10 @@ export function QuestionnaireScreen({ doc, ctx }: { doc: SessionDoc; ctx: Partic
 
   return (
     <main className="page questionnaire" data-step="questionnaire">
-      <h1>About the trial you just finished</h1>
+      <h1>{q.title || "About the trial you just finished"}</h1>
+      {q.prompt && <p className="task-prompt">{q.prompt}</p>}
       <p>
-        How much do you agree with each statement? Choose one number per statement, from{" "}
-        {q.scale.min}
+        Choose one answer per statement, from {q.scale.min}
         {anchors.get(q.scale.min) ? ` (${anchors.get(q.scale.min)})` : ""} to {q.scale.max}
         {anchors.get(q.scale.max) ? ` (${anchors.get(q.scale.max)})` : ""}. All statements are
         required.

@@ -8,7 +8,7 @@
  * predicted-best views are sent as they happen through the outbox.
  */
 import { useCallback, useEffect, useMemo, useRef, useState, useSyncExternalStore } from "react";
-import { ApiError, type Candidate, type ClipRef, type RankingSubmit, type SessionDoc } from "../api";
+import { ApiError, type Candidate, type Favorite, type RankingSubmit, type SessionDoc } from "../api";
 import { DragBoard, DropZone } from "../components/dnd";
 import { useAnnounce } from "../components/LiveRegion";
 import { type BoardItem, RankBoardView, applyDrop } from "../components/RankBoardView";
@@ -66,7 +66,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
     ...Object.fromEntries(ids.map((id) => [id, 0])),
     ...(initial?.plays ?? {}),
   }));
-  const [favorite, setFavorite] = useState<ClipRef | null>(doc.favorite);
+  const [favorite, setFavorite] = useState<Favorite | null>(doc.favorite);
   const [viewer, setViewer] = useState<ViewerItem | null>(null);
   const [viewerLoading, setViewerLoading] = useState<string | null>(null);
   const [pending, setPending] = useState<PendingSubmit | null>(initial?.pending_submit ?? null);
@@ -134,6 +134,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
           id: c.id,
           label,
           rankable: ready,
+          data: { "data-trajectory-id": c.trajectory_id },
           blockedReason:
             state?.status === "error"
               ? `${label}'s clip failed to load; use its Try again button.`
@@ -246,7 +247,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
       return;
     }
     const replacing = favorite !== null;
-    setFavorite({ trajectory_id: c.trajectory_id, clip_url: c.clip_url });
+    setFavorite({ candidate_id: c.id, trajectory_id: c.trajectory_id, clip_url: c.clip_url });
     ctx.outbox.push(`the favorite ${label}`, () => ctx.api.setFavorite(candidateId));
     announce(`${label} is now your favorite${replacing ? ", replacing the previous one" : ""}.`);
   };
@@ -380,11 +381,20 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
   const position = trial.iteration + 1;
 
   return (
-    <main className="page ranking" data-step="ranking" aria-busy={busy !== null}>
+    <main
+      className="page ranking"
+      data-step="ranking"
+      data-query-id={query.id}
+      data-trial-id={trial.id}
+      data-iteration={trial.iteration}
+      aria-busy={busy !== null}
+    >
       <header className="trial-header">
         <h1>
-          {doc.block ? `Block ${doc.block.index + 1} of ${doc.block.n_blocks} · ` : ""}
-          Trial {trial.index + 1}
+          {doc.block && doc.block.n_blocks > 1
+            ? `Part ${doc.block.index + 1} of ${doc.block.n_blocks} · `
+            : ""}
+          {trial.label || `Trial ${trial.index + 1}`}
           {doc.block ? ` of ${doc.block.n_trials}` : ""}
         </h1>
         <p className="iteration" data-testid="iteration" aria-live="polite">
@@ -394,6 +404,11 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
             : ` · you can finish after ${trial.min_iterations} queries`}
         </p>
       </header>
+      {trial.prompt && (
+        <p className="task-prompt" data-testid="task-prompt">
+          {trial.prompt}
+        </p>
+      )}
 
       <DragBoard
         onDrop={onDrop}

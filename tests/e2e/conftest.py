@@ -1,0 +1,192 @@
+"""End-to-end fixtures: the real study server on a free port, Debian's Chromium.
+
+One server process serves the whole session (a temporary SQLite database,
+the built front end from ``frontend/dist``); each test creates its own study,
+so tests never see each other's participants.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+FRONTEND = REPO / "frontend"
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+ADMIN_TOKEN = "e2e-researcher-token"
+ARTIFACTS = REPO / "test-results" / "e2e"
+
+pytestmark = pytest.mark.e2e
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    here = Path(__file__).parent
+    for item in items:
+        if here in Path(str(item.fspath)).parents:
+            item.add_marker(pytest.mark.e2e)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _frontend_is_stale(dist_index: Path) -> bool:
+    if not dist_index.exists():
+        return True
+    built = dist_index.stat().st_mtime
+    sources = [FRONTEND / "index.html", FRONTEND / "vite.config.ts", FRONTEND / "tsconfig.json"]
+    sources += list((FRONTEND / "src").rglob("*"))
+    return any(p.is_file() and p.stat().st_mtime > built for p in sources)
+
+
+@pytest.fixture(scope="session")
+def frontend_dist() -> Path:
+    """The built front end; rebuilt here when a source is newer than the build."""
+    index = FRONTEND / "dist" / "index.html"
+    if _frontend_is_stale(index):
+        if not (FRONTEND / "node_modules").exists():
+            pytest.fail("frontend/node_modules is missing: run `make frontend` (npm ci) first")
+        subprocess.run(["npm", "run", "build"], cwd=FRONTEND, check=True, capture_output=True)
+    return index.parent
+
+
+@dataclass
+class Server:
+    url: str
+    process: subprocess.Popen[bytes]
+    log: Path
+
+    def admin(self) -> httpx.Client:
+        return httpx.Client(
+            base_url=self.url, headers={"Authorization": f"Bearer {ADMIN_TOKEN}"}, timeout=30
+        )
+
+    def participant(self, token: str) -> httpx.Client:
+        return httpx.Client(
+            base_url=self.url, headers={"X-Participant-Token": token}, timeout=30
+        )
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory: pytest.TempPathFactory, frontend_dist: Path) -> Iterator[Server]:
+    root = tmp_path_factory.mktemp("e2e-server")
+    port = _free_port()
+    log = root / "server.log"
+    env = {
+        **os.environ,
+        "PREFLAB_DATABASE_URL": f"sqlite:///{root / 'e2e.db'}",
+        "PREFLAB_ADMIN_TOKEN": ADMIN_TOKEN,
+        "PREFLAB_DOMAINS_DIR": str(root / "domains"),
+        "PREFLAB_CLIP_CACHE_DIR": str(root / "clips"),
+        "PREFLAB_FRONTEND_DIST": str(frontend_dist),
+        "PREFLAB_PROTOCOLS_DIR": str(REPO / "study_protocols"),
+    }
+    (root / "domains").mkdir()
+    preflab = Path(sys.executable).with_name("preflab")
+    with log.open("wb") as out:
+        process = subprocess.Popen(
+            [str(preflab), "serve", "--dev", "--host", "127.0.0.1", "--port", str(port)],
+            cwd=REPO,
+            env=env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 60
+    while True:
+        if process.poll() is not None:
+            pytest.fail(f"the server exited with {process.returncode}:\n{log.read_text()}")
+        try:
+            if httpx.get(f"{url}/openapi.json", timeout=2).status_code == 200:
+                break
+        except httpx.HTTPError:
+            pass
+        if time.monotonic() > deadline:
+            process.kill()
+            pytest.fail(f"the server did not answer within 60 s:\n{log.read_text()}")
+        time.sleep(0.2)
+    try:
+        yield Server(url=url, process=process, log=log)
+    finally:
+        process.terminate()
+        try:
+            process.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        shutil.copy(log, ARTIFACTS / "server.log")
+
+
+@pytest.fixture(scope="session")
+def browser_type_launch_args(browser_type_launch_args: dict[str, Any]) -> dict[str, Any]:
+    """Debian's Chromium with the flags a headless, shared, offline machine needs."""
+    if not CHROMIUM.exists():
+        pytest.fail("Chromium is missing: `apt-get install -y chromium` (never `playwright install`)")
+    return {**browser_type_launch_args, "executable_path": str(CHROMIUM), "args": CHROMIUM_ARGS}
+
+
+@pytest.fixture(scope="session")
+def browser_context_args(browser_context_args: dict[str, Any]) -> dict[str, Any]:
+    return {**browser_context_args, "viewport": {"width": 1280, "height": 1000}}
+
+
+@dataclass
+class Study:
+    id: int
+    participants: list[dict[str, Any]]
+
+
+@pytest.fixture
+def make_study(server: Server):  # type: ignore[no-untyped-def]
+    """Create a study from a protocol file and `n` participants through the researcher API."""
+
+    def make(protocol: str = "quick-pilot", n: int = 1, name: str | None = None) -> Study:
+        with server.admin() as admin:
+            r = admin.post("/api/v1/studies", json={"protocol": protocol, "name": name})
+            assert r.status_code == 201, r.text
+            study_id = r.json()["id"]
+            r = admin.post(f"/api/v1/studies/{study_id}/participants", json={"count": n})
+            assert r.status_code == 201, r.text
+            return Study(id=study_id, participants=r.json())
+
+    return make
+
+
+def screenshot(page: Any, name: str) -> Path:
+    """Save a full-page screenshot of the current screen under test-results/e2e/."""
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    path = ARTIFACTS / f"screen-{name}.png"
+    page.screenshot(path=str(path), full_page=True)
+    # A full-page screenshot resizes the viewport and back; the last resize event can arrive
+    # after it returns, and a resize cancels a drag in progress. Wait until they are over.
+    page.evaluate(
+        """() => new Promise(resolve => {
+            let timer = setTimeout(done, 200);
+            function done() { window.removeEventListener('resize', again); resolve(); }
+            function again() { clearTimeout(timer); timer = setTimeout(done, 200); }
+            window.addEventListener('resize', again);
+        })"""
+    )
+    return path
