@@ -83,9 +83,7 @@ class Server:
         )
 
     def participant(self, token: str) -> httpx.Client:
-        return httpx.Client(
-            base_url=self.url, headers={"X-Participant-Token": token}, timeout=30
-        )
+        return httpx.Client(base_url=self.url, headers={"X-Participant-Token": token}, timeout=30)
 
 
 @pytest.fixture(scope="session")
@@ -143,7 +141,9 @@ def server(tmp_path_factory: pytest.TempPathFactory, frontend_dist: Path) -> Ite
 def browser_type_launch_args(browser_type_launch_args: dict[str, Any]) -> dict[str, Any]:
     """Debian's Chromium with the flags a headless, shared, offline machine needs."""
     if not CHROMIUM.exists():
-        pytest.fail("Chromium is missing: `apt-get install -y chromium` (never `playwright install`)")
+        pytest.fail(
+            "Chromium is missing: `apt-get install -y chromium` (never `playwright install`)"
+        )
     return {**browser_type_launch_args, "executable_path": str(CHROMIUM), "args": CHROMIUM_ARGS}
 
 

@@ -172,7 +172,11 @@ def block_rank_by_mouse(page: Page, reverse: bool = False) -> list[str]:
     order = list(reversed(ids)) if reverse else list(ids)
     slots = page.locator('[data-testid="block-slot"]')
     for position, tid in enumerate(order):
-        drag(page, page.locator(f'[data-testid="block-item"][data-trial-id="{tid}"]'), slots.nth(position))
+        drag(
+            page,
+            page.locator(f'[data-testid="block-item"][data-trial-id="{tid}"]'),
+            slots.nth(position),
+        )
     page.get_by_test_id("submit").click()
     page.wait_for_function(
         "() => document.querySelector('main[data-step]')?.dataset.step !== 'block_ranking'"
@@ -187,7 +191,9 @@ def tab_to(page: Page, selector: str, *, max_presses: int = 120, backwards: bool
     """Press Tab until the focused element matches `selector` (what a keyboard user does)."""
     key = "Shift+Tab" if backwards else "Tab"
     for _ in range(max_presses):
-        if page.evaluate("s => !!document.activeElement && document.activeElement.matches(s)", selector):
+        if page.evaluate(
+            "s => !!document.activeElement && document.activeElement.matches(s)", selector
+        ):
             return
         page.keyboard.press(key)
     raise AssertionError(f"{selector} never got the keyboard focus after {max_presses} Tab presses")
@@ -215,9 +221,11 @@ def rank_by_keyboard(page: Page, order_lowest_first: list[str]) -> Submitted:
         assert outline["style"] != "none" and outline["width"] >= 2, outline
         page.keyboard.press("Enter")
         page.keyboard.press(str(position + 1))
-        expect(page.locator('[data-testid="rank-slot"]').nth(position).locator(
-            '[data-testid="candidate"]'
-        )).to_have_attribute("data-candidate-id", cid)
+        expect(
+            page.locator('[data-testid="rank-slot"]')
+            .nth(position)
+            .locator('[data-testid="candidate"]')
+        ).to_have_attribute("data-candidate-id", cid)
         # focus stays on the moved box, so the next Tab continues from there
         assert page.evaluate("() => document.activeElement.dataset.boxMain") == cid
     assert slot_contents(page) == order_lowest_first

@@ -9,13 +9,13 @@ exactly what each of them did.
 from __future__ import annotations
 
 import pytest
+from conftest import Server, screenshot
 from e2e_helpers import (
     Record,
     answer_questionnaire_by_keyboard,
     answer_questionnaire_by_mouse,
     block_rank_by_keyboard,
     block_rank_by_mouse,
-    consent_and_instructions_by_mouse,
     csv_rows,
     current_query,
     drag,
@@ -27,8 +27,6 @@ from e2e_helpers import (
     wait_step,
 )
 from playwright.sync_api import Page, expect
-
-from conftest import Server, screenshot
 
 pytestmark = pytest.mark.e2e
 
@@ -88,7 +86,11 @@ def test_participant_completes_quick_pilot_by_mouse(page: Page, server: Server, 
             page.locator(f'[data-testid="candidate"][data-candidate-id="{cid}"]').click()
             expect(page.get_by_test_id("viewer")).to_have_attribute("data-kind", "candidate")
         if n == 0:
-            drag(page, page.locator('[data-testid="candidate"]').first, page.get_by_test_id("favorite"))
+            drag(
+                page,
+                page.locator('[data-testid="candidate"]').first,
+                page.get_by_test_id("favorite"),
+            )
             expect(page.get_by_test_id("favorite-item")).to_be_visible()
             page.get_by_test_id("predicted-best").click()
             expect(page.get_by_test_id("viewer")).to_have_attribute("data-kind", "predicted_best")

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from conftest import Server
 from e2e_helpers import (
     consent_and_instructions_by_mouse,
     csv_rows,
@@ -21,8 +22,6 @@ from e2e_helpers import (
     wait_step,
 )
 from playwright.sync_api import BrowserContext, Page, Route, expect
-
-from conftest import Server
 
 pytestmark = pytest.mark.e2e
 
@@ -43,7 +42,7 @@ def _rankings_export(server: Server, study_id: int) -> list[dict[str, str]]:
 def test_reload_mid_trial_lands_on_the_same_query_and_arrangement(
     page: Page, server: Server, make_study
 ) -> None:
-    study, participant = _start(page, make_study)
+    _, participant = _start(page, make_study)
     rank_by_mouse(page, current_query(page)[1])  # one ranking done: iteration 2 is pending
     query_id, ids = current_query(page)
     slots = page.locator('[data-testid="rank-slot"]')
@@ -106,13 +105,16 @@ def test_favorite_survives_iterations_and_reloads(page: Page, server: Server, ma
     assert doc["favorite"]["trajectory_id"] == int(str(second_tid))
     with server.admin() as admin:
         changes = csv_rows(admin.get(f"/api/v1/studies/{study.id}/export/favorites.csv").text)
-    assert [int(r["trajectory_id"]) for r in changes] == [int(str(favorite_tid)), int(str(second_tid))]
+    assert [int(r["trajectory_id"]) for r in changes] == [
+        int(str(favorite_tid)),
+        int(str(second_tid)),
+    ]
 
 
 def test_predicted_best_plays_the_servers_item_and_is_logged(
     page: Page, server: Server, make_study
 ) -> None:
-    study, participant = _start(page, make_study)
+    study, _ = _start(page, make_study)
     rank_by_mouse(page, current_query(page)[1])
     page.get_by_test_id("predicted-best").click()
     viewer = page.get_by_test_id("viewer")
