@@ -46,7 +46,7 @@ def main() -> int:
     )
     header = (
         f"{'clip':<28} {'frames':>6} {'setup s':>8} {'render s':>9} {'encode s':>9} "
-        f"{'total s':>8} {'target s':>9}"
+        f"{'total s':>8} {'target s':>9} {'cpu s':>6}"
     )
     print(header)
     print("-" * len(header))
@@ -58,8 +58,9 @@ def main() -> int:
         loaded = domain_file.read(path)
         assert loaded.trajectories is not None
         variant = robot.variants[0]
-        rows = []
+        rows, cpu = [], []
         for repeat in range(args.repeats + 1):
+            before = os.times()
             timing = renderer.render_clip(
                 robot,
                 variant,
@@ -67,22 +68,28 @@ def main() -> int:
                 scratch / f"{name}-{repeat}.mp4",
                 settings,
             )
+            after = os.times()
             if repeat == 0:
                 setup = timing.setup_s  # the first clip pays for compiling the scene
             else:
                 rows.append(timing)
+                # CPU seconds of this process and of ffmpeg: what the clip costs whatever
+                # else the machine is doing (wall time grows with the load average).
+                cpu.append(sum(after[:4]) - sum(before[:4]))
         render = statistics.median(t.render_s for t in rows)
         encode = statistics.median(t.encode_s for t in rows)
         total = statistics.median(t.total_s for t in rows)
+        cpu_s = statistics.median(cpu)
         target = f"{TARGETS[name]:.1f}" if settings.quality == "default" else "-"
         label = f"{name} ({robot.duration_s:.0f} s, {variant})"
         print(
             f"{label:<28} {rows[0].frames:>6} {setup:>8.2f} {render:>9.2f} {encode:>9.2f} "
-            f"{total:>8.2f} {target:>9}"
+            f"{total:>8.2f} {target:>9} {cpu_s:>6.2f}"
         )
     renderer.close()
     print("render s: drawing frames and handing them to ffmpeg (which encodes alongside);")
     print("encode s: waiting for ffmpeg to finish after the last frame.")
+    print("cpu s: CPU time of the renderer and ffmpeg together (llvmpipe uses both cores).")
     return 0
 
 

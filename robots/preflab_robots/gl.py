@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes.util
 import os
+from typing import Any
 
 
 def configure_headless_gl() -> str:
@@ -30,3 +31,16 @@ def configure_headless_gl() -> str:
         # MuJoCo's EGL/OSMesa modules refuse a mismatching PyOpenGL platform.
         os.environ["PYOPENGL_PLATFORM"] = backend
     return backend
+
+
+def headless_mujoco() -> Any:
+    """``import mujoco``, with the headless GL back end chosen first.
+
+    Every module of this package imports MuJoCo through here, so whichever
+    code path happens to import it first (a scene compile, a renderer, the
+    inspector) cannot leave it bound to a windowing back end.
+    """
+    configure_headless_gl()
+    import mujoco
+
+    return mujoco

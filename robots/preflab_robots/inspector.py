@@ -28,6 +28,7 @@ import numpy as np
 
 from preflab_robots import domain as domain_file
 from preflab_robots import robots
+from preflab_robots.gl import headless_mujoco
 from preflab_robots.meshes import box, shape_mesh
 
 #: Room walls hide the robot when the view is orbited; the inspector leaves them out.
@@ -59,7 +60,7 @@ class GeomMesh:
 
 def scene_meshes(model: Any) -> list[GeomMesh]:
     """Triangle meshes of the model's visible geoms (groups 0-2, not fully transparent)."""
-    import mujoco
+    mujoco = headless_mujoco()
 
     out = []
     for g in range(model.ngeom):
@@ -245,9 +246,6 @@ def start(
     database_url: str | None = None,
 ) -> InspectorHandle:
     """Start the inspector's viser server and return at once (see :class:`InspectorHandle`)."""
-    from preflab_robots.gl import configure_headless_gl
-
-    configure_headless_gl()  # MuJoCo is imported below; no rendering happens here
     import viser
 
     from preflab_robots.trajectory import interpolate

@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from preflab_robots.gl import headless_mujoco
+
 Mesh = tuple[np.ndarray, np.ndarray]  # vertices (n, 3) float64, faces (m, 3) int32
 
 
@@ -128,7 +130,7 @@ def add_shape(
     ``fromto`` (capsules and cylinders) gives the two end points of the axis,
     as in MJCF, with ``size = (radius,)``.
     """
-    import mujoco
+    mujoco = headless_mujoco()
 
     size = tuple(float(s) for s in size)
     if fromto is not None:
@@ -198,7 +200,7 @@ class StaticBatch:
         fromto: Any = None,
         **geom_kwargs: Any,
     ) -> Any:
-        import mujoco
+        mujoco = headless_mujoco()
 
         size = tuple(float(s) for s in size)
         if fromto is not None:
@@ -222,7 +224,7 @@ class StaticBatch:
         )
 
     def finish(self) -> None:
-        import mujoco
+        mujoco = headless_mujoco()
 
         for i, (rgba, parts) in enumerate(self._parts.items()):
             offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])

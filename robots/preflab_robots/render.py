@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from preflab_robots.gl import headless_mujoco
+
 QUALITIES = ("default", "high")
 
 
@@ -75,7 +77,7 @@ class FrameRenderer:
     """
 
     def __init__(self, model: Any, *, width: int, height: int, camera: Any, quality: str) -> None:
-        import mujoco
+        mujoco = headless_mujoco()
 
         if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
             raise ValueError(

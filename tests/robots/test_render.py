@@ -97,3 +97,27 @@ def test_settings_refuse_what_the_encoder_cannot_do() -> None:
         RenderSettings(quality="ultra")
     with pytest.raises(ValueError, match="fps"):
         RenderSettings(fps=0)
+
+
+def test_rendering_works_whatever_imported_mujoco_first(tmp_path: Path) -> None:
+    """Without MUJOCO_GL, compiling a scene first must not bind MuJoCo to a window back end."""
+    import os
+    import subprocess
+    import sys
+
+    script = """
+import numpy as np
+from preflab_robots import robots
+from preflab_robots.jaco import scene
+from preflab_robots.render import ClipRenderer, RenderSettings
+scene.load("marker")  # imports MuJoCo before any renderer exists
+image = ClipRenderer().still(robots.get("jaco-handover"), "cup", np.full(6, 3.0), RenderSettings())
+assert image.std() > 20, image.std()
+print("ok")
+"""
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip() == "ok"

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from preflab_robots.blossom import kinematics as kin
+from preflab_robots.gl import headless_mujoco
 from preflab_robots.jaco.scene import CameraView
 from preflab_robots.meshes import add_shape
 
@@ -52,7 +53,7 @@ def label(variant: str) -> str:
 
 def build_spec(variant: str, *, quality: str = "default") -> Any:
     """The MjSpec of Blossom on a table, its base ring lit for ``variant``."""
-    import mujoco
+    mujoco = headless_mujoco()
 
     if variant not in VARIANTS:
         raise ValueError(
@@ -249,7 +250,7 @@ class BlossomModel:
 
     def set_motors(self, motors_deg: np.ndarray) -> None:
         """Pose the robot for motor values (base, tower 1-3) in degrees."""
-        import mujoco
+        mujoco = headless_mujoco()
 
         yaw, height_mm, pitch, roll = kin.motors_to_pose(motors_deg)
         self.data.qpos[self.qpos] = [yaw, height_mm * MM, pitch, roll]
@@ -259,7 +260,7 @@ class BlossomModel:
 
 
 def load(variant: str, *, quality: str = "default") -> BlossomModel:
-    import mujoco
+    mujoco = headless_mujoco()
 
     model = build_spec(variant, quality=quality).compile()
     data = mujoco.MjData(model)

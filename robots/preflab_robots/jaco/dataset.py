@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from preflab_robots.gl import headless_mujoco
 from preflab_robots.jaco import scene
 from preflab_robots.jaco.kinematics import IKResult, approach_rotation, solve_ik
 from preflab_robots.trajectory import frame_times, interpolate
@@ -136,7 +137,7 @@ class SceneChecker:
 
     def collision(self, states: np.ndarray) -> str | None:
         """The first kind of collision along ``states`` in any scene, or None."""
-        import mujoco
+        mujoco = headless_mujoco()
 
         for variant, jaco in self.models.items():
             groups = self._groups[variant]

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from preflab_robots.gl import headless_mujoco
 from preflab_robots.jaco.scene import JacoModel
 
 
@@ -70,7 +71,7 @@ def solve_ik(
     step capped at 0.2 rad so the solver follows one branch from ``q_start``.
     Limited joints are clamped to their ranges at every step.
     """
-    import mujoco
+    mujoco = headless_mujoco()
 
     model, data = jaco.model, jaco.data
     q = np.array(q_start, dtype=float)

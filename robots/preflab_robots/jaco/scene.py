@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from preflab_robots.assets import kinova_dir
+from preflab_robots.gl import headless_mujoco
 from preflab_robots.meshes import StaticBatch, add_shape
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
@@ -413,7 +414,7 @@ def _add_object(spec: Any, hand_body: Any, variant: str) -> None:
 
 def build_spec(variant: str, *, quality: str = "default") -> mujoco.MjSpec:
     """The MjSpec of the handover scene holding ``variant`` (marker, cup or spoon)."""
-    import mujoco
+    mujoco = headless_mujoco()
 
     if variant not in VARIANTS:
         raise ValueError(f"unknown JACO variant {variant!r}; choose one of {', '.join(VARIANTS)}")
@@ -458,7 +459,7 @@ def _rings_as_meshes(arm: Any) -> None:
     The six grey rings cost as much to draw on a CPU renderer as the rest of
     the arm; the shape (and its contacts, as a convex hull) stays the same.
     """
-    import mujoco
+    mujoco = headless_mujoco()
 
     from preflab_robots.meshes import cylinder
 
@@ -506,7 +507,7 @@ class JacoModel:
 
     def set_arm(self, q: np.ndarray) -> None:
         """Put the arm at joint angles ``q`` (radians) with the hand closed on the object."""
-        import mujoco
+        mujoco = headless_mujoco()
 
         self.data.qpos[self.arm_qpos] = q
         self.data.qpos[self.finger_qpos] = FINGER_CLOSURE[self.variant]
@@ -515,7 +516,7 @@ class JacoModel:
 
 def load(variant: str, *, quality: str = "default") -> JacoModel:
     """Compile the scene for ``variant`` and index its arm joints."""
-    import mujoco
+    mujoco = headless_mujoco()
 
     model = build_spec(variant, quality=quality).compile()
     data = mujoco.MjData(model)
