@@ -1,0 +1,267 @@
+"""Clips (URLs, prefetch, range requests) and the pages of the built front end."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from factories import REPO, Researcher, app_client, make_settings, start_participant
+
+CLIP_BYTES = 10_000
+
+
+class FileClips:
+    """A clip provider serving prepared files (the server only needs its three methods)."""
+
+    def __init__(self, folder: Path, n_items: int, variants: tuple[str, ...]) -> None:
+        self.folder = folder
+        self.n_items = n_items
+        self.variants = variants
+        self.prefetched: list[tuple[str, str, list[int]]] = []
+        self.closed = False
+
+    def clip_path(self, domain: str, variant: str, trajectory_id: int) -> Path:
+        if domain != "toy-clips" or variant not in self.variants or not 0 <= trajectory_id < 40:
+            raise KeyError((domain, variant, trajectory_id))
+        if trajectory_id == 39:
+            raise KeyError("not renderable")  # the provider's own refusal must be a 404 too
+        path = self.folder / f"{domain}-{variant}-{trajectory_id}.mp4"
+        if not path.exists():
+            rng = np.random.default_rng(trajectory_id)
+            path.write_bytes(rng.integers(0, 256, CLIP_BYTES, dtype=np.uint8).tobytes())
+        return path
+
+    def prefetch(self, domain: str, variant: str, trajectory_ids) -> None:
+        self.prefetched.append((domain, variant, list(trajectory_ids)))
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def write_toy_domain(folder: Path) -> None:
+    from preflab.domains import Domain, uniform_ball, write_domain_file
+
+    features = uniform_ball(40, 3, np.random.default_rng(0))
+    meta = {
+        "name": "toy-clips",
+        "dim": 3,
+        "n_items": 40,
+        "variants": ["red", "blue"],
+        "synthetic": True,
+        "has_clips": True,
+        "robot": None,
+        "description": "Synthetic: 40 points with prepared clips (tests).",
+        "duration_s": 1.0,
+        "frame_rate": 10,
+        "joint_names": None,
+        "seed": 0,
+        "representation": {"kind": "synthetic-uniform-ball", "reconstruction_error": None},
+    }
+    write_domain_file(
+        Domain(name="toy-clips", features=features, metadata=meta, source="test"),
+        folder / "toy-clips.npz",
+    )
+
+
+TOY_PROTOCOL = """\
+name: toy
+title: Toy
+consent: {title: C, text: C.}
+instructions: {title: I, text: I.}
+optimizer: {k: 3, n_particles: 500}
+trials: {min_iterations: 1, max_iterations: 3}
+blocks:
+  - {name: b, title: B, domain: toy-clips, algorithms: [cmaes-ig, random], variants: [red, blue]}
+"""
+
+
+@pytest.fixture
+def clips_client(tmp_path: Path, sqlite_database_url: str):
+    (tmp_path / "domains").mkdir()
+    write_toy_domain(tmp_path / "domains")
+    provider = FileClips(tmp_path, 40, ("red", "blue"))
+    settings = make_settings(sqlite_database_url, tmp_path)
+    with app_client(settings, clip_provider=provider) as client:
+        yield client, provider
+    assert provider.closed  # the app closes its clip service on shutdown
+
+
+def test_clip_urls_and_prefetch_follow_the_queries(clips_client) -> None:
+    client, provider = clips_client
+    researcher = Researcher(client)
+    study = researcher.create_study(TOY_PROTOCOL)
+    (created,) = researcher.add_participants(study["id"], count=1)
+    p = start_participant(client, created["token"])
+    p.consent()
+    p.instructions_done()
+    variant = p.doc["trial"]["variant"]
+    for c in p.doc["query"]["candidates"]:
+        assert c["clip_url"] == f"/clips/toy-clips/{variant}/{c['trajectory_id']}.mp4"
+    shown = [c["trajectory_id"] for c in p.doc["query"]["candidates"]]
+    assert provider.prefetched == [("toy-clips", variant, shown)]
+    p.favorite(0)
+    assert p.doc["favorite"]["clip_url"].startswith(f"/clips/toy-clips/{variant}/")
+    best = p.view_predicted_best()
+    assert best["clip_url"] == f"/clips/toy-clips/{variant}/{best['trajectory_id']}.mp4"
+    p.rank()
+    shown = [c["trajectory_id"] for c in p.doc["query"]["candidates"]]
+    assert provider.prefetched[-1] == ("toy-clips", variant, shown)
+    assert len(provider.prefetched) == 2
+
+
+def test_clips_are_served_with_ranges_and_a_long_cache_life(clips_client) -> None:
+    client, provider = clips_client
+    whole = client.get("/clips/toy-clips/red/5.mp4")
+    assert whole.status_code == 200
+    data = provider.clip_path("toy-clips", "red", 5).read_bytes()
+    assert whole.content == data and whole.headers["content-type"] == "video/mp4"
+    assert whole.headers["accept-ranges"] == "bytes"
+    assert "max-age=31536000" in whole.headers["cache-control"]
+    for header, start, end in [
+        ("bytes=100-199", 100, 199),
+        ("bytes=9990-", 9990, 9999),
+        ("bytes=-50", 9950, 9999),
+        ("bytes=0-0", 0, 0),
+    ]:
+        part = client.get("/clips/toy-clips/red/5.mp4", headers={"Range": header})
+        assert part.status_code == 206, header
+        assert part.headers["content-range"] == f"bytes {start}-{end}/{CLIP_BYTES}"
+        assert part.content == data[start : end + 1]
+    assert (
+        client.get("/clips/toy-clips/red/5.mp4", headers={"Range": "bytes=20000-"}).status_code
+        == 416
+    )
+
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/clips/toy-clips/red/40.mp4",  # beyond the domain
+        "/clips/toy-clips/green/1.mp4",  # no such variant
+        "/clips/nowhere/red/1.mp4",  # no such domain
+        "/clips/synthetic-d6/red/1.mp4",  # a domain without clips
+        "/clips/toy-clips/red/39.mp4",  # the provider refuses (KeyError)
+        "/clips/toy-clips/red/abc.mp4",
+    ],
+)
+def test_unknown_clips_are_404(clips_client, path: str) -> None:
+    client, _ = clips_client
+    assert client.get(path).status_code in (404, 422)
+    if not path.endswith("abc.mp4"):
+        assert client.get(path).status_code == 404
+
+
+def test_without_a_clip_service_clip_urls_are_null(tmp_path: Path, sqlite_database_url) -> None:
+    (tmp_path / "domains").mkdir()
+    write_toy_domain(tmp_path / "domains")
+    with app_client(make_settings(sqlite_database_url, tmp_path)) as client:
+        researcher = Researcher(client)
+        study = researcher.create_study(TOY_PROTOCOL)
+        (created,) = researcher.add_participants(study["id"], count=1)
+        p = start_participant(client, created["token"])
+        p.consent()
+        p.instructions_done()
+        assert {c["clip_url"] for c in p.doc["query"]["candidates"]} == {None}
+        assert p.view_predicted_best()["clip_url"] is None
+        assert client.get("/clips/toy-clips/red/1.mp4").status_code == 404
+        assert client.get("/api/v1/health").json()["clips"] is False
+
+
+@pytest.mark.slow
+def test_real_clip_service_renders_a_robot_clip(tmp_path: Path) -> None:
+    """The robots package's ClipService behind the server, on a small real JACO domain.
+
+    Runs in a fresh interpreter, which must not have imported MuJoCo when done
+    (rendering happens in the clip service's worker processes).
+    """
+    pytest.importorskip("preflab_robots.clips")
+    from preflab_robots.build import build_domain  # MuJoCo runs here, in the test process
+
+    build_domain("jaco-handover", seed=3, out_dir=tmp_path / "domains", n=12)
+    script = f"""
+import json, sys
+from pathlib import Path
+sys.path.insert(0, {str(REPO / "tests")!r})
+from factories import Researcher, app_client, make_settings, start_participant
+work = Path({str(tmp_path)!r})
+protocol = '''
+name: jaco
+title: Jaco
+consent: {{title: C, text: C.}}
+instructions: {{title: I, text: I.}}
+optimizer: {{k: 3, n_particles: 500}}
+trials: {{min_iterations: 1, max_iterations: 2}}
+blocks:
+  - {{name: b, title: B, domain: jaco-handover, algorithms: [cmaes-ig], variants: [marker]}}
+'''
+settings = make_settings("sqlite:///" + str(work / "db.sqlite"), work, clips_enabled=True,
+                         clip_jobs=1)
+with app_client(settings) as client:
+    r = Researcher(client)
+    study = r.create_study(protocol)
+    (created,) = r.add_participants(study["id"], count=1)
+    p = start_participant(client, created["token"])
+    p.consent(); p.instructions_done()
+    url = p.doc["query"]["candidates"][0]["clip_url"]
+    whole = client.get(url)
+    part = client.get(url, headers={{"Range": "bytes=0-99"}})
+    out = {{"url": url, "status": whole.status_code, "type": whole.headers["content-type"],
+           "size": len(whole.content), "box": whole.content[4:8].decode("latin-1"),
+           "part": part.status_code, "part_len": len(part.content),
+           "mujoco": "mujoco" in sys.modules}}
+print(json.dumps(out))
+"""
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    result = subprocess.run(
+        [sys.executable, "-c", script],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        cwd=REPO,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    out = json.loads(result.stdout.strip().splitlines()[-1])
+    assert out["url"].startswith("/clips/jaco-handover/marker/")
+    assert out["status"] == 200 and out["type"] == "video/mp4"
+    assert out["box"] == "ftyp" and out["size"] > 1000
+    assert out["part"] == 206 and out["part_len"] == 100
+    assert out["mujoco"] is False
+
+
+def test_pages_say_when_the_front_end_is_not_built(tmp_path: Path, sqlite_database_url) -> None:
+    with app_client(make_settings(sqlite_database_url, tmp_path)) as client:
+        for path in ["/p/some-token", "/admin", "/admin/studies/3"]:
+            r = client.get(path)
+            assert r.status_code == 503
+            assert "front end has not been built" in r.text and "make serve" in r.text
+        assert client.get("/assets/index.js").status_code == 404
+        assert client.get("/", follow_redirects=False).headers["location"] == "/admin"
+
+
+def test_pages_serve_the_built_front_end(tmp_path: Path, sqlite_database_url) -> None:
+    dist = tmp_path / "dist"
+    (dist / "assets").mkdir(parents=True)
+    (dist / "index.html").write_text("<!doctype html><div id=app></div>")
+    (dist / "assets" / "index-abc123.js").write_text("console.log(1)")
+    (dist / "favicon.svg").write_text("<svg/>")
+    with app_client(make_settings(sqlite_database_url, tmp_path)) as client:
+        for path in ["/p/tok", "/p/tok/anything", "/admin", "/admin/studies/1/participants/2"]:
+            r = client.get(path)
+            assert r.status_code == 200 and r.text == "<!doctype html><div id=app></div>"
+            assert r.headers["cache-control"] == "no-cache"
+        asset = client.get("/assets/index-abc123.js")
+        assert asset.status_code == 200 and asset.text == "console.log(1)"
+        assert "immutable" in asset.headers["cache-control"]
+        assert client.get("/assets/missing.js").status_code == 404
+        assert client.get("/favicon.svg").text == "<svg/>"
+        assert client.get("/index.html").status_code == 404
+        assert client.get("/.env").status_code == 404
+        # API routes are not shadowed by the pages.
+        assert client.get("/api/v1/health").status_code == 200
+        assert client.get("/openapi.json").status_code == 200

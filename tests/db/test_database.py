@@ -1,0 +1,125 @@
+"""The database layer on both backends: schema from migrations, pragmas, time zones, locking."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime, timedelta, timezone
+
+import pytest
+from alembic.autogenerate import compare_metadata
+from alembic.runtime.migration import MigrationContext
+from sqlalchemy import inspect, select, text
+
+from preflab.db.engine import Database
+from preflab.db.migrate import current_revision, ensure_schema, head_revision
+from preflab.db.models import AdminToken, Base
+from preflab.errors import DatabaseNotReady
+
+
+@pytest.fixture
+def db(fresh_database_url: str):
+    database = Database(fresh_database_url)
+    yield database
+    database.dispose()
+
+
+def test_migrations_build_exactly_the_models(db: Database) -> None:
+    assert current_revision(db.engine) is None
+    ensure_schema(db.engine, db.url, auto_migrate=True)
+    assert current_revision(db.engine) == head_revision()
+    tables = set(inspect(db.engine).get_table_names()) - {"alembic_version"}
+    assert tables == set(Base.metadata.tables)
+    with db.engine.connect() as conn:
+        diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
+    assert diff == [], f"models and migrations disagree: {diff}"
+    # Running it again is a no-op.
+    ensure_schema(db.engine, db.url, auto_migrate=True)
+
+
+def test_an_outdated_database_is_refused_without_auto_migrate(db: Database) -> None:
+    with pytest.raises(DatabaseNotReady) as info:
+        ensure_schema(db.engine, db.url, auto_migrate=False)
+    assert "none (empty)" in info.value.message and "preflab db upgrade" in info.value.message
+
+
+def test_a_database_from_a_newer_version_is_refused(db: Database) -> None:
+    ensure_schema(db.engine, db.url, auto_migrate=True)
+    with db.engine.begin() as conn:
+        conn.execute(text("UPDATE alembic_version SET version_num = '9999_future'"))
+    with pytest.raises(DatabaseNotReady) as info:
+        ensure_schema(db.engine, db.url, auto_migrate=True)
+    assert "9999_future" in info.value.message and "newer PrefLab" in info.value.message
+
+
+def test_timestamps_come_back_aware_in_utc(db: Database) -> None:
+    ensure_schema(db.engine, db.url, auto_migrate=True)
+    local = datetime(2025, 3, 1, 14, 30, 15, 123000, tzinfo=timezone(timedelta(hours=2)))
+    with db.write() as s:
+        s.add(AdminToken(name="t", token_hash="a" * 64, created_at=local))
+    with db.read() as s:
+        stored = s.scalar(select(AdminToken.created_at))
+    assert stored == local and stored.tzinfo is not None
+    assert stored.utcoffset() == timedelta(0) and stored.hour == 12
+    with pytest.raises(Exception, match="naive"), db.write() as s:
+        s.add(AdminToken(name="n", token_hash="b" * 64, created_at=datetime(2025, 1, 1)))
+        s.flush()
+
+
+def test_a_failed_write_stores_nothing(db: Database) -> None:
+    ensure_schema(db.engine, db.url, auto_migrate=True)
+    with pytest.raises(RuntimeError), db.write() as s:
+        s.add(AdminToken(name="t", token_hash="c" * 64, created_at=datetime.now(UTC)))
+        s.flush()
+        raise RuntimeError("boom")
+    with db.read() as s:
+        assert s.scalars(select(AdminToken)).all() == []
+
+
+def test_sqlite_runs_in_wal_mode_with_foreign_keys(sqlite_database_url: str) -> None:
+    database = Database(sqlite_database_url)
+    try:
+        ensure_schema(database.engine, sqlite_database_url, auto_migrate=True)
+        with database.engine.connect() as conn:
+            assert conn.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
+            assert conn.exec_driver_sql("PRAGMA foreign_keys").scalar() == 1
+            assert conn.exec_driver_sql("PRAGMA page_size").scalar() == 16384
+            assert conn.exec_driver_sql("PRAGMA busy_timeout").scalar() == 30000
+    finally:
+        database.dispose()
+
+
+def test_sqlite_writers_queue_instead_of_failing(sqlite_database_url: str) -> None:
+    """Two writers that both read first: BEGIN IMMEDIATE makes the second wait, not fail."""
+    import threading
+
+    database = Database(sqlite_database_url)
+    try:
+        ensure_schema(database.engine, sqlite_database_url, auto_migrate=True)
+        errors: list[BaseException] = []
+        barrier = threading.Barrier(4)
+
+        def writer(i: int) -> None:
+            try:
+                barrier.wait()
+                for j in range(10):
+                    with database.write() as s:
+                        s.scalars(select(AdminToken)).all()  # read, then write
+                        s.add(
+                            AdminToken(
+                                name=f"{i}-{j}",
+                                token_hash=f"{i:02d}{j:062d}",
+                                created_at=datetime.now(UTC),
+                            )
+                        )
+            except BaseException as exc:
+                errors.append(exc)
+
+        threads = [threading.Thread(target=writer, args=(i,)) for i in range(4)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert not errors, errors
+        with database.read() as s:
+            assert len(s.scalars(select(AdminToken)).all()) == 40
+    finally:
+        database.dispose()

@@ -1,0 +1,182 @@
+"""Protocol files: the shipped ones encode the paper's study; bad ones are refused clearly."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from preflab.errors import NotFound, ProtocolError
+from preflab.protocols import load_protocol_file, parse_protocol, resolve_protocol
+
+REPO = Path(__file__).resolve().parents[2]
+PROTOCOLS = REPO / "study_protocols"
+
+MINIMAL = """\
+name: minimal
+title: Minimal
+consent: {title: C, text: Consent text.}
+instructions: {title: I, text: Instruction text.}
+blocks:
+  - name: b
+    title: B
+    domain: synthetic-d4
+    algorithms: [cmaes-ig, cmaes]
+    variants: [x, y]
+"""
+
+
+def test_dennler2025_protocol_is_the_papers_study() -> None:
+    p = load_protocol_file(PROTOCOLS / "dennler2025-handover-gesture.yaml").protocol
+    assert [b.name for b in p.blocks] == ["physical", "social"]
+    assert [b.domain for b in p.blocks] == ["synthetic-d4", "synthetic-d6"]
+    for block, variants in zip(
+        p.blocks, (["marker", "cup", "spoon"], ["happy", "sad", "angry"]), strict=True
+    ):
+        assert block.algorithms == ["cmaes-ig", "cmaes", "infogain"]
+        assert [v.name for v in block.variants] == variants
+        assert all(v.prompt for v in block.variants)
+    assert (p.optimizer.k, p.optimizer.n_particles, p.optimizer.rationality) == (3, 10_000, 10.0)
+    assert (p.trials.min_iterations, p.trials.max_iterations) == (6, 10)
+    assert p.counterbalancing.method == "balanced_latin_square"
+    q = p.questionnaire
+    assert q is not None and (q.scale.min, q.scale.max) == (0, 8)
+    constructs = [item.construct_name for item in q.items]
+    assert constructs.count("BA") == 4 and constructs.count("EOU") == 4
+    texts = {item.text for item in q.items}
+    assert "I find the robot easy to teach." in texts
+    assert "The robot's behavior has changed over time because of my interaction with it." in texts
+    assert p.block_ranking.enabled
+    assert p.n_trials == 6
+
+
+def test_quick_pilot_protocol() -> None:
+    p = load_protocol_file(PROTOCOLS / "quick-pilot.yaml").protocol
+    assert len(p.blocks) == 1 and p.blocks[0].n_trials == 2
+    assert p.blocks[0].domain == "synthetic-d6"
+    assert (p.trials.min_iterations, p.trials.max_iterations) == (2, 3)
+
+
+def test_a_minimal_protocol_takes_the_papers_defaults() -> None:
+    p = parse_protocol(MINIMAL, source="minimal")
+    assert (p.optimizer.k, p.optimizer.n_particles, p.optimizer.sigma) == (3, 10_000, 0.5)
+    assert (p.optimizer.n_samples, p.optimizer.bounds) == (200, (-1.0, 1.0))
+    assert (p.trials.min_iterations, p.trials.max_iterations) == (6, 10)
+    assert p.questionnaire is None and p.completion.redirect_url is None
+
+
+@pytest.mark.parametrize(
+    ("edit", "field", "fragment"),
+    [
+        (
+            ("algorithms: [cmaes-ig, cmaes]", "algorithms: [cmaes-ig, cmaes-xl]"),
+            "blocks.0.algorithms.1",
+            "'cmaes-ig', 'cmaes', 'infogain' or 'random'",
+        ),
+        (
+            ("algorithms: [cmaes-ig, cmaes]", "algorithms: [cmaes, cmaes]"),
+            "blocks.0",
+            "once per block",
+        ),
+        (("variants: [x, y]", "variants: [x]"), "blocks.0", "as many variants as algorithms"),
+        (("variants: [x, y]", "variants: [x, x]"), "blocks.0", "distinct"),
+        (("title: Minimal", "title: Minimal\ncolour: blue"), "colour", "unknown field"),
+        (("consent: {title: C, text: Consent text.}\n", ""), "consent", "required field"),
+        (("name: minimal", "name: Has Spaces"), "name", "should match pattern"),
+        (
+            ("name: minimal", "name: minimal\ntrials: {min_iterations: 4, max_iterations: 2}"),
+            "trials",
+            "exceeds max_iterations",
+        ),
+        (
+            ("name: minimal", "name: minimal\noptimizer: {k: 1}"),
+            "optimizer.k",
+            "greater than or equal to 2",
+        ),
+        (
+            ("name: minimal", "name: minimal\noptimizer: {bounds: [1, -1]}"),
+            "optimizer",
+            "must be below",
+        ),
+        (
+            ("name: minimal", "name: minimal\ncompletion: {redirect_url: ftp://x}"),
+            "completion.redirect_url",
+            "https://",
+        ),
+        (
+            (
+                "name: minimal",
+                "name: minimal\nquestionnaire: {scale: {min: 0, max: 8, labels: "
+                "{0: no}}, items: [{id: a, construct: A, text: t}]}",
+            ),
+            "questionnaire.scale.labels.0.label",
+            "valid string",
+        ),
+        (
+            (
+                "name: minimal",
+                "name: minimal\nquestionnaire: {scale: {min: 1, max: 7, labels: "
+                "{9: high}}, items: [{id: a, construct: A, text: t}]}",
+            ),
+            "questionnaire.scale",
+            "outside 1..7",
+        ),
+        (
+            (
+                "name: minimal",
+                "name: minimal\nquestionnaire: {scale: {min: 1, max: 7}, items: "
+                "[{id: a, construct: A, text: t}, {id: a, construct: B, text: u}]}",
+            ),
+            "questionnaire",
+            "duplicate item ids",
+        ),
+    ],
+)
+def test_invalid_protocols_name_the_field(tmp_path: Path, edit, field, fragment) -> None:
+    old, new = edit
+    assert old in MINIMAL
+    path = tmp_path / "broken.yaml"
+    path.write_text(MINIMAL.replace(old, new))
+    with pytest.raises(ProtocolError) as info:
+        load_protocol_file(path)
+    message = info.value.message
+    assert message.startswith(f"{path}: invalid protocol")
+    assert any(pr["field"] == field for pr in info.value.problems), info.value.problems
+    assert fragment in message, message
+
+
+def test_problems_carry_their_line_in_the_file(tmp_path: Path) -> None:
+    text = MINIMAL.replace("algorithms: [cmaes-ig, cmaes]", "algorithms: [cmaes-ig, nope]")
+    with pytest.raises(ProtocolError) as info:
+        parse_protocol(text, source="x.yaml")
+    (problem,) = info.value.problems
+    assert problem["line"] == 1 + text.splitlines().index("    algorithms: [cmaes-ig, nope]")
+    assert f"(line {problem['line']})" in info.value.message
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ("name: [unclosed", "not valid YAML"),
+        ("- just\n- a list\n", "mapping of protocol fields"),
+        ("", "mapping of protocol fields"),
+        ("a: 1\n  b: 2\n", "not valid YAML"),
+    ],
+)
+def test_unparseable_files(text: str, fragment: str) -> None:
+    with pytest.raises(ProtocolError) as info:
+        parse_protocol(text, source="bad.yaml")
+    assert info.value.message.startswith("bad.yaml: ") and fragment in info.value.message
+
+
+def test_resolve_by_name_or_text_and_never_outside_the_folder(tmp_path: Path) -> None:
+    assert resolve_protocol("quick-pilot", protocols_dir=PROTOCOLS).source == "quick-pilot.yaml"
+    assert resolve_protocol("quick-pilot.yaml", protocols_dir=PROTOCOLS).protocol.name == (
+        "quick-pilot"
+    )
+    inline = resolve_protocol(MINIMAL, protocols_dir=PROTOCOLS)
+    assert inline.source == "<inline>" and inline.text == MINIMAL
+    (tmp_path / "secret.yaml").write_text(MINIMAL)
+    for spec in ["../secret", "../secret.yaml", "/etc/passwd", ".hidden", "missing"]:
+        with pytest.raises((NotFound, ProtocolError)):
+            resolve_protocol(spec, protocols_dir=PROTOCOLS)
