@@ -129,3 +129,33 @@ def test_a_closed_service_refuses_work(domains_dir: Path, tmp_path: Path) -> Non
     s.close()
     with pytest.raises(RuntimeError, match="closed"):
         s.clip_path("blossom-gesture", "happy", 0)
+
+
+def test_prerender_command_fills_the_cache(domains_dir: Path, tmp_path: Path) -> None:
+    command = [sys.executable, "-m", "preflab.cli", "clips", "prerender", "--domain",
+               "blossom-gesture", "--domains-dir", str(domains_dir), "--cache-dir",
+               str(tmp_path), "--jobs", "2"]  # fmt: skip
+    done = subprocess.run(
+        [*command, "--variant", "sad", "--ids", "0-2,5"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "4 clips" in done.stdout and "4 rendered" in done.stdout
+    assert len(list((tmp_path / "blossom-gesture").glob("*.mp4"))) == 4
+    again = subprocess.run(
+        [*command, "--variant", "sad", "--ids", "0-2,5"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert "4 already cached" in again.stdout
+    bad = subprocess.run(
+        [*command, "--variant", "joyful"], capture_output=True, text=True, timeout=60
+    )
+    assert bad.returncode == 2 and "no variant 'joyful'" in bad.stderr
+    bad_ids = subprocess.run(
+        [*command, "--ids", "0-99"], capture_output=True, text=True, timeout=60
+    )
+    assert bad_ids.returncode == 2 and "outside 0..39" in bad_ids.stderr
