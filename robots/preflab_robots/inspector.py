@@ -32,7 +32,8 @@ from preflab_robots.gl import headless_mujoco
 from preflab_robots.meshes import box, shape_mesh
 
 #: Room walls hide the robot when the view is orbited; the inspector leaves them out.
-HIDDEN_GEOMS = ("back_wall", "side_wall", "wall", "wall_side")
+HIDDEN_GEOMS = ("wall", "wall_side")
+HIDDEN_PREFIXES = ("wall_visual",)
 
 CANDIDATE_COLOUR = (255, 140, 0)
 TOP_COLOUR = (30, 170, 60)
@@ -69,7 +70,8 @@ def scene_meshes(model: Any) -> list[GeomMesh]:
         if mat >= 0 and np.allclose(rgba, [0.5, 0.5, 0.5, 1]):
             rgba = model.mat_rgba[mat]
         name = model.geom(g).name
-        if model.geom_group[g] > 2 or rgba[3] <= 0 or name in HIDDEN_GEOMS:
+        hidden = name in HIDDEN_GEOMS or name.startswith(HIDDEN_PREFIXES)
+        if model.geom_group[g] > 2 or rgba[3] <= 0 or hidden:
             continue
         kind = int(model.geom_type[g])
         size = model.geom_size[g]
@@ -289,8 +291,17 @@ def start(
     features = loaded.features
     n, d = features.shape
     cam = robot.camera
-    origin = np.array(cam.lookat) + np.array([0.0, -0.75 * cam.distance, 0.0])
-    scale = 0.22 * cam.distance
+    # The scatter stands to the right of the robot as the clip camera sees it.
+    az, el = np.deg2rad(cam.azimuth), np.deg2rad(cam.elevation)
+    forward = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    origin = np.array(cam.lookat) + 0.85 * cam.distance * right
+    scale = 0.3 * cam.distance
+    middle = np.array(cam.lookat) + 0.42 * cam.distance * right
+    server.initial_camera.look_at = tuple(middle)
+    server.initial_camera.position = tuple(middle - 1.7 * cam.distance * forward)
+    server.initial_camera.up = (0.0, 0.0, 1.0)
     points, colors = latent_scatter(features, color_dim=0, origin=origin, scale=scale)
     point_size = 0.012 * cam.distance
     cloud = server.scene.add_point_cloud(

@@ -28,6 +28,7 @@ def test_scene_meshes_cover_every_visible_geom(name: str) -> None:
     expected = {
         model.geom(g).name for g in range(model.ngeom)
         if model.geom_group[g] <= 2 and model.geom(g).name not in inspector.HIDDEN_GEOMS
+        and not model.geom(g).name.startswith(inspector.HIDDEN_PREFIXES)
     }  # fmt: skip
     assert names == expected
     for m in meshes:

@@ -81,8 +81,9 @@ def _add_environment(spec: Any) -> None:
         rgba=[0.72, 0.72, 0.70, 1],
     )
     # Walls close the room behind the scene; a clear black background reads as a void.
+    walls = StaticBatch(spec, spec.worldbody, "wall")
     _geom(
-        world,
+        walls,
         spec,
         "box",
         name="back_wall",
@@ -91,7 +92,7 @@ def _add_environment(spec: Any) -> None:
         rgba=[0.86, 0.85, 0.82, 1],
     )
     _geom(
-        world,
+        walls,
         spec,
         "box",
         name="side_wall",
@@ -131,6 +132,7 @@ def _add_environment(spec: Any) -> None:
         rgba=[0.55, 0.55, 0.58, 1],
     )
     room.finish()
+    walls.finish()
     table.finish()
 
 
