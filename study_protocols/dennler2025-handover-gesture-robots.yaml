@@ -1,0 +1,133 @@
+# The user study of Dennler et al., "Improving through Interaction: Searching
+# Behavioral Representation Spaces with CMA-ES-IG" (section "Real World
+# Experiments"): a within-subjects study with a physical block (JACO arm
+# handing over a marker, a cup or a spoon) and a social block (Blossom
+# gesturing happiness, sadness or anger), three trials per block, each pairing
+# one query algorithm with one task variant; algorithm names are never shown.
+#
+# This file runs the study on the robot domains (with video clips): the JACO
+# handover space (4-D, as in the paper) and the Blossom gesture space (6-D).
+# Build them first with `preflab robots build` (they are written to
+# var/domains/, which the server registers on start). The same study on the
+# built-in synthetic stand-ins is dennler2025-handover-gesture.yaml.
+name: dennler2025-handover-gesture-robots
+title: Teaching robots how you like them to move
+description: >-
+  Replication of the CMA-ES-IG user study (Dennler et al.): 2 blocks
+  (physical handover, social gesture) x 3 trials (CMA-ES-IG, CMA-ES, Infogain),
+  k = 3 candidates per query, 6-10 rankings per trial, BA and EOU
+  questionnaires after each trial, a forced ranking after each block.
+
+consent:
+  title: Consent to take part
+  text: |
+    In this study you will teach a robot how you would like it to move. You
+    will watch short videos of robot movements, rank them, and answer a few
+    questions about each round. The study takes about 30 minutes.
+
+    We record your rankings, which videos you played, and your answers,
+    together with their times. We do not record your name or any other
+    information that identifies you; your data are stored under a random
+    participant code.
+
+    Taking part is voluntary. You may stop at any time by closing this page;
+    data recorded until then may be kept unless you ask the research team to
+    delete them.
+  button_label: I agree to take part
+  decline_label: I do not want to take part
+
+instructions:
+  title: How the study works
+  text: |
+    The study has two parts, one with a robot arm handing you objects and one
+    with a small social robot making expressive gestures. Each part has three
+    rounds.
+
+    In every round the robot shows you three movements. Play each one (as often
+    as you like), then put them in order from the one you like most to the one
+    you like least, and submit. The robot uses your ranking to suggest new
+    movements, so the movements may change as you go.
+
+    - Mark a movement as your "Favorite" to keep it at hand for comparison; you
+      can replace it at any time.
+    - "View predicted best" shows the movement the robot currently thinks you
+      like most.
+    - After a few rankings you may finish the round; a round ends by itself
+      after ten rankings.
+
+    After each round you answer eight short questions, and after each part you
+    compare its three rounds.
+  button_label: Start
+
+optimizer:
+  k: 3               # three candidates per query (paper: K = 3 in the user study)
+  n_particles: 10000 # belief particles (paper's study code: 10,000)
+  rationality: 10.0  # Plackett-Luce rationality beta (paper: 10)
+  sigma: 0.5         # initial CMA-ES step size (paper's default)
+  n_samples: 200     # CMA-ES-IG draws per query (paper: 200)
+  bounds: [-1.0, 1.0]
+
+trials:
+  min_iterations: 6
+  max_iterations: 10
+
+counterbalancing:
+  method: balanced_latin_square
+
+blocks:
+  - name: physical
+    title: Handing over objects
+    description: A robot arm hands you an object. Find the handover you like best.
+    domain: jaco-handover      # built by `preflab robots build` into var/domains
+    algorithms: [cmaes-ig, cmaes, infogain]
+    variants:
+      - name: marker
+        prompt: The robot hands you a marker. Rank the handovers from the one you like most to the one you like least.
+      - name: cup
+        prompt: The robot hands you a cup. Rank the handovers from the one you like most to the one you like least.
+      - name: spoon
+        prompt: The robot hands you a spoon. Rank the handovers from the one you like most to the one you like least.
+  - name: social
+    title: Expressive gestures
+    description: A small robot shows how it feels through a gesture. Find the gesture that expresses it best for you.
+    domain: blossom-gesture    # built by `preflab robots build` into var/domains
+    algorithms: [cmaes-ig, cmaes, infogain]
+    variants:
+      - name: happy
+        prompt: The robot is happy. Rank the gestures from the one that shows it best to the one that shows it worst.
+      - name: sad
+        prompt: The robot is sad. Rank the gestures from the one that shows it best to the one that shows it worst.
+      - name: angry
+        prompt: The robot is angry. Rank the gestures from the one that shows it best to the one that shows it worst.
+
+# The paper's items (appendix table "Likert scale items for our two metrics"):
+# Perceived Ease of Use (Venkatesh & Davis 2000) and Perceived Behavioral
+# Adaptation (Lee et al. 2005). The main text reports a 9-point scale 0-8
+# (0 = strongly disagree, 8 = strongly agree); the appendix table says 7-point
+# 1-7. This protocol follows the main text; edit `scale` for the other.
+questionnaire:
+  title: About this round
+  prompt: How much do you agree with each statement about the round you just finished?
+  scale:
+    min: 0
+    max: 8
+    labels: {0: Strongly disagree, 4: Neither agree nor disagree, 8: Strongly agree}
+  items:
+    - {id: eou1, construct: EOU, text: Teaching the robot is clear and understandable.}
+    - {id: eou2, construct: EOU, text: Teaching the robot does not require a lot of mental effort.}
+    - {id: eou3, construct: EOU, text: I find the robot easy to teach.}
+    - {id: eou4, construct: EOU, text: I find it easy to get the robot to do what I want it to do.}
+    - {id: ba1, construct: BA, text: The robot has developed its skills over time because of my interaction with it.}
+    - {id: ba2, construct: BA, text: The robot's behavior has changed over time because of my interaction with it.}
+    - {id: ba3, construct: BA, text: The robot has become more competent over time because of my interaction with it.}
+    - {id: ba4, construct: BA, text: The robot's intelligence has developed over time because of my interaction with it.}
+
+block_ranking:
+  title: Compare the three rounds
+  prompt: Rank the three rounds of this part from the one you would most like to use to the one you would least like to use.
+
+completion:
+  message: Thank you for taking part! You can close this page now.
+  # For an online panel, set a completion code and a redirect, e.g.
+  # code: C1A2B3C4
+  # redirect_url: https://app.prolific.com/submissions/complete?cc={code}
