@@ -96,12 +96,23 @@ def start_server(
     raise SystemExit("the server did not become ready within 60 s")
 
 
+def server_timing(header: str) -> dict[str, float]:
+    """``wait;dur=0.02, read;dur=1.3, ...`` -> {"wait": 0.02, "read": 1.3, ...} (ms)."""
+    out = {}
+    for part in header.split(","):
+        name, _, dur = part.strip().partition(";dur=")
+        if dur:
+            out[name] = float(dur)
+    return out
+
+
 def participant(
     base: str,
     token: str,
     think: tuple[float, float],
     seed: int,
     out: list[float],
+    phases: list[dict[str, float]],
     errors: list[str],
 ) -> None:
     rng = random.Random(seed)
@@ -126,6 +137,7 @@ def participant(
                 errors.append(f"{response.status_code}: {response.text[:200]}")
                 return
             out.append(elapsed * 1000)
+            phases.append(server_timing(response.headers.get("server-timing", "")))
             doc = response.json()
 
 
@@ -160,11 +172,12 @@ def run(args: argparse.Namespace) -> dict[str, object]:
             )
             people.raise_for_status()
             latencies: list[float] = []
+            phases: list[dict[str, float]] = []
             errors: list[str] = []
             threads = [
                 threading.Thread(
                     target=participant,
-                    args=(base, p["token"], tuple(args.think), i, latencies, errors),
+                    args=(base, p["token"], tuple(args.think), i, latencies, phases, errors),
                 )
                 for i, p in enumerate(people.json())
             ]
@@ -184,7 +197,13 @@ def run(args: argparse.Namespace) -> dict[str, object]:
     if errors:
         raise SystemExit(f"{len(errors)} participant(s) failed, first: {errors[0]}")
     lat = np.asarray(latencies)
+
+    def median_of(*names: str) -> float:
+        return float(np.median([sum(p.get(n, 0.0) for n in names) for p in phases]))
+
     return {
+        "optimizer_p50": median_of("optimizer"),
+        "db_p50": median_of("read", "write"),
         "n": lat.size,
         "p50": np.percentile(lat, 50),
         "p95": np.percentile(lat, 95),
@@ -221,15 +240,15 @@ def main() -> int:
     db = "sqlite" if not args.database else args.database.split(":")[0]
     header = (
         "| database | workers | participants | think (s) | algorithm | rankings | "
-        "p50 ms | p95 ms | p99 ms | max ms | rankings/s | db MB |"
+        "p50 ms | p95 ms | p99 ms | max ms | rankings/s | server p50 optimizer / db ms | db MB |"
     )
     line = (
         f"| {db} | {args.workers} | {args.participants} | {args.think[0]:g}-{args.think[1]:g} | "
         f"{args.algorithm} | {r['n']} | {r['p50']:.1f} | {r['p95']:.1f} | {r['p99']:.1f} | "
-        f"{r['max']:.1f} | {r['throughput']:.1f} | "
+        f"{r['max']:.1f} | {r['throughput']:.1f} | {r['optimizer_p50']:.1f} / {r['db_p50']:.1f} | "
         f"{'' if r['db_mb'] is None else format(r['db_mb'], '.1f')} |"
     )
-    table = f"{header}\n|{'---|' * 12}\n{line}\n"
+    table = f"{header}\n|{'---|' * 13}\n{line}\n"
     print(table)
     if args.out:
         with args.out.open("a") as f:

@@ -10,10 +10,11 @@ IMMEDIATE) on SQLite.
 from __future__ import annotations
 
 from alembic import context
+from sqlalchemy import text
+
 from preflab.db.engine import Database
 from preflab.db.models import Base
 from preflab.settings import Settings
-from sqlalchemy import text
 
 # An arbitrary constant naming PrefLab's migration lock on PostgreSQL.
 _PG_MIGRATION_LOCK = 0x5052_4546_4C41_42

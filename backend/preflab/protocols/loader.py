@@ -50,8 +50,9 @@ def parse_protocol(text: str, *, source: str) -> Protocol:
         problems = []
         for err in exc.errors():
             loc = tuple(part for part in err["loc"] if not _is_internal(part))
-            problems.append((".".join(str(part) for part in loc), _message(err),
-                             _line_of(root, loc)))
+            problems.append(
+                (".".join(str(part) for part in loc), _message(err), _line_of(root, loc))
+            )
         raise _error(source, problems) from None
 
 
@@ -95,8 +96,11 @@ def _error(source: str, problems: list[tuple[str, str, int | None]]) -> Protocol
     """One error for all problems; each is (dotted field path, message, line or None)."""
     lines = []
     for field, msg, line in problems:
-        where = f"{field} (line {line})" if field and line else field or (
-            f"line {line}" if line else "")
+        where = (
+            f"{field} (line {line})"
+            if field and line
+            else field or (f"line {line}" if line else "")
+        )
         lines.append(f"  {where}: {msg}" if where else f"  {msg}")
     count = f"{len(problems)} problem" + ("s" if len(problems) != 1 else "")
     return ProtocolError(

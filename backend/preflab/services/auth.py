@@ -7,12 +7,13 @@ import hmac
 import secrets
 from typing import Any
 
+from sqlalchemy import func, select
+
 from preflab.db.engine import Database
 from preflab.db.models import AdminToken
 from preflab.db.types import utcnow
 from preflab.errors import NotFound, Unauthorized
 from preflab.settings import Settings
-from sqlalchemy import func, select
 
 TOKEN_PREFIX = "pfl_"
 

@@ -9,6 +9,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
+from sqlalchemy.orm import Session
+
 from preflab.db.engine import Database
 from preflab.db.models import Study
 from preflab.domains import Domain, DomainRegistry
@@ -17,7 +19,6 @@ from preflab.protocols import Protocol
 from preflab.services.clips import ClipProvider, clip_url
 from preflab.services.optimizer import OptimizerCache
 from preflab.settings import Settings
-from sqlalchemy.orm import Session
 
 log = logging.getLogger(__name__)
 

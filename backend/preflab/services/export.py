@@ -20,6 +20,9 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
 from preflab import __version__
 from preflab.db.models import (
     BlockRankingAnswer,
@@ -38,8 +41,6 @@ from preflab.errors import NotFound
 from preflab.protocols import Protocol
 from preflab.services.context import ServerContext
 from preflab.services.session import trial_label
-from sqlalchemy import select
-from sqlalchemy.orm import Session
 
 _FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
 

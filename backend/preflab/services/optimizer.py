@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
 from preflab.algorithms import ParticleBelief, make_generator, project_to_dataset
 from preflab.algorithms.base import QueryGenerator
 from preflab.protocols.schema import Optimizer

@@ -11,12 +11,13 @@ import json
 from typing import Any
 
 import numpy as np
+from sqlalchemy import select
+
 from preflab.db.models import Candidate, Participant, Query, Ranking, Study, Trial
 from preflab.errors import NotFound
 from preflab.services.context import ServerContext
 from preflab.services.optimizer import join_parts, replay
 from preflab.services.session import load_state_parts
-from sqlalchemy import select
 
 
 def verify_trial(*, ctx: ServerContext, trial_id: str) -> dict[str, Any]:

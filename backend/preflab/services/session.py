@@ -25,12 +25,17 @@ retry in 3 only happens across processes.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any
 
 import numpy as np
+from sqlalchemy import delete, select, update
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
 from preflab.db.models import (
     BlockRankingAnswer,
     Candidate,
@@ -64,9 +69,6 @@ from preflab.errors import (
 from preflab.protocols import Protocol
 from preflab.services.context import ServerContext
 from preflab.services.optimizer import CachedOptimizer, TrialOptimizer, checksum, split_parts
-from sqlalchemy import delete, select, update
-from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session
 
 STEPS = ("consent", "instructions", "ranking", "questionnaire", "block_ranking", "done")
 PLAY_KINDS = ("candidate", "favorite", "predicted_best")
@@ -556,18 +558,29 @@ def _claim(s: Session, participant_id: int, version: int, now: datetime) -> bool
 
 
 def _run(
-    ctx: ServerContext, token: str, prepare: Callable[[Session, _State], _Plan | dict[str, Any]]
+    ctx: ServerContext,
+    token: str,
+    prepare: Callable[[Session, _State], _Plan | dict[str, Any]],
+    timings: dict[str, float] | None = None,
 ) -> dict[str, Any]:
-    """Decide, compute, then store under the participant's version claim (see module doc)."""
+    """Decide, compute, then store under the participant's version claim (see module doc).
+
+    ``timings``, when given, receives the seconds spent waiting for the
+    participant's lock, reading, computing and writing (summed over retries).
+    """
+    clock = _Clock(timings)
     with ctx.locks.hold(token):
+        clock.lap("wait")
         for _ in range(ctx.settings.submit_retries):
             with ctx.db.read() as s:
                 st = _load(s, ctx, token=token)
                 plan = prepare(s, st)
                 participant_id, version = st.participant.id, st.participant.version
+            clock.lap("read")
             if isinstance(plan, dict):
                 return plan  # nothing to change (an already-applied request)
             plan.compute()
+            clock.lap("optimizer")
             try:
                 with ctx.db.write() as s:
                     now = utcnow()
@@ -591,11 +604,28 @@ def _run(
             except BaseException:
                 plan.abandon()
                 raise
+            finally:
+                clock.lap("write")
             plan.after_commit()
             return doc
     raise ConcurrentUpdate(
         "this session is being changed by another request at the same time; try again"
     )
+
+
+class _Clock:
+    """Accumulates elapsed time per phase into ``into`` (does nothing without it)."""
+
+    def __init__(self, into: dict[str, float] | None) -> None:
+        self.into = into
+        self.last = time.perf_counter()
+
+    def lap(self, phase: str) -> None:
+        if self.into is None:
+            return
+        now = time.perf_counter()
+        self.into[phase] = self.into.get(phase, 0.0) + now - self.last
+        self.last = now
 
 
 def _conflict(
@@ -743,6 +773,7 @@ def submit_ranking(
     client_event_id: str,
     plays: Mapping[str, int] | None = None,
     elapsed_ms: int | None = None,
+    timings: dict[str, float] | None = None,
 ) -> dict[str, Any]:
     ranking = list(ranking)
     plays = dict(plays or {})
@@ -806,7 +837,7 @@ def submit_ranking(
             return _plan_transition(ctx, st, _after_finish(st, trial.position), ranking=step)
         return _Plan(ranking=step)
 
-    return _run(ctx, token, prepare)
+    return _run(ctx, token, prepare, timings)
 
 
 def _check_ranking(ranking: Sequence[Any], expected: Sequence[str], *, what: str) -> None:

@@ -6,6 +6,9 @@ import secrets
 from collections.abc import Sequence
 from typing import Any
 
+from sqlalchemy import func, select, update
+from sqlalchemy.orm import Session
+
 from preflab.db.models import Participant, Study, Trial
 from preflab.db.types import utcnow
 from preflab.errors import InvalidInput, NotFound, PrefLabError, ProtocolError
@@ -20,8 +23,6 @@ from preflab.protocols import (
 )
 from preflab.services.context import ServerContext
 from preflab.services.optimizer import trial_seed
-from sqlalchemy import func, select, update
-from sqlalchemy.orm import Session
 
 MAX_PARTICIPANTS_PER_REQUEST = 1000
 

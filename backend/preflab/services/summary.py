@@ -8,6 +8,8 @@ from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
+from sqlalchemy import select
+
 from preflab.db.models import (
     BlockRankingAnswer,
     Candidate,
@@ -24,7 +26,6 @@ from preflab.db.models import (
 from preflab.errors import NotFound
 from preflab.services.context import ServerContext
 from preflab.services.session import trial_label
-from sqlalchemy import select
 
 REWARD_DEFINITION = (
     "For each trial with at least one ranking, w = its latest belief mean scaled to unit "

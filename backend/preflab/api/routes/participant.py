@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Response
 
 from preflab.api.deps import ContextDep, ParticipantToken
 from preflab.api.schemas.participant import (
@@ -57,14 +57,18 @@ def instructions_done(ctx: ContextDep, token: ParticipantToken) -> dict[str, Any
 
 
 @router.post("/rankings", response_model=SessionDocument)
-def submit_ranking(body: RankingIn, ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+def submit_ranking(
+    body: RankingIn, ctx: ContextDep, token: ParticipantToken, response: Response
+) -> dict[str, Any]:
     """Rank the pending query (most preferred first); returns the next session document.
 
     Resending the same ``client_event_id`` returns the same answer and changes
     nothing. A ``query_id`` that is not the pending query gives 409 with the
-    current session document.
+    current session document. The ``Server-Timing`` header says where the time
+    went (lock wait, read, optimizer, write).
     """
-    return session.submit_ranking(
+    timings: dict[str, float] = {}
+    doc = session.submit_ranking(
         ctx=ctx,
         token=token,
         query_id=body.query_id,
@@ -72,7 +76,12 @@ def submit_ranking(body: RankingIn, ctx: ContextDep, token: ParticipantToken) ->
         client_event_id=body.client_event_id,
         plays=body.plays,
         elapsed_ms=body.elapsed_ms,
+        timings=timings,
     )
+    response.headers["Server-Timing"] = ", ".join(
+        f"{phase};dur={seconds * 1000:.2f}" for phase, seconds in timings.items()
+    )
+    return doc
 
 
 @router.post("/plays", response_model=PlayOut, status_code=201)
