@@ -1,0 +1,108 @@
+"""``preflab pilot``: simulated participants through a running study server."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = subparsers.add_parser(
+        "pilot",
+        help="drive simulated participants through a study over HTTP (pilots, load tests)",
+        description=(
+            "Create N simulated participants in a study through the researcher API and walk "
+            "each through the whole protocol over the participant API: a hidden reward per "
+            "variant, rankings from it, plays, favorites, predicted-best views, questionnaire "
+            "and block-ranking answers. Prints what each algorithm learnt, latencies per "
+            "endpoint and a check of the export. Participants are labelled pilot-s<seed>-<n> "
+            "and exported as simulated; the same command again carries unfinished ones on."
+        ),
+    )
+    p.add_argument("--url", required=True, help="the server, e.g. http://127.0.0.1:8000")
+    p.add_argument("--study", type=int, required=True, help="study id")
+    p.add_argument("--participants", type=int, required=True, help="how many (N)")
+    p.add_argument("--concurrency", type=int, default=10, help="participants at a time (C)")
+    p.add_argument(
+        "--noise",
+        choices=("deterministic", "plackett-luce"),
+        default="deterministic",
+        help="how rankings follow the hidden reward",
+    )
+    p.add_argument(
+        "--rationality", type=float, default=10.0, help="Plackett-Luce rationality (beta)"
+    )
+    p.add_argument("--seed", type=int, default=0, help="seeds hidden rewards and choices")
+    p.add_argument(
+        "--token",
+        default=None,
+        help="researcher token (default: the PREFLAB_ADMIN_TOKEN environment variable)",
+    )
+    p.add_argument(
+        "--finish",
+        choices=("satisfied", "never"),
+        default="satisfied",
+        help="press 'finish' once satisfied (default) or always run to max_iterations",
+    )
+    p.add_argument(
+        "--satisfaction",
+        type=float,
+        default=0.98,
+        help="reward percentile of the best candidate seen that satisfies a person",
+    )
+    p.add_argument(
+        "--think-ms",
+        type=float,
+        default=0.0,
+        help="mean pause (exponential) before each action of a participant; 0 = as fast as "
+        "the server answers",
+    )
+    p.add_argument(
+        "--retry-for",
+        type=float,
+        default=0.0,
+        help="seconds to keep resending a request while the server is unreachable",
+    )
+    p.add_argument("--timeout", type=float, default=120.0, help="per-request timeout (s)")
+    p.add_argument("--json", type=Path, default=None, help="also write the summary as JSON")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from preflab.pilot import PilotConfig, PilotError, format_summary, run_pilot, summarise
+
+    token = args.token or os.environ.get("PREFLAB_ADMIN_TOKEN")
+    if not token:
+        print(
+            "error: pass --token or set PREFLAB_ADMIN_TOKEN (a researcher token)", file=sys.stderr
+        )
+        return 2
+    try:
+        config = PilotConfig(
+            url=args.url,
+            study_id=args.study,
+            researcher_token=token,
+            participants=args.participants,
+            concurrency=args.concurrency,
+            noise=args.noise,
+            rationality=args.rationality,
+            seed=args.seed,
+            finish=args.finish,
+            satisfaction=args.satisfaction,
+            think_ms=args.think_ms,
+            retry_for=args.retry_for,
+            timeout=args.timeout,
+        )
+        result = run_pilot(config)
+        summary = summarise(result)
+    except PilotError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(format_summary(summary))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    return 0 if not summary["errors"] and summary["data_check"]["ok"] else 1

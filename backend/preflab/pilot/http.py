@@ -1,0 +1,169 @@
+"""HTTP for the pilot: one shared async client, latencies per endpoint, retries over outages.
+
+Only the public HTTP APIs are used (the participant API v1 with
+``X-Participant-Token``, the researcher API with a bearer token), exactly as a
+browser or a lab's own client would use them.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Any
+
+import httpx
+import numpy as np
+
+# Answers that mean "the server is not there right now" (a restart, a proxy
+# without a live upstream): worth retrying the same request when allowed.
+RETRYABLE_STATUS = frozenset({502, 503, 504})
+
+
+class PilotError(Exception):
+    """The pilot cannot run (bad arguments, unreachable server, rejected token)."""
+
+
+class Stopped(Exception):
+    """The run was asked to stop (:meth:`preflab.pilot.runner.PilotRun.stop`)."""
+
+
+@dataclass
+class LatencyLog:
+    """Round-trip times (seconds) per endpoint, e.g. ``POST /api/v1/session/rankings``."""
+
+    samples: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    statuses: dict[str, dict[int, int]] = field(
+        default_factory=lambda: defaultdict(lambda: defaultdict(int))
+    )
+    transport_errors: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+
+    def add(self, endpoint: str, seconds: float, status: int) -> None:
+        self.samples[endpoint].append(seconds)
+        self.statuses[endpoint][status] += 1
+
+    def table(self) -> list[dict[str, Any]]:
+        """One row per endpoint: count, p50/p95/p99/max in milliseconds, statuses seen."""
+        rows = []
+        for endpoint in sorted(self.samples, key=_endpoint_order):
+            ms = np.asarray(self.samples[endpoint]) * 1000.0
+            rows.append(
+                {
+                    "endpoint": endpoint,
+                    "n": int(ms.size),
+                    "p50_ms": float(np.percentile(ms, 50)),
+                    "p95_ms": float(np.percentile(ms, 95)),
+                    "p99_ms": float(np.percentile(ms, 99)),
+                    "max_ms": float(ms.max()),
+                    "statuses": {str(k): v for k, v in sorted(self.statuses[endpoint].items())},
+                    "transport_errors": self.transport_errors.get(endpoint, 0),
+                }
+            )
+        return rows
+
+
+_ORDER = ("rankings", "session", "plays", "favorite", "predicted-best")
+
+
+def _endpoint_order(endpoint: str) -> tuple[int, str]:
+    for i, word in enumerate(_ORDER):
+        if endpoint.endswith("/" + word):
+            return (i, endpoint)
+    return (len(_ORDER), endpoint)
+
+
+@dataclass
+class Reply:
+    status: int
+    body: Any
+    retried: bool  # an earlier attempt failed in transit: the server may have applied it
+
+    @property
+    def ok(self) -> bool:
+        return 200 <= self.status < 300
+
+
+class Http:
+    """An ``httpx.AsyncClient`` that times every request and retries across outages.
+
+    ``retry_for`` seconds: how long one request keeps being resent (same body:
+    the participant API makes that safe, rankings by their client_event_id)
+    after connection failures or 502/503/504. 0 disables retries.
+    """
+
+    def __init__(
+        self,
+        base_url: str,
+        *,
+        concurrency: int,
+        timeout: float,
+        retry_for: float,
+        stop: threading.Event,
+        latencies: LatencyLog,
+    ) -> None:
+        limits = httpx.Limits(
+            max_connections=concurrency + 4, max_keepalive_connections=concurrency
+        )
+        self.client = httpx.AsyncClient(
+            base_url=base_url.rstrip("/"), timeout=timeout, limits=limits
+        )
+        self.retry_for = retry_for
+        self.stop = stop
+        self.latencies = latencies
+
+    async def close(self) -> None:
+        await self.client.aclose()
+
+    async def request(
+        self,
+        method: str,
+        path: str,
+        *,
+        headers: dict[str, str],
+        json: Any = None,
+        endpoint: str | None = None,
+    ) -> Reply:
+        endpoint = endpoint or f"{method} {path}"
+        deadline = time.monotonic() + self.retry_for
+        delay = 0.1
+        retried = False
+        while True:
+            if self.stop.is_set():
+                raise Stopped()
+            started = time.perf_counter()
+            try:
+                response = await self.client.request(method, path, headers=headers, json=json)
+            except httpx.TransportError as exc:
+                self.latencies.transport_errors[endpoint] += 1
+                # One immediate resend is always allowed, as browsers do: the usual cause
+                # is a kept-alive connection the server closed just as it was reused.
+                if (retried or not _is_connection_error(exc)) and (
+                    time.monotonic() + delay > deadline
+                ):
+                    raise PilotError(f"{endpoint}: {type(exc).__name__}: {exc}") from exc
+            else:
+                elapsed = time.perf_counter() - started
+                self.latencies.add(endpoint, elapsed, response.status_code)
+                if response.status_code not in RETRYABLE_STATUS or (
+                    time.monotonic() + delay > deadline
+                ):
+                    return Reply(response.status_code, _body(response), retried)
+            retried = True
+            await asyncio.sleep(delay)
+            delay = min(delay * 2, 2.0)
+
+
+def _is_connection_error(exc: httpx.TransportError) -> bool:
+    return isinstance(exc, httpx.NetworkError | httpx.RemoteProtocolError)
+
+
+def _body(response: httpx.Response) -> Any:
+    kind = response.headers.get("content-type", "")
+    if kind.startswith("application/json"):
+        try:
+            return response.json()
+        except ValueError:
+            return response.text
+    return response.text

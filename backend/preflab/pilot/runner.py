@@ -1,0 +1,429 @@
+"""Driving simulated participants through a study over HTTP.
+
+:func:`run_pilot` creates (or finds again) N simulated participants through the
+researcher API and walks each through the whole protocol with the participant
+API, at most C at a time, as the person of :mod:`preflab.pilot.persona` would.
+Everything the server acknowledged is recorded per participant, so a caller
+can check the study's export (and the server's state after a crash) against
+what the server said it stored.
+
+Participants are labelled ``pilot-s<seed>-<n>``: running the same pilot again
+(same seed) finds the same participants and carries unfinished ones on, and
+each keeps the same hidden reward vectors.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import csv
+import io
+import random
+import threading
+import time
+import uuid
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from preflab.pilot.http import Http, LatencyLog, PilotError, Reply, Stopped
+from preflab.pilot.persona import FinishPolicy, Noise, Persona
+
+SESSION = "/api/v1/session"
+# Participants created per researcher request (the API accepts up to 1000).
+CREATE_CHUNK = 200
+# A participant whose requests keep failing stops after this many errors.
+MAX_ERRORS_PER_PARTICIPANT = 5
+
+
+@dataclass(frozen=True)
+class PilotConfig:
+    url: str
+    study_id: int
+    researcher_token: str
+    participants: int
+    concurrency: int = 10
+    noise: Noise = "deterministic"
+    rationality: float = 10.0
+    seed: int = 0
+    finish: FinishPolicy = "satisfied"
+    satisfaction: float = 0.98
+    think_ms: float = 0.0
+    retry_for: float = 0.0
+    timeout: float = 120.0
+
+    def __post_init__(self) -> None:
+        if self.participants < 1:
+            raise PilotError(f"--participants must be at least 1, got {self.participants}")
+        if self.concurrency < 1:
+            raise PilotError(f"--concurrency must be at least 1, got {self.concurrency}")
+        if self.think_ms < 0 or self.retry_for < 0 or self.timeout <= 0:
+            raise PilotError("think time and retry time must be >= 0, the timeout > 0")
+        if not self.rationality > 0:
+            raise PilotError(f"--rationality must be positive, got {self.rationality}")
+        if not 0 < self.satisfaction <= 1:
+            raise PilotError(f"--satisfaction must be in (0, 1], got {self.satisfaction}")
+
+    def label(self, number: int) -> str:
+        return f"pilot-s{self.seed}-{number + 1:04d}"
+
+
+@dataclass
+class AckedRanking:
+    """A ranking the server answered with 200: it must be stored exactly once."""
+
+    client_event_id: str
+    query_id: str
+    trial_id: str
+    iteration: int
+    ranking: list[str]
+
+
+@dataclass
+class ParticipantRecord:
+    id: int
+    label: str
+    token: str
+    number: int
+    condition_key: str
+    acked: list[AckedRanking] = field(default_factory=list)
+    last_doc: dict[str, Any] | None = None  # the latest session document the server sent
+    # A state-changing request sent but not answered when the run stopped:
+    # (path, body); the server may or may not have applied it.
+    in_flight: tuple[str, dict[str, Any] | None] | None = None
+    errors: list[str] = field(default_factory=list)
+    resynced: int = 0  # 409 answers after a retried request (the first attempt had landed)
+    finished_trials: int = 0
+    favorites: int = 0
+    predicted_best_views: int = 0
+    plays: int = 0
+
+    @property
+    def done(self) -> bool:
+        return self.last_doc is not None and self.last_doc["step"] == "done"
+
+
+@dataclass
+class PilotResult:
+    config: PilotConfig
+    study: dict[str, Any]
+    domains: dict[str, np.ndarray]
+    participants: list[ParticipantRecord]
+    latencies: LatencyLog
+    wall_s: float
+    stopped: bool
+
+    @property
+    def errors(self) -> list[str]:
+        return [f"{p.label}: {e}" for p in self.participants for e in p.errors]
+
+    @property
+    def n_acked(self) -> int:
+        return sum(len(p.acked) for p in self.participants)
+
+
+class _ParticipantFailed(Exception):
+    pass
+
+
+class PilotRun:
+    """One pilot run; :meth:`run` blocks, :meth:`stop` (from any thread) ends it early."""
+
+    def __init__(self, config: PilotConfig, *, latencies: LatencyLog | None = None) -> None:
+        self.config = config
+        self.latencies = latencies or LatencyLog()
+        self._stop = threading.Event()
+        self.records: list[ParticipantRecord] = []
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    @property
+    def n_acked(self) -> int:
+        return sum(len(p.acked) for p in self.records)
+
+    def run(self) -> PilotResult:
+        return asyncio.run(self._main())
+
+    # ---------------------------------------------------------------- set-up
+
+    async def _main(self) -> PilotResult:
+        cfg = self.config
+        http = Http(
+            cfg.url,
+            concurrency=cfg.concurrency,
+            timeout=cfg.timeout,
+            retry_for=cfg.retry_for,
+            stop=self._stop,
+            latencies=self.latencies,
+        )
+        started = time.perf_counter()
+        try:
+            study = await self._researcher(http, "GET", f"/api/v1/studies/{cfg.study_id}")
+            domains = {}
+            for name in sorted({b["domain"] for b in study["blocks"]}):
+                d = await self._researcher(http, "GET", f"/api/v1/domains/{name}")
+                domains[name] = np.asarray(d["features"], dtype=np.float64)
+            self.records = await self._participants(http)
+            gate = asyncio.Semaphore(cfg.concurrency)
+
+            async def one(rec: ParticipantRecord) -> None:
+                async with gate:
+                    await self._drive(http, rec, domains)
+
+            await asyncio.gather(*(one(rec) for rec in self.records))
+        finally:
+            await http.close()
+        return PilotResult(
+            config=cfg,
+            study=study,
+            domains=domains,
+            participants=self.records,
+            latencies=self.latencies,
+            wall_s=time.perf_counter() - started,
+            stopped=self._stop.is_set(),
+        )
+
+    async def _researcher(
+        self, http: Http, method: str, path: str, json: Any = None, *, expect: int = 200
+    ) -> Any:
+        headers = {"Authorization": f"Bearer {self.config.researcher_token}"}
+        reply = await http.request(method, path, headers=headers, json=json)
+        if reply.status == 401:
+            raise PilotError("the researcher token was rejected (401); pass a valid --token")
+        if reply.status != expect:
+            detail = reply.body.get("detail") if isinstance(reply.body, dict) else reply.body
+            raise PilotError(f"{method} {path} answered {reply.status}: {detail}")
+        return reply.body
+
+    async def _participants(self, http: Http) -> list[ParticipantRecord]:
+        cfg = self.config
+        records: list[ParticipantRecord] = []
+        for start in range(0, cfg.participants, CREATE_CHUNK):
+            numbers = range(start, min(start + CREATE_CHUNK, cfg.participants))
+            created = await self._researcher(
+                http,
+                "POST",
+                f"/api/v1/studies/{cfg.study_id}/participants",
+                {"labels": [cfg.label(n) for n in numbers], "simulated": True},
+                expect=201,
+            )
+            for n, p in zip(numbers, created, strict=True):
+                records.append(
+                    ParticipantRecord(
+                        id=int(p["id"]),
+                        label=p["label"],
+                        token=p["token"],
+                        number=n,
+                        condition_key=p["condition_key"],
+                    )
+                )
+        return records
+
+    # ---------------------------------------------------------------- one person
+
+    async def _drive(
+        self, http: Http, rec: ParticipantRecord, domains: dict[str, np.ndarray]
+    ) -> None:
+        cfg = self.config
+        persona = Persona(
+            seed=cfg.seed,
+            number=rec.number,
+            noise=cfg.noise,
+            rationality=cfg.rationality,
+            finish=cfg.finish,
+            satisfaction=cfg.satisfaction,
+        )
+        pace = random.Random(f"{cfg.seed}/{rec.number}/pace")
+        person = _Person(self, http, rec, persona, domains, pace)
+        try:
+            await person.walk()
+        except Stopped:
+            pass
+        except (PilotError, _ParticipantFailed) as exc:
+            rec.errors.append(str(exc))
+
+
+class _Person:
+    """The request sequence of one simulated participant."""
+
+    def __init__(
+        self,
+        run: PilotRun,
+        http: Http,
+        rec: ParticipantRecord,
+        persona: Persona,
+        domains: dict[str, np.ndarray],
+        pace: random.Random,
+    ) -> None:
+        self.cfg = run.config
+        self.http = http
+        self.rec = rec
+        self.persona = persona
+        self.domains = domains
+        self.pace = pace
+        self.headers = {"X-Participant-Token": rec.token}
+        self.acknowledged = False  # whether the latest session call was answered with 200
+
+    async def walk(self) -> None:
+        doc = await self.session_call("GET", SESSION, mutating=False)
+        while doc["step"] != "done":
+            step = doc["step"]
+            if step == "consent":
+                doc = await self.session_call("POST", f"{SESSION}/consent", {"agree": True})
+            elif step == "instructions":
+                doc = await self.session_call("POST", f"{SESSION}/instructions/done")
+            elif step == "ranking":
+                doc = await self.ranking(doc)
+            elif step == "questionnaire":
+                q = doc["questionnaire"]
+                mem = self.persona.trials.get(q["trial_id"])
+                answers = self.persona.likert(mem, q["items"], q["scale"])
+                doc = await self.session_call(
+                    "POST", f"{SESSION}/questionnaire", {"answers": answers}
+                )
+            elif step == "block_ranking":
+                ids = [t["id"] for t in doc["block_ranking"]["trials"]]
+                doc = await self.session_call(
+                    "POST", f"{SESSION}/block-ranking", {"ranking": self.persona.rank_trials(ids)}
+                )
+            else:
+                raise _ParticipantFailed(f"the server sent an unknown step {step!r}")
+
+    async def ranking(self, doc: dict[str, Any]) -> dict[str, Any]:
+        shown_at = time.monotonic()
+        trial, query = doc["trial"], doc["query"]
+        features = self.domains[trial["domain"]]
+        cands = query["candidates"]
+        shown = features[[int(c["trajectory_id"]) for c in cands]]
+        mem = self.persona.memory(trial, features)
+        if mem.favorite_reward is None and doc["favorite"] is not None:
+            mem.favorite_reward = float(features[doc["favorite"]["trajectory_id"]] @ mem.omega)
+        self.persona.observe(mem, shown, features)
+
+        if trial["can_finish"] and self.persona.wants_to_finish(mem):
+            self.rec.finished_trials += 1
+            return await self.session_call("POST", f"{SESSION}/finish-trial")
+
+        counts: dict[str, int] = {}
+        for position in self.persona.plays(mem, shown):
+            cid = cands[position]["id"]
+            await self.play({"candidate_id": cid, "kind": "candidate"})
+            counts[cid] = counts.get(cid, 0) + 1
+        if doc["favorite"] is not None and self.persona.replays_favorite():
+            await self.play({"trajectory_id": doc["favorite"]["trajectory_id"], "kind": "favorite"})
+        if self.persona.views_predicted_best(trial["iteration"]):
+            best = await self.call("GET", f"{SESSION}/predicted-best")
+            self.rec.predicted_best_views += 1
+            await self.play({"trajectory_id": best["trajectory_id"], "kind": "predicted_best"})
+
+        order = self.persona.rank(mem, shown)
+        favorite = self.persona.new_favorite(mem, shown, order)
+        current = (doc["favorite"] or {}).get("candidate_id")
+        if favorite is not None and cands[favorite]["id"] != current:
+            doc = await self.session_call(
+                "POST", f"{SESSION}/favorite", {"candidate_id": cands[favorite]["id"]}
+            )
+            self.rec.favorites += 1
+            if doc["step"] != "ranking" or doc["query"]["id"] != query["id"]:
+                return doc  # resynchronised to another state: decide afresh
+
+        body = {
+            "query_id": query["id"],
+            "ranking": [cands[i]["id"] for i in order],
+            "client_event_id": str(uuid.uuid4()),
+            "plays": counts,
+            "elapsed_ms": int((time.monotonic() - shown_at) * 1000),
+        }
+        new = await self.session_call("POST", f"{SESSION}/rankings", body)
+        if not self.acknowledged:
+            return new
+        self.rec.acked.append(
+            AckedRanking(
+                client_event_id=body["client_event_id"],
+                query_id=query["id"],
+                trial_id=trial["id"],
+                iteration=int(trial["iteration"]),
+                ranking=list(body["ranking"]),
+            )
+        )
+        return new
+
+    async def play(self, body: dict[str, Any]) -> None:
+        await self.call("POST", f"{SESSION}/plays", body, expect=201)
+        self.rec.plays += 1
+
+    async def think(self) -> None:
+        """The person's pause before each action (exponential, mean ``think_ms``)."""
+        if self.cfg.think_ms > 0:
+            await asyncio.sleep(self.pace.expovariate(1000.0 / self.cfg.think_ms))
+
+    # ------------------------------------------------------------ requests
+
+    async def call(
+        self, method: str, path: str, body: Any = None, *, expect: int = 200
+    ) -> dict[str, Any]:
+        """A request whose answer is not a session document (plays, predicted best)."""
+        await self.think()
+        reply = await self.http.request(method, path, headers=self.headers, json=body)
+        if reply.status != expect:
+            self.fail(method, path, reply)
+        result: dict[str, Any] = reply.body
+        return result
+
+    async def session_call(
+        self, method: str, path: str, body: Any = None, *, mutating: bool = True
+    ) -> dict[str, Any]:
+        """A request answered with the session document; 409s resynchronise to their document."""
+        if mutating:
+            await self.think()
+            self.rec.in_flight = (path, body)
+        self.acknowledged = False
+        reply = await self.http.request(method, path, headers=self.headers, json=body)
+        if reply.status == 200:
+            self.acknowledged = True
+            self.rec.in_flight = None
+            self.rec.last_doc = reply.body
+            return dict(reply.body)
+        if reply.status == 409 and isinstance(reply.body, dict) and "step" in reply.body:
+            # The server says the session is elsewhere and sends where it is.
+            self.rec.in_flight = None
+            doc = {k: v for k, v in reply.body.items() if k not in ("detail", "code")}
+            self.rec.last_doc = doc
+            if reply.retried:
+                self.rec.resynced += 1  # an earlier attempt had landed: expected
+            else:
+                self.error(
+                    f"{method} {path}: 409 {reply.body.get('code')}: {reply.body.get('detail')}"
+                )
+            return doc
+        self.fail(method, path, reply)
+        raise AssertionError("unreachable")
+
+    def fail(self, method: str, path: str, reply: Reply) -> None:
+        detail = reply.body.get("detail") if isinstance(reply.body, dict) else str(reply.body)
+        raise _ParticipantFailed(f"{method} {path}: {reply.status}: {str(detail)[:300]}")
+
+    def error(self, message: str) -> None:
+        self.rec.errors.append(message)
+        if len(self.rec.errors) >= MAX_ERRORS_PER_PARTICIPANT:
+            raise _ParticipantFailed("too many errors; this participant stops")
+
+
+def run_pilot(config: PilotConfig) -> PilotResult:
+    """Run a pilot to the end (see :class:`PilotRun` to stop one early)."""
+    return PilotRun(config).run()
+
+
+def export_rows(url: str, token: str, study_id: int, table: str) -> list[dict[str, str]]:
+    """One export table of the study as CSV rows (researcher API)."""
+    import httpx
+
+    r = httpx.get(
+        f"{url.rstrip('/')}/api/v1/studies/{study_id}/export/{table}.csv",
+        headers={"Authorization": f"Bearer {token}"},
+        timeout=300,
+    )
+    if r.status_code != 200:
+        raise PilotError(f"export of {table} answered {r.status_code}: {r.text[:300]}")
+    return list(csv.DictReader(io.StringIO(r.text)))
