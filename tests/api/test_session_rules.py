@@ -355,3 +355,11 @@ def test_participant_documents_never_name_the_algorithm(client, study) -> None:
     blob = str(texts).lower()
     for name in ("cmaes", "cma-es", "infogain", "random"):
         assert name not in blob
+
+
+def test_a_ranking_answer_says_where_its_time_went(client, study) -> None:
+    p = ranking_participant(client, study)
+    r = submit(p, body_for(p.doc))
+    phases = dict(part.strip().split(";dur=") for part in r.headers["server-timing"].split(","))
+    assert set(phases) == {"wait", "read", "optimizer", "write"}
+    assert all(float(v) >= 0 for v in phases.values())
