@@ -1,5 +1,12 @@
 import { describe, expect, it } from "vitest";
-import { ApiError, NetworkError, ParticipantApi, ResearcherApi, isRetryable, parseProblems } from "./api";
+import {
+  ApiError,
+  NetworkError,
+  ParticipantApi,
+  ResearcherApi,
+  isRetryable,
+  parseProblems,
+} from "./api";
 
 interface Call {
   url: string;
@@ -73,7 +80,11 @@ describe("ParticipantApi", () => {
   });
 
   it("turns error statuses into ApiError with the server's message and body", async () => {
-    const conflictBody = { detail: "stale query", code: "stale_query", session: { step: "ranking" } };
+    const conflictBody = {
+      detail: "stale query",
+      code: "stale_query",
+      session: { step: "ranking" },
+    };
     const { fetchFn } = recorder(() => json(conflictBody, 409));
     const error = await new ParticipantApi("t", fetchFn).session().catch((e: unknown) => e);
     expect(error).toBeInstanceOf(ApiError);
@@ -94,7 +105,9 @@ describe("ParticipantApi", () => {
 
   it("falls back to the HTTP status when the error body is not JSON", async () => {
     const { fetchFn } = recorder(() => new Response("<html>gateway</html>", { status: 500 }));
-    const error = (await new ParticipantApi("t", fetchFn).consent(true).catch((e: unknown) => e)) as ApiError;
+    const error = (await new ParticipantApi("t", fetchFn)
+      .consent(true)
+      .catch((e: unknown) => e)) as ApiError;
     expect(error.message).toBe("<html>gateway</html>");
     expect(error.status).toBe(500);
   });
@@ -118,7 +131,10 @@ describe("ResearcherApi", () => {
     await api.createStudy({ protocol: "quick-pilot.yaml", name: "Pilot" });
     expect(calls[0]?.url).toBe("/api/v1/studies/3/participants");
     expect(JSON.parse(String(calls[0]?.init?.body))).toEqual({ count: 2, labels: ["P1", "P2"] });
-    expect(JSON.parse(String(calls[1]?.init?.body))).toEqual({ protocol: "quick-pilot.yaml", name: "Pilot" });
+    expect(JSON.parse(String(calls[1]?.init?.body))).toEqual({
+      protocol: "quick-pilot.yaml",
+      name: "Pilot",
+    });
   });
 });
 
@@ -129,11 +145,15 @@ describe("parseProblems", () => {
       problems: [{ path: "blocks.0.algorithms", message: "each algorithm may appear once" }],
     });
     expect(parsed.message).toBe("quick.yaml: 1 problem");
-    expect(parsed.problems).toEqual([{ path: "blocks.0.algorithms", message: "each algorithm may appear once" }]);
+    expect(parsed.problems).toEqual([
+      { path: "blocks.0.algorithms", message: "each algorithm may appear once" },
+    ]);
   });
 
   it("reads FastAPI's validation errors, dropping the 'body' prefix", () => {
-    const parsed = parseProblems({ detail: [{ loc: ["body", "ranking", 0], msg: "not a string" }] });
+    const parsed = parseProblems({
+      detail: [{ loc: ["body", "ranking", 0], msg: "not a string" }],
+    });
     expect(parsed.problems).toEqual([{ path: "ranking.0", message: "not a string" }]);
     expect(parsed.message).toBe("ranking.0: not a string");
   });

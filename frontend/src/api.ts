@@ -7,7 +7,8 @@
 
 // ---------------------------------------------------------------- participant
 
-export type Step = "consent" | "instructions" | "ranking" | "questionnaire" | "block_ranking" | "done";
+export type Step =
+  "consent" | "instructions" | "ranking" | "questionnaire" | "block_ranking" | "done";
 
 export const STEPS: readonly Step[] = [
   "consent",
@@ -478,7 +479,6 @@ export class ParticipantApi {
   submitBlockRanking(ranking: string[]): Promise<SessionDoc> {
     return this.post<SessionDoc>("/api/v1/session/block-ranking", { ranking });
   }
-
 }
 
 // ------------------------------------------------------------ researcher client

@@ -1,9 +1,7 @@
 /** Which app a path belongs to, and the participant token or admin sub-route in it. */
 
 export type Route =
-  | { app: "participant"; token: string }
-  | { app: "admin"; view: AdminView }
-  | { app: "none" };
+  { app: "participant"; token: string } | { app: "admin"; view: AdminView } | { app: "none" };
 
 export type AdminView =
   | { name: "studies" }

@@ -19,6 +19,7 @@ from e2e_helpers import (
     csv_rows,
     current_query,
     drag,
+    expect_slots,
     press_button_by_keyboard,
     rank_by_keyboard,
     rank_by_mouse,
@@ -94,6 +95,11 @@ def test_participant_completes_quick_pilot_by_mouse(page: Page, server: Server, 
             expect(page.get_by_test_id("favorite-item")).to_be_visible()
             page.get_by_test_id("predicted-best").click()
             expect(page.get_by_test_id("viewer")).to_have_attribute("data-kind", "predicted_best")
+            slots = page.locator('[data-testid="rank-slot"]')
+            drag(page, page.locator(f'[data-candidate-id="{ids[0]}"]'), slots.nth(0))
+            drag(page, page.locator(f'[data-candidate-id="{ids[1]}"]'), slots.nth(1))
+            expect_slots(page, [ids[0], ids[1], None])
+            expect(page.get_by_test_id("submit")).to_be_disabled()
             screenshot(page, "ranking")
         expect(page.get_by_test_id("finish-trial")).to_be_disabled()
         record.rankings.append(rank_by_mouse(page, _lowest_first(ids, n)))

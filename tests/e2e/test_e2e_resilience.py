@@ -190,26 +190,60 @@ def test_a_reload_during_an_unanswered_submit_resends_it_once(
     study, _ = _start(page, make_study)
     query_id, ids = current_query(page)
     seen: list[dict] = []
+    held: list[Route] = []
 
-    def hang(route: Route) -> None:
+    def outage(route: Route) -> None:
         seen.append(json.loads(route.request.post_data or "{}"))
-        route.fetch()  # applied on the server; the page is reloaded before it hears back
-        route.abort("connectionreset")
+        if len(seen) == 1:
+            route.fetch()  # applied on the server, but the answer is lost ...
+            route.abort("connectionreset")
+        else:
+            held.append(route)  # ... and the retries hang until the page is reloaded
 
-    page.route("**/api/v1/session/rankings", hang)
+    page.route("**/api/v1/session/rankings", outage)
     slots = page.locator('[data-testid="rank-slot"]')
     for i, cid in enumerate(ids):
         drag(page, page.locator(f'[data-candidate-id="{cid}"]'), slots.nth(i))
+    expect_slots(page, list(ids))
     page.get_by_test_id("submit").click()
     expect(page.get_by_test_id("connection-banner")).to_be_visible()
     page.unroute("**/api/v1/session/rankings")
     page.reload()
     wait_step(page, "ranking")
     # The server had applied it, so the page shows the next query and never ranks twice.
-    assert current_query(page)[0] != query_id
+    wait_new_query(page, query_id)
     rows = [r for r in _rankings_export(server, study.id) if r["query_id"] == query_id]
     assert len(rows) == 3
     assert {r["client_event_id"] for r in rows} == {seen[0]["client_event_id"]}
+    assert all(body == seen[0] for body in seen)
+
+
+def test_a_submit_pending_at_reload_is_resent_with_its_event_id(
+    page: Page, server: Server, make_study
+) -> None:
+    """The tab closes before the ranking reached the server: the reopened page sends it."""
+    study, participant = _start(page, make_study)
+    query_id, ids = current_query(page)
+    seen: list[dict] = []
+    page.route(
+        "**/api/v1/session/rankings",
+        lambda route: (seen.append(json.loads(route.request.post_data or "{}")), route.abort()),
+    )
+    slots = page.locator('[data-testid="rank-slot"]')
+    for i, cid in enumerate(ids):
+        drag(page, page.locator(f'[data-candidate-id="{cid}"]'), slots.nth(i))
+    expect_slots(page, list(ids))
+    page.get_by_test_id("submit").click()
+    expect(page.get_by_test_id("connection-banner")).to_be_visible()
+    assert _rankings_export(server, study.id) == []
+    page.unroute("**/api/v1/session/rankings")
+    page.goto("about:blank")
+    page.goto(participant["url"])
+    wait_step(page, "ranking")
+    wait_new_query(page, query_id)
+    rows = [r for r in _rankings_export(server, study.id) if r["query_id"] == query_id]
+    assert {r["client_event_id"] for r in rows} == {seen[0]["client_event_id"]}
+    assert [r["candidate_id"] for r in sorted(rows, key=lambda r: int(r["rank"]))] == ids[::-1]
 
 
 def test_submit_is_enabled_only_when_every_slot_is_filled_and_reset_empties_them(

@@ -92,7 +92,11 @@ export function AdminApp() {
       {view.name === "studies" && <StudiesScreen ctx={ctx} />}
       {view.name === "study" && <StudyScreen ctx={ctx} studyId={view.study_id} />}
       {view.name === "participant" && (
-        <ParticipantTimeline ctx={ctx} studyId={view.study_id} participantId={view.participant_id} />
+        <ParticipantTimeline
+          ctx={ctx}
+          studyId={view.study_id}
+          participantId={view.participant_id}
+        />
       )}
     </div>
   );

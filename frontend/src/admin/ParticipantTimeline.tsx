@@ -29,7 +29,10 @@ export function describeDetail(detail: Record<string, unknown> | null | undefine
   if (!detail) return "";
   return Object.entries(detail)
     .filter(([, v]) => v !== null && v !== undefined && v !== "")
-    .map(([k, v]) => `${k.replace(/_/g, " ")}: ${Array.isArray(v) ? v.join(" > ") : typeof v === "object" ? JSON.stringify(v) : String(v)}`)
+    .map(
+      ([k, v]) =>
+        `${k.replace(/_/g, " ")}: ${Array.isArray(v) ? v.join(" > ") : typeof v === "object" ? JSON.stringify(v) : String(v)}`,
+    )
     .join("; ");
 }
 
@@ -42,7 +45,10 @@ export function ParticipantTimeline({
   studyId: string;
   participantId: string;
 }) {
-  const load = useCallback(() => ctx.api.timeline(studyId, participantId), [ctx.api, studyId, participantId]);
+  const load = useCallback(
+    () => ctx.api.timeline(studyId, participantId),
+    [ctx.api, studyId, participantId],
+  );
   const { data, error } = usePolling(load, 5_000, ctx.onUnauthorized);
   const [filter, setFilter] = useState<string>("all");
   const events: TimelineEvent[] = useMemo(() => data?.events ?? [], [data]);
@@ -93,7 +99,8 @@ export function ParticipantTimeline({
             </select>
           </div>
           <p className="meta">
-            Now at step <strong>{data.step}</strong> · condition order <code>{data.condition_key}</code>
+            Now at step <strong>{data.step}</strong> · condition order{" "}
+            <code>{data.condition_key}</code>
           </p>
           <EventStrip events={events} />
           <table className="data-table" data-testid="timeline-table">
@@ -159,7 +166,11 @@ function EventStrip({ events }: { events: TimelineEvent[] }) {
         Session from {new Date(t0).toLocaleTimeString()} to {new Date(t1).toLocaleTimeString()} (
         {Math.round((t1 - t0) / 60000)} min)
       </figcaption>
-      <svg viewBox={`0 0 ${W} ${laneH * lanes.length + 8}`} role="img" aria-label="Events over time; the table below lists them">
+      <svg
+        viewBox={`0 0 ${W} ${laneH * lanes.length + 8}`}
+        role="img"
+        aria-label="Events over time; the table below lists them"
+      >
         {lanes.map((lane, i) => (
           <g key={lane}>
             <text x={0} y={i * laneH + 16} className="tick">
@@ -169,7 +180,14 @@ function EventStrip({ events }: { events: TimelineEvent[] }) {
             {events
               .filter((e) => e.kind === lane)
               .map((e, j) => (
-                <rect key={j} x={x(new Date(e.at).getTime()) - 1.5} y={i * laneH + 4} width={3} height={16} fill={STRIP_COLORS[lane]} />
+                <rect
+                  key={j}
+                  x={x(new Date(e.at).getTime()) - 1.5}
+                  y={i * laneH + 4}
+                  width={3}
+                  height={16}
+                  fill={STRIP_COLORS[lane]}
+                />
               ))}
           </g>
         ))}

@@ -68,7 +68,13 @@ function participantCount(study: StudyPublic): string {
   return Array.isArray(study.participants) ? String(study.participants.length) : "–";
 }
 
-function CreateStudy({ ctx, onCreated }: { ctx: AdminContext; onCreated: (s: StudyPublic) => void }) {
+function CreateStudy({
+  ctx,
+  onCreated,
+}: {
+  ctx: AdminContext;
+  onCreated: (s: StudyPublic) => void;
+}) {
   const [protocols, setProtocols] = useState<ProtocolFile[] | null>(null);
   const [source, setSource] = useState<"file" | "yaml">("file");
   const [file, setFile] = useState("");
@@ -84,7 +90,8 @@ function CreateStudy({ ctx, onCreated }: { ctx: AdminContext; onCreated: (s: Stu
       .then((list) => {
         if (cancelled) return;
         setProtocols(list);
-        if (list[0]) setFile((f) => f || list[0]?.file || "");
+        const usable = list.find((p) => !p.error) ?? list[0];
+        if (usable) setFile((f) => f || usable.file);
       })
       .catch(() => {
         if (!cancelled) setProtocols([]);
@@ -94,16 +101,24 @@ function CreateStudy({ ctx, onCreated }: { ctx: AdminContext; onCreated: (s: Stu
     };
   }, [ctx.api]);
 
+  const selectedProtocol = protocols?.find((p) => p.file === file) ?? null;
+
   const submit = async (): Promise<void> => {
     const protocol = source === "file" ? file.trim() : yaml;
     if (!protocol.trim()) {
-      setError({ message: source === "file" ? "Choose a protocol file." : "Paste a protocol.", problems: [] });
+      setError({
+        message: source === "file" ? "Choose a protocol file." : "Paste a protocol.",
+        problems: [],
+      });
       return;
     }
     setBusy(true);
     setError(null);
     try {
-      const study = await ctx.api.createStudy({ protocol, name: name.trim() || defaultName(protocol, source) });
+      const study = await ctx.api.createStudy({
+        protocol,
+        name: name.trim() || defaultName(protocol, source),
+      });
       setBusy(false);
       onCreated(study);
     } catch (e) {
@@ -130,22 +145,40 @@ function CreateStudy({ ctx, onCreated }: { ctx: AdminContext; onCreated: (s: Stu
         <fieldset className="inline-radios">
           <legend>Protocol</legend>
           <label>
-            <input type="radio" name="source" checked={source === "file"} onChange={() => setSource("file")} /> A file in{" "}
-            <code>study_protocols/</code>
+            <input
+              type="radio"
+              name="source"
+              checked={source === "file"}
+              onChange={() => setSource("file")}
+            />{" "}
+            A file in <code>study_protocols/</code>
           </label>
           <label>
-            <input type="radio" name="source" checked={source === "yaml"} onChange={() => setSource("yaml")} data-testid="protocol-source-yaml" /> Paste YAML
+            <input
+              type="radio"
+              name="source"
+              checked={source === "yaml"}
+              onChange={() => setSource("yaml")}
+              data-testid="protocol-source-yaml"
+            />{" "}
+            Paste YAML
           </label>
         </fieldset>
         {source === "file" ? (
           <div className="field">
             <label htmlFor="protocol-file">Protocol file</label>
             {protocols && protocols.length > 0 ? (
-              <select id="protocol-file" value={file} onChange={(e) => setFile(e.target.value)} data-testid="protocol-file">
+              <select
+                id="protocol-file"
+                value={file}
+                onChange={(e) => setFile(e.target.value)}
+                data-testid="protocol-file"
+              >
                 {protocols.map((p) => (
                   <option key={p.file} value={p.file}>
                     {p.file}
                     {p.title ? ` — ${p.title}` : ""}
+                    {p.error ? " (cannot be used now)" : ""}
                   </option>
                 ))}
               </select>
@@ -157,6 +190,14 @@ function CreateStudy({ ctx, onCreated }: { ctx: AdminContext; onCreated: (s: Stu
                 onChange={(e) => setFile(e.target.value)}
                 data-testid="protocol-file"
               />
+            )}
+            {selectedProtocol?.error && (
+              <p className="error" data-testid="protocol-file-error">
+                {selectedProtocol.error}
+              </p>
+            )}
+            {selectedProtocol?.description && !selectedProtocol.error && (
+              <p className="hint">{selectedProtocol.description}</p>
             )}
           </div>
         ) : (
@@ -174,11 +215,18 @@ function CreateStudy({ ctx, onCreated }: { ctx: AdminContext; onCreated: (s: Stu
         )}
         <div className="field">
           <label htmlFor="study-name">Study name</label>
-          <input id="study-name" value={name} onChange={(e) => setName(e.target.value)} placeholder="e.g. Pilot, lab 2, March" data-testid="study-name" />
+          <input
+            id="study-name"
+            value={name}
+            onChange={(e) => setName(e.target.value)}
+            placeholder="e.g. Pilot, lab 2, March"
+            data-testid="study-name"
+          />
         </div>
         {error && (
           <div className="error" role="alert" data-testid="create-error">
-            <p>{error.message}</p>
+            {/* With a list of problems, the first line of the message is its heading. */}
+            <p>{error.problems.length > 0 ? error.message.split("\n")[0] : error.message}</p>
             {error.problems.length > 0 && (
               <ul className="problems">
                 {error.problems.map((p, i) => (

@@ -48,7 +48,6 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
   }
 
   const studyDomains = Object.keys(s.domains ?? {});
-  const usedDomains = domains?.filter((d) => studyDomains.includes(d.name)) ?? [];
   return (
     <main className="page wide" data-step="admin-study" data-study-id={s.id}>
       <nav aria-label="Breadcrumb" className="crumbs">
@@ -88,37 +87,71 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
             The summary could not be loaded: {summary.error}
           </p>
         )}
-        {summary.data ? <SummaryPlots summary={summary.data} /> : !summary.error && <p aria-busy="true">Loading…</p>}
+        {summary.data ? (
+          <SummaryPlots summary={summary.data} />
+        ) : (
+          !summary.error && <p aria-busy="true">Loading…</p>
+        )}
       </section>
 
       <ExportSection ctx={ctx} studyId={studyId} />
 
-      <section className="card" aria-labelledby="domains-title">
-        <h2 id="domains-title">Domains</h2>
-        {usedDomains.length === 0 ? (
-          <p>{domains === null ? "Loading…" : studyDomains.join(", ") || "–"}</p>
-        ) : (
-          <ul className="domain-list">
-            {usedDomains.map((d) => (
-              <li key={d.name}>
-                <strong>{d.name}</strong>
-                {d.synthetic ? " (synthetic)" : ""} — {d.n_items} items, {d.dim}-D, variants{" "}
-                {d.variants.join(", ")}.{" "}
-                {d.inspector_url ? (
-                  <a href={d.inspector_url} target="_blank" rel="noreferrer" data-testid="inspector-link">
-                    Open the inspector
-                  </a>
-                ) : (
-                  <span className="hint">
-                    Inspector: run <code>preflab inspect {d.name}</code>
-                  </span>
-                )}
-              </li>
-            ))}
-          </ul>
-        )}
-      </section>
+      <DomainsSection domains={domains} names={studyDomains} />
     </main>
+  );
+}
+
+/** The port `preflab inspect` listens on by default. */
+const INSPECTOR_PORT = 8080;
+
+/**
+ * Each domain of the study, with a link to its 3-D inspector (viser). The
+ * inspector is its own process (`preflab inspect DOMAIN`), so the link says
+ * how to start it; synthetic domains have no robot to show.
+ */
+function DomainsSection({ domains, names }: { domains: DomainPublic[] | null; names: string[] }) {
+  const host = window.location.hostname || "127.0.0.1";
+  return (
+    <section className="card" aria-labelledby="domains-title">
+      <h2 id="domains-title">Domains</h2>
+      <ul className="domain-list">
+        {names.map((name) => {
+          const d = domains?.find((x) => x.name === name);
+          const inspector = d?.inspector_url ?? `http://${host}:${INSPECTOR_PORT}/`;
+          return (
+            <li key={name} data-testid="domain" data-domain={name}>
+              <strong>{name}</strong>
+              {d && (
+                <>
+                  {d.synthetic ? " (synthetic)" : ""} — {d.n_items} items, {d.dim}-D features
+                  {d.variants.length > 0 ? `, variants ${d.variants.join(", ")}` : ""}.
+                  {d.description && <span className="hint"> {d.description}</span>}
+                </>
+              )}
+              <div>
+                {d?.synthetic ? (
+                  <span className="hint">No 3-D inspector: a synthetic domain has no robot.</span>
+                ) : (
+                  <>
+                    <a
+                      href={inspector}
+                      target="_blank"
+                      rel="noreferrer"
+                      data-testid="inspector-link"
+                    >
+                      Open the 3-D inspector
+                    </a>{" "}
+                    <span className="hint">
+                      (start it first with <code>preflab inspect {name}</code>)
+                    </span>
+                  </>
+                )}
+              </div>
+            </li>
+          );
+        })}
+      </ul>
+    </section>
   );
 }
 
@@ -154,7 +187,10 @@ function ParticipantsSection({
     setBusy(true);
     setError(null);
     try {
-      const added = await ctx.api.addParticipants(studyId, labelList.length > 0 ? { count: n, labels: labelList } : { count: n });
+      const added = await ctx.api.addParticipants(
+        studyId,
+        labelList.length > 0 ? { count: n, labels: labelList } : { count: n },
+      );
       announce(`${added.length} participant${added.length === 1 ? "" : "s"} ready.`);
       setLabels("");
       onAdded();
@@ -197,14 +233,24 @@ function ParticipantsSection({
               {participants.map((p) => {
                 const url = absoluteUrl(p.url, origin);
                 return (
-                  <tr key={p.id} data-testid="participant-row" data-participant-id={p.id} data-label={p.label}>
+                  <tr
+                    key={p.id}
+                    data-testid="participant-row"
+                    data-participant-id={p.id}
+                    data-label={p.label}
+                  >
                     <th scope="row">{p.label}</th>
                     <td className="link-cell">
                       <a href={url} target="_blank" rel="noreferrer" data-testid="participant-link">
                         {url}
                       </a>
                       <div className="row-buttons">
-                        <button type="button" className="small" onClick={() => void copy(url, p.label)} aria-label={`Copy the link for ${p.label}`}>
+                        <button
+                          type="button"
+                          className="small"
+                          onClick={() => void copy(url, p.label)}
+                          aria-label={`Copy the link for ${p.label}`}
+                        >
                           Copy
                         </button>
                         <button
@@ -212,12 +258,16 @@ function ParticipantsSection({
                           className="small secondary"
                           aria-expanded={qrFor === String(p.id)}
                           aria-label={`QR code for ${p.label}`}
-                          onClick={() => setQrFor((q) => (q === String(p.id) ? null : String(p.id)))}
+                          onClick={() =>
+                            setQrFor((q) => (q === String(p.id) ? null : String(p.id)))
+                          }
                         >
                           QR
                         </button>
                       </div>
-                      {qrFor === String(p.id) && <QrCode text={url} label={`Link for ${p.label}`} />}
+                      {qrFor === String(p.id) && (
+                        <QrCode text={url} label={`Link for ${p.label}`} />
+                      )}
                     </td>
                     <td>
                       {formatConditionOrder(p.condition_order).map((line, i) => (
@@ -240,7 +290,11 @@ function ParticipantsSection({
                         href={`/admin/studies/${studyId}/participants/${p.id}`}
                         onClick={(e) => {
                           e.preventDefault();
-                          ctx.navigate({ name: "participant", study_id: studyId, participant_id: String(p.id) });
+                          ctx.navigate({
+                            name: "participant",
+                            study_id: studyId,
+                            participant_id: String(p.id),
+                          });
                         }}
                       >
                         Timeline
@@ -275,8 +329,17 @@ function ParticipantsSection({
           />
         </div>
         <div className="field">
-          <label htmlFor="add-labels">Or their labels (one per line or comma-separated; an existing label returns that participant)</label>
-          <textarea id="add-labels" rows={2} value={labels} onChange={(e) => setLabels(e.target.value)} data-testid="add-labels" />
+          <label htmlFor="add-labels">
+            Or their labels (one per line or comma-separated; an existing label returns that
+            participant)
+          </label>
+          <textarea
+            id="add-labels"
+            rows={2}
+            value={labels}
+            onChange={(e) => setLabels(e.target.value)}
+            data-testid="add-labels"
+          />
         </div>
         {error && (
           <p className="error" role="alert">
@@ -299,7 +362,9 @@ function SummaryPlots({ summary }: { summary: StudySummary }) {
       .filter(hasMean)
       .map((p) => ({ x: p.iteration + 1, mean: p.mean, se: p.se, n: p.n })),
   }));
-  const constructs = [...new Set(summary.algorithms.flatMap((a) => a.likert.map((l) => l.construct)))];
+  const constructs = [
+    ...new Set(summary.algorithms.flatMap((a) => a.likert.map((l) => l.construct))),
+  ];
   const questionnaireGroups: BarGroup[] = constructs.map((c) => ({
     name: c,
     values: Object.fromEntries(
@@ -313,7 +378,10 @@ function SummaryPlots({ summary }: { summary: StudySummary }) {
     {
       name: "mean block rank",
       values: Object.fromEntries(
-        summary.algorithms.map((a) => [a.algorithm, hasMean(a.block_rank) ? a.block_rank : undefined]),
+        summary.algorithms.map((a) => [
+          a.algorithm,
+          hasMean(a.block_rank) ? a.block_rank : undefined,
+        ]),
       ),
     },
   ];
@@ -322,7 +390,10 @@ function SummaryPlots({ summary }: { summary: StudySummary }) {
       <p className="meta" data-testid="summary-counts">
         {summary.n_participants} participants, {summary.n_completed} completed.{" "}
         {summary.algorithms
-          .map((a) => `${a.algorithm}: ${a.n_trials_finished} of ${a.n_trials_started} trials finished`)
+          .map(
+            (a) =>
+              `${a.algorithm}: ${a.n_trials_finished} of ${a.n_trials_started} trials finished`,
+          )
           .join("; ")}
         .
       </p>
@@ -388,14 +459,28 @@ function ExportSection({ ctx, studyId }: { ctx: AdminContext; studyId: string })
     <section className="card" aria-labelledby="export-title">
       <h2 id="export-title">Export</h2>
       <p>
-        <button type="button" className="primary" data-testid="export-zip" disabled={busy !== null} onClick={() => void download("zip")}>
-          {busy === "zip" ? "Preparing…" : "Everything (zip: all tables, data dictionary, protocol)"}
+        <button
+          type="button"
+          className="primary"
+          data-testid="export-zip"
+          disabled={busy !== null}
+          onClick={() => void download("zip")}
+        >
+          {busy === "zip"
+            ? "Preparing…"
+            : "Everything (zip: all tables, data dictionary, protocol)"}
         </button>
       </p>
       <ul className="export-list">
         {EXPORT_TABLES.map((t) => (
           <li key={t}>
-            <button type="button" className="secondary small" data-testid={`export-${t}`} disabled={busy !== null} onClick={() => void download(t)}>
+            <button
+              type="button"
+              className="secondary small"
+              data-testid={`export-${t}`}
+              disabled={busy !== null}
+              onClick={() => void download(t)}
+            >
               {t}.csv
             </button>
           </li>

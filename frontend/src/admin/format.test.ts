@@ -6,21 +6,32 @@ describe("dashboard formatting", () => {
     expect(formatProgress({ block_index: 0, trial_index: 1, iteration: 2, step: "ranking" })).toBe(
       "block 1 · trial 2 · iteration 3 — ranking",
     );
-    expect(formatProgress({ block_index: 1, trial_index: 2, iteration: 5, step: "questionnaire" })).toBe(
-      "block 2 · trial 3 — questionnaire",
-    );
-    expect(formatProgress({ block_index: null, trial_index: null, iteration: null, step: "consent" })).toBe("consent");
+    expect(
+      formatProgress({ block_index: 1, trial_index: 2, iteration: 5, step: "questionnaire" }),
+    ).toBe("block 2 · trial 3 — questionnaire");
+    expect(
+      formatProgress({ block_index: null, trial_index: null, iteration: null, step: "consent" }),
+    ).toBe("consent");
     expect(formatProgress(null)).toBe("–");
   });
 
   it("lists the condition order one block per line", () => {
     const order = {
       blocks: [
-        { block: "social", trials: [{ algorithm: "cmaes", variant: "sad" }, { algorithm: "cmaes-ig", variant: "happy" }] },
+        {
+          block: "social",
+          trials: [
+            { algorithm: "cmaes", variant: "sad" },
+            { algorithm: "cmaes-ig", variant: "happy" },
+          ],
+        },
         { block: "physical", trials: [{ algorithm: "infogain", variant: "cup" }] },
       ],
     };
-    expect(formatConditionOrder(order)).toEqual(["social: cmaes × sad, cmaes-ig × happy", "physical: infogain × cup"]);
+    expect(formatConditionOrder(order)).toEqual([
+      "social: cmaes × sad, cmaes-ig × happy",
+      "physical: infogain × cup",
+    ]);
     expect(formatConditionOrder({ unexpected: 1 })).toEqual(['{"unexpected":1}']);
   });
 

@@ -1,7 +1,10 @@
 /** Text for the dashboard's tables. */
 import type { ParticipantPublic } from "../api";
 
-export type Progress = Pick<ParticipantPublic, "step" | "block_index" | "trial_index" | "iteration">;
+export type Progress = Pick<
+  ParticipantPublic,
+  "step" | "block_index" | "trial_index" | "iteration"
+>;
 
 export function formatTime(iso: string | null | undefined): string {
   if (!iso) return "–";
@@ -36,8 +39,10 @@ export function formatProgress(p: Progress | null | undefined): string {
   const step = STEP_NAMES[p.step] ?? p.step;
   if (p.step === "consent" || p.step === "instructions" || p.step === "done") return step;
   const parts: string[] = [];
-  if (p.block_index !== null && p.block_index !== undefined) parts.push(`block ${p.block_index + 1}`);
-  if (p.trial_index !== null && p.trial_index !== undefined) parts.push(`trial ${p.trial_index + 1}`);
+  if (p.block_index !== null && p.block_index !== undefined)
+    parts.push(`block ${p.block_index + 1}`);
+  if (p.trial_index !== null && p.trial_index !== undefined)
+    parts.push(`trial ${p.trial_index + 1}`);
   if (p.step === "ranking" && p.iteration !== null && p.iteration !== undefined) {
     parts.push(`iteration ${p.iteration + 1}`);
   }

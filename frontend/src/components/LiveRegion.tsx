@@ -36,7 +36,6 @@ export function LiveRegionProvider({ children }: { children: ReactNode }) {
         className="sr-only"
         aria-live="assertive"
         aria-atomic="true"
-        role="alert"
         data-testid="live-assertive"
       >
         {assertive}

@@ -82,12 +82,18 @@ export function applyDrop(
   if (!item) return null;
   if (zone === POOL_ZONE) {
     if (slotOf(board, itemId) < 0) return null;
-    return { board: unplace(board, itemId), announcement: `${item.label} taken out of the ranking.` };
+    return {
+      board: unplace(board, itemId),
+      announcement: `${item.label} taken out of the ranking.`,
+    };
   }
   const slot = slotOfZone(zone);
   if (slot === null || slot >= board.slots.length) return null;
   if (slotOf(board, itemId) === slot) return null;
-  return { board: place(board, itemId, slot), announcement: describePlacement(board, itemId, slot, items) };
+  return {
+    board: place(board, itemId, slot),
+    announcement: describePlacement(board, itemId, slot, items),
+  };
 }
 
 function describePlacement(
@@ -227,7 +233,10 @@ export function RankBoardView(props: RankBoardViewProps) {
           <span>← lowest</span>
           <span>highest →</span>
         </div>
-        <ol className="slots" aria-label="Ranking positions, lowest on the left, highest on the right">
+        <ol
+          className="slots"
+          aria-label="Ranking positions, lowest on the left, highest on the right"
+        >
           {board.slots.map((occupant, slot) => (
             <li key={slot} className="slot-cell">
               <DropZone
@@ -299,7 +308,12 @@ function RankBox({ item, board, testIds, helpId, disabled, ...handlers }: RankBo
         {item.badge}
         {item.detail}
       </button>
-      <div className="box-tools" {...{ [NO_DRAG]: "" }} role="group" aria-label={`Place ${item.label}`}>
+      <div
+        className="box-tools"
+        {...{ [NO_DRAG]: "" }}
+        role="group"
+        aria-label={`Place ${item.label}`}
+      >
         {board.slots.map((_, slot) => (
           <button
             key={slot}

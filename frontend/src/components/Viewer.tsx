@@ -3,7 +3,7 @@
  * (a candidate, the favorite, the predicted best) from the preloaded blob;
  * items without a clip (synthetic domains) are shown by their item number.
  */
-import { useEffect, useRef } from "react";
+import { useEffect, useRef, useState } from "react";
 import type { PlayKind } from "../api";
 import { type ClipState, describeProgress, progressFraction } from "../lib/clips";
 
@@ -35,6 +35,8 @@ export function Viewer({
 }) {
   const video = useRef<HTMLVideoElement>(null);
   const objectUrl = clip?.status === "loaded" ? clip.object_url : null;
+  // A file that downloaded but does not decode (a broken render) is an error too.
+  const [undecodable, setUndecodable] = useState<string | null>(null);
 
   useEffect(() => {
     const v = video.current;
@@ -80,7 +82,20 @@ export function Viewer({
         aria-label={`${item.title}: ${syntheticName(item.trajectory_id)} (this item has no video clip)`}
       >
         <span className="synthetic-id">{syntheticName(item.trajectory_id)}</span>
-        <span className="synthetic-note">This study domain is synthetic: its items have no video.</span>
+        <span className="synthetic-note">
+          This study domain is synthetic: its items have no video.
+        </span>
+      </div>
+    );
+  } else if (objectUrl && undecodable === objectUrl) {
+    body = (
+      <div
+        className="viewer-placeholder error"
+        data-testid="viewer"
+        data-kind={item.kind}
+        role="alert"
+      >
+        <span>This clip downloaded but cannot be played by this browser.</span>
       </div>
     );
   } else if (objectUrl) {
@@ -99,11 +114,20 @@ export function Viewer({
         controls
         preload="auto"
         aria-label={`${item.title} clip`}
+        onError={() => {
+          console.error(`PrefLab: the clip ${item.clip_url} cannot be decoded`);
+          setUndecodable(objectUrl);
+        }}
       />
     );
   } else if (clip?.status === "error") {
     body = (
-      <div className="viewer-placeholder error" data-testid="viewer" data-kind={item.kind} role="alert">
+      <div
+        className="viewer-placeholder error"
+        data-testid="viewer"
+        data-kind={item.kind}
+        role="alert"
+      >
         <span>The clip could not be loaded: {clip.message}.</span>
         <button type="button" onClick={() => item.clip_url && onRetry(item.clip_url)}>
           Try again

@@ -45,13 +45,20 @@ export function LineChart({
 }) {
   const all = series.flatMap((s) => s.points);
   const xs = all.map((p) => p.x);
-  const xExtent = xs.length ? { min: Math.min(...xs), max: Math.max(...xs, Math.min(...xs) + 1) } : { min: 0, max: 1 };
+  const xExtent = xs.length
+    ? { min: Math.min(...xs), max: Math.max(...xs, Math.min(...xs) + 1) }
+    : { min: 0, max: 1 };
   const yExtent = extentWithErrors(all);
   const yTicks = niceTicks(yExtent, 5);
-  const yDomain = { min: Math.min(yExtent.min, yTicks[0] as number), max: Math.max(yExtent.max, yTicks[yTicks.length - 1] as number) };
+  const yDomain = {
+    min: Math.min(yExtent.min, yTicks[0] as number),
+    max: Math.max(yExtent.max, yTicks[yTicks.length - 1] as number),
+  };
   const x = linear(xExtent, M.left, W - M.right);
   const y = linear(yDomain, H - M.bottom, M.top);
-  const xTicks = niceTicks(xExtent, Math.min(10, xExtent.max - xExtent.min)).filter((t) => Number.isInteger(t));
+  const xTicks = niceTicks(xExtent, Math.min(10, xExtent.max - xExtent.min)).filter((t) =>
+    Number.isInteger(t),
+  );
 
   return (
     <figure className="chart" data-testid={testId}>
@@ -59,7 +66,11 @@ export function LineChart({
       {all.length === 0 ? (
         <p className="chart-empty">No data yet.</p>
       ) : (
-        <svg viewBox={`0 0 ${W} ${H}`} role="img" aria-label={`${title} (the table below has the numbers)`}>
+        <svg
+          viewBox={`0 0 ${W} ${H}`}
+          role="img"
+          aria-label={`${title} (the table below has the numbers)`}
+        >
           {yTicks.map((t) => (
             <g key={`y${t}`}>
               <line x1={M.left} x2={W - M.right} y1={y(t)} y2={y(t)} className="grid" />
@@ -76,7 +87,13 @@ export function LineChart({
           <text x={(M.left + W - M.right) / 2} y={H - 6} textAnchor="middle" className="axis-label">
             {xLabel}
           </text>
-          <text x={14} y={(M.top + H - M.bottom) / 2} textAnchor="middle" className="axis-label" transform={`rotate(-90 14 ${(M.top + H - M.bottom) / 2})`}>
+          <text
+            x={14}
+            y={(M.top + H - M.bottom) / 2}
+            textAnchor="middle"
+            className="axis-label"
+            transform={`rotate(-90 14 ${(M.top + H - M.bottom) / 2})`}
+          >
             {yLabel}
           </text>
           {series.map((s, i) => {
@@ -94,7 +111,14 @@ export function LineChart({
                 {pts.map((p) => (
                   <g key={p.x}>
                     {p.se !== null && (
-                      <line x1={x(p.x) + dodge} x2={x(p.x) + dodge} y1={y(p.mean - p.se)} y2={y(p.mean + p.se)} stroke={color} strokeWidth={1.5} />
+                      <line
+                        x1={x(p.x) + dodge}
+                        x2={x(p.x) + dodge}
+                        y1={y(p.mean - p.se)}
+                        y2={y(p.mean + p.se)}
+                        stroke={color}
+                        strokeWidth={1.5}
+                      />
                     )}
                     <circle cx={x(p.x) + dodge} cy={y(p.mean)} r={3.5} fill={color} />
                   </g>
@@ -156,10 +180,15 @@ export function BarChart({
   yRange?: { min: number; max: number };
   testId?: string;
 }) {
-  const values = groups.flatMap((g) => seriesNames.map((s) => g.values[s]).filter((v): v is Stat => !!v));
+  const values = groups.flatMap((g) =>
+    seriesNames.map((s) => g.values[s]).filter((v): v is Stat => !!v),
+  );
   const extent = yRange ?? extentWithErrors([...values, { mean: 0, se: 0 }]);
   const ticks = niceTicks(extent, 5);
-  const domain = yRange ?? { min: Math.min(extent.min, ticks[0] as number), max: Math.max(extent.max, ticks[ticks.length - 1] as number) };
+  const domain = yRange ?? {
+    min: Math.min(extent.min, ticks[0] as number),
+    max: Math.max(extent.max, ticks[ticks.length - 1] as number),
+  };
   const y = linear(domain, H - M.bottom, M.top);
   const groupWidth = (W - M.left - M.right) / Math.max(1, groups.length);
   const barWidth = Math.min(36, (groupWidth * 0.8) / Math.max(1, seriesNames.length));
@@ -170,16 +199,28 @@ export function BarChart({
       {values.length === 0 ? (
         <p className="chart-empty">No data yet.</p>
       ) : (
-        <svg viewBox={`0 0 ${W} ${H}`} role="img" aria-label={`${title} (the table below has the numbers)`}>
-          {ticks.filter((t) => t >= domain.min && t <= domain.max).map((t) => (
-            <g key={t}>
-              <line x1={M.left} x2={W - M.right} y1={y(t)} y2={y(t)} className="grid" />
-              <text x={M.left - 6} y={y(t) + 4} textAnchor="end" className="tick">
-                {formatNumber(t)}
-              </text>
-            </g>
-          ))}
-          <text x={14} y={(M.top + H - M.bottom) / 2} textAnchor="middle" className="axis-label" transform={`rotate(-90 14 ${(M.top + H - M.bottom) / 2})`}>
+        <svg
+          viewBox={`0 0 ${W} ${H}`}
+          role="img"
+          aria-label={`${title} (the table below has the numbers)`}
+        >
+          {ticks
+            .filter((t) => t >= domain.min && t <= domain.max)
+            .map((t) => (
+              <g key={t}>
+                <line x1={M.left} x2={W - M.right} y1={y(t)} y2={y(t)} className="grid" />
+                <text x={M.left - 6} y={y(t) + 4} textAnchor="end" className="tick">
+                  {formatNumber(t)}
+                </text>
+              </g>
+            ))}
+          <text
+            x={14}
+            y={(M.top + H - M.bottom) / 2}
+            textAnchor="middle"
+            className="axis-label"
+            transform={`rotate(-90 14 ${(M.top + H - M.bottom) / 2})`}
+          >
             {yLabel}
           </text>
           {groups.map((g, gi) => {
@@ -199,9 +240,31 @@ export function BarChart({
                   const top = y(v.mean);
                   return (
                     <g key={s}>
-                      <rect x={bx + 2} width={barWidth - 4} y={Math.min(base, top)} height={Math.abs(base - top)} fill={color} />
+                      {/* At least 2 px tall, so a value of exactly zero still shows as a bar. */}
+                      <rect
+                        x={bx + 2}
+                        width={barWidth - 4}
+                        y={Math.min(base, top) - (Math.abs(base - top) < 2 ? 1 : 0)}
+                        height={Math.max(2, Math.abs(base - top))}
+                        fill={color}
+                      />
+                      <text
+                        x={bx + barWidth / 2}
+                        y={Math.min(base, top, v.se !== null ? y(v.mean + v.se) : top) - 4}
+                        textAnchor="middle"
+                        className="tick value"
+                      >
+                        {formatNumber(v.mean)}
+                      </text>
                       {v.se !== null && (
-                        <line x1={bx + barWidth / 2} x2={bx + barWidth / 2} y1={y(v.mean - v.se)} y2={y(v.mean + v.se)} stroke="#222" strokeWidth={1.5} />
+                        <line
+                          x1={bx + barWidth / 2}
+                          x2={bx + barWidth / 2}
+                          y1={y(v.mean - v.se)}
+                          y2={y(v.mean + v.se)}
+                          stroke="#222"
+                          strokeWidth={1.5}
+                        />
                       )}
                     </g>
                   );
@@ -249,7 +312,10 @@ function Legend({ names }: { names: string[] }) {
     <ul className="legend" aria-hidden="true">
       {names.map((n, i) => (
         <li key={n}>
-          <span className="swatch" style={{ background: SERIES_COLORS[i % SERIES_COLORS.length] }} />
+          <span
+            className="swatch"
+            style={{ background: SERIES_COLORS[i % SERIES_COLORS.length] }}
+          />
           {n}
         </li>
       ))}

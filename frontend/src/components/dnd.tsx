@@ -25,7 +25,11 @@ import {
   useSensor,
   useSensors,
 } from "@dnd-kit/core";
-import type { MouseEvent as ReactMouseEvent, ReactNode, TouchEvent as ReactTouchEvent } from "react";
+import type {
+  MouseEvent as ReactMouseEvent,
+  ReactNode,
+  TouchEvent as ReactTouchEvent,
+} from "react";
 import { useEffect, useRef, useState } from "react";
 
 /** Elements inside a box that must stay clickable (small buttons) carry this attribute. */
@@ -158,7 +162,13 @@ export interface DragBoardProps {
   renderOverlay: (itemId: string) => ReactNode;
 }
 
-export function DragBoard({ children, onDrop, itemLabel, zoneLabel, renderOverlay }: DragBoardProps) {
+export function DragBoard({
+  children,
+  onDrop,
+  itemLabel,
+  zoneLabel,
+  renderOverlay,
+}: DragBoardProps) {
   const [active, setActive] = useState<string | null>(null);
   const pointer = usePointerTracker();
   const replay = useClickReplay();
@@ -188,7 +198,8 @@ export function DragBoard({ children, onDrop, itemLabel, zoneLabel, renderOverla
     replay.dragEnded(activeBox(String(event.active.id)));
     const itemId = String(event.active.id);
     const at = pointer.current;
-    const zone = (at ? zoneAtPoint(at.x, at.y) : null) ?? (event.over ? String(event.over.id) : null);
+    const zone =
+      (at ? zoneAtPoint(at.x, at.y) : null) ?? (event.over ? String(event.over.id) : null);
     if (zone) onDrop(itemId, zone);
   };
 

@@ -3,7 +3,12 @@ import { extentWithErrors, formatNumber, linear, niceTicks } from "./chart";
 
 describe("chart axes", () => {
   it("covers the error bars, not just the means", () => {
-    expect(extentWithErrors([{ mean: 1, se: 0.5 }, { mean: 3, se: null }])).toEqual({ min: 0.5, max: 3 });
+    expect(
+      extentWithErrors([
+        { mean: 1, se: 0.5 },
+        { mean: 3, se: null },
+      ]),
+    ).toEqual({ min: 0.5, max: 3 });
     expect(extentWithErrors([])).toEqual({ min: 0, max: 1 });
     expect(extentWithErrors([{ mean: 2, se: 0 }])).toEqual({ min: 1.5, max: 2.5 });
   });

@@ -6,7 +6,9 @@ export interface Extent {
 }
 
 /** The extent of values and their error bars (mean +- se); [0, 1] when there is nothing. */
-export function extentWithErrors(points: ReadonlyArray<{ mean: number; se: number | null }>): Extent {
+export function extentWithErrors(
+  points: ReadonlyArray<{ mean: number; se: number | null }>,
+): Extent {
   let min = Infinity;
   let max = -Infinity;
   for (const p of points) {
@@ -32,7 +34,8 @@ export function niceTicks(extent: Extent, count = 5): number[] {
   for (let v = start; v <= extent.max + step * 1e-9; v += step) {
     ticks.push(Number(v.toFixed(10)));
   }
-  if ((ticks[ticks.length - 1] as number) < extent.max) ticks.push(Number((start + ticks.length * step).toFixed(10)));
+  if ((ticks[ticks.length - 1] as number) < extent.max)
+    ticks.push(Number((start + ticks.length * step).toFixed(10)));
   return ticks;
 }
 

@@ -41,7 +41,9 @@ async function settle(store: ClipStore, urls: string[]): Promise<void> {
 describe("ClipStore", () => {
   it("loads a clip completely into a blob and reports progress on the way", async () => {
     const seen: string[] = [];
-    const { store, created } = makeStore(async () => streamResponse([new Uint8Array(300), new Uint8Array(700)]));
+    const { store, created } = makeStore(async () =>
+      streamResponse([new Uint8Array(300), new Uint8Array(700)]),
+    );
     store.subscribe(() => seen.push(describeProgress(store.get("/clips/a.mp4"))));
     store.preload(["/clips/a.mp4"]);
     await settle(store, ["/clips/a.mp4"]);
@@ -58,7 +60,10 @@ describe("ClipStore", () => {
     const { store } = makeStore(async () => new Response("nope", { status: 404 }), errors);
     store.preload(["/clips/missing.mp4"]);
     await settle(store, ["/clips/missing.mp4"]);
-    expect(store.get("/clips/missing.mp4")).toEqual({ status: "error", message: "the clip was not found (HTTP 404)" });
+    expect(store.get("/clips/missing.mp4")).toEqual({
+      status: "error",
+      message: "the clip was not found (HTTP 404)",
+    });
     expect(errors).toEqual(["/clips/missing.mp4: the clip was not found (HTTP 404)"]);
   });
 
@@ -128,8 +133,12 @@ describe("ClipStore", () => {
   });
 
   it("shows progress without a Content-Length as bytes", () => {
-    expect(describeProgress({ status: "loading", loaded_bytes: 2048, total_bytes: null })).toBe("Loading 2 kB");
-    expect(describeProgress({ status: "loading", loaded_bytes: 0, total_bytes: null })).toBe("Preparing clip");
+    expect(describeProgress({ status: "loading", loaded_bytes: 2048, total_bytes: null })).toBe(
+      "Loading 2 kB",
+    );
+    expect(describeProgress({ status: "loading", loaded_bytes: 0, total_bytes: null })).toBe(
+      "Preparing clip",
+    );
     expect(progressFraction({ status: "loading", loaded_bytes: 5, total_bytes: 10 })).toBe(0.5);
     expect(progressFraction({ status: "loading", loaded_bytes: 5, total_bytes: null })).toBeNull();
   });

@@ -1,5 +1,14 @@
 import { describe, expect, it } from "vitest";
-import { type KeyValueStore, draftKey, loadAnswers, loadDraft, prune, saveAnswers, saveDraft, uuid4 } from "./draft";
+import {
+  type KeyValueStore,
+  draftKey,
+  loadAnswers,
+  loadDraft,
+  prune,
+  saveAnswers,
+  saveDraft,
+  uuid4,
+} from "./draft";
 
 class MemoryStore implements KeyValueStore {
   map = new Map<string, string>();
@@ -24,7 +33,12 @@ const draft = {
   slots: ["c1", null, "c2"],
   plays: { c1: 2, c2: 0, c3: 1 },
   elapsed_ms: 4200,
-  pending_submit: { client_event_id: "e-1", ranking: ["c2", "c3", "c1"], plays: { c1: 2 }, elapsed_ms: 4100 },
+  pending_submit: {
+    client_event_id: "e-1",
+    ranking: ["c2", "c3", "c1"],
+    plays: { c1: 2 },
+    elapsed_ms: 4100,
+  },
 };
 
 describe("drafts", () => {
@@ -44,7 +58,12 @@ describe("drafts", () => {
   it("reads malformed drafts as none instead of trusting them", () => {
     const store = new MemoryStore();
     const key = draftKey("tok", "query:q1");
-    for (const bad of ["{", "42", JSON.stringify({ slots: [1], plays: {}, elapsed_ms: 0 }), JSON.stringify({ slots: [], plays: { a: -1 }, elapsed_ms: 0 })]) {
+    for (const bad of [
+      "{",
+      "42",
+      JSON.stringify({ slots: [1], plays: {}, elapsed_ms: 0 }),
+      JSON.stringify({ slots: [], plays: { a: -1 }, elapsed_ms: 0 }),
+    ]) {
       store.setItem(key, bad);
       expect(loadDraft(store, "tok", "query:q1")).toBeNull();
     }
@@ -52,7 +71,10 @@ describe("drafts", () => {
 
   it("drops a malformed pending submit but keeps the arrangement", () => {
     const store = new MemoryStore();
-    store.setItem(draftKey("tok", "s"), JSON.stringify({ ...draft, pending_submit: { client_event_id: 5 } }));
+    store.setItem(
+      draftKey("tok", "s"),
+      JSON.stringify({ ...draft, pending_submit: { client_event_id: 5 } }),
+    );
     const loaded = loadDraft(store, "tok", "s");
     expect(loaded?.slots).toEqual(draft.slots);
     expect(loaded?.pending_submit).toBeNull();

@@ -134,7 +134,9 @@ export function prune(store: KeyValueStore, token: string, keepScreenId: string 
  * `crypto.randomUUID`) also exists on plain-http lab machines, where the
  * page is not a secure context.
  */
-export function uuid4(random: (bytes: Uint8Array) => Uint8Array = (b) => crypto.getRandomValues(b)): string {
+export function uuid4(
+  random: (bytes: Uint8Array) => Uint8Array = (b) => crypto.getRandomValues(b),
+): string {
   const bytes = random(new Uint8Array(16));
   bytes[6] = ((bytes[6] as number) & 0x0f) | 0x40;
   bytes[8] = ((bytes[8] as number) & 0x3f) | 0x80;

@@ -15,15 +15,19 @@ export function scaleValues(scale: Pick<LikertScale, "min" | "max">): number[] {
  * from value to label, a list with one label per point, or a pair of labels
  * for the two ends are read too (protocol authors write all of these).
  */
-export function anchorLabels(scale: LikertScale | { min: number; max: number; labels: unknown }): Map<number, string> {
+export function anchorLabels(
+  scale: LikertScale | { min: number; max: number; labels: unknown },
+): Map<number, string> {
   const values = scaleValues(scale);
   const out = new Map<number, string>();
   const labels: unknown = scale.labels;
-  const pairs = Array.isArray(labels) && labels.every((l) => l && typeof l === "object" && "value" in l);
+  const pairs =
+    Array.isArray(labels) && labels.every((l) => l && typeof l === "object" && "value" in l);
   if (pairs) {
     for (const entry of labels as Array<{ value: unknown; label: unknown }>) {
       const v = Number(entry.value);
-      if (Number.isInteger(v) && values.includes(v) && typeof entry.label === "string") out.set(v, entry.label);
+      if (Number.isInteger(v) && values.includes(v) && typeof entry.label === "string")
+        out.set(v, entry.label);
     }
   } else if (Array.isArray(labels)) {
     const texts = labels.map(String);
@@ -43,13 +47,19 @@ export function anchorLabels(scale: LikertScale | { min: number; max: number; la
 }
 
 /** Item ids still without an answer, in the questionnaire's order. */
-export function unanswered(q: Pick<QuestionnaireInfo, "items" | "scale">, answers: Record<string, number>): string[] {
+export function unanswered(
+  q: Pick<QuestionnaireInfo, "items" | "scale">,
+  answers: Record<string, number>,
+): string[] {
   const values = new Set(scaleValues(q.scale));
   return q.items.filter((item) => !values.has(answers[item.id] as number)).map((item) => item.id);
 }
 
 /** Keep only answers that fit this questionnaire (a stale draft may hold others). */
-export function cleanAnswers(q: Pick<QuestionnaireInfo, "items" | "scale">, answers: unknown): Record<string, number> {
+export function cleanAnswers(
+  q: Pick<QuestionnaireInfo, "items" | "scale">,
+  answers: unknown,
+): Record<string, number> {
   if (!answers || typeof answers !== "object") return {};
   const values = new Set(scaleValues(q.scale));
   const out: Record<string, number> = {};

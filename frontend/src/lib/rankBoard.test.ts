@@ -55,7 +55,14 @@ describe("rank board", () => {
   it("never loses or duplicates an item over any sequence of moves", () => {
     let b = newBoard(items);
     const moves: Array<[string, number | null]> = [
-      ["a", 0], ["b", 0], ["c", 2], ["a", 2], ["b", null], ["c", 1], ["b", 1], ["a", 0],
+      ["a", 0],
+      ["b", 0],
+      ["c", 2],
+      ["a", 2],
+      ["b", null],
+      ["c", 1],
+      ["b", 1],
+      ["a", 0],
     ];
     for (const [id, slot] of moves) {
       b = slot === null ? unplace(b, id) : place(b, id, slot);

@@ -2,7 +2,10 @@ import { describe, expect, it, vi } from "vitest";
 import { ApiError, NetworkError } from "../api";
 import { Outbox, backoffDelay, retryUntilAnswered } from "./retry";
 
-const instant = { sleep: () => Promise.resolve(), waitForOnline: () => new Promise<void>(() => undefined) };
+const instant = {
+  sleep: () => Promise.resolve(),
+  waitForOnline: () => new Promise<void>(() => undefined),
+};
 
 describe("retryUntilAnswered", () => {
   it("resends the same attempt through network errors and reports recovery once", async () => {
@@ -76,7 +79,9 @@ describe("retryUntilAnswered", () => {
   });
 
   it("backs off exponentially up to ten seconds", () => {
-    expect([1, 2, 3, 4, 5, 6, 7, 10].map(backoffDelay)).toEqual([500, 1000, 2000, 4000, 8000, 10000, 10000, 10000]);
+    expect([1, 2, 3, 4, 5, 6, 7, 10].map(backoffDelay)).toEqual([
+      500, 1000, 2000, 4000, 8000, 10000, 10000, 10000,
+    ]);
   });
 });
 

@@ -70,7 +70,9 @@ export function BlockRankingScreen({ doc, ctx }: { doc: SessionDoc; ctx: Partici
     setBusy(true);
     setError(null);
     try {
-      const next = await ctx.send(() => ctx.api.submitBlockRanking(rankingMostPreferredFirst(board)));
+      const next = await ctx.send(() =>
+        ctx.api.submitBlockRanking(rankingMostPreferredFirst(board)),
+      );
       prune(ctx.storage, ctx.token, null);
       announce("Ranking received.");
       ctx.setDoc(next);
@@ -105,7 +107,9 @@ export function BlockRankingScreen({ doc, ctx }: { doc: SessionDoc; ctx: Partici
           if (result) change(result.board, result.announcement);
         }}
         itemLabel={(id) => items.get(id)?.label ?? id}
-        zoneLabel={(zone) => (zone === "pool" ? "the unranked row" : `position ${Number(zone.split(":")[1]) + 1}`)}
+        zoneLabel={(zone) =>
+          zone === "pool" ? "the unranked row" : `position ${Number(zone.split(":")[1]) + 1}`
+        }
         renderOverlay={(id) => (
           <div className="box overlay" aria-hidden="true">
             <span className="box-label">{items.get(id)?.label}</span>
@@ -143,7 +147,9 @@ export function BlockRankingScreen({ doc, ctx }: { doc: SessionDoc; ctx: Partici
           Reset
         </button>
         <span className="submit-hint" id="block-submit-hint">
-          {complete ? "Ready to submit." : `Fill every position to submit (${filledCount(board)} of ${board.slots.length} filled).`}
+          {complete
+            ? "Ready to submit."
+            : `Fill every position to submit (${filledCount(board)} of ${board.slots.length} filled).`}
         </span>
         <button
           type="button"

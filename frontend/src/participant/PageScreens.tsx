@@ -98,8 +98,8 @@ export function InstructionsScreen({ doc, ctx }: { doc: SessionDoc; ctx: Partici
         <ul>
           <li>Click or tap a box to play its clip in the large viewer.</li>
           <li>
-            Drag the boxes into the ranking row: the one you like <strong>least on the left</strong>,
-            the one you like <strong>most on the right</strong>.
+            Drag the boxes into the ranking row: the one you like <strong>least on the left</strong>
+            , the one you like <strong>most on the right</strong>.
           </li>
           <li>
             Drag a box onto <strong>Favorite</strong> (or press its ☆ button) to keep a copy you can
@@ -173,7 +173,12 @@ export function DoneScreen({ doc }: { doc: SessionDoc }) {
     <main className="page narrow" data-step="done">
       <h1>{declined ? "Thank you for your time" : "The study is complete"}</h1>
       <div className="prose">
-        <TextBlock text={completion?.message || (declined ? "" : "All your answers have been received. Thank you for taking part.")} />
+        <TextBlock
+          text={
+            completion?.message ||
+            (declined ? "" : "All your answers have been received. Thank you for taking part.")
+          }
+        />
       </div>
       {completion?.code && (
         <section className="completion" aria-labelledby="code-title">

@@ -4,7 +4,7 @@
  * it again, so a reopened tab lands on the same screen (and the draft in
  * localStorage restores what was on it).
  */
-import { useCallback, useEffect, useMemo, useRef, useState } from "react";
+import { useCallback, useEffect, useLayoutEffect, useMemo, useRef, useState } from "react";
 import { ApiError, ParticipantApi, type SessionDoc } from "../api";
 import { useAnnounce } from "../components/LiveRegion";
 import { ClipStore } from "../lib/clips";
@@ -89,18 +89,24 @@ export function ParticipantApp({ token }: { token: string }) {
     void refresh();
   }, [refresh]);
 
-  // Move focus to the new screen's heading, so keyboard and screen-reader users start at its top.
+  // On a new screen, focus moves to its heading, so keyboard and screen-reader users start at
+  // its top; a new step also scrolls to the top, a new query of the same trial does not (the
+  // participant keeps their place). A layout effect, so nothing moves after the screen is shown.
   const key = doc ? screenKey(doc) : "";
-  useEffect(() => {
+  const step = doc?.step ?? "";
+  const lastStep = useRef("");
+  useLayoutEffect(() => {
     if (!key || heading.current === key) return;
     const first = heading.current === "";
     heading.current = key;
+    if (step !== lastStep.current && !first) window.scrollTo(0, 0);
+    lastStep.current = step;
     const h = document.querySelector<HTMLElement>("main h1, main h2");
     if (h && !first) {
       h.setAttribute("tabindex", "-1");
-      h.focus();
+      h.focus({ preventScroll: true });
     }
-  }, [key]);
+  }, [key, step]);
 
   useEffect(() => {
     // Clips of earlier queries are no longer needed once the study moves on.
@@ -139,8 +145,8 @@ export function ParticipantApp({ token }: { token: string }) {
     <>
       {offline && (
         <div className="banner offline" role="status" data-testid="connection-banner">
-          <strong>Connection lost.</strong> Retrying (attempt {offline.attempt}); nothing you did
-          is lost, and it will be sent as soon as the server answers.
+          <strong>Connection lost.</strong> Retrying (attempt {offline.attempt}); nothing you did is
+          lost, and it will be sent as soon as the server answers.
         </div>
       )}
       {!doc ? (

@@ -8,7 +8,13 @@
  * predicted-best views are sent as they happen through the outbox.
  */
 import { useCallback, useEffect, useMemo, useRef, useState, useSyncExternalStore } from "react";
-import { ApiError, type Candidate, type Favorite, type RankingSubmit, type SessionDoc } from "../api";
+import {
+  ApiError,
+  type Candidate,
+  type Favorite,
+  type RankingSubmit,
+  type SessionDoc,
+} from "../api";
 import { DragBoard, DropZone } from "../components/dnd";
 import { useAnnounce } from "../components/LiveRegion";
 import { type BoardItem, RankBoardView, applyDrop } from "../components/RankBoardView";
@@ -204,8 +210,15 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
       clip_url: favorite.clip_url,
       play_count: playSerial.current,
     });
-    logPlay({ trajectory_id: favorite.trajectory_id, kind: "favorite" }, "the play of the favorite");
-    announce(favorite.clip_url ? "Playing your favorite." : `Showing your favorite: ${syntheticName(favorite.trajectory_id)}.`);
+    logPlay(
+      { trajectory_id: favorite.trajectory_id, kind: "favorite" },
+      "the play of the favorite",
+    );
+    announce(
+      favorite.clip_url
+        ? "Playing your favorite."
+        : `Showing your favorite: ${syntheticName(favorite.trajectory_id)}.`,
+    );
   };
 
   const playPredictedBest = async (): Promise<void> => {
@@ -401,7 +414,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
           Query {position} of at most {trial.max_iterations}
           {trial.can_finish
             ? " · you may finish this trial whenever you are satisfied"
-            : ` · you can finish after ${trial.min_iterations} queries`}
+            : ` · you can finish this trial after ${trial.min_iterations} rankings (${trial.min_iterations - trial.iteration} to go)`}
         </p>
       </header>
       {trial.prompt && (
@@ -442,7 +455,11 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
             >
               <h2 className="side-title">Favorite</h2>
               {favorite ? (
-                <div className="favorite-copy" data-testid="favorite-item" data-trajectory-id={favorite.trajectory_id}>
+                <div
+                  className="favorite-copy"
+                  data-testid="favorite-item"
+                  data-trajectory-id={favorite.trajectory_id}
+                >
                   <span className="favorite-name">
                     {favoriteMatch >= 0
                       ? `Same as ${candidateLabel(favoriteMatch)}`
@@ -455,8 +472,8 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
                 </div>
               ) : (
                 <p className="favorite-empty">
-                  Drag a box here, or press its ☆ button, to keep it for later. It stays for the whole
-                  trial.
+                  Drag a box here, or press its ☆ button, to keep it for later. It stays for the
+                  whole trial.
                 </p>
               )}
             </DropZone>
@@ -487,9 +504,9 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
       </DragBoard>
 
       <p id={helpId} className="keys-help">
-        Keyboard: Tab to a box, <kbd>Enter</kbd> plays it, <kbd>1</kbd>–<kbd>{board.slots.length}</kbd>{" "}
-        put it in that position, <kbd>0</kbd> takes it out, <kbd>←</kbd> <kbd>→</kbd> shift it,{" "}
-        <kbd>F</kbd> makes it your favorite.
+        Keyboard: Tab to a box, <kbd>Enter</kbd> plays it, <kbd>1</kbd>–
+        <kbd>{board.slots.length}</kbd> put it in that position, <kbd>0</kbd> takes it out,{" "}
+        <kbd>←</kbd> <kbd>→</kbd> shift it, <kbd>F</kbd> makes it your favorite.
       </p>
 
       {error && (
@@ -499,7 +516,13 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
       )}
 
       <div className="actions">
-        <button type="button" className="secondary" data-testid="reset" onClick={resetBoard} disabled={busy !== null || filledCount(board) === 0}>
+        <button
+          type="button"
+          className="secondary"
+          data-testid="reset"
+          onClick={resetBoard}
+          disabled={busy !== null || filledCount(board) === 0}
+        >
           Reset
         </button>
         <span className="submit-hint" id={`${helpId}-submit`}>
@@ -520,7 +543,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
           className="finish"
           data-testid="finish-trial"
           disabled={!trial.can_finish || busy !== null}
-          title={trial.can_finish ? undefined : `Available after ${trial.min_iterations} queries`}
+          title={trial.can_finish ? undefined : `Available after ${trial.min_iterations} rankings`}
           onClick={() => void finishTrial()}
         >
           Finish this trial

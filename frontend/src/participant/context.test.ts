@@ -6,7 +6,9 @@ describe("conflict handling", () => {
   const doc = { step: "questionnaire" };
   it("takes the current session document from a 409, bare or nested", () => {
     expect(sessionFromConflict(new ApiError(409, "", [], doc))).toBe(doc);
-    expect(sessionFromConflict(new ApiError(409, "", [], { detail: "stale", session: doc }))).toBe(doc);
+    expect(sessionFromConflict(new ApiError(409, "", [], { detail: "stale", session: doc }))).toBe(
+      doc,
+    );
   });
 
   it("ignores other statuses and bodies without a document", () => {
