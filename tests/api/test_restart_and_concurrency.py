@@ -230,3 +230,78 @@ def test_participant_creation_is_serialised_per_study(
         # Twelve distinct condition orders: no two creations read the same fill.
         assert len({p["condition_key"] for p in out}) == 12
         assert len({p["label"] for p in out}) == 12
+
+
+@pytest.mark.slow
+def test_two_server_processes_on_one_database(fresh_database_url: str, tmp_path: Path) -> None:
+    """Two real `preflab serve` processes: racing rankings of one participant, over HTTP."""
+    import os
+    import subprocess
+    import sys
+
+    import httpx
+    from factories import ADMIN_TOKEN, PROTOCOLS_DIR, free_port, wait_for_http
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PREFLAB_")}
+    env.update(
+        PREFLAB_DATABASE_URL=fresh_database_url,
+        PREFLAB_ADMIN_TOKEN=ADMIN_TOKEN,
+        PREFLAB_PROTOCOLS_DIR=str(PROTOCOLS_DIR),
+        PREFLAB_DOMAINS_DIR=str(tmp_path / "domains"),
+        PREFLAB_FRONTEND_DIST=str(tmp_path / "dist"),
+        PREFLAB_CLIPS_ENABLED="false",
+    )
+    preflab = str(Path(sys.executable).with_name("preflab"))
+    ports = [free_port(), free_port()]
+    procs = [
+        subprocess.Popen(
+            [preflab, "serve", "--port", str(port), "--log-level", "warning"],
+            cwd=tmp_path,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        for port in ports
+    ]
+    try:
+        bases = [f"http://127.0.0.1:{port}" for port in ports]
+        for base in bases:
+            wait_for_http(f"{base}/api/v1/health", timeout=60)
+        clients = [httpx.Client(base_url=base, timeout=60) for base in bases]
+        researcher = Researcher(clients[0])
+        study = researcher.create_study(protocol_yaml(max_iterations=12))
+        people = researcher.add_participants(study["id"], count=3)
+        for created in people:
+            p = start_participant(clients[0], created["token"])
+            p.consent()
+            p.instructions_done()
+            for i in range(4):
+                doc = p.session()
+                if i % 2 == 0:  # two different rankings of the query, one per process
+                    calls = [
+                        (clients[0], _body(doc, (0, 1, 2)), p.headers),
+                        (clients[1], _body(doc, (2, 1, 0)), p.headers),
+                    ]
+                    statuses = sorted(r.status_code for r in race(calls))
+                    assert statuses == [200, 409]
+                else:  # the same ranking sent to both processes twice
+                    body = _body(doc)
+                    results = race([(clients[j % 2], body, p.headers) for j in range(4)])
+                    assert {r.status_code for r in results} == {200}
+                    assert all(r.json() == results[0].json() for r in results)
+            assert p.session()["trial"]["iteration"] == 4
+        rows = researcher.export_rows(study["id"], "rankings")
+        assert len(rows) == 3 * 4 * 3
+        for c in clients:
+            c.close()
+    finally:
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            proc.wait(timeout=30)
+    # Both processes stepped optimizers of the same trials: the stored states equal a replay.
+    from preflab.services.replay import verify_study
+
+    with app_client(make_settings(fresh_database_url, tmp_path)) as client:
+        reports = verify_study(ctx=client.app.state.context, study_id=study["id"])
+    assert len(reports) == 3 and all(r["match"] for r in reports), reports
