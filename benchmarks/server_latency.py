@@ -44,7 +44,7 @@ name: latency-benchmark
 title: Latency benchmark
 consent: {{title: Consent, text: Benchmark run.}}
 instructions: {{title: Instructions, text: Benchmark run.}}
-optimizer: {{k: {k}, n_particles: {n_particles}, rationality: 10.0}}
+optimizer: {{k: {k}, n_particles: {n_particles}, rationality: 10.0{resampling}}}
 trials: {{min_iterations: 1, max_iterations: {rankings}}}
 blocks:
   - name: only
@@ -156,6 +156,9 @@ def run(args: argparse.Namespace) -> dict[str, object]:
                 rankings=args.rankings,
                 domain=args.domain,
                 algorithm=args.algorithm,
+                resampling=(
+                    "" if args.ess_threshold is None else f", ess_threshold: {args.ess_threshold}"
+                ),
             )
             study = httpx.post(
                 f"{base}/api/v1/studies",
@@ -231,6 +234,11 @@ def main() -> int:
     parser.add_argument("--domain", default="synthetic-d6")
     parser.add_argument("--k", type=int, default=3)
     parser.add_argument("--n-particles", type=int, default=10_000)
+    parser.add_argument(
+        "--ess-threshold",
+        type=float,
+        help="the protocol's belief resampling threshold (default: the core's; 0 = never)",
+    )
     parser.add_argument("--workers", type=int, default=1, help="server processes")
     parser.add_argument("--database", help="SQLAlchemy URL (default: a fresh SQLite file)")
     parser.add_argument("--out", type=Path, help="append the table to this markdown file")
@@ -238,17 +246,24 @@ def main() -> int:
 
     r = run(args)
     db = "sqlite" if not args.database else args.database.split(":")[0]
-    header = (
-        "| database | workers | participants | think (s) | algorithm | rankings | "
-        "p50 ms | p95 ms | p99 ms | max ms | rankings/s | server p50 optimizer / db ms | db MB |"
+    resampling = (
+        "core default" if args.ess_threshold is None else f"ess_threshold {args.ess_threshold:g}"
     )
-    line = (
-        f"| {db} | {args.workers} | {args.participants} | {args.think[0]:g}-{args.think[1]:g} | "
-        f"{args.algorithm} | {r['n']} | {r['p50']:.1f} | {r['p95']:.1f} | {r['p99']:.1f} | "
-        f"{r['max']:.1f} | {r['throughput']:.1f} | {r['optimizer_p50']:.1f} / {r['db_p50']:.1f} | "
-        f"{'' if r['db_mb'] is None else format(r['db_mb'], '.1f')} |"
-    )
-    table = f"{header}\n|{'---|' * 13}\n{line}\n"
+    columns = [
+        "database", "workers", "participants", "think (s)", "algorithm", "belief resampling",
+        "rankings", "p50 ms", "p95 ms", "p99 ms", "max ms", "rankings/s",
+        "server p50 optimizer / db ms", "db MB",
+    ]  # fmt: skip
+    cells = [
+        db, args.workers, args.participants, f"{args.think[0]:g}-{args.think[1]:g}",
+        args.algorithm, resampling, r["n"], f"{r['p50']:.1f}", f"{r['p95']:.1f}",
+        f"{r['p99']:.1f}", f"{r['max']:.1f}", f"{r['throughput']:.1f}",
+        f"{r['optimizer_p50']:.1f} / {r['db_p50']:.1f}",
+        "" if r["db_mb"] is None else f"{r['db_mb']:.1f}",
+    ]  # fmt: skip
+    header = "| " + " | ".join(columns) + " |"
+    line = "| " + " | ".join(str(c) for c in cells) + " |"
+    table = f"{header}\n|{'---|' * len(columns)}\n{line}\n"
     print(table)
     if args.out:
         with args.out.open("a") as f:

@@ -119,3 +119,23 @@ def test_cache_hands_out_an_entry_once_and_only_at_its_version() -> None:
     disabled = OptimizerCache(size=0)
     disabled.put("x", CachedOptimizer(1, opt, {}))
     assert len(disabled) == 0
+
+
+def test_protocol_resampling_settings_reach_the_belief() -> None:
+    from preflab.algorithms import ParticleBelief
+
+    default = TrialOptimizer.fresh(algorithm="cmaes", dim=6, settings=SETTINGS, seed=0)
+    core = ParticleBelief(dim=6, n_particles=100)
+    assert default.belief.ess_threshold == core.ess_threshold
+    assert default.belief.mh_steps == core.mh_steps
+    plain = TrialOptimizer.fresh(
+        algorithm="cmaes",
+        dim=6,
+        settings=Optimizer(n_particles=3000, ess_threshold=0.0, mh_steps=2),
+        seed=0,
+    )
+    assert (plain.belief.ess_threshold, plain.belief.mh_steps) == (0.0, 2)
+    for order in ([0, 1, 2], [2, 1, 0], [1, 2, 0], [0, 2, 1]):
+        _, items = plain.ask(FEATURES)
+        plain.tell(FEATURES[items], order)
+    assert plain.belief.n_resamples == 0  # never resamples, whatever the ESS

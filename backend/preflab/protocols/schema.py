@@ -96,6 +96,12 @@ class Optimizer(_Model):
     sigma: float = Field(0.5, gt=0, description="initial CMA-ES step size")
     n_samples: int = Field(200, ge=2, description="CMA-ES-IG draws per query")
     bounds: tuple[float, float] = (-1.0, 1.0)
+    # The belief resamples (with Metropolis-Hastings moves) when its effective
+    # sample size drops below ess_threshold * n_particles; 0 never resamples,
+    # which is the plain importance weighting of the paper's code. Unset: the
+    # numerical core's defaults.
+    ess_threshold: float | None = Field(None, ge=0.0, le=1.0)
+    mh_steps: int | None = Field(None, ge=0, le=100)
 
     @model_validator(mode="after")
     def _check(self) -> Optimizer:

@@ -73,11 +73,17 @@ class TrialOptimizer:
             for name in _GENERATOR_OPTIONS[algorithm]
         }
         generator = make_generator(algorithm, dim=dim, k=settings.k, seed=gen_seed, **options)
+        resampling = {
+            name: getattr(settings, name)
+            for name in ("ess_threshold", "mh_steps")
+            if getattr(settings, name) is not None
+        }
         belief = ParticleBelief(
             dim=dim,
             n_particles=settings.n_particles,
             rationality=settings.rationality,
             seed=belief_seed,
+            **resampling,
         )
         return cls(generator, belief)
 
