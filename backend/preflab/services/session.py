@@ -32,7 +32,7 @@ from datetime import datetime
 from typing import Any
 
 import numpy as np
-from sqlalchemy import delete, select, update
+from sqlalchemy import delete, insert, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -400,7 +400,7 @@ class _RankingStep:
     parts: dict[str, bytes] = field(default_factory=dict)
     old_parts: dict[str, bytes] = field(default_factory=dict)
     state_version: int = 0
-    row: Ranking | None = None
+    row: dict[str, Any] | None = None
 
     @property
     def is_last(self) -> bool:
@@ -431,21 +431,20 @@ class _RankingStep:
         trial = st.trial
         assert trial is not None and st.query is not None and st.query.id == self.query.id
         st.query.status = "answered"
-        self.row = Ranking(
-            participant_id=st.participant.id,
-            trial_id=trial.id,
-            query_id=self.query.id,
-            iteration=trial.iterations,
-            client_event_id=self.client_event_id,
-            ranking=self.ranking,
-            plays={c.id: int(self.plays.get(c.id, 0)) for c in self.candidates},
-            elapsed_ms=self.elapsed_ms,
-            received_at=now,
-            belief_mean=self.mean,
-            predicted_best=self.best,
-            answer={},
-        )
-        s.add(self.row)
+        # Inserted in finalize(), once the answer it stores is known.
+        self.row = {
+            "participant_id": st.participant.id,
+            "trial_id": trial.id,
+            "query_id": self.query.id,
+            "iteration": trial.iterations,
+            "client_event_id": self.client_event_id,
+            "ranking": self.ranking,
+            "plays": {c.id: int(self.plays.get(c.id, 0)) for c in self.candidates},
+            "elapsed_ms": self.elapsed_ms,
+            "received_at": now,
+            "belief_mean": self.mean,
+            "predicted_best": self.best,
+        }
         trial.iterations += 1
         trial.belief_mean = self.mean
         trial.predicted_best = self.best
@@ -468,9 +467,9 @@ class _RankingStep:
         _write_parts(s, trial.id, self.parts, old=self.old_parts, now=now)
         trial.state_version = self.state_version = trial.state_version + 1
 
-    def finalize(self, doc: dict[str, Any]) -> None:
+    def finalize(self, s: Session, doc: dict[str, Any]) -> None:
         assert self.row is not None
-        self.row.answer = doc
+        s.connection().execute(insert(Ranking.__table__).values(**self.row, answer=doc))
 
     def after_commit(self) -> None:
         assert self.optimizer is not None
@@ -548,11 +547,11 @@ def _plan_transition(
 
 
 def _claim(s: Session, participant_id: int, version: int, now: datetime) -> bool:
-    result = s.execute(
-        update(Participant)
-        .where(Participant.id == participant_id, Participant.version == version)
+    table = Participant.__table__
+    result = s.connection().execute(
+        update(table)
+        .where(table.c.id == participant_id, table.c.version == version)
         .values(version=version + 1, last_seen_at=now)
-        .execution_options(synchronize_session=False)
     )
     return result.rowcount == 1  # type: ignore[attr-defined]
 
@@ -595,7 +594,7 @@ def _run(
                     s.flush()
                     doc = _document(ctx, st)
                     if plan.ranking is not None:
-                        plan.ranking.finalize(doc)
+                        plan.ranking.finalize(s, doc)
             except IntegrityError:
                 # A unique constraint caught a race the claim did not (it cannot
                 # happen with the claim in place, but never store half a change).
@@ -655,6 +654,8 @@ def _add_query(
     features: np.ndarray,
     now: datetime,
 ) -> tuple[Query, list[Candidate]]:
+    # Written with plain inserts (no unit of work: these rows are never changed in
+    # this transaction); the returned objects only feed the session document.
     query = Query(
         id=new_query_id(),
         trial_id=trial_id,
@@ -663,8 +664,6 @@ def _add_query(
         status="pending",
         created_at=now,
     )
-    s.add(query)
-    s.flush()  # the candidates refer to it (no ORM relationship orders the inserts)
     candidates = [
         Candidate(
             id=new_candidate_id(),
@@ -675,7 +674,30 @@ def _add_query(
         )
         for position, item in enumerate(items)
     ]
-    s.add_all(candidates)
+    connection = s.connection()
+    connection.execute(
+        insert(Query.__table__).values(
+            id=query.id,
+            trial_id=trial_id,
+            iteration=iteration,
+            points=points,
+            status="pending",
+            created_at=now,
+        )
+    )
+    connection.execute(
+        insert(Candidate.__table__),
+        [
+            {
+                "id": c.id,
+                "query_id": query.id,
+                "position": c.position,
+                "trajectory_id": c.trajectory_id,
+                "features": c.features,
+            }
+            for c in candidates
+        ],
+    )
     return query, candidates
 
 
@@ -688,28 +710,24 @@ def _write_parts(
     now: datetime,
 ) -> None:
     """Store the parts that changed (byte comparison); drop parts that no longer exist."""
+    table = OptimizerStatePart.__table__
+    connection = s.connection()
     for name, data in parts.items():
         if old.get(name) == data:
             continue
+        values = {"digest": checksum(data), "data": data, "updated_at": now}
         if name in old:
-            s.execute(
-                update(OptimizerStatePart)
-                .where(OptimizerStatePart.trial_id == trial_id, OptimizerStatePart.name == name)
-                .values(digest=checksum(data), data=data, updated_at=now)
-                .execution_options(synchronize_session=False)
+            connection.execute(
+                update(table)
+                .where(table.c.trial_id == trial_id, table.c.name == name)
+                .values(**values)
             )
         else:
-            s.add(
-                OptimizerStatePart(
-                    trial_id=trial_id, name=name, digest=checksum(data), data=data, updated_at=now
-                )
-            )
+            connection.execute(insert(table).values(trial_id=trial_id, name=name, **values))
     gone = [name for name in old if name not in parts]
     if gone:
-        s.execute(
-            delete(OptimizerStatePart)
-            .where(OptimizerStatePart.trial_id == trial_id, OptimizerStatePart.name.in_(gone))
-            .execution_options(synchronize_session=False)
+        connection.execute(
+            delete(table).where(table.c.trial_id == trial_id, table.c.name.in_(gone))
         )
 
 
