@@ -33,7 +33,9 @@ CHROMIUM_ARGS = [
     "--no-first-run",
 ]
 ADMIN_TOKEN = "e2e-researcher-token"
-ARTIFACTS = REPO / "test-results" / "e2e"
+# Screenshots and the server log. pytest-playwright empties test-results/ when a session
+# starts, so these are the latest run's; PREFLAB_E2E_ARTIFACTS puts them elsewhere.
+ARTIFACTS = Path(os.environ.get("PREFLAB_E2E_ARTIFACTS", REPO / "test-results" / "e2e"))
 
 pytestmark = pytest.mark.e2e
 

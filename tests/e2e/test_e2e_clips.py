@@ -104,6 +104,7 @@ def _box(page: Page, cid: str):  # type: ignore[no-untyped-def]
     return page.locator(f'[data-testid="candidate"][data-candidate-id="{cid}"]')
 
 
+@pytest.mark.slow
 def test_ranking_waits_for_clips_and_a_failed_clip_can_be_retried(
     clip_page: tuple[Page, ClipDesk], clip_bytes: bytes
 ) -> None:

@@ -84,6 +84,7 @@ def _complete_participant(page: Page, url: str) -> Record:
     return record
 
 
+@pytest.mark.slow
 def test_researcher_creates_a_study_adds_participants_and_exports_what_they_did(
     page: Page, context: BrowserContext, server: Server, tmp_path: Path
 ) -> None:

@@ -66,6 +66,7 @@ def _check_export(server: Server, study_id: int, participant_id: int, record: Re
         assert [r["trial_id"] for r in mine_blocks] == record.block_rankings[0]
 
 
+@pytest.mark.slow
 def test_participant_completes_quick_pilot_by_mouse(page: Page, server: Server, make_study) -> None:
     study = make_study("quick-pilot", n=1)
     participant = study.participants[0]
@@ -127,6 +128,7 @@ def test_participant_completes_quick_pilot_by_mouse(page: Page, server: Server, 
     _check_export(server, study.id, participant["id"], record)
 
 
+@pytest.mark.slow
 def test_participant_completes_quick_pilot_by_keyboard_only(
     page: Page, server: Server, make_study
 ) -> None:

@@ -322,3 +322,47 @@ def test_touch_press_and_drag_ranks_on_a_tablet(browser, server: Server, make_st
         expect(page.get_by_test_id("submit")).to_be_enabled()
     finally:
         context.close()
+
+
+def test_a_stale_second_tab_adopts_the_current_query_instead_of_ranking_twice(
+    page: Page, context: BrowserContext, server: Server, make_study
+) -> None:
+    study, participant = _start(page, make_study)
+    query_id, ids = current_query(page)
+    other = context.new_page()
+    other.goto(participant["url"])
+    wait_step(other, "ranking")
+    assert current_query(other)[0] == query_id
+
+    page.bring_to_front()  # a hidden tab cancels drags, as a person cannot drag in one
+    rank_by_mouse(page, ids)  # the first tab answers the query
+    other.bring_to_front()
+    slots = other.locator('[data-testid="rank-slot"]')
+    for i, cid in enumerate(ids[::-1]):
+        drag(other, other.locator(f'[data-candidate-id="{cid}"]'), slots.nth(i))
+    other.get_by_test_id("submit").click()  # ... and the stale tab tries too: 409
+    wait_new_query(other, query_id)
+    assert current_query(other)[0] == current_query(page)[0]
+    expect(other.get_by_test_id("live-assertive")).to_contain_text("already moved on")
+    rows = [r for r in _rankings_export(server, study.id) if r["query_id"] == query_id]
+    assert [r["candidate_id"] for r in sorted(rows, key=lambda r: int(r["rank"]))] == ids[::-1]
+    other.close()
+
+
+def test_declining_consent_ends_the_session_without_a_code(page: Page, make_study) -> None:
+    study = make_study("quick-pilot", n=1)
+    page.goto(study.participants[0]["url"])
+    wait_step(page, "consent")
+    page.get_by_test_id("consent-decline").click()
+    page.get_by_test_id("consent-decline-confirm").click()
+    wait_step(page, "done")
+    expect(page.get_by_role("heading", level=1)).to_have_text("Thank you for your time")
+    expect(page.get_by_test_id("completion-code")).to_have_count(0)
+    page.reload()
+    wait_step(page, "done")
+
+
+def test_an_unknown_link_says_so(page: Page, server: Server) -> None:
+    page.goto(f"{server.url}/p/not-a-real-token")
+    wait_step(page, "error")
+    expect(page.get_by_role("alert")).to_contain_text("This study link is not valid")

@@ -24,16 +24,36 @@ export function kindName(kind: string): string {
   return KIND_NAMES[kind] ?? kind.replace(/_/g, " ");
 }
 
-/** The detail of an event as short "key: value" text, arrays joined by " > " (rankings read best first). */
+function describeValue(v: unknown): string {
+  if (v === null || v === undefined) return "–";
+  if (Array.isArray(v)) return v.map(describeValue).join(" > ");
+  if (typeof v === "object") {
+    const o = v as Record<string, unknown>;
+    // Shown items read best as their dataset row.
+    if (typeof o.trajectory_id === "number") return `#${o.trajectory_id}`;
+    return JSON.stringify(v);
+  }
+  return String(v);
+}
+
+/**
+ * The data of an event as short "key: value" text. Lists are joined by " > "
+ * (rankings read most preferred first); items show as their trajectory id.
+ */
 export function describeDetail(detail: Record<string, unknown> | null | undefined): string {
   if (!detail) return "";
   return Object.entries(detail)
     .filter(([, v]) => v !== null && v !== undefined && v !== "")
-    .map(
-      ([k, v]) =>
-        `${k.replace(/_/g, " ")}: ${Array.isArray(v) ? v.join(" > ") : typeof v === "object" ? JSON.stringify(v) : String(v)}`,
-    )
+    .map(([k, v]) => `${k.replace(/_/g, " ")}: ${describeValue(v)}`)
     .join("; ");
+}
+
+/** Clock time with seconds; the date is in the cell's title. */
+export function clockTime(iso: string): string {
+  const d = new Date(iso);
+  return Number.isNaN(d.getTime())
+    ? iso
+    : d.toLocaleTimeString(undefined, { hour: "2-digit", minute: "2-digit", second: "2-digit" });
 }
 
 export function ParticipantTimeline({
@@ -117,7 +137,9 @@ export function ParticipantTimeline({
             <tbody>
               {shown.map((e, i) => (
                 <tr key={i} data-kind={e.kind}>
-                  <td>{formatTime(e.at)}</td>
+                  <td title={formatTime(e.at)} className="nowrap">
+                    {clockTime(e.at)}
+                  </td>
                   <td>{kindName(e.kind)}</td>
                   <td>{e.block_name ?? "–"}</td>
                   <td>

@@ -417,6 +417,16 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
             : ` · you can finish this trial after ${trial.min_iterations} rankings (${trial.min_iterations - trial.iteration} to go)`}
         </p>
       </header>
+      {doc.progress && doc.progress.n_trials > 1 && (
+        <p className="study-progress" data-testid="study-progress">
+          <progress
+            max={doc.progress.n_trials}
+            value={doc.progress.trials_completed}
+            aria-label="Trials completed"
+          />{" "}
+          {doc.progress.trials_completed} of {doc.progress.n_trials} trials done
+        </p>
+      )}
       {trial.prompt && (
         <p className="task-prompt" data-testid="task-prompt">
           {trial.prompt}
