@@ -1,0 +1,222 @@
+"""Load: simulated participants doing whole sessions at once, over HTTP, SQLite and PostgreSQL.
+
+For each database and each participant count, starts ``preflab serve`` on a
+fresh database, creates a study of one CMA-ES-IG trial of 10 rankings (k = 3,
+10,000 belief particles) on the Blossom gesture domain, and runs
+``preflab pilot`` with every participant at once: each plays the candidates,
+picks favorites, looks at the predicted best and ranks, pausing before each
+action like a person (``--think-ms``, mean of an exponential pause; 0 submits
+as fast as the server answers). Prints one markdown row per run: the ranking
+round trip (ranking -> next query) p50/p95/p99, the other requests' p95, the
+throughput, errors, and whether the export holds every acknowledged ranking
+exactly once.
+
+    .venv/bin/python benchmarks/load.py                            # 50 and 200, both databases
+    .venv/bin/python benchmarks/load.py --participants 50 --databases sqlite --think-ms 0
+    .venv/bin/python benchmarks/load.py --out benchmarks/results/load.md
+
+The domain is ``var/domains/blossom-gesture.npz`` when it exists (the study's
+own build), else a Blossom domain built here with the PCA representation.
+Clips are off: rendering is measured by benchmarks/render.py and, in a study,
+runs in its own processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+import tempfile
+import time
+import uuid
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+ROOT = Path(__file__).resolve().parents[1]
+ADMIN = "load-benchmark-researcher-token"
+POSTGRES = "postgresql+psycopg://postgres@127.0.0.1:5432"
+
+PROTOCOL = """\
+name: load-benchmark
+title: Load benchmark
+consent: {{title: Consent, text: Simulated participants.}}
+instructions: {{title: Instructions, text: Simulated participants.}}
+optimizer: {{k: 3, n_particles: {n_particles}, rationality: 10.0}}
+trials: {{min_iterations: {iterations}, max_iterations: {iterations}}}
+blocks:
+  - name: social
+    title: Social
+    domain: blossom-gesture
+    algorithms: [{algorithm}]
+    variants: [happy]
+"""
+
+
+def domains_dir(workdir: Path) -> tuple[Path, str]:
+    built = ROOT / "var" / "domains" / "blossom-gesture.npz"
+    if built.is_file():
+        return built.parent, f"{built.relative_to(ROOT)} (the study's build)"
+    from preflab_robots.build import build_domain
+
+    folder = workdir / "domains"
+    build_domain("blossom-gesture", seed=0, out_dir=folder, n=1500, representation_kind="pca")
+    return folder, "blossom-gesture built here (1500 gestures, PCA features)"
+
+
+@contextmanager
+def database(kind: str, workdir: Path, tag: str) -> Any:
+    if kind == "sqlite":
+        yield f"sqlite:///{workdir / f'{tag}.db'}"
+        return
+    import psycopg
+
+    name = f"preflab_load_{uuid.uuid4().hex[:10]}"
+    maintenance = "host=127.0.0.1 port=5432 user=postgres dbname=test"
+    with psycopg.connect(maintenance, autocommit=True) as conn:
+        conn.execute(f'CREATE DATABASE "{name}"')
+    try:
+        yield f"{POSTGRES}/{name}"
+    finally:
+        with psycopg.connect(maintenance, autocommit=True) as conn:
+            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+def one_run(args: argparse.Namespace, kind: str, n: int, domains: Path, workdir: Path) -> dict:
+    from preflab.pilot import PilotConfig, PilotRun, summarise
+    from preflab.pilot.local import LocalServer
+
+    workers = args.sqlite_workers if kind == "sqlite" else args.postgres_workers
+    with database(kind, workdir, f"{kind}-{n}") as url:
+        server = LocalServer(
+            database_url=url,
+            workdir=workdir / f"{kind}-{n}",
+            admin_token=ADMIN,
+            workers=workers,
+            domains_dir=domains,
+            protocols_dir=ROOT / "study_protocols",
+        )
+        with server:
+            study = httpx.post(
+                f"{server.url}/api/v1/studies",
+                json={
+                    "protocol": PROTOCOL.format(
+                        n_particles=args.n_particles,
+                        iterations=args.iterations,
+                        algorithm=args.algorithm,
+                    )
+                },
+                headers={"Authorization": f"Bearer {ADMIN}"},
+                timeout=120,
+            )
+            study.raise_for_status()
+            config = PilotConfig(
+                url=server.url,
+                study_id=study.json()["id"],
+                researcher_token=ADMIN,
+                participants=n,
+                concurrency=n,
+                noise="plackett-luce",
+                finish="never",
+                think_ms=args.think_ms,
+                seed=args.seed,
+            )
+            started = time.perf_counter()
+            result = PilotRun(config).run()
+            wall = time.perf_counter() - started
+            summary = summarise(result)
+    table = {row["endpoint"]: row for row in summary["latency"]}
+    ranking = table["POST /api/v1/session/rankings"]
+    others = [
+        row
+        for name, row in table.items()
+        if name.startswith(("POST /api/v1/session/", "GET /api/v1/session"))
+        and not name.endswith("/rankings")
+    ]
+    other_p95 = max((row["p95_ms"] for row in others), default=float("nan"))
+    requests = sum(row["n"] for row in summary["latency"])
+    return {
+        "database": kind,
+        "workers": workers,
+        "participants": n,
+        "think_ms": args.think_ms,
+        "rankings": ranking["n"],
+        "requests": requests,
+        "errors": len(summary["errors"]),
+        "p50": ranking["p50_ms"],
+        "p95": ranking["p95_ms"],
+        "p99": ranking["p99_ms"],
+        "max": ranking["max_ms"],
+        "other_p95": other_p95,
+        "rankings_per_s": ranking["n"] / wall,
+        "requests_per_s": requests / wall,
+        "wall_s": wall,
+        "exactly_once": summary["data_check"]["ok"]
+        and summary["data_check"]["acknowledged"] == n * args.iterations,
+    }
+
+
+COLUMNS = [
+    ("database", "{}"), ("workers", "{}"), ("participants", "{}"), ("think_ms", "{:g}"),
+    ("rankings", "{}"), ("requests", "{}"), ("errors", "{}"), ("p50", "{:.1f}"),
+    ("p95", "{:.1f}"), ("p99", "{:.1f}"), ("max", "{:.1f}"), ("other_p95", "{:.1f}"),
+    ("rankings_per_s", "{:.1f}"), ("requests_per_s", "{:.1f}"), ("wall_s", "{:.0f}"),
+    ("exactly_once", "{}"),
+]  # fmt: skip
+HEADERS = [
+    "database", "workers", "participants", "think ms", "rankings", "requests", "errors",
+    "ranking p50 ms", "ranking p95 ms", "ranking p99 ms", "ranking max ms",
+    "other requests p95 ms", "rankings/s", "requests/s", "wall s", "every ranking once",
+]  # fmt: skip
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--participants", type=int, nargs="+", default=[50, 200])
+    parser.add_argument(
+        "--databases", nargs="+", choices=("sqlite", "postgres"), default=["sqlite", "postgres"]
+    )
+    parser.add_argument("--iterations", type=int, default=10, help="rankings per participant")
+    parser.add_argument("--algorithm", default="cmaes-ig")
+    parser.add_argument("--n-particles", type=int, default=10_000)
+    parser.add_argument(
+        "--think-ms", type=float, default=2000.0, help="mean pause before each action (ms)"
+    )
+    parser.add_argument("--sqlite-workers", type=int, default=1)
+    parser.add_argument("--postgres-workers", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, help="append the table to this markdown file")
+    args = parser.parse_args()
+
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="preflab-load-") as tmp:
+        workdir = Path(tmp)
+        domains, domain_note = domains_dir(workdir)
+        for kind in args.databases:
+            for n in args.participants:
+                print(f"running {kind}, {n} participants ...", file=sys.stderr, flush=True)
+                rows.append(one_run(args, kind, n, domains, workdir))
+    lines = [
+        f"Load benchmark ({time.strftime('%Y-%m-%d %H:%M')}, {platform.machine()}, "
+        f"Python {platform.python_version()}): {args.algorithm}, {args.iterations} rankings per "
+        f"participant, k = 3, {args.n_particles} particles, domain {domain_note}; all "
+        "participants at once, clips off.",
+        "",
+        "| " + " | ".join(HEADERS) + " |",
+        "|" + "---|" * len(HEADERS),
+    ]
+    for r in rows:
+        lines.append("| " + " | ".join(fmt.format(r[key]) for key, fmt in COLUMNS) + " |")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        with args.out.open("a", encoding="utf-8") as f:
+            f.write(text + "\n")
+    return 0 if all(r["errors"] == 0 and r["exactly_once"] for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
