@@ -382,7 +382,7 @@ class _RankingStep:
 
     ctx: ServerContext
     protocol: Protocol
-    trial: Trial  # as read in the snapshot (detached)
+    trial: Trial  # the snapshot's row (attached to the write transaction when applied)
     domain: Domain
     query: Query
     candidates: list[Candidate]
