@@ -67,6 +67,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="seconds to keep resending a request while the server is unreachable",
     )
     p.add_argument("--timeout", type=float, default=120.0, help="per-request timeout (s)")
+    p.add_argument(
+        "--fetch-clips",
+        action="store_true",
+        help="download every clip before playing it, as a browser does (renders on demand)",
+    )
     p.add_argument("--json", type=Path, default=None, help="also write the summary as JSON")
     p.set_defaults(handler=run)
 
@@ -95,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
             think_ms=args.think_ms,
             retry_for=args.retry_for,
             timeout=args.timeout,
+            fetch_clips=args.fetch_clips,
         )
         result = run_pilot(config)
         summary = summarise(result)

@@ -166,4 +166,6 @@ def _body(response: httpx.Response) -> Any:
             return response.json()
         except ValueError:
             return response.text
-    return response.text
+    if kind.startswith("text/"):
+        return response.text
+    return response.content  # a clip: only its arrival matters

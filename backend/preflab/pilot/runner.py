@@ -30,6 +30,7 @@ from preflab.pilot.http import Http, LatencyLog, PilotError, Reply, Stopped
 from preflab.pilot.persona import FinishPolicy, Noise, Persona
 
 SESSION = "/api/v1/session"
+CLIP_ENDPOINT = "GET /clips/{domain}/{variant}/{trajectory_id}.mp4"
 # Participants created per researcher request (the API accepts up to 1000).
 CREATE_CHUNK = 200
 # A participant whose requests keep failing stops after this many errors.
@@ -51,6 +52,7 @@ class PilotConfig:
     think_ms: float = 0.0
     retry_for: float = 0.0
     timeout: float = 120.0
+    fetch_clips: bool = False  # download each clip before "watching" it, as a browser does
 
     def __post_init__(self) -> None:
         if self.participants < 1:
@@ -308,14 +310,20 @@ class _Person:
         counts: dict[str, int] = {}
         for position in self.persona.plays(mem, shown):
             cid = cands[position]["id"]
-            await self.play({"candidate_id": cid, "kind": "candidate"})
+            await self.play({"candidate_id": cid, "kind": "candidate"}, cands[position]["clip_url"])
             counts[cid] = counts.get(cid, 0) + 1
         if doc["favorite"] is not None and self.persona.replays_favorite():
-            await self.play({"trajectory_id": doc["favorite"]["trajectory_id"], "kind": "favorite"})
+            fav = doc["favorite"]
+            await self.play(
+                {"trajectory_id": fav["trajectory_id"], "kind": "favorite"}, fav["clip_url"]
+            )
         if self.persona.views_predicted_best(trial["iteration"]):
             best = await self.call("GET", f"{SESSION}/predicted-best")
             self.rec.predicted_best_views += 1
-            await self.play({"trajectory_id": best["trajectory_id"], "kind": "predicted_best"})
+            await self.play(
+                {"trajectory_id": best["trajectory_id"], "kind": "predicted_best"},
+                best["clip_url"],
+            )
 
         order = self.persona.rank(mem, shown)
         favorite = self.persona.new_favorite(mem, shown, order)
@@ -349,7 +357,15 @@ class _Person:
         )
         return new
 
-    async def play(self, body: dict[str, Any]) -> None:
+    async def play(self, body: dict[str, Any], clip_url: str | None) -> None:
+        """Watch a clip (downloading it first with ``fetch_clips``), then log the play."""
+        if self.cfg.fetch_clips and clip_url:
+            await self.think()
+            reply = await self.http.request(
+                "GET", clip_url, headers=self.headers, endpoint=CLIP_ENDPOINT
+            )
+            if reply.status != 200:
+                self.fail("GET", clip_url, reply)
         await self.call("POST", f"{SESSION}/plays", body, expect=201)
         self.rec.plays += 1
 
