@@ -20,7 +20,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from preflab._runtime import tune_allocator
+from preflab._runtime import tune_process
 from preflab.algorithms import ParticleBelief, make_generator
 from preflab.algorithms.infogain import infogain_objective
 from preflab.algorithms.likelihood import outcome_set
@@ -88,7 +88,7 @@ def main() -> None:
     parser.add_argument("--particles", type=int, default=5000)
     parser.add_argument("--reference-infogain", action="store_true")
     args = parser.parse_args()
-    tune_allocator()
+    tune_process()
 
     rows = []
     for dim in args.dims:

@@ -31,3 +31,23 @@ def tune_allocator(threshold_bytes: int = 256 * 1024 * 1024) -> bool:
     except (OSError, AttributeError):
         return False
     return bool(ok_mmap and ok_trim)
+
+
+def limit_blas_threads(n: int = 1) -> None:
+    """Run BLAS single-threaded: PrefLab's matrices are small and its parallelism is elsewhere.
+
+    The server answers participants from a thread pool and the simulation from
+    worker processes; a multi-threaded BLAS under each of them oversubscribes the
+    cores, and its spinning threads then slow every call down. Measured on a busy
+    2-core machine (load average 5): a d = 32 Infogain query took 350-440 ms with
+    the default BLAS threads and 93 ms with one.
+    """
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(n, user_api="blas")
+
+
+def tune_process() -> None:
+    """Everything PrefLab's entry points apply before doing numerical work."""
+    tune_allocator()
+    limit_blas_threads()

@@ -33,9 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from preflab._runtime import tune_allocator
+    from preflab._runtime import tune_process
 
-    tune_allocator()
+    tune_process()
     parser = build_parser()
     args = parser.parse_args(argv)
     result = args.handler(args)

@@ -158,16 +158,9 @@ def _worker(args: tuple[ExperimentConfig, str, int, int]) -> UserRun:
 
 
 def _init_worker() -> None:
-    from preflab._runtime import tune_allocator
+    from preflab._runtime import tune_process
 
-    tune_allocator()
-    # Each worker handles small matrices; BLAS threads would only fight over the cores.
-    try:
-        from threadpoolctl import threadpool_limits
-
-        threadpool_limits(1)
-    except ImportError:  # pragma: no cover - threadpoolctl ships with scikit-learn
-        pass
+    tune_process()
 
 
 def run_experiment(
