@@ -207,6 +207,10 @@ export function DragBoard({
     <DndContext
       sensors={sensors}
       collisionDetection={collision}
+      // Scroll only when the pointer is right at the window's edge: with the default (the outer
+      // fifth), hovering over the ranking row low on the screen scrolls it away from under the
+      // pointer just before the drop.
+      autoScroll={{ threshold: { x: 0, y: 0.04 }, acceleration: 6 }}
       accessibility={{
         announcements,
         screenReaderInstructions: {

@@ -5,7 +5,7 @@
  * localStorage restores what was on it).
  */
 import { useCallback, useEffect, useLayoutEffect, useMemo, useRef, useState } from "react";
-import { ApiError, ParticipantApi, type SessionDoc } from "../api";
+import { ParticipantApi, type SessionDoc } from "../api";
 import { useAnnounce } from "../components/LiveRegion";
 import { ClipStore } from "../lib/clips";
 import { Outbox, retryUntilAnswered } from "../lib/retry";
@@ -118,6 +118,12 @@ export function ParticipantApp({ token }: { token: string }) {
     if (doc.step !== "ranking") clips.release(keep);
   }, [doc, clips]);
 
+  // One context object for the app's life: screens key their effects on it.
+  const ctx = useMemo<ParticipantContext>(
+    () => ({ api, token, clips, outbox, storage: window.localStorage, send, setDoc, refresh }),
+    [api, token, clips, outbox, send, setDoc, refresh],
+  );
+
   if (fatal) {
     return (
       <main className="page narrow" data-step="error">
@@ -129,17 +135,6 @@ export function ParticipantApp({ token }: { token: string }) {
       </main>
     );
   }
-
-  const ctx: ParticipantContext = {
-    api,
-    token,
-    clips,
-    outbox,
-    storage: window.localStorage,
-    send,
-    setDoc,
-    refresh,
-  };
 
   return (
     <>
@@ -174,9 +169,16 @@ function Screen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
       return <BlockRankingScreen doc={doc} ctx={ctx} />;
     case "done":
       return <DoneScreen doc={doc} />;
-    default: {
-      const step: never = doc.step;
-      throw new ApiError(500, `unknown step ${String(step)}`, [], null);
-    }
+    default:
+      // A step this version of the app does not know (a newer server): say so, do not guess.
+      return (
+        <main className="page narrow" data-step={String(doc.step)}>
+          <h1>This page needs an update</h1>
+          <p role="alert">
+            The study asks for a screen this page cannot show. Reload the page; if this stays, tell
+            the researcher.
+          </p>
+        </main>
+      );
   }
 }

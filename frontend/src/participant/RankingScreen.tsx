@@ -559,7 +559,6 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
           Finish this trial
         </button>
       </div>
-      {pending && busy === "submit" && <p className="sr-only">Sending your ranking.</p>}
     </main>
   );
 }
