@@ -88,7 +88,7 @@ class ProtocolError(InvalidInput):
 
     code = "invalid_protocol"
 
-    def __init__(self, message: str, *, source: str, problems: list[dict[str, str]]) -> None:
+    def __init__(self, message: str, *, source: str, problems: list[dict[str, Any]]) -> None:
         super().__init__(message, extra={"source": source, "problems": problems})
         self.source = source
         self.problems = problems

@@ -21,30 +21,38 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="PREFLAB_", extra="ignore")
 
     database_url: str = Field(
-        DEFAULT_DATABASE_URL,
+        default=DEFAULT_DATABASE_URL,
         description="SQLAlchemy URL: sqlite:///path.db or postgresql+psycopg://user@host/db",
     )
     admin_token: SecretStr | None = Field(
-        None, description="A researcher token accepted besides those made by `preflab admin`"
+        default=None,
+        description="A researcher token accepted besides those made by `preflab admin`",
     )
-    dev: bool = Field(False, description="Development mode: allows running with a generated token")
+    dev: bool = Field(
+        default=False, description="Development mode: allows running with a generated token"
+    )
     auto_migrate: bool = Field(
-        True, description="Apply Alembic migrations on start (else refuse an outdated database)"
+        default=True,
+        description="Apply Alembic migrations on start (else refuse an outdated database)",
     )
-    protocols_dir: Path = Field(Path("study_protocols"), description="Protocol YAML files")
-    domains_dir: Path = Field(Path("var/domains"), description="Domain .npz files to register")
-    frontend_dist: Path = Field(Path("frontend/dist"), description="The built front end")
-    clips_enabled: bool = Field(True, description="Serve robot clips when the renderer is present")
-    clip_cache_dir: Path = Field(Path("var/clips"), description="Rendered clip cache")
-    clip_jobs: int = Field(2, ge=1, description="Clip rendering worker processes")
+    protocols_dir: Path = Field(default=Path("study_protocols"), description="Protocol YAML files")
+    domains_dir: Path = Field(
+        default=Path("var/domains"), description="Domain .npz files to register"
+    )
+    frontend_dist: Path = Field(default=Path("frontend/dist"), description="The built front end")
+    clips_enabled: bool = Field(
+        default=True, description="Serve robot clips when the renderer is present"
+    )
+    clip_cache_dir: Path = Field(default=Path("var/clips"), description="Rendered clip cache")
+    clip_jobs: int = Field(default=2, ge=1, description="Clip rendering worker processes")
     public_url: str | None = Field(
-        None, description="Base URL put in participant links (default: the request's own)"
+        default=None, description="Base URL put in participant links (default: the request's own)"
     )
     optimizer_cache_size: int = Field(
-        64, ge=0, description="Live optimizer states kept in memory per process (0 = none)"
+        default=64, ge=0, description="Live optimizer states kept in memory per process (0 = none)"
     )
     submit_retries: int = Field(
-        8, ge=1, description="Attempts for a participant write that races another process"
+        default=8, ge=1, description="Attempts for a participant write that races another process"
     )
 
     @field_validator("public_url")

@@ -90,18 +90,18 @@ class Block(_Model):
 class Optimizer(_Model):
     """Settings of each trial's query generator and belief (the paper's user-study values)."""
 
-    k: int = Field(3, ge=2, le=8, description="candidates per query")
-    n_particles: int = Field(10_000, ge=100, le=200_000)
-    rationality: float = Field(10.0, gt=0, description="Plackett-Luce rationality (beta)")
-    sigma: float = Field(0.5, gt=0, description="initial CMA-ES step size")
-    n_samples: int = Field(200, ge=2, description="CMA-ES-IG draws per query")
+    k: int = Field(default=3, ge=2, le=8, description="candidates per query")
+    n_particles: int = Field(default=10_000, ge=100, le=200_000)
+    rationality: float = Field(default=10.0, gt=0, description="Plackett-Luce rationality (beta)")
+    sigma: float = Field(default=0.5, gt=0, description="initial CMA-ES step size")
+    n_samples: int = Field(default=200, ge=2, description="CMA-ES-IG draws per query")
     bounds: tuple[float, float] = (-1.0, 1.0)
     # The belief resamples (with Metropolis-Hastings moves) when its effective
     # sample size drops below ess_threshold * n_particles; 0 never resamples,
     # which is the plain importance weighting of the paper's code. Unset: the
     # numerical core's defaults.
-    ess_threshold: float | None = Field(None, ge=0.0, le=1.0)
-    mh_steps: int | None = Field(None, ge=0, le=100)
+    ess_threshold: float | None = Field(default=None, ge=0.0, le=1.0)
+    mh_steps: int | None = Field(default=None, ge=0, le=100)
 
     @model_validator(mode="after")
     def _check(self) -> Optimizer:
@@ -114,8 +114,8 @@ class Optimizer(_Model):
 
 
 class Trials(_Model):
-    min_iterations: int = Field(6, ge=1, description="rankings before 'finish' is allowed")
-    max_iterations: int = Field(10, ge=1, description="rankings after which the trial ends")
+    min_iterations: int = Field(default=6, ge=1, description="rankings before 'finish' is allowed")
+    max_iterations: int = Field(default=10, ge=1, description="rankings after which the trial ends")
 
     @model_validator(mode="after")
     def _order(self) -> Trials:
@@ -194,9 +194,9 @@ class BlockRanking(_Model):
 
 class Completion(_Model):
     message: Text = "Thank you for taking part."
-    code: str | None = Field(None, description="completion code shown (e.g. for Prolific)")
+    code: str | None = Field(default=None, description="completion code shown (e.g. for Prolific)")
     redirect_url: str | None = Field(
-        None, description="where to send the participant; '{code}' is replaced by the code"
+        default=None, description="where to send the participant; '{code}' is replaced by the code"
     )
 
     @field_validator("redirect_url")
@@ -213,7 +213,9 @@ class Protocol(_Model):
     name: Slug
     title: Text = Field(description="shown to participants")
     description: str = ""
-    seed: int | None = Field(None, ge=0, description="study seed (default: drawn at creation)")
+    seed: int | None = Field(
+        default=None, ge=0, description="study seed (default: drawn at creation)"
+    )
     consent: Consent
     instructions: Page
     optimizer: Optimizer = Optimizer()

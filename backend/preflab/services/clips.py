@@ -35,7 +35,7 @@ def clip_url(domain: str, variant: str, trajectory_id: int) -> str:
 def load_clip_service(*, cache_dir: Path, domains_dir: Path, jobs: int) -> ClipProvider | None:
     """The robots package's clip service, or None (with a log line) when it is not installed."""
     try:
-        from preflab_robots.clips import ClipService  # type: ignore[import-not-found]
+        from preflab_robots.clips import ClipService
     except ImportError as exc:
         log.warning("robot clips disabled: preflab_robots.clips is not available (%s)", exc)
         return None

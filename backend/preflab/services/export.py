@@ -145,11 +145,13 @@ def _trial_rows(s: Session, study: Study, protocol: Protocol) -> Iterator[dict[s
 
 def _query_rows(s: Session, study: Study, protocol: Protocol) -> Iterator[dict[str, Any]]:
     trials = _trials(s, study)
-    rows = s.execute(
-        select(Query, Candidate)
-        .join(Candidate, Candidate.query_id == Query.id)
-        .where(Query.trial_id.in_(list(trials)))
-    ).all()
+    rows = list(
+        s.execute(
+            select(Query, Candidate)
+            .join(Candidate, Candidate.query_id == Query.id)
+            .where(Query.trial_id.in_(list(trials)))
+        ).all()
+    )
     order = {tid: i for i, tid in enumerate(trials)}
     rows.sort(key=lambda r: (order[r[0].trial_id], r[0].iteration, r[1].position))
     for q, c in rows:

@@ -469,7 +469,7 @@ class _RankingStep:
 
     def finalize(self, s: Session, doc: dict[str, Any]) -> None:
         assert self.row is not None
-        s.connection().execute(insert(Ranking.__table__).values(**self.row, answer=doc))
+        s.connection().execute(insert(Ranking).values(**self.row, answer=doc))
 
     def after_commit(self) -> None:
         assert self.optimizer is not None
@@ -547,13 +547,12 @@ def _plan_transition(
 
 
 def _claim(s: Session, participant_id: int, version: int, now: datetime) -> bool:
-    table = Participant.__table__
     result = s.connection().execute(
-        update(table)
-        .where(table.c.id == participant_id, table.c.version == version)
+        update(Participant)
+        .where(Participant.id == participant_id, Participant.version == version)
         .values(version=version + 1, last_seen_at=now)
     )
-    return result.rowcount == 1  # type: ignore[attr-defined]
+    return result.rowcount == 1
 
 
 def _run(
@@ -676,7 +675,7 @@ def _add_query(
     ]
     connection = s.connection()
     connection.execute(
-        insert(Query.__table__).values(
+        insert(Query).values(
             id=query.id,
             trial_id=trial_id,
             iteration=iteration,
@@ -686,7 +685,7 @@ def _add_query(
         )
     )
     connection.execute(
-        insert(Candidate.__table__),
+        insert(Candidate),
         [
             {
                 "id": c.id,
@@ -710,7 +709,7 @@ def _write_parts(
     now: datetime,
 ) -> None:
     """Store the parts that changed (byte comparison); drop parts that no longer exist."""
-    table = OptimizerStatePart.__table__
+    part = OptimizerStatePart
     connection = s.connection()
     for name, data in parts.items():
         if old.get(name) == data:
@@ -718,17 +717,13 @@ def _write_parts(
         values = {"digest": checksum(data), "data": data, "updated_at": now}
         if name in old:
             connection.execute(
-                update(table)
-                .where(table.c.trial_id == trial_id, table.c.name == name)
-                .values(**values)
+                update(part).where(part.trial_id == trial_id, part.name == name).values(**values)
             )
         else:
-            connection.execute(insert(table).values(trial_id=trial_id, name=name, **values))
+            connection.execute(insert(part).values(trial_id=trial_id, name=name, **values))
     gone = [name for name in old if name not in parts]
     if gone:
-        connection.execute(
-            delete(table).where(table.c.trial_id == trial_id, table.c.name.in_(gone))
-        )
+        connection.execute(delete(part).where(part.trial_id == trial_id, part.name.in_(gone)))
 
 
 def load_state_parts(s: Session, trial_id: str) -> dict[str, bytes]:

@@ -96,10 +96,10 @@ def study_summary(*, ctx: ServerContext, study_id: int) -> dict[str, Any]:
 
         likert: dict[tuple[int, str], list[float]] = defaultdict(list)
         per_trial: dict[tuple[str, str], list[int]] = defaultdict(list)
-        for a in s.scalars(
+        for answer in s.scalars(
             select(QuestionnaireAnswer).where(QuestionnaireAnswer.trial_id.in_(list(trials)))
         ):
-            per_trial[(a.trial_id, a.construct)].append(a.value)
+            per_trial[(answer.trial_id, answer.construct)].append(answer.value)
         for (trial_id, construct), values in per_trial.items():
             t = trials[trial_id]
             likert[(t.participant_id, f"{t.algorithm}\x00{construct}")].append(
@@ -107,17 +107,17 @@ def study_summary(*, ctx: ServerContext, study_id: int) -> dict[str, Any]:
             )
 
         ranks: dict[tuple[int, str], list[float]] = defaultdict(list)
-        answers = list(
+        block_answers = list(
             s.scalars(
                 select(BlockRankingAnswer).where(BlockRankingAnswer.trial_id.in_(list(trials)))
             )
         )
         block_sizes: dict[tuple[int, int], int] = defaultdict(int)
-        for a in answers:
-            block_sizes[(a.participant_id, a.block_position)] += 1
-        for a in answers:
-            paper_rank = block_sizes[(a.participant_id, a.block_position)] - 1 - a.position
-            ranks[(a.participant_id, trials[a.trial_id].algorithm)].append(paper_rank)
+        for b in block_answers:
+            block_sizes[(b.participant_id, b.block_position)] += 1
+        for b in block_answers:
+            paper_rank = block_sizes[(b.participant_id, b.block_position)] - 1 - b.position
+            ranks[(b.participant_id, trials[b.trial_id].algorithm)].append(paper_rank)
 
         likert_by = _per_participant(likert)
         ranks_by = _per_participant(ranks)
@@ -132,8 +132,8 @@ def study_summary(*, ctx: ServerContext, study_id: int) -> dict[str, Any]:
             for (_, alg), its in sorted(rewards.items()):
                 if alg != algorithm:
                     continue
-                for iteration, values in its.items():
-                    by_iteration[iteration].append(sum(values) / len(values))
+                for iteration, rewards_at in its.items():
+                    by_iteration[iteration].append(sum(rewards_at) / len(rewards_at))
             mine = [t for t in trials.values() if t.algorithm == algorithm]
             out_algorithms.append(
                 {
@@ -291,17 +291,17 @@ def participant_timeline(
             select(BlockRankingAnswer).where(BlockRankingAnswer.participant_id == p.id)
         ):
             blocks[b.block_position].append(b)
-        for block_position, items in sorted(blocks.items()):
-            items.sort(key=lambda b: b.position)
+        for block_position, ranked in sorted(blocks.items()):
+            ranked.sort(key=lambda b: b.position)
             add(
-                items[0].submitted_at,
+                ranked[0].submitted_at,
                 "block_ranking",
                 None,
                 None,
                 block_position=block_position,
-                block_name=items[0].block_name,
-                ranking=[b.trial_id for b in items],
-                algorithms=[trials[b.trial_id].algorithm for b in items],
+                block_name=ranked[0].block_name,
+                ranking=[b.trial_id for b in ranked],
+                algorithms=[trials[b.trial_id].algorithm for b in ranked],
             )
         add(p.completed_at, "completed")
         order = {
