@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import Server, screenshot
+from e2e_env import Server, screenshot
 from e2e_helpers import (
     consent_and_instructions_by_mouse,
     current_query,

@@ -14,7 +14,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from conftest import ADMIN_TOKEN, Server, screenshot
+from e2e_env import ADMIN_TOKEN, Server, screenshot
 from e2e_helpers import (
     Record,
     answer_questionnaire_by_mouse,

@@ -9,7 +9,7 @@ exactly what each of them did.
 from __future__ import annotations
 
 import pytest
-from conftest import Server, screenshot
+from e2e_env import Server, screenshot
 from e2e_helpers import (
     Record,
     answer_questionnaire_by_keyboard,

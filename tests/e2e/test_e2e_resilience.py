@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import Server
+from e2e_env import Server
 from e2e_helpers import (
     consent_and_instructions_by_mouse,
     csv_rows,
