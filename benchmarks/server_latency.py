@@ -2,7 +2,8 @@
 
 Starts ``preflab serve`` in a subprocess on a fresh database, creates a study
 with one long trial per participant (default: CMA-ES-IG on the built-in
-1500-item synthetic 6-D domain, 10,000 belief particles, k = 3) and lets N
+1500-item synthetic 6-D domain, k = 3, 10,000 belief particles weighted
+without resampling as in the shipped study protocols) and lets N
 participants rank in parallel, each in its own thread with its own HTTP
 connection. Every ``POST /api/v1/session/rankings`` is timed from sending the
 request to having read the whole answer (the next session document).
@@ -13,7 +14,9 @@ pessimistic). ``--think 0 0`` removes the pause: every participant submits
 again as soon as it has its answer, which measures the server saturated.
 
     .venv/bin/python benchmarks/server_latency.py                      # 20 x 10 rankings
+    .venv/bin/python benchmarks/server_latency.py --core-resampling    # the core's belief default
     .venv/bin/python benchmarks/server_latency.py --think 0 0          # saturated
+    # on an existing, empty PostgreSQL database:
     .venv/bin/python benchmarks/server_latency.py --database postgresql+psycopg://postgres@127.0.0.1:5432/bench
 
 Prints a table (markdown) and, with ``--out``, appends it to that file.
@@ -157,7 +160,7 @@ def run(args: argparse.Namespace) -> dict[str, object]:
                 domain=args.domain,
                 algorithm=args.algorithm,
                 resampling=(
-                    "" if args.ess_threshold is None else f", ess_threshold: {args.ess_threshold}"
+                    "" if args.core_resampling else f", ess_threshold: {args.ess_threshold}"
                 ),
             )
             study = httpx.post(
@@ -237,7 +240,14 @@ def main() -> int:
     parser.add_argument(
         "--ess-threshold",
         type=float,
-        help="the protocol's belief resampling threshold (default: the core's; 0 = never)",
+        default=0.0,
+        help="the belief's resampling threshold (default 0: never, as in the shipped study "
+        "protocols)",
+    )
+    parser.add_argument(
+        "--core-resampling",
+        action="store_true",
+        help="use the numerical core's default resampling instead of --ess-threshold",
     )
     parser.add_argument("--workers", type=int, default=1, help="server processes")
     parser.add_argument("--database", help="SQLAlchemy URL (default: a fresh SQLite file)")
@@ -246,9 +256,7 @@ def main() -> int:
 
     r = run(args)
     db = "sqlite" if not args.database else args.database.split(":")[0]
-    resampling = (
-        "core default" if args.ess_threshold is None else f"ess_threshold {args.ess_threshold:g}"
-    )
+    resampling = "core default" if args.core_resampling else f"ess_threshold {args.ess_threshold:g}"
     columns = [
         "database", "workers", "participants", "think (s)", "algorithm", "belief resampling",
         "rankings", "p50 ms", "p95 ms", "p99 ms", "max ms", "rankings/s",

@@ -66,6 +66,13 @@ optimizer:
   sigma: 0.5         # initial CMA-ES step size (paper's default)
   n_samples: 200     # CMA-ES-IG draws per query (paper: 200)
   bounds: [-1.0, 1.0]
+  # Plain importance weighting, as in the paper's study code: the belief never
+  # resamples. At d = 4 and 6 after 10 rankings it estimates omega as well as
+  # the core's resample-and-move default (mean alignment 0.976 vs 0.976 at
+  # d = 4, 0.933 vs 0.937 at d = 6; 8 noise-free simulated users, CMA-ES-IG,
+  # 1500-item domains; tests/services/test_belief_settings.py) while a ranking
+  # submit costs a third (docs/server.md).
+  ess_threshold: 0.0
 
 trials:
   min_iterations: 6

@@ -25,6 +25,7 @@ optimizer:
   k: 3
   n_particles: 10000
   rationality: 10.0
+  ess_threshold: 0.0   # plain importance weighting, as in the paper's study code
 
 trials:
   min_iterations: 2
