@@ -123,3 +123,21 @@ def test_sqlite_writers_queue_instead_of_failing(sqlite_database_url: str) -> No
             assert len(s.scalars(select(AdminToken)).all()) == 40
     finally:
         database.dispose()
+
+
+def test_state_parts_are_stored_uncompressed_on_postgresql(fresh_database_url: str) -> None:
+    database = Database(fresh_database_url)
+    try:
+        ensure_schema(database.engine, fresh_database_url, auto_migrate=True)
+        if database.dialect != "postgresql":
+            pytest.skip("a PostgreSQL storage setting")
+        with database.engine.connect() as conn:
+            storage = conn.execute(
+                text(
+                    "SELECT attstorage FROM pg_attribute WHERE attrelid = "
+                    "'optimizer_state_parts'::regclass AND attname = 'data'"
+                )
+            ).scalar()
+        assert storage == "e"  # EXTERNAL: out of line, not compressed
+    finally:
+        database.dispose()
