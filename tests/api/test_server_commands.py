@@ -106,6 +106,7 @@ def test_serve_dev_demo_creates_the_demo_once_and_prints_working_links(tmp_path:
     assert re.findall(rf"http://127\.0\.0\.1:{port}/p/(\S+)", second) == links
 
 
+@pytest.mark.slow
 def test_researcher_commands_create_export_verify(tmp_path: Path) -> None:
     made = run(["admin", "create-token", "--name", "ci"], tmp_path)
     assert made.returncode == 0, made.stderr
@@ -152,6 +153,7 @@ def test_researcher_commands_create_export_verify(tmp_path: Path) -> None:
     assert "revoked" in run(["admin", "list-tokens"], tmp_path).stdout
 
 
+@pytest.mark.slow
 def test_domain_commands(tmp_path: Path) -> None:
     made = run(["domains", "synthetic", "--dim", "5", "--n-items", "300", "--seed", "3"], tmp_path)
     assert made.returncode == 0, made.stderr
@@ -166,6 +168,7 @@ def test_domain_commands(tmp_path: Path) -> None:
     assert named.returncode == 2 and "synthetic-" in named.stderr
 
 
+@pytest.mark.slow
 def test_db_commands_and_a_database_that_is_not_migrated(tmp_path: Path) -> None:
     before = run(["db", "current"], tmp_path)
     assert "none (empty database)" in before.stdout
