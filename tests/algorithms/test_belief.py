@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from preflab.algorithms import ParticleBelief
 from preflab.algorithms.likelihood import plackett_luce_log_likelihood
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import cmaes
 import numpy as np
 import pytest
+
 from preflab.algorithms import CMAES
 
 # The package divides by cmu = 0 for populations of 2-3 (numpy returns inf and warns).

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+
 from preflab.algorithms import ALGORITHMS, ParticleBelief, make_generator
 
 DIMS = (1, 4, 8)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+
 from preflab.algorithms import ParticleBelief, make_generator
 from preflab.algorithms.infogain import infogain_objective
 from preflab.algorithms.likelihood import full_rankings

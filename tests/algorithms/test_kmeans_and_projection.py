@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from preflab.algorithms import kmeans, project_to_dataset
 from sklearn.cluster import KMeans
+
+from preflab.algorithms import kmeans, project_to_dataset
 
 
 @pytest.mark.parametrize("dim", [4, 32])

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+
 from preflab.algorithms.infogain import infogain_objective
 from preflab.algorithms.likelihood import (
     full_rankings,

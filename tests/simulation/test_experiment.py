@@ -6,6 +6,7 @@ import csv
 from dataclasses import replace
 
 import numpy as np
+
 from preflab.cli import main
 from preflab.simulation import ExperimentConfig, run_experiment, run_user
 from preflab.simulation.metrics import auc

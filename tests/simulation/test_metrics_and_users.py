@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from preflab.simulation import SimulatedUser, alignment, auc, quality, regret
 
 
