@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import secrets
 import socket
 import subprocess
 import sys
@@ -40,7 +41,7 @@ import httpx
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-ADMIN = "benchmark-token"
+ADMIN = "benchmark-" + secrets.token_urlsafe(16)
 
 PROTOCOL = """\
 name: latency-benchmark

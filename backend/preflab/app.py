@@ -10,14 +10,15 @@ from fastapi import FastAPI
 
 from preflab import __version__
 from preflab.api.errors import install_error_handlers
+from preflab.api.middleware import BodySizeLimit, SecurityHeaders
 from preflab.api.routes import clips, participant, researcher
 from preflab.api.routes.frontend import mount_frontend
+from preflab.api.schemas.participant import ErrorBody
 from preflab.api.schemas.researcher import Health
 from preflab.db.engine import Database
 from preflab.db.migrate import ensure_schema
 from preflab.domains import DomainRegistry
-from preflab.errors import ConfigurationError
-from preflab.services.auth import count_active_tokens
+from preflab.services.auth import check_admin_token, count_active_tokens
 from preflab.services.clips import ClipProvider, load_clip_service
 from preflab.services.context import ServerContext
 from preflab.services.optimizer import OptimizerCache
@@ -49,11 +50,7 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
     db = Database(settings.database_url)
     try:
         ensure_schema(db.engine, settings.database_url, auto_migrate=settings.auto_migrate)
-        if not settings.dev and settings.admin_token is None and count_active_tokens(db=db) == 0:
-            raise ConfigurationError(
-                "no researcher token is configured: set PREFLAB_ADMIN_TOKEN or create one with "
-                "`preflab admin create-token`, or start in development mode (--dev)"
-            )
+        check_admin_token(settings, stored_tokens=count_active_tokens(db=db))
         domains = DomainRegistry(settings.domains_dir)
     except BaseException:
         db.dispose()
@@ -85,6 +82,13 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
         version=__version__,
         description=DESCRIPTION,
         lifespan=lifespan,
+        # Answers any operation can give (a body that is not JSON, too large, or
+        # not matching the operation's schema), all in the one error shape.
+        responses={
+            400: {"model": ErrorBody, "description": "the body is not valid JSON"},
+            413: {"model": ErrorBody, "description": "the body exceeds the size limit"},
+            422: {"model": ErrorBody, "description": "the request names the problem"},
+        },
     )
     app.state.context = context
     install_error_handlers(app)
@@ -103,6 +107,8 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
         }
 
     mount_frontend(app, settings.frontend_dist)
+    app.add_middleware(BodySizeLimit)
+    app.add_middleware(SecurityHeaders)
     return app
 
 

@@ -149,7 +149,8 @@ def _guard(fn: Any) -> Any:
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from preflab.services.auth import count_active_tokens
+    from preflab.errors import ConfigurationError
+    from preflab.services.auth import check_admin_token, count_active_tokens
     from preflab.settings import DEFAULT_DATABASE_URL
 
     if args.dev:
@@ -157,14 +158,14 @@ def _serve(args: argparse.Namespace) -> int:
     settings = _settings()
     ctx = _context(settings)
     try:
-        configured = settings.admin_token is not None or count_active_tokens(db=ctx.db) > 0
+        stored = count_active_tokens(db=ctx.db)
+        try:
+            check_admin_token(settings, stored_tokens=stored)
+        except ConfigurationError as exc:
+            return _fail(exc.message)
+        configured = bool(settings.admin_token and settings.admin_token.get_secret_value())
         dev_token = None
-        if not configured:
-            if not settings.dev:
-                return _fail(
-                    "no researcher token is configured. Set PREFLAB_ADMIN_TOKEN, create one with "
-                    "`preflab admin create-token`, or start in development mode with --dev"
-                )
+        if not configured and stored == 0:
             dev_token = _dev_token()
             # The worker processes read their settings from the environment.
             os.environ["PREFLAB_ADMIN_TOKEN"] = dev_token

@@ -121,7 +121,7 @@ def test_same_label_returns_the_same_participant(researcher: Researcher) -> None
         ({}, "count"),
         ({"labels": ["x", "x"]}, "repeat"),
         ({"labels": ["a"], "count": 2}, "differs"),
-        ({"labels": [""]}, "1 to 100"),
+        ({"labels": [""]}, "labels.0"),
         ({"count": 0}, "count"),
     ]:
         r = researcher.post(f"/api/v1/studies/{study['id']}/participants", json=body)

@@ -7,8 +7,19 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from preflab.errors import PrefLabError, Unauthorized
+
+_HTTP_CODES = {
+    400: "bad_request",
+    401: "unauthorized",
+    404: "not_found",
+    405: "method_not_allowed",
+    413: "payload_too_large",
+    415: "unsupported_media_type",
+    416: "range_not_satisfiable",
+}
 
 
 def _location(loc: tuple[Any, ...]) -> str:
@@ -20,6 +31,22 @@ def install_error_handlers(app: FastAPI) -> None:
     async def _preflab_error(request: Request, exc: PrefLabError) -> JSONResponse:
         headers = {"WWW-Authenticate": "Bearer"} if isinstance(exc, Unauthorized) else None
         return JSONResponse(exc.body(), status_code=exc.status_code, headers=headers)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        # Errors raised by the framework itself (unknown route, wrong method, a
+        # body that cannot be parsed, the size limit), in the same shape as ours.
+        detail = str(exc.detail)
+        if detail == "There was an error parsing the body":
+            detail = (
+                "the request body could not be parsed as JSON "
+                "(malformed, not UTF-8 or nested too deeply)"
+            )
+        return JSONResponse(
+            {"detail": detail, "code": _HTTP_CODES.get(exc.status_code, f"http_{exc.status_code}")},
+            status_code=exc.status_code,
+            headers=getattr(exc, "headers", None),
+        )
 
     @app.exception_handler(RequestValidationError)
     async def _invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:

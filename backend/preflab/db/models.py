@@ -111,8 +111,11 @@ class Participant(Base):
     label: Mapped[str] = mapped_column(String(100))
     # Kept in clear (unlike researcher tokens): it is re-issued in the
     # participant's link whenever the researcher lists participants, and it
-    # only grants access to that participant's own session.
+    # only grants access to that participant's own session. Requests find the
+    # participant by the token's SHA-256 (an index lookup whose timing says
+    # nothing about how close a guess was) and then compare in constant time.
     token: Mapped[str] = mapped_column(String(64), unique=True)
+    token_hash: Mapped[str] = mapped_column(String(64), unique=True)
     condition_index: Mapped[int | None]
     condition_key: Mapped[str] = mapped_column(Text)
     condition_order: Mapped[dict[str, Any]]

@@ -12,7 +12,7 @@ from sqlalchemy import func, select
 from preflab.db.engine import Database
 from preflab.db.models import AdminToken
 from preflab.db.types import utcnow
-from preflab.errors import NotFound, Unauthorized
+from preflab.errors import ConfigurationError, NotFound, Unauthorized
 from preflab.settings import Settings
 
 TOKEN_PREFIX = "pfl_"
@@ -52,6 +52,41 @@ def revoke_admin_token(*, db: Database, token_id: int) -> None:
             raise NotFound(f"no researcher token with id {token_id}")
         if row.revoked_at is None:
             row.revoked_at = utcnow()
+
+
+MIN_TOKEN_LENGTH = 16
+# Values that appear in examples and templates; a study must not be guarded by one.
+_DEFAULTS = {"admin", "secret", "password", "token", "default", "preflab", "test", "example"}
+
+
+def weak_token_reason(token: str) -> str | None:
+    """Why ``token`` is a default or guessable researcher token, or None if it is not."""
+    normalised = "".join(ch for ch in token.lower() if ch.isalnum())
+    if "changeme" in normalised or normalised in _DEFAULTS:
+        return "a default placeholder value"
+    if len(token.strip()) < MIN_TOKEN_LENGTH:
+        return f"shorter than {MIN_TOKEN_LENGTH} characters"
+    return None
+
+
+def check_admin_token(settings: Settings, *, stored_tokens: int) -> None:
+    """Outside development mode, refuse to run unguarded or with a default-looking token."""
+    if settings.dev:
+        return
+    if settings.admin_token is not None:
+        reason = weak_token_reason(settings.admin_token.get_secret_value())
+        if reason:
+            raise ConfigurationError(
+                f"PREFLAB_ADMIN_TOKEN is {reason}, like a default secret: it would let anyone "
+                "in. Set a random one (e.g. `python -c 'import secrets; "
+                "print(secrets.token_urlsafe(32))'`), create one with `preflab admin "
+                "create-token`, or start in development mode (--dev)"
+            )
+    elif stored_tokens == 0:
+        raise ConfigurationError(
+            "no researcher token is configured: set PREFLAB_ADMIN_TOKEN or create one with "
+            "`preflab admin create-token`, or start in development mode (--dev)"
+        )
 
 
 def count_active_tokens(*, db: Database) -> int:

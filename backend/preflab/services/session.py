@@ -25,6 +25,7 @@ retry in 3 only happens across processes.
 
 from __future__ import annotations
 
+import hmac
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -67,6 +68,7 @@ from preflab.errors import (
     WrongStep,
 )
 from preflab.protocols import Protocol
+from preflab.services.auth import hash_token
 from preflab.services.context import ServerContext
 from preflab.services.optimizer import CachedOptimizer, TrialOptimizer, checksum, split_parts
 
@@ -107,10 +109,16 @@ class _State:
         return [t for t in self.trials if t.block_position == block_position]
 
 
-def _load(s: Session, ctx: ServerContext, *, token: str) -> _State:
-    participant = s.scalar(select(Participant).where(Participant.token == token))
-    if participant is None:
+def _find_participant(s: Session, token: str) -> Participant:
+    """The participant whose token this is (looked up by hash, compared in constant time)."""
+    participant = s.scalar(select(Participant).where(Participant.token_hash == hash_token(token)))
+    if participant is None or not hmac.compare_digest(participant.token, token):
         raise Unauthorized("unknown participant token; use the link you were given")
+    return participant
+
+
+def _load(s: Session, ctx: ServerContext, *, token: str) -> _State:
+    participant = _find_participant(s, token)
     study = ctx.study(s, participant.study_id)
     trials = list(
         s.scalars(
@@ -1002,12 +1010,12 @@ def log_play(
             ids = {c.trajectory_id: c.id for c in st.candidates}
             if trajectory_id not in ids:
                 raise InvalidInput(
-                    f"trajectory {trajectory_id} is not a candidate of the current query"
+                    f"trajectory_id {trajectory_id} is not a candidate of the current query"
                 )
             candidate_id = ids[trajectory_id]
         elif kind == "favorite" and trajectory_id != trial.favorite_trajectory_id:
             raise InvalidInput(
-                f"trajectory {trajectory_id} is not the current favorite "
+                f"trajectory_id {trajectory_id} is not the current favorite "
                 f"({trial.favorite_trajectory_id})"
             )
         elif kind == "predicted_best":
@@ -1021,7 +1029,7 @@ def log_play(
             )
             if seen is None:
                 raise InvalidInput(
-                    f"trajectory {trajectory_id} has not been shown as the predicted best in "
+                    f"trajectory_id {trajectory_id} has not been shown as the predicted best in "
                     "this trial (request GET /api/v1/session/predicted-best first)"
                 )
         now = utcnow()

@@ -21,6 +21,7 @@ from preflab.protocols import (
     load_protocol_file,
     resolve_protocol,
 )
+from preflab.services.auth import hash_token
 from preflab.services.context import ServerContext
 from preflab.services.optimizer import trial_seed
 
@@ -357,11 +358,13 @@ def _new_participant(
     s: Session, study: Study, protocol: Protocol, *, label: str, number: int, counts: dict[str, int]
 ) -> Participant:
     order = assign_condition(protocol, counts=counts, seed=study.seed, participant_number=number)
+    token = secrets.token_urlsafe(24)  # 192 random bits
     p = Participant(
         study_id=study.id,
         number=number,
         label=label,
-        token=secrets.token_urlsafe(24),
+        token=token,
+        token_hash=hash_token(token),
         condition_index=order.index,
         condition_key=order.key,
         condition_order=order.to_json(),

@@ -6,7 +6,9 @@ cache lifetime: a clip is a pure function of domain, variant and trajectory.
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from typing import Annotated
+
+from fastapi import APIRouter, Path
 from fastapi.responses import FileResponse
 
 from preflab.api.deps import ContextDep
@@ -26,7 +28,12 @@ CACHE_CONTROL = "public, max-age=31536000, immutable"
         404: {"description": "no such clip"},
     },
 )
-def get_clip(domain: str, variant: str, trajectory_id: int, ctx: ContextDep) -> FileResponse:
+def get_clip(
+    domain: Annotated[str, Path(max_length=64)],
+    variant: Annotated[str, Path(max_length=64)],
+    trajectory_id: Annotated[int, Path(ge=0, le=2**31 - 1)],
+    ctx: ContextDep,
+) -> FileResponse:
     """The rendered clip of one trajectory (rendered on first request)."""
     if ctx.clips is None:
         raise NotFound("this server has no clip service (robot clips are disabled)")

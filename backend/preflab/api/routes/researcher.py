@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Path
 from fastapi.responses import Response
@@ -38,6 +38,8 @@ router = APIRouter(
 )
 
 TableName = Path(description="one of: " + ", ".join(export.TABLE_NAMES))
+StudyId = Annotated[int, Path(ge=1, le=2**31 - 1, description="the study's id")]
+ParticipantId = Annotated[int, Path(ge=1, le=2**31 - 1, description="the participant's id")]
 
 
 @router.get("/protocols", response_model=list[ProtocolFile])
@@ -59,7 +61,7 @@ def list_studies(ctx: ContextDep) -> list[dict[str, Any]]:
 
 
 @router.get("/studies/{study_id}", response_model=StudyDetail)
-def get_study(study_id: int, ctx: ContextDep, base: BaseUrl) -> dict[str, Any]:
+def get_study(study_id: StudyId, ctx: ContextDep, base: BaseUrl) -> dict[str, Any]:
     """A study with each participant's progress and the fill of each condition order."""
     return studies.get_study(ctx=ctx, study_id=study_id, base_url=base)
 
@@ -68,7 +70,7 @@ def get_study(study_id: int, ctx: ContextDep, base: BaseUrl) -> dict[str, Any]:
     "/studies/{study_id}/participants", response_model=list[ParticipantPublic], status_code=201
 )
 def create_participants(
-    study_id: int, body: ParticipantsCreate, ctx: ContextDep, base: BaseUrl
+    study_id: StudyId, body: ParticipantsCreate, ctx: ContextDep, base: BaseUrl
 ) -> list[dict[str, Any]]:
     """Create participants (counterbalanced, least-filled condition first); a label that
     already exists returns that participant."""
@@ -78,19 +80,21 @@ def create_participants(
 
 
 @router.get("/studies/{study_id}/participants", response_model=list[ParticipantProgress])
-def list_participants(study_id: int, ctx: ContextDep, base: BaseUrl) -> list[dict[str, Any]]:
+def list_participants(study_id: StudyId, ctx: ContextDep, base: BaseUrl) -> list[dict[str, Any]]:
     """The study's participants with their links and progress."""
     return studies.list_participants(ctx=ctx, study_id=study_id, base_url=base)
 
 
 @router.get("/studies/{study_id}/participants/{participant_id}/timeline", response_model=Timeline)
-def participant_timeline(study_id: int, participant_id: int, ctx: ContextDep) -> dict[str, Any]:
+def participant_timeline(
+    study_id: StudyId, participant_id: ParticipantId, ctx: ContextDep
+) -> dict[str, Any]:
     """Everything one participant did, in time order."""
     return summary.participant_timeline(ctx=ctx, study_id=study_id, participant_id=participant_id)
 
 
 @router.get("/studies/{study_id}/summary", response_model=StudySummary)
-def study_summary(study_id: int, ctx: ContextDep) -> dict[str, Any]:
+def study_summary(study_id: StudyId, ctx: ContextDep) -> dict[str, Any]:
     """Per algorithm: estimated reward of ranked queries by iteration, questionnaire
     constructs and end-of-block rank (paper coding), each as mean, standard error and n."""
     return summary.study_summary(ctx=ctx, study_id=study_id)
@@ -101,7 +105,7 @@ def study_summary(study_id: int, ctx: ContextDep) -> dict[str, Any]:
     response_class=Response,
     responses={200: {"content": {"text/csv": {}}}},
 )
-def export_table(study_id: int, ctx: ContextDep, table: str = TableName) -> Response:
+def export_table(study_id: StudyId, ctx: ContextDep, table: str = TableName) -> Response:
     """One table of the study's data as CSV (see data_dictionary.md in the zip)."""
     text = export.export_table(ctx=ctx, study_id=study_id, table=table)
     return Response(
@@ -116,7 +120,7 @@ def export_table(study_id: int, ctx: ContextDep, table: str = TableName) -> Resp
     response_class=Response,
     responses={200: {"content": {"application/zip": {}}}},
 )
-def export_zip(study_id: int, ctx: ContextDep) -> Response:
+def export_zip(study_id: StudyId, ctx: ContextDep) -> Response:
     """All tables, data_dictionary.md, the protocol file and study.json in one zip."""
     data = export.export_zip(ctx=ctx, study_id=study_id)
     return Response(

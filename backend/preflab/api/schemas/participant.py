@@ -5,7 +5,9 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr
+from pydantic import BaseModel, ConfigDict, Field, StrictBool
+
+from preflab.api.schemas.common import Answer, EventId, Id, Milliseconds, PlayCount, TrajectoryId
 
 Step = Literal["consent", "instructions", "ranking", "questionnaire", "block_ranking", "done"]
 
@@ -156,25 +158,27 @@ class ConflictBody(ErrorBody):
 
 
 class ConsentIn(_In):
-    agree: bool
+    agree: StrictBool
 
 
 class RankingIn(_In):
-    query_id: str
-    ranking: list[StrictStr] = Field(description="candidate ids, most preferred first")
-    client_event_id: str = Field(
-        min_length=1, max_length=100, description="a fresh UUID per ranking; resending it is safe"
+    query_id: Id
+    ranking: list[Id] = Field(max_length=16, description="candidate ids, most preferred first")
+    client_event_id: EventId = Field(description="a fresh UUID per ranking; resending it is safe")
+    plays: dict[Id, PlayCount] = Field(
+        default_factory=dict,
+        max_length=16,
+        description="candidate id -> times played before submitting",
     )
-    plays: dict[str, StrictInt] = Field(
-        default_factory=dict, description="candidate id -> times played before submitting"
+    elapsed_ms: Milliseconds | None = Field(
+        default=None, description="time from showing to submitting"
     )
-    elapsed_ms: int | None = Field(None, ge=0, description="time from showing to submitting")
 
 
 class PlayIn(_In):
     kind: Literal["candidate", "favorite", "predicted_best"]
-    candidate_id: str | None = None
-    trajectory_id: int | None = None
+    candidate_id: Id | None = None
+    trajectory_id: TrajectoryId | None = None
 
 
 class PlayOut(_Out):
@@ -187,7 +191,7 @@ class PlayOut(_Out):
 
 
 class FavoriteIn(_In):
-    candidate_id: str | None = Field(description="a candidate of the current query; null clears")
+    candidate_id: Id | None = Field(description="a candidate of the current query; null clears")
 
 
 class PredictedBestOut(_Out):
@@ -196,8 +200,12 @@ class PredictedBestOut(_Out):
 
 
 class QuestionnaireIn(_In):
-    answers: dict[str, StrictInt] = Field(description="item id -> answer on the scale; all items")
+    answers: dict[Id, Answer] = Field(
+        max_length=500, description="item id -> answer on the scale; all items"
+    )
 
 
 class BlockRankingIn(_In):
-    ranking: list[StrictStr] = Field(description="the block's trial ids, most preferred first")
+    ranking: list[Id] = Field(
+        max_length=32, description="the block's trial ids, most preferred first"
+    )

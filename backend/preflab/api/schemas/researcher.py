@@ -5,7 +5,9 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr
+
+from preflab.api.schemas.common import Label, Name
 
 
 class _Out(BaseModel):
@@ -25,10 +27,14 @@ class ProtocolFile(_Out):
 
 
 class StudyCreate(_In):
-    protocol: str = Field(
-        description="a protocol file name in study_protocols/ (e.g. 'quick-pilot') or YAML text"
+    protocol: StrictStr = Field(
+        min_length=1,
+        max_length=512 * 1024,
+        description="a protocol file name in study_protocols/ (e.g. 'quick-pilot') or YAML text",
     )
-    name: str | None = Field(None, description="the study's name (default: protocol title)")
+    name: Name | None = Field(
+        default=None, description="the study's name (default: protocol title)"
+    )
 
 
 class BlockSummary(_Out):
@@ -56,9 +62,12 @@ class StudyPublic(_Out):
 
 
 class ParticipantsCreate(_In):
-    count: int | None = Field(None, ge=1, le=1000)
-    labels: list[str] | None = Field(
-        None, description="labels for the participants; an existing label returns that participant"
+    count: StrictInt | None = Field(default=None, ge=1, le=1000)
+    labels: list[Label] | None = Field(
+        default=None,
+        min_length=1,
+        max_length=1000,
+        description="labels for the participants; an existing label returns that participant",
     )
 
 

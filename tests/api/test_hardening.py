@@ -1,0 +1,151 @@
+"""Hardening of the HTTP layer: size limit, bounded inputs, secrets, tokens, headers."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import pytest
+from factories import Researcher, app_client, make_settings, protocol_yaml, start_participant
+from sqlalchemy import select
+
+from preflab.errors import ConfigurationError
+
+
+@pytest.fixture
+def client(sqlite_database_url: str, tmp_path: Path):
+    dist = tmp_path / "dist"
+    dist.mkdir()
+    (dist / "index.html").write_text("<!doctype html>")
+    with app_client(make_settings(sqlite_database_url, tmp_path, frontend_dist=dist)) as c:
+        yield c
+
+
+def test_bodies_over_the_limit_are_413_by_length_and_while_streaming(client) -> None:
+    researcher = Researcher(client)
+    big = b'{"protocol": "' + b"x" * (1024 * 1024 + 1) + b'"}'
+    r = client.post(
+        "/api/v1/studies",
+        content=big,
+        headers={**researcher.headers, "Content-Type": "application/json"},
+    )
+    assert r.status_code == 413 and r.json()["code"] == "payload_too_large"
+    assert "limit of 1024 KiB" in r.json()["detail"]
+
+    def chunks():
+        for _ in range(40):
+            yield b"y" * 32768
+
+    r = client.post(
+        "/api/v1/studies",
+        content=chunks(),
+        headers={**researcher.headers, "Content-Type": "application/json"},
+    )
+    assert r.status_code == 413 and r.json()["code"] == "payload_too_large"
+    assert researcher.get("/api/v1/studies").json() == []
+
+
+@pytest.mark.parametrize(
+    ("body", "field"),
+    [
+        ({"labels": ["nul\x00"]}, "labels.0"),
+        ({"labels": ["x" * 101]}, "labels.0"),
+        ({"labels": []}, "labels"),
+        ({"count": 10**12}, "count"),
+    ],
+)
+def test_participant_creation_inputs_are_bounded(client, body, field) -> None:
+    researcher = Researcher(client)
+    study = researcher.create_study(protocol_yaml())
+    r = researcher.post(f"/api/v1/studies/{study['id']}/participants", json=body)
+    assert r.status_code == 422 and field in r.json()["detail"]
+    assert researcher.get(f"/api/v1/studies/{study['id']}/participants").json() == []
+
+
+def test_ids_and_numbers_beyond_column_range_are_422_not_500(client) -> None:
+    researcher = Researcher(client)
+    for path in [
+        "/api/v1/studies/99999999999999999999",
+        "/api/v1/studies/0",
+        "/api/v1/studies/3000000000/summary",
+    ]:
+        assert researcher.get(path).status_code == 422, path
+    study = researcher.create_study(protocol_yaml())
+    (created,) = researcher.add_participants(study["id"], count=1)
+    p = start_participant(client, created["token"])
+    p.consent()
+    doc = p.instructions_done()
+    ids = [c["id"] for c in doc["query"]["candidates"]]
+    for extra, field in [
+        ({"elapsed_ms": 10**30}, "elapsed_ms"),
+        ({"plays": {ids[0]: 10**9}}, "plays"),
+        ({"client_event_id": "a\tb"}, "client_event_id"),
+    ]:
+        body = {"query_id": doc["query"]["id"], "ranking": ids, "client_event_id": "e", **extra}
+        r = p.post("/api/v1/session/rankings", body)
+        assert r.status_code == 422 and field in r.json()["detail"], r.text
+    r = p.post("/api/v1/session/plays", {"kind": "candidate", "trajectory_id": 10**30})
+    assert r.status_code == 422 and "trajectory_id" in r.json()["detail"]
+    assert p.session()["trial"]["iteration"] == 0
+
+
+def test_unparseable_json_gets_the_error_shape(client) -> None:
+    researcher = Researcher(client)
+    for raw in (b'{"protocol": ', b"[" * 20000 + b"]" * 20000):
+        r = client.post(
+            "/api/v1/studies",
+            content=raw,
+            headers={**researcher.headers, "Content-Type": "application/json"},
+        )
+        assert r.status_code in (400, 422)
+        assert (
+            r.json()["code"] in ("bad_request", "invalid_request") and "JSON" in r.json()["detail"]
+        )
+    missing = client.get("/api/v1/nothing-here")
+    assert missing.status_code == 404 and missing.json() == {
+        "detail": "Not Found",
+        "code": "not_found",
+    }
+
+
+@pytest.mark.parametrize("token", ["", "changeme", "Change-Me-Please", "secret", "short-token"])
+def test_a_default_or_short_researcher_token_is_refused_outside_dev(
+    tmp_path: Path, token: str
+) -> None:
+    from preflab.app import create_app
+
+    settings = make_settings(f"sqlite:///{tmp_path / 'x.db'}", tmp_path, admin_token=token)
+    with pytest.raises(ConfigurationError, match="PREFLAB_ADMIN_TOKEN"):
+        create_app(settings)
+    dev = make_settings(f"sqlite:///{tmp_path / 'x.db'}", tmp_path, admin_token=token, dev=True)
+    with app_client(dev) as c:
+        assert c.get("/api/v1/health").status_code == 200
+
+
+def test_participants_are_found_by_token_hash(client) -> None:
+    from preflab.db.models import Participant
+
+    researcher = Researcher(client)
+    study = researcher.create_study(protocol_yaml())
+    (created,) = researcher.add_participants(study["id"], count=1)
+    with client.app.state.context.db.read() as s:
+        stored = s.scalar(select(Participant.token_hash).where(Participant.id == created["id"]))
+    assert stored == hashlib.sha256(created["token"].encode()).hexdigest()
+    near = created["token"][:-1] + ("x" if created["token"][-1] != "x" else "y")
+    assert client.get("/api/v1/session", headers={"X-Participant-Token": near}).status_code == 401
+
+
+def test_security_headers(client) -> None:
+    page = client.get("/p/token")
+    admin = client.get("/admin")
+    api = client.get("/api/v1/health")
+    for r in (page, admin, api):
+        assert r.headers["x-content-type-options"] == "nosniff"
+        assert r.headers["referrer-policy"] == "no-referrer"
+    assert "frame-ancestors 'self'" in page.headers["content-security-policy"]
+    assert page.headers["x-frame-options"] == "SAMEORIGIN"
+    assert "frame-ancestors 'none'" in admin.headers["content-security-policy"]
+    assert "script-src 'self'" in admin.headers["content-security-policy"]
+    assert admin.headers["x-frame-options"] == "DENY"
+    assert api.headers["cache-control"] == "no-store"
+    assert api.headers["content-security-policy"] == "default-src 'none'; frame-ancestors 'none'"
