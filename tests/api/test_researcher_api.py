@@ -391,3 +391,46 @@ def test_export_cli_writes_the_same_files(researcher: Researcher, client, tmp_pa
     assert (tmp_path / "rankings.csv").read_bytes().decode() == researcher.get(
         f"/api/v1/studies/{study['id']}/export/rankings.csv"
     ).text
+
+
+def test_simulated_participants_are_flagged_and_kept_apart(researcher: Researcher, client) -> None:
+    study = researcher.create_study("dennler2025-handover-gesture")
+    r = researcher.post(
+        f"/api/v1/studies/{study['id']}/participants",
+        json={"labels": ["pilot-1", "pilot-2", "pilot-3"], "simulated": True},
+    )
+    assert r.status_code == 201
+    pilots = r.json()
+    assert {p["simulated"] for p in pilots} == {True}
+    real = researcher.add_participants(study["id"], count=3)
+    assert {p["simulated"] for p in real} == {False}
+    # Counterbalancing counts each kind on its own: the real participants start at the
+    # first condition order as if no pilot had run.
+    assert [p["condition_index"] for p in pilots] == [0, 1, 2]
+    assert [p["condition_index"] for p in real] == [0, 1, 2]
+    # A label cannot switch kind.
+    r = researcher.post(f"/api/v1/studies/{study['id']}/participants", json={"labels": ["pilot-1"]})
+    assert r.status_code == 409 and "simulated participant" in r.json()["detail"]
+    again = researcher.post(
+        f"/api/v1/studies/{study['id']}/participants",
+        json={"labels": ["pilot-1"], "simulated": True},
+    ).json()
+    assert again == [pilots[0]]
+    rows = {row["label"]: row for row in researcher.export_rows(study["id"], "participants")}
+    assert rows["pilot-2"]["simulated"] == "true" and rows[real[0]["label"]]["simulated"] == "false"
+    start_participant(client, pilots[0]["token"]).complete()
+    for whose, n, n_sim in (("all", 6, 3), ("real", 3, 0), ("simulated", 3, 3)):
+        got = researcher.get(
+            f"/api/v1/studies/{study['id']}/summary", params={"participants": whose}
+        ).json()
+        assert (got["participants"], got["n_participants"], got["n_simulated"]) == (whose, n, n_sim)
+    real_only = researcher.get(
+        f"/api/v1/studies/{study['id']}/summary", params={"participants": "real"}
+    ).json()
+    assert all(a["n_trials_started"] == 0 for a in real_only["algorithms"])
+    bad = researcher.get(f"/api/v1/studies/{study['id']}/summary", params={"participants": "x"})
+    assert bad.status_code == 422
+    timeline = researcher.get(
+        f"/api/v1/studies/{study['id']}/participants/{pilots[0]['id']}/timeline"
+    ).json()
+    assert timeline["simulated"] is True

@@ -24,6 +24,7 @@ from sqlalchemy import (
     String,
     Text,
     UniqueConstraint,
+    false,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
@@ -116,6 +117,9 @@ class Participant(Base):
     # nothing about how close a guess was) and then compare in constant time.
     token: Mapped[str] = mapped_column(String(64), unique=True)
     token_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    # Created by a pilot or load test rather than a real person (kept apart in
+    # counterbalancing, flagged in every view and export).
+    simulated: Mapped[bool] = mapped_column(default=False, server_default=false())
     condition_index: Mapped[int | None]
     condition_key: Mapped[str] = mapped_column(Text)
     condition_order: Mapped[dict[str, Any]]

@@ -99,6 +99,7 @@ def _participant_rows(s: Session, study: Study, protocol: Protocol) -> Iterator[
         yield {
             "participant_id": p.id,
             "label": p.label,
+            "simulated": p.simulated,
             "number": p.number,
             "condition_index": p.condition_index,
             "condition_key": p.condition_key,
@@ -286,6 +287,11 @@ TABLES: tuple[Table, ...] = (
         (
             (_ID, "Participant id (integer; also in every other table)."),
             ("label", "The researcher's label for the participant (unique in the study)."),
+            (
+                "simulated",
+                "true for participants created by a pilot or load test (`preflab "
+                "pilot`), not by a real person; leave them out of analyses.",
+            ),
             ("number", "0-based creation order within the study."),
             (
                 "condition_index",

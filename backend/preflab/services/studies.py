@@ -11,7 +11,7 @@ from sqlalchemy.orm import Session
 
 from preflab.db.models import Participant, Study, Trial
 from preflab.db.types import utcnow
-from preflab.errors import InvalidInput, NotFound, PrefLabError, ProtocolError
+from preflab.errors import Conflict, InvalidInput, NotFound, PrefLabError, ProtocolError
 from preflab.protocols import (
     LoadedProtocol,
     Protocol,
@@ -212,6 +212,7 @@ def _participant_public(p: Participant, *, base_url: str) -> dict[str, Any]:
     return {
         "id": p.id,
         "label": p.label,
+        "simulated": p.simulated,
         "token": p.token,
         "url": participant_url(base_url, p.token),
         "condition_index": p.condition_index,
@@ -283,12 +284,15 @@ def create_participants(
     study_id: int,
     count: int | None = None,
     labels: Sequence[str] | None = None,
+    simulated: bool = False,
     base_url: str,
 ) -> list[dict[str, Any]]:
     """Create participants (or return existing ones with the same labels), in request order.
 
-    Each new participant gets the least-filled condition order at that moment;
-    creations for one study are serialised by a claim on the study row.
+    Each new participant gets the least-filled condition order at that moment,
+    counted among participants of its own kind: simulated participants (pilots,
+    load tests) never shift the balance of the real ones, nor the other way
+    round. Creations for one study are serialised by a claim on the study row.
     """
     wanted = _wanted_labels(count, labels)
     with ctx.db.write() as s:
@@ -308,16 +312,31 @@ def create_participants(
         }
         counts: dict[str, int] = {}
         for p in existing.values():
-            counts[p.condition_key] = counts.get(p.condition_key, 0) + 1
+            if p.simulated == simulated:
+                counts[p.condition_key] = counts.get(p.condition_key, 0) + 1
         number = max((p.number for p in existing.values()), default=-1) + 1
         result = []
         for label in wanted:
             if label is None:
                 label = _next_free_label(existing, number)
             elif label in existing:
+                if existing[label].simulated != simulated:
+                    kind = "a simulated" if existing[label].simulated else "a real"
+                    raise Conflict(
+                        f"label {label!r} belongs to {kind} participant of study {study_id}; "
+                        "real and simulated participants need labels of their own"
+                    )
                 result.append(existing[label])
                 continue
-            p = _new_participant(s, study, protocol, label=label, number=number, counts=counts)
+            p = _new_participant(
+                s,
+                study,
+                protocol,
+                label=label,
+                number=number,
+                counts=counts,
+                simulated=simulated,
+            )
             existing[label] = p
             counts[p.condition_key] = counts.get(p.condition_key, 0) + 1
             number += 1
@@ -355,7 +374,14 @@ def _next_free_label(existing: dict[str, Participant], number: int) -> str:
 
 
 def _new_participant(
-    s: Session, study: Study, protocol: Protocol, *, label: str, number: int, counts: dict[str, int]
+    s: Session,
+    study: Study,
+    protocol: Protocol,
+    *,
+    label: str,
+    number: int,
+    counts: dict[str, int],
+    simulated: bool,
 ) -> Participant:
     order = assign_condition(protocol, counts=counts, seed=study.seed, participant_number=number)
     token = secrets.token_urlsafe(24)  # 192 random bits
@@ -365,6 +391,7 @@ def _new_participant(
         label=label,
         token=token,
         token_hash=hash_token(token),
+        simulated=simulated,
         condition_index=order.index,
         condition_key=order.key,
         condition_order=order.to_json(),

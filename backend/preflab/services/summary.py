@@ -23,7 +23,7 @@ from preflab.db.models import (
     Study,
     Trial,
 )
-from preflab.errors import NotFound
+from preflab.errors import InvalidInput, NotFound
 from preflab.services.context import ServerContext
 from preflab.services.session import trial_label
 
@@ -56,17 +56,25 @@ def _per_participant(values: dict[tuple[int, str], list[float]]) -> dict[str, li
     return out
 
 
-def study_summary(*, ctx: ServerContext, study_id: int) -> dict[str, Any]:
+def study_summary(
+    *, ctx: ServerContext, study_id: int, participants: str = "all"
+) -> dict[str, Any]:
+    """``participants``: "all", "real" or "simulated" (whose data to summarise)."""
+    if participants not in ("all", "real", "simulated"):
+        raise InvalidInput(f"participants must be all, real or simulated, not {participants!r}")
     with ctx.db.read() as s:
         study = s.get(Study, study_id)
         if study is None:
             raise NotFound(f"no study with id {study_id}")
         protocol = ctx.protocol_of(study)
-        participants = list(s.scalars(select(Participant).where(Participant.study_id == study_id)))
+        query = select(Participant).where(Participant.study_id == study_id)
+        if participants != "all":
+            query = query.where(Participant.simulated == (participants == "simulated"))
+        people = list(s.scalars(query))
         trials = {
             t.id: t
             for t in s.scalars(
-                select(Trial).where(Trial.participant_id.in_([p.id for p in participants]))
+                select(Trial).where(Trial.participant_id.in_([p.id for p in people]))
             )
         }
         algorithms: list[str] = []
@@ -152,8 +160,10 @@ def study_summary(*, ctx: ServerContext, study_id: int) -> dict[str, Any]:
             )
         return {
             "study_id": study.id,
-            "n_participants": len(participants),
-            "n_completed": sum(1 for p in participants if p.completed_at is not None),
+            "participants": participants,
+            "n_participants": len(people),
+            "n_simulated": sum(1 for p in people if p.simulated),
+            "n_completed": sum(1 for p in people if p.completed_at is not None),
             "reward_definition": REWARD_DEFINITION,
             "block_rank_coding": "paper coding: 0 = lowest ranked ... n-1 = highest ranked",
             "algorithms": out_algorithms,
@@ -315,6 +325,7 @@ def participant_timeline(
         return {
             "participant_id": p.id,
             "label": p.label,
+            "simulated": p.simulated,
             "step": p.step,
             "condition_key": p.condition_key,
             "events": events,

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, Path
+from fastapi import APIRouter, Depends, Path, Query
 from fastapi.responses import Response
 
 from preflab.api.deps import BaseUrl, ContextDep, require_researcher
@@ -75,7 +75,12 @@ def create_participants(
     """Create participants (counterbalanced, least-filled condition first); a label that
     already exists returns that participant."""
     return studies.create_participants(
-        ctx=ctx, study_id=study_id, count=body.count, labels=body.labels, base_url=base
+        ctx=ctx,
+        study_id=study_id,
+        count=body.count,
+        labels=body.labels,
+        simulated=body.simulated,
+        base_url=base,
     )
 
 
@@ -94,10 +99,17 @@ def participant_timeline(
 
 
 @router.get("/studies/{study_id}/summary", response_model=StudySummary)
-def study_summary(study_id: StudyId, ctx: ContextDep) -> dict[str, Any]:
+def study_summary(
+    study_id: StudyId,
+    ctx: ContextDep,
+    participants: Annotated[
+        Literal["all", "real", "simulated"],
+        Query(description="whose data to summarise (simulated: pilots and load tests)"),
+    ] = "all",
+) -> dict[str, Any]:
     """Per algorithm: estimated reward of ranked queries by iteration, questionnaire
     constructs and end-of-block rank (paper coding), each as mean, standard error and n."""
-    return summary.study_summary(ctx=ctx, study_id=study_id)
+    return summary.study_summary(ctx=ctx, study_id=study_id, participants=participants)
 
 
 @router.get(

@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, StrictStr
 
 from preflab.api.schemas.common import Label, Name
 
@@ -63,6 +63,9 @@ class StudyPublic(_Out):
 
 class ParticipantsCreate(_In):
     count: StrictInt | None = Field(default=None, ge=1, le=1000)
+    simulated: StrictBool = Field(
+        default=False, description="created by a pilot or load test, not a real person"
+    )
     labels: list[Label] | None = Field(
         default=None,
         min_length=1,
@@ -74,6 +77,7 @@ class ParticipantsCreate(_In):
 class ParticipantPublic(_Out):
     id: int
     label: str
+    simulated: bool
     token: str
     url: str = Field(description="the participant's link")
     condition_index: int | None
@@ -152,7 +156,9 @@ class AlgorithmSummary(_Out):
 
 class StudySummary(_Out):
     study_id: int
+    participants: str = Field(description="whose data: all, real or simulated")
     n_participants: int
+    n_simulated: int
     n_completed: int
     reward_definition: str
     block_rank_coding: str
@@ -177,6 +183,7 @@ class TimelineEvent(_Out):
 class Timeline(_Out):
     participant_id: int
     label: str
+    simulated: bool
     step: str
     condition_key: str
     events: list[TimelineEvent]
