@@ -107,7 +107,7 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
         }
 
     mount_frontend(app, settings.frontend_dist)
-    app.add_middleware(BodySizeLimit)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(SecurityHeaders)
     return app
 

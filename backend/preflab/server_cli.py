@@ -99,6 +99,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     db = subparsers.add_parser("db", help="database schema")
     db_sub = db.add_subparsers(dest="db_command", metavar="ACTION", required=True)
     db_sub.add_parser("upgrade", help="apply pending migrations").set_defaults(handler=_db_upgrade)
+    backup = db_sub.add_parser(
+        "backup",
+        help="copy the database to OUT while the server runs (SQLite: online backup API; "
+        "PostgreSQL: pg_dump, custom format); never overwrites",
+    )
+    backup.add_argument("out", type=Path)
+    backup.set_defaults(handler=_db_backup)
     db_sub.add_parser("current", help="show the schema revision").set_defaults(handler=_db_current)
 
 
@@ -432,4 +439,14 @@ def _db_current(args: argparse.Namespace) -> int:
     finally:
         db.dispose()
     print(f"current: {current or 'none (empty database)'}; code needs: {head_revision()}")
+    return 0
+
+
+@_guard
+def _db_backup(args: argparse.Namespace) -> int:
+    from preflab.db.backup import backup_database
+
+    settings = _settings()
+    out = backup_database(settings.database_url, args.out)
+    print(f"backed up {_redacted(settings.database_url)} to {out}")
     return 0

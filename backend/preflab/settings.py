@@ -51,6 +51,9 @@ class Settings(BaseSettings):
     optimizer_cache_size: int = Field(
         default=64, ge=0, description="Live optimizer states kept in memory per process (0 = none)"
     )
+    max_body_bytes: int = Field(
+        default=1024 * 1024, ge=1024, description="Request body limit in bytes (413 above it)"
+    )
     submit_retries: int = Field(
         default=8, ge=1, description="Attempts for a participant write that races another process"
     )

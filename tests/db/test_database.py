@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from datetime import UTC, datetime, timedelta, timezone
+from pathlib import Path
 
 import pytest
 from alembic.autogenerate import compare_metadata
@@ -139,5 +140,38 @@ def test_state_parts_are_stored_uncompressed_on_postgresql(fresh_database_url: s
                 )
             ).scalar()
         assert storage == "e"  # EXTERNAL: out of line, not compressed
+    finally:
+        database.dispose()
+
+
+def test_backup_copies_a_live_database_and_never_overwrites(
+    fresh_database_url: str, tmp_path: Path
+) -> None:
+    import shutil
+
+    from preflab.db.backup import backup_database
+    from preflab.errors import InvalidInput
+
+    database = Database(fresh_database_url)
+    try:
+        ensure_schema(database.engine, fresh_database_url, auto_migrate=True)
+        with database.write() as s:
+            s.add(AdminToken(name="kept", token_hash="d" * 64, created_at=datetime.now(UTC)))
+        if database.dialect == "postgresql" and shutil.which("pg_dump") is None:
+            pytest.skip("pg_dump is not installed")
+        out = tmp_path / "backups" / ("copy.db" if database.dialect == "sqlite" else "copy.dump")
+        assert backup_database(fresh_database_url, out) == out
+        assert out.stat().st_size > 0
+        with pytest.raises(InvalidInput, match="exists"):
+            backup_database(fresh_database_url, out)
+        if database.dialect == "sqlite":
+            copy = Database(f"sqlite:///{out}")
+            try:
+                with copy.read() as s:
+                    assert s.scalars(select(AdminToken.name)).all() == ["kept"]
+                assert current_revision(copy.engine) == head_revision()
+            finally:
+                copy.dispose()
+            assert not list(out.parent.glob(".*partial"))
     finally:
         database.dispose()
