@@ -198,6 +198,9 @@ def _serve(args: argparse.Namespace) -> int:
         port=args.port,
         workers=args.workers,
         log_level=args.log_level,
+        # Longer than a client's think time between requests, so a kept-alive
+        # connection is not closed just as the participant's next request reuses it.
+        timeout_keep_alive=75,
     )
     return 0
 
