@@ -145,7 +145,22 @@ class PilotRun:
         return sum(len(p.acked) for p in self.records)
 
     def run(self) -> PilotResult:
-        return asyncio.run(self._main())
+        """Run in an event loop of its own thread, so callers may already have a loop running."""
+        outcome: list[PilotResult | BaseException] = []
+
+        def main() -> None:
+            try:
+                outcome.append(asyncio.run(self._main()))
+            except BaseException as exc:  # handed back to the caller's thread
+                outcome.append(exc)
+
+        thread = threading.Thread(target=main, name="preflab-pilot")
+        thread.start()
+        thread.join()
+        (result,) = outcome
+        if isinstance(result, BaseException):
+            raise result
+        return result
 
     # ---------------------------------------------------------------- set-up
 
