@@ -3,10 +3,10 @@
 Runs against a real ``preflab serve`` process on SQLite (one worker) and on
 PostgreSQL (two workers). Passing means: no request failed, every participant
 finished, and the export holds every acknowledged ranking exactly once, as
-sent, and nothing else. Clip rendering is off here: it would only add CPU
-load (it runs in its own processes, queued per query, and may lag); clips
-under load are measured by benchmarks/load.py --clips. How fast it was is
-measured by benchmarks/load.py, not asserted here (the machine is shared).
+sent, and nothing else. Clip rendering is off here: it runs in processes of
+its own, queued per query, and would only add CPU load to a test of the
+server's bookkeeping. How fast it was is measured by benchmarks/load.py, not
+asserted here (the machine is shared).
 """
 
 from __future__ import annotations
