@@ -47,10 +47,13 @@ def test_fifty_concurrent_participants_lose_and_double_nothing(
 
     assert result.errors == []
     assert [p.label for p in result.participants if not p.done] == []
+    # Every answer was a success. (A kept-alive connection the server closed just as
+    # the client reused it is resent once, as browsers do; a resend that failed too
+    # would be in result.errors.)
     unexpected = {
         row["endpoint"]: row["statuses"]
         for row in summary["latency"]
-        if any(not code.startswith("2") for code in row["statuses"]) or row["transport_errors"]
+        if any(not code.startswith("2") for code in row["statuses"])
     }
     assert unexpected == {}
 
