@@ -55,12 +55,20 @@ def test_no_operation_answers_5xx_or_breaks_its_schema(database_url: str, tmp_pa
         status_code_conformance,
     )
 
+    def refused(ctx: Any, response: Any, case: Any) -> bool | None:
+        # 413 (the body limit) refuses a request as surely as 422 does; schemathesis's
+        # own list of refusal statuses leaves it out.
+        if response.status_code == 413:
+            return True
+        result: bool | None = negative_data_rejection(ctx, response, case)
+        return result
+
     checks = [
         not_a_server_error,
         status_code_conformance,
         content_type_conformance,
         response_schema_conformance,
-        negative_data_rejection,  # a request that breaks the schema must get a 4xx
+        refused,  # a request that breaks the schema must get a 4xx
     ]
     with serve_in_thread(make_settings(database_url, tmp_path)) as base:
         token = _participant_mid_trial(base)
