@@ -5,11 +5,12 @@
 # gesturing happiness, sadness or anger), three trials per block, each pairing
 # one query algorithm with one task variant; algorithm names are never shown.
 #
-# Domains: the paper's JACO space is 4-D and its Blossom space 6-D. Until the
-# robot domain files `jaco-handover` and `blossom-gesture` are registered, the
-# blocks run on the built-in synthetic stand-ins of the same dimension
-# (`synthetic-d4`, `synthetic-d6`: seeded points in the unit ball, no clips);
-# change `domain:` below once the robot domains exist.
+# This file runs the study on the robot domains (with video clips): the JACO
+# handover space (4-D, as in the paper) and the Blossom gesture space (6-D).
+# Build them first with `preflab robots build --domain all` (they are written
+# to var/domains/, which the server registers on start; `make serve` builds
+# them when missing). The same study on the built-in synthetic stand-ins, for
+# machines without the robot files, is dennler2025-handover-gesture-synthetic.yaml.
 name: dennler2025-handover-gesture
 title: Teaching robots how you like them to move
 description: >-
@@ -85,7 +86,7 @@ blocks:
   - name: physical
     title: Handing over objects
     description: A robot arm hands you an object. Find the handover you like best.
-    domain: synthetic-d4       # stand-in for jaco-handover (4-D in the paper)
+    domain: jaco-handover      # built by `preflab robots build` into var/domains
     algorithms: [cmaes-ig, cmaes, infogain]
     variants:
       - name: marker
@@ -97,7 +98,7 @@ blocks:
   - name: social
     title: Expressive gestures
     description: A small robot shows how it feels through a gesture. Find the gesture that expresses it best for you.
-    domain: synthetic-d6       # stand-in for blossom-gesture (6-D in the paper)
+    domain: blossom-gesture    # built by `preflab robots build` into var/domains
     algorithms: [cmaes-ig, cmaes, infogain]
     variants:
       - name: happy

@@ -61,7 +61,7 @@ def test_quick_pilot_finish_early(client) -> None:
 @pytest.mark.slow
 def test_dennler2025_full_protocol(client) -> None:
     researcher = Researcher(client)
-    study = researcher.create_study("dennler2025-handover-gesture")
+    study = researcher.create_study("dennler2025-handover-gesture-synthetic")
     assert [b["domain"] for b in study["blocks"]] == ["synthetic-d4", "synthetic-d6"]
     (created,) = researcher.add_participants(study["id"], labels=["p-full"])
     p = start_participant(client, created["token"])

@@ -130,7 +130,7 @@ def test_same_label_returns_the_same_participant(researcher: Researcher) -> None
 
 
 def test_counterbalancing_is_balanced_over_twelve_participants(researcher: Researcher) -> None:
-    study = researcher.create_study("dennler2025-handover-gesture")
+    study = researcher.create_study("dennler2025-handover-gesture-synthetic")
     people = researcher.add_participants(study["id"], count=12)
     orders = [p["condition_order"]["blocks"] for p in people]
     assert len({p["condition_key"] for p in people}) == 12
@@ -211,7 +211,14 @@ def test_protocol_errors_name_the_field_and_create_nothing(researcher: Researche
 def test_protocol_list_reports_each_file(researcher: Researcher) -> None:
     files = {f["file"]: f for f in researcher.get("/api/v1/protocols").json()}
     assert files["quick-pilot.yaml"]["error"] is None
-    assert files["dennler2025-handover-gesture.yaml"]["name"] == "dennler2025-handover-gesture"
+    synthetic = files["dennler2025-handover-gesture-synthetic.yaml"]
+    assert synthetic["error"] is None
+    assert synthetic["name"] == "dennler2025-handover-gesture-synthetic"
+    # The robot study needs the robot domain files, which this server has not registered:
+    # the listing says which domain is missing instead of hiding the file.
+    robots = files["dennler2025-handover-gesture.yaml"]
+    assert robots["name"] is None
+    assert "unknown domain 'jaco-handover'" in robots["error"]
 
 
 def test_domains(researcher: Researcher) -> None:
@@ -394,7 +401,7 @@ def test_export_cli_writes_the_same_files(researcher: Researcher, client, tmp_pa
 
 
 def test_simulated_participants_are_flagged_and_kept_apart(researcher: Researcher, client) -> None:
-    study = researcher.create_study("dennler2025-handover-gesture")
+    study = researcher.create_study("dennler2025-handover-gesture-synthetic")
     r = researcher.post(
         f"/api/v1/studies/{study['id']}/participants",
         json={"labels": ["pilot-1", "pilot-2", "pilot-3"], "simulated": True},

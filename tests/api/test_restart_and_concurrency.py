@@ -215,7 +215,7 @@ def test_participant_creation_is_serialised_per_study(
     settings = make_settings(fresh_database_url, tmp_path)
     with app_client(settings) as a, app_client(settings) as b:
         researcher_a, researcher_b = Researcher(a), Researcher(b)
-        study = researcher_a.create_study("dennler2025-handover-gesture")
+        study = researcher_a.create_study("dennler2025-handover-gesture-synthetic")
         out: list = []
 
         def add(r: Researcher) -> None:

@@ -26,10 +26,17 @@ blocks:
 """
 
 
-def test_dennler2025_protocol_is_the_papers_study() -> None:
-    p = load_protocol_file(PROTOCOLS / "dennler2025-handover-gesture.yaml").protocol
+@pytest.mark.parametrize(
+    ("file", "domains"),
+    [
+        ("dennler2025-handover-gesture.yaml", ["jaco-handover", "blossom-gesture"]),
+        ("dennler2025-handover-gesture-synthetic.yaml", ["synthetic-d4", "synthetic-d6"]),
+    ],
+)
+def test_dennler2025_protocol_is_the_papers_study(file: str, domains: list[str]) -> None:
+    p = load_protocol_file(PROTOCOLS / file).protocol
     assert [b.name for b in p.blocks] == ["physical", "social"]
-    assert [b.domain for b in p.blocks] == ["synthetic-d4", "synthetic-d6"]
+    assert [b.domain for b in p.blocks] == domains
     for block, variants in zip(
         p.blocks, (["marker", "cup", "spoon"], ["happy", "sad", "angry"]), strict=True
     ):

@@ -59,7 +59,7 @@ def test_the_shipped_study_protocols_use_it() -> None:
     folder = Path(__file__).resolve().parents[2] / "study_protocols"
     for name in (
         "dennler2025-handover-gesture.yaml",
-        "dennler2025-handover-gesture-robots.yaml",
+        "dennler2025-handover-gesture-synthetic.yaml",
         "quick-pilot.yaml",
     ):
         optimizer: Optimizer = load_protocol_file(folder / name).protocol.optimizer

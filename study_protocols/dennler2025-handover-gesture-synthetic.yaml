@@ -5,12 +5,12 @@
 # gesturing happiness, sadness or anger), three trials per block, each pairing
 # one query algorithm with one task variant; algorithm names are never shown.
 #
-# This file runs the study on the robot domains (with video clips): the JACO
-# handover space (4-D, as in the paper) and the Blossom gesture space (6-D).
-# Build them first with `preflab robots build` (they are written to
-# var/domains/, which the server registers on start). The same study on the
-# built-in synthetic stand-ins is dennler2025-handover-gesture.yaml.
-name: dennler2025-handover-gesture-robots
+# Domains: the paper's JACO space is 4-D and its Blossom space 6-D. This file
+# runs the blocks on the built-in synthetic stand-ins of the same dimension
+# (`synthetic-d4`, `synthetic-d6`: seeded points in the unit ball, no clips),
+# for machines without the robot domain files; the study on the robots
+# themselves is dennler2025-handover-gesture.yaml.
+name: dennler2025-handover-gesture-synthetic
 title: Teaching robots how you like them to move
 description: >-
   Replication of the CMA-ES-IG user study (Dennler et al.): 2 blocks
@@ -85,7 +85,7 @@ blocks:
   - name: physical
     title: Handing over objects
     description: A robot arm hands you an object. Find the handover you like best.
-    domain: jaco-handover      # built by `preflab robots build` into var/domains
+    domain: synthetic-d4       # stand-in for jaco-handover (4-D in the paper)
     algorithms: [cmaes-ig, cmaes, infogain]
     variants:
       - name: marker
@@ -97,7 +97,7 @@ blocks:
   - name: social
     title: Expressive gestures
     description: A small robot shows how it feels through a gesture. Find the gesture that expresses it best for you.
-    domain: blossom-gesture    # built by `preflab robots build` into var/domains
+    domain: synthetic-d6       # stand-in for blossom-gesture (6-D in the paper)
     algorithms: [cmaes-ig, cmaes, infogain]
     variants:
       - name: happy

@@ -1,0 +1,70 @@
+"""The paper's study on the real robot domains: registered, shown with clips.
+
+Small builds of both robot domains (the same code path as the full build) go
+into the server's domain folder; the server registers them on start, a
+participant of ``dennler2025-handover-gesture`` is shown candidates whose
+clips are rendered by the robots' clip service and served with ranges.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+from factories import Researcher, app_client, make_settings, sqlite_url, start_participant
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def robot_domains(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from preflab_robots.build import build_domain
+
+    folder = tmp_path_factory.mktemp("robot-domains")
+    build_domain("jaco-handover", seed=3, out_dir=folder, n=24)
+    build_domain("blossom-gesture", seed=3, out_dir=folder, n=40)
+    return folder
+
+
+def test_the_papers_study_runs_on_the_robot_domains_with_clips(
+    robot_domains: Path, tmp_path: Path
+) -> None:
+    settings = make_settings(
+        sqlite_url(tmp_path / "preflab.db"),
+        tmp_path,
+        domains_dir=robot_domains,
+        clips_enabled=True,
+        clip_cache_dir=tmp_path / "clips",
+    )
+    with app_client(settings) as client:
+        researcher = Researcher(client)
+        listed = {d["name"] for d in researcher.get("/api/v1/domains").json()}
+        assert {"jaco-handover", "blossom-gesture"} <= listed
+
+        study = researcher.create_study("dennler2025-handover-gesture")
+        (created,) = researcher.add_participants(study["id"], count=1)
+        p = start_participant(client, created["token"])
+        p.consent()
+        doc = p.instructions_done()
+        assert doc["step"] == "ranking"
+        trial = doc["trial"]
+        assert trial["domain"] in {"jaco-handover", "blossom-gesture"}
+        candidates = doc["query"]["candidates"]
+        assert len(candidates) == 3
+        for c in candidates:
+            assert c["clip_url"] is not None
+            match = re.fullmatch(r"/clips/([\w-]+)/(\w+)/(\d+)\.mp4", c["clip_url"])
+            assert match is not None, c["clip_url"]
+            assert match.group(1) == trial["domain"]
+            assert match.group(2) == trial["variant"]
+            assert int(match.group(3)) == c["trajectory_id"]
+
+        clip = client.get(candidates[0]["clip_url"], headers={"Range": "bytes=0-1023"})
+        assert clip.status_code == 206
+        assert clip.headers["content-type"] == "video/mp4"
+        assert len(clip.content) == 1024
+        assert clip.content[4:8] == b"ftyp"  # an MP4 file, not an error page
+
+        p.rank()
+        assert p.doc["trial"]["iteration"] == trial["iteration"] + 1
