@@ -11,7 +11,7 @@ APT_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri ffmpeg
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: help serve simulate test lint typecheck pytest frontend-test setup python-env system-packages frontend clean
+.PHONY: help serve simulate test lint typecheck pytest frontend-test setup python-env system-packages frontend robot-domains clean
 
 help:
 	@echo "make serve     start the study server (SQLite, demo study) and print its links"
@@ -54,9 +54,17 @@ frontend:
 
 setup: python-env system-packages frontend
 
+# The robot domains (JACO handover, Blossom gesture) are built, not shipped:
+# deterministic from the seed, about a minute on two cores.
+ROBOT_DOMAINS := var/domains/jaco-handover.npz var/domains/blossom-gesture.npz
+$(ROBOT_DOMAINS) &: | python-env system-packages
+	$(BIN)/preflab robots build --domain all --seed 0 --out var/domains
+
+robot-domains: $(ROBOT_DOMAINS)
+
 # --- the two quick-start commands ---------------------------------------
 
-serve: setup
+serve: setup robot-domains
 	$(BIN)/preflab serve --dev --demo
 
 test: setup
