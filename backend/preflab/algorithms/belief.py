@@ -38,6 +38,14 @@ def sample_unit_ball(rng: np.random.Generator, n: int, dim: int) -> FloatArray:
     return directions * radii[:, None]
 
 
+def systematic_resample(weights: FloatArray, m: int, rng: np.random.Generator) -> IntArray:
+    """m indices drawn in proportion to ``weights``: one uniform draw, m evenly spaced pointers."""
+    positions = (rng.random() + np.arange(m)) / m
+    cumulative = np.cumsum(weights)
+    cumulative[-1] = 1.0
+    return np.asarray(np.searchsorted(cumulative, positions), dtype=np.intp)
+
+
 def _log_normalise(log_w: FloatArray) -> FloatArray:
     top = np.max(log_w)
     return np.asarray(log_w - (top + np.log(np.sum(np.exp(log_w - top)))), dtype=np.float64)
@@ -112,11 +120,7 @@ class ParticleBelief:
         mean = weights @ self.particles
         centred = self.particles - mean
         cov = (centred * weights[:, None]).T @ centred
-        # Systematic resampling: one uniform draw, n evenly spaced pointers.
-        positions = (self.rng.random() + np.arange(self.n_particles)) / self.n_particles
-        cumulative = np.cumsum(weights)
-        cumulative[-1] = 1.0
-        idx = np.searchsorted(cumulative, positions)
+        idx = systematic_resample(weights, self.n_particles, self.rng)
         particles = self.particles[idx]
         log_lik = self.log_likelihood[idx]
         # Random-walk proposals shaped like the posterior, at the classic 2.38/sqrt(d)

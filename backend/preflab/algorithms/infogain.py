@@ -25,7 +25,7 @@ import numpy as np
 
 from ._validation import FloatArray
 from .base import QueryGenerator
-from .belief import ParticleBelief
+from .belief import ParticleBelief, systematic_resample
 from .likelihood import OutcomeSet, grad_rewards, outcome_log_probs, outcome_set
 
 Objective = Literal["paper", "mutual-information"]
@@ -136,10 +136,7 @@ class InfogainGenerator(QueryGenerator):
         if self.max_particles is None or belief.n_particles <= self.max_particles:
             return belief.particles, weights
         m = self.max_particles
-        positions = (self.rng.random() + np.arange(m)) / m
-        cumulative = np.cumsum(weights)
-        cumulative[-1] = 1.0
-        idx = np.searchsorted(cumulative, positions)
+        idx = systematic_resample(weights, m, self.rng)
         return belief.particles[idx], np.full(m, 1.0 / m)
 
     def ask(self, belief: ParticleBelief | None = None) -> FloatArray:
