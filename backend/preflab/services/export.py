@@ -210,7 +210,8 @@ def _event_rows(model: Any, fields: tuple[str, ...]) -> Callable[..., Iterator[d
         trials = _trials(s, study)
         order = {tid: i for i, tid in enumerate(trials)}
         events = list(s.scalars(select(model).where(model.trial_id.in_(list(trials)))))
-        events.sort(key=lambda e: (order[e.trial_id], e.created_at, e.id))
+        # Insertion order (the id), not the wall clock, which can step backwards.
+        events.sort(key=lambda e: (order[e.trial_id], e.id))
         for e in events:
             yield {f: getattr(e, f) for f in fields}
 
