@@ -80,6 +80,7 @@ def test_study_overlay_reads_recorded_queries(domains_dir: Path, tmp_path: Path)
     """A real SQLite database written through preflab.db, read back by the overlay."""
     from preflab.db.engine import Database
     from preflab.db.models import Base, Candidate, Participant, Query, Ranking, Study, Trial
+    from preflab.services.auth import hash_token
 
     url = f"sqlite:///{tmp_path / 'study.db'}"
     db = Database(url)
@@ -101,6 +102,7 @@ def test_study_overlay_reads_recorded_queries(domains_dir: Path, tmp_path: Path)
             number=0,
             label="P1",
             token="t" * 32,
+            token_hash=hash_token("t" * 32),
             condition_key="",
             condition_order={},
         )
