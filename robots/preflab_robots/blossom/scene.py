@@ -28,6 +28,7 @@ from preflab_robots.blossom import kinematics as kin
 from preflab_robots.gl import headless_mujoco
 from preflab_robots.jaco.scene import CameraView
 from preflab_robots.meshes import add_shape
+from preflab_robots.visual import set_visual
 
 VARIANTS: tuple[str, ...] = ("happy", "sad", "angry")
 EMOTION_COLOURS: dict[str, tuple[float, float, float]] = {
@@ -61,16 +62,7 @@ def build_spec(variant: str, *, quality: str = "default") -> Any:
         )
     spec = mujoco.MjSpec()
     spec.modelname = f"blossom_gesture_{variant}"
-    q = spec.visual.quality
-    if quality == "high":
-        q.offsamples, q.shadowsize, q.numslices, q.numstacks = 4, 2048, 28, 16
-    else:
-        q.offsamples, q.shadowsize, q.numslices, q.numstacks = 0, 0, 12, 6
-    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
-    spec.visual.headlight.diffuse = [0.35, 0.35, 0.35]
-    spec.visual.headlight.specular = [0.02, 0.02, 0.02]
-    spec.visual.global_.offwidth = 640
-    spec.visual.global_.offheight = 480
+    set_visual(spec, quality, slices=12, stacks=6, ambient=0.35, specular=0.02)
     world = spec.worldbody
     world.add_light(
         name="key",

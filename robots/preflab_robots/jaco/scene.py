@@ -20,6 +20,7 @@ import numpy as np
 from preflab_robots.assets import kinova_dir
 from preflab_robots.gl import headless_mujoco
 from preflab_robots.meshes import StaticBatch, add_shape
+from preflab_robots.visual import set_visual
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import mujoco
@@ -423,7 +424,15 @@ def build_spec(variant: str, *, quality: str = "default") -> mujoco.MjSpec:
     folder = kinova_dir()
     spec = mujoco.MjSpec()
     spec.modelname = f"jaco_handover_{variant}"
-    _set_visual(spec, quality)
+    set_visual(
+        spec,
+        quality,
+        slices=14,
+        stacks=7,
+        ambient=0.32,
+        specular=0.05,
+        haze=(0.95, 0.95, 0.96, 1),
+    )
     spec.worldbody.add_light(
         name="key",
         pos=[0.4, -1.6, 2.6],
@@ -475,22 +484,6 @@ def _rings_as_meshes(arm: Any) -> None:
         )
         geom.type = mujoco.mjtGeom.mjGEOM_MESH
         geom.meshname = mesh_name
-
-
-def _set_visual(spec: Any, quality: str) -> None:
-    q = spec.visual.quality
-    if quality == "high":
-        q.offsamples, q.shadowsize, q.numslices, q.numstacks = 4, 2048, 28, 16
-    else:
-        # llvmpipe renders on the CPU: multisampling and shadow maps cost 10-30x,
-        # and primitive tessellation dominates the time of a cylinder-rich scene.
-        q.offsamples, q.shadowsize, q.numslices, q.numstacks = 0, 0, 14, 7
-    spec.visual.headlight.ambient = [0.32, 0.32, 0.32]
-    spec.visual.headlight.diffuse = [0.35, 0.35, 0.35]
-    spec.visual.headlight.specular = [0.05, 0.05, 0.05]
-    spec.visual.global_.offwidth = 640
-    spec.visual.global_.offheight = 480
-    spec.visual.rgba.haze = [0.95, 0.95, 0.96, 1]
 
 
 @dataclass
