@@ -116,3 +116,23 @@ def test_constructor_rejects_bad_parameters():
         ParticleBelief(dim=2, ess_threshold=1.5)
     with pytest.raises(ValueError, match="not a ParticleBelief"):
         ParticleBelief.from_state_dict({"kind": "x", "dim": 2, "n_particles": 10})
+
+
+def test_history_likelihood_scores_every_past_ranking_whatever_the_query_sizes():
+    # The Metropolis-Hastings moves score all past rankings at once, grouped by
+    # query size; that must equal the sum of each ranking's own likelihood.
+    rng = np.random.default_rng(11)
+    belief = ParticleBelief(dim=4, n_particles=300, rationality=7.0, seed=2, ess_threshold=0.0)
+    for k in (3, 2, 4, 3, 5, 2):
+        q = rng.uniform(-1, 1, (k, 4))
+        belief.update(q, list(rng.permutation(k)))
+    omegas = rng.uniform(-0.5, 0.5, (50, 4))
+    expected = np.zeros(50)
+    for q, r in zip(belief.queries, belief.rankings, strict=True):
+        expected += plackett_luce_log_likelihood(q, r, omegas, 7.0)
+    np.testing.assert_allclose(belief._history_log_likelihood(omegas), expected, rtol=1e-12)
+    # ... and the cached grouping follows the history as it grows.
+    q = rng.uniform(-1, 1, (3, 4))
+    belief.update(q, [2, 0, 1])
+    expected += plackett_luce_log_likelihood(q, np.array([2, 0, 1]), omegas, 7.0)
+    np.testing.assert_allclose(belief._history_log_likelihood(omegas), expected, rtol=1e-12)

@@ -13,6 +13,7 @@ from preflab.algorithms.likelihood import (
     full_rankings,
     outcome_log_probs,
     plackett_luce_log_likelihood,
+    ranked_log_likelihood,
     top_choice,
 )
 
@@ -64,6 +65,35 @@ def test_huge_reward_gaps_stay_finite_and_exact():
     assert np.all(np.isfinite(log_p))
     best = full_rankings(4).orderings.index((0, 1, 2, 3))
     assert log_p[0, best] == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("order", [(0, 1, 2, 3), (3, 2, 1, 0), (2, 0, 3, 1)])
+def test_ranked_likelihood_is_exact_for_huge_reward_gaps_in_any_order(order):
+    # Gaps of 800 underflow exp(); the log-probability must still be exact.
+    rewards = np.array([0.0, -800.0, -1600.0, -2400.0])
+    ll = ranked_log_likelihood([np.array([rewards[i]]) for i in order])
+    expected = 0.0
+    remaining = list(range(4))
+    for item in order:
+        top = max(rewards[j] for j in remaining)
+        lse = top + math.log(sum(math.exp(rewards[j] - top) for j in remaining))
+        expected += rewards[item] - lse
+        remaining.remove(item)
+    assert np.isfinite(ll[0])
+    assert ll[0] == pytest.approx(expected, rel=1e-12, abs=1e-12)
+
+
+def test_ranked_likelihood_keeps_the_shape_of_its_columns():
+    rng = np.random.default_rng(3)
+    cols = [rng.normal(size=(5, 7)) for _ in range(3)]
+    ll = ranked_log_likelihood(cols)
+    assert ll.shape == (5, 7)
+    for a in range(5):
+        for b in range(7):
+            p = brute_force_probability([c[a, b] for c in cols], (0, 1, 2))
+            assert math.exp(ll[a, b]) == pytest.approx(p, rel=1e-12)
+    with pytest.raises(ValueError, match="at least 2"):
+        ranked_log_likelihood(cols[:1])
 
 
 @pytest.mark.parametrize("objective", ["paper", "mutual-information"])

@@ -27,7 +27,7 @@ from ._validation import (
     check_query,
     check_ranking,
 )
-from .likelihood import ranking_log_likelihood
+from .likelihood import ranked_log_likelihood, ranking_log_likelihood
 
 
 def sample_unit_ball(rng: np.random.Generator, n: int, dim: int) -> FloatArray:
@@ -94,6 +94,7 @@ class ParticleBelief:
         self.queries: list[FloatArray] = []
         self.rankings: list[IntArray] = []
         self.n_resamples = 0
+        self._ranked_cache: tuple[tuple[int, float], list[list[FloatArray]]] | None = None
 
     # ----------------------------------------------------------------- update
     def update(self, query: ArrayLike, ranking: ArrayLike) -> None:
@@ -111,9 +112,30 @@ class ParticleBelief:
     def _history_log_likelihood(self, omegas: FloatArray) -> FloatArray:
         """Total log-likelihood of all past rankings for each row of ``omegas``."""
         total = np.zeros(omegas.shape[0])
-        for q, r in zip(self.queries, self.rankings, strict=True):
-            total += ranking_log_likelihood(self.rationality * (omegas @ q.T), r)
+        for ranked in self._ranked_history():
+            # (n, T) rewards of the i-th ranked item of each of T queries, per rank i.
+            total += ranked_log_likelihood([omegas @ items for items in ranked]).sum(axis=1)
         return total
+
+    def _ranked_history(self) -> list[list[FloatArray]]:
+        """Past queries' items in rank order, stacked per query size K, times the rationality.
+
+        One group per K holds K matrices of shape (d, T_K): column t of matrix i
+        is the item ranked i-th in the group's query t. A Metropolis-Hastings
+        move then scores all past rankings with K matrix products instead of a
+        loop over queries. Rebuilt only when the history grows.
+        """
+        key = (len(self.queries), self.rationality)
+        if self._ranked_cache is None or self._ranked_cache[0] != key:
+            by_size: dict[int, list[FloatArray]] = {}
+            for q, r in zip(self.queries, self.rankings, strict=True):
+                by_size.setdefault(q.shape[0], []).append(q[r])
+            groups = []
+            for size, ordered in sorted(by_size.items()):
+                stacked = self.rationality * np.stack(ordered)  # (T, K, d)
+                groups.append([np.ascontiguousarray(stacked[:, i, :].T) for i in range(size)])
+            self._ranked_cache = (key, groups)
+        return self._ranked_cache[1]
 
     def _resample_move(self) -> None:
         weights = self.weights()
@@ -206,6 +228,7 @@ class ParticleBelief:
         self.log_likelihood = unpack_array(state["log_likelihood"]).astype(np.float64)
         self.queries = [np.asarray(q, dtype=np.float64) for q in state["queries"]]
         self.rankings = [np.asarray(r, dtype=np.intp) for r in state["rankings"]]
+        self._ranked_cache = None
 
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> ParticleBelief:

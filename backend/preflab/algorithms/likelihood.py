@@ -11,6 +11,7 @@ Everything here is vectorised over many reward vectors (particles) at once.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -26,10 +27,33 @@ def ranking_log_likelihood(rewards: FloatArray, ranking: IntArray) -> FloatArray
     ``rewards`` has shape (..., K) (already multiplied by the rationality),
     ``ranking`` lists item indices, most preferred first.
     """
-    ordered = rewards[..., ranking]
-    # log-sum-exp over each remaining set {p_i, ..., p_K}: a reversed cumulative logaddexp.
-    remaining = np.logaddexp.accumulate(ordered[..., ::-1], axis=-1)[..., ::-1]
-    return np.asarray(np.sum(ordered - remaining, axis=-1), dtype=np.float64)
+    return ranked_log_likelihood([rewards[..., int(j)] for j in ranking])
+
+
+def ranked_log_likelihood(ranked: Sequence[FloatArray]) -> FloatArray:
+    """Log Plackett-Luce probability of a ranking, given its items' rewards in rank order.
+
+    ``ranked[i]`` holds the reward of the item ranked i-th (most preferred
+    first), as arrays of one shape (e.g. particles x queries); the result has
+    that shape. It is the sum over choices, each against the items still
+    remaining,
+
+        sum_i  ranked[i] - LSE_{j >= i} ranked[j],
+
+    with the log-sum-exp grown one item at a time from the least preferred up
+    (stable for any reward gap). Whole-array operations throughout: numpy runs
+    them far faster than a reduction over a short last axis of length K, or
+    than its own ``logaddexp``. The last choice has probability 1 and adds nothing.
+    """
+    if len(ranked) < 2:
+        raise ValueError(f"a ranking needs at least 2 items, got {len(ranked)}")
+    lse = ranked[-1]
+    total = np.zeros(np.shape(lse))
+    for r in reversed(ranked[:-1]):
+        # log(e^a + e^b) = max(a, b) + log1p(e^-|a - b|)
+        lse = np.maximum(lse, r) + np.log1p(np.exp(-np.abs(lse - r)))
+        total += r - lse
+    return total
 
 
 def plackett_luce_log_likelihood(
