@@ -24,6 +24,7 @@ runs in its own processes.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import sys
 import tempfile
@@ -89,6 +90,7 @@ def one_run(args: argparse.Namespace, kind: str, n: int, domains: Path, workdir:
     from preflab.pilot.local import LocalServer
 
     workers = args.sqlite_workers if kind == "sqlite" else args.postgres_workers
+    load_before = os.getloadavg()[0]
     with database(kind, workdir, f"{kind}-{n}") as url:
         server = LocalServer(
             database_url=url,
@@ -155,6 +157,10 @@ def one_run(args: argparse.Namespace, kind: str, n: int, domains: Path, workdir:
         "wall_s": wall,
         "exactly_once": summary["data_check"]["ok"]
         and summary["data_check"]["acknowledged"] == n * args.iterations,
+        # The machine's 1-minute load average before and after the run: the
+        # figures are only comparable between runs on an equally quiet machine.
+        "load": f"{load_before:.1f} / {os.getloadavg()[0]:.1f}",
+        "endpoints": table,
     }
 
 
@@ -163,13 +169,33 @@ COLUMNS = [
     ("rankings", "{}"), ("requests", "{}"), ("errors", "{}"), ("p50", "{:.1f}"),
     ("p95", "{:.1f}"), ("p99", "{:.1f}"), ("max", "{:.1f}"), ("other_p95", "{:.1f}"),
     ("rankings_per_s", "{:.1f}"), ("requests_per_s", "{:.1f}"), ("wall_s", "{:.0f}"),
-    ("exactly_once", "{}"),
+    ("exactly_once", "{}"), ("load", "{}"),
 ]  # fmt: skip
 HEADERS = [
     "database", "workers", "participants", "think ms", "rankings", "requests", "errors",
     "ranking p50 ms", "ranking p95 ms", "ranking p99 ms", "ranking max ms",
     "other requests p95 ms", "rankings/s", "requests/s", "wall s", "every ranking once",
+    "load avg before / after",
 ]  # fmt: skip
+
+
+def endpoint_table(rows: list[dict]) -> list[str]:
+    """p50 / p95 per endpoint and run, to see which request is slow when one is."""
+    endpoints: list[str] = []
+    for r in rows:
+        endpoints += [name for name in r["endpoints"] if name not in endpoints]
+    runs = [f"{r['database']} {r['participants']}" for r in rows]
+    lines = [
+        "| endpoint (p50 / p95 ms) | " + " | ".join(runs) + " |",
+        "|" + "---|" * (len(runs) + 1),
+    ]
+    for name in endpoints:
+        cells = []
+        for r in rows:
+            row = r["endpoints"].get(name)
+            cells.append(f"{row['p50_ms']:.1f} / {row['p95_ms']:.1f}" if row else "")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def main() -> int:
@@ -209,6 +235,7 @@ def main() -> int:
     ]
     for r in rows:
         lines.append("| " + " | ".join(fmt.format(r[key]) for key, fmt in COLUMNS) + " |")
+    lines += ["", *endpoint_table(rows)]
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -70,6 +71,15 @@ class Database:
         self._write = sessionmaker(
             self.engine.execution_options(**{_WRITE: True}), expire_on_commit=False
         )
+        # SQLite has one writer at a time, and a connection that finds the write
+        # lock taken polls for it, sleeping up to 100 ms between tries. Queueing
+        # this process's writers on a lock of its own instead hands the database
+        # over as soon as the previous writer commits (at 50 concurrent
+        # participants this was most of the ranking round trip's tail). Other
+        # processes on the same file still meet the busy timeout.
+        self._write_lock: threading.RLock | None = (
+            threading.RLock() if self.dialect == "sqlite" else None
+        )
 
     @contextmanager
     def read(self) -> Iterator[Session]:
@@ -84,7 +94,11 @@ class Database:
     @contextmanager
     def write(self) -> Iterator[Session]:
         """A transaction committed when the block ends without an exception."""
-        with self._write() as session, session.begin():
+        with (
+            self._write_lock or nullcontext(),
+            self._write() as session,
+            session.begin(),
+        ):
             yield session
 
     def dispose(self) -> None:
