@@ -113,5 +113,13 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
 
 
 def create_app_from_env() -> FastAPI:
-    """Factory for ``uvicorn --factory`` (and ``preflab serve``): settings from PREFLAB_* vars."""
+    """Factory for ``uvicorn --factory`` (and ``preflab serve``): settings from PREFLAB_* vars.
+
+    It runs in every server process, including the worker processes uvicorn
+    spawns for ``--workers N``, which start afresh and so need the process
+    tuning (single-threaded BLAS, allocator) applied here and not only in the CLI.
+    """
+    from preflab._runtime import tune_process
+
+    tune_process()
     return create_app(Settings())
