@@ -33,7 +33,7 @@ from datetime import datetime
 from typing import Any
 
 import numpy as np
-from sqlalchemy import delete, insert, select, update
+from sqlalchemy import bindparam, delete, insert, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -716,19 +716,43 @@ def _write_parts(
     old: Mapping[str, bytes],
     now: datetime,
 ) -> None:
-    """Store the parts that changed (byte comparison); drop parts that no longer exist."""
+    """Store the parts that changed (byte comparison); drop parts that no longer exist.
+
+    The changed parts go in one statement each for updates and inserts (an
+    executemany, which psycopg pipelines): a ranking changes several parts,
+    and on PostgreSQL each extra round trip was a measurable share of the write.
+    """
     part = OptimizerStatePart
     connection = s.connection()
+    updates: list[dict[str, Any]] = []
+    inserts: list[dict[str, Any]] = []
     for name, data in parts.items():
         if old.get(name) == data:
             continue
-        values = {"digest": checksum(data), "data": data, "updated_at": now}
-        if name in old:
-            connection.execute(
-                update(part).where(part.trial_id == trial_id, part.name == name).values(**values)
-            )
-        else:
-            connection.execute(insert(part).values(trial_id=trial_id, name=name, **values))
+        values = {"part_name": name, "digest": checksum(data), "data": data, "updated_at": now}
+        (updates if name in old else inserts).append(values)
+    if updates:
+        connection.execute(
+            update(part)
+            .where(part.trial_id == trial_id, part.name == bindparam("part_name"))
+            .values(
+                digest=bindparam("digest"),
+                data=bindparam("data"),
+                updated_at=bindparam("updated_at"),
+            ),
+            updates,
+        )
+    if inserts:
+        connection.execute(
+            insert(part).values(
+                trial_id=trial_id,
+                name=bindparam("part_name"),
+                digest=bindparam("digest"),
+                data=bindparam("data"),
+                updated_at=bindparam("updated_at"),
+            ),
+            inserts,
+        )
     gone = [name for name in old if name not in parts]
     if gone:
         connection.execute(delete(part).where(part.trial_id == trial_id, part.name.in_(gone)))
