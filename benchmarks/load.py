@@ -1,17 +1,23 @@
 """Load: simulated participants doing whole sessions at once, over HTTP, SQLite and PostgreSQL.
 
 For each database and each participant count, starts ``preflab serve`` on a
-fresh database, creates a study of one CMA-ES-IG trial of 10 rankings (k = 3,
-10,000 belief particles) on the Blossom gesture domain, and runs
-``preflab pilot`` with every participant at once: each plays the candidates,
-picks favorites, looks at the predicted best and ranks, pausing before each
-action like a person (``--think-ms``, mean of an exponential pause; 0 submits
-as fast as the server answers). Prints one markdown row per run: the ranking
-round trip (ranking -> next query) p50/p95/p99, the other requests' p95, the
-throughput, errors, and whether the export holds every acknowledged ranking
-exactly once.
+fresh database, creates a study of one CMA-ES-IG trial of 10 rankings on the
+Blossom gesture domain, with the optimizer settings of the shipped study
+protocol (k = 3, 10,000 belief particles, its belief setting; ``--belief
+resample-move`` for the core's default), and runs ``preflab pilot`` with
+every participant at once: each plays the candidates, picks favorites, looks
+at the predicted best and ranks, pausing before each action like a person
+(``--think-ms``, mean of an exponential pause, default 1 s; a real participant
+watches three 5-9 s clips per ranking, so this is several times a real
+study's pace; 0 submits as fast as the server answers). Prints one markdown
+row per run: the ranking round trip (ranking -> next query) p50/p95/p99, how
+much of it the server itself spent (its Server-Timing header), the other
+requests' p95, the throughput, errors, whether the export holds every
+acknowledged ranking exactly once, and the machine's load average; then p50 /
+p95 per endpoint, with the ranking's server phases (read, optimizer, write).
 
     .venv/bin/python benchmarks/load.py                            # 50 and 200, both databases
+    .venv/bin/python benchmarks/load.py --participants 50 --belief resample-move
     .venv/bin/python benchmarks/load.py --participants 50 --databases sqlite --think-ms 0
     .venv/bin/python benchmarks/load.py --out benchmarks/results/load.md
 
@@ -24,6 +30,7 @@ runs in its own processes.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import sys
@@ -45,7 +52,7 @@ name: load-benchmark
 title: Load benchmark
 consent: {{title: Consent, text: Simulated participants.}}
 instructions: {{title: Instructions, text: Simulated participants.}}
-optimizer: {{k: 3, n_particles: {n_particles}, rationality: 10.0}}
+optimizer: {optimizer}
 trials: {{min_iterations: {iterations}, max_iterations: {iterations}}}
 blocks:
   - name: social
@@ -54,6 +61,31 @@ blocks:
     algorithms: [{algorithm}]
     variants: [happy]
 """
+
+
+STUDY_PROTOCOL = ROOT / "study_protocols" / "dennler2025-handover-gesture.yaml"
+
+
+def optimizer_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The shipped study protocol's optimizer block, so the benchmark runs what a study runs.
+
+    ``--belief resample-move`` drops its belief setting for the numerical
+    core's default (resample and move when the effective sample size halves).
+    """
+    import yaml
+
+    settings = dict(yaml.safe_load(STUDY_PROTOCOL.read_text(encoding="utf-8"))["optimizer"])
+    settings["n_particles"] = args.n_particles
+    if args.belief == "resample-move":
+        settings.pop("ess_threshold", None)
+        settings.pop("mh_steps", None)
+    return settings
+
+
+def belief_label(settings: dict[str, Any]) -> str:
+    if settings.get("ess_threshold") == 0:
+        return "importance weights (the study protocol's)"
+    return "resample-move (the core's default)"
 
 
 def domains_dir(workdir: Path) -> tuple[Path, str]:
@@ -105,7 +137,7 @@ def one_run(args: argparse.Namespace, kind: str, n: int, domains: Path, workdir:
                 f"{server.url}/api/v1/studies",
                 json={
                     "protocol": PROTOCOL.format(
-                        n_particles=args.n_particles,
+                        optimizer=json.dumps(optimizer_settings(args)),
                         iterations=args.iterations,
                         algorithm=args.algorithm,
                     )
@@ -141,6 +173,7 @@ def one_run(args: argparse.Namespace, kind: str, n: int, domains: Path, workdir:
     requests = sum(row["n"] for row in summary["latency"])
     return {
         "database": kind,
+        "belief": belief_label(optimizer_settings(args)),
         "workers": workers,
         "participants": n,
         "think_ms": args.think_ms,
@@ -152,6 +185,8 @@ def one_run(args: argparse.Namespace, kind: str, n: int, domains: Path, workdir:
         "p99": ranking["p99_ms"],
         "max": ranking["max_ms"],
         "other_p95": other_p95,
+        "server_p50": ranking.get("server_p50_ms", float("nan")),
+        "server_p95": ranking.get("server_p95_ms", float("nan")),
         "rankings_per_s": ranking["n"] / wall,
         "requests_per_s": requests / wall,
         "wall_s": wall,
@@ -165,17 +200,19 @@ def one_run(args: argparse.Namespace, kind: str, n: int, domains: Path, workdir:
 
 
 COLUMNS = [
-    ("database", "{}"), ("workers", "{}"), ("participants", "{}"), ("think_ms", "{:g}"),
+    ("database", "{}"), ("belief", "{}"), ("workers", "{}"), ("participants", "{}"),
+    ("think_ms", "{:g}"),
     ("rankings", "{}"), ("requests", "{}"), ("errors", "{}"), ("p50", "{:.1f}"),
-    ("p95", "{:.1f}"), ("p99", "{:.1f}"), ("max", "{:.1f}"), ("other_p95", "{:.1f}"),
+    ("p95", "{:.1f}"), ("p99", "{:.1f}"), ("max", "{:.1f}"), ("server_p50", "{:.1f}"),
+    ("server_p95", "{:.1f}"), ("other_p95", "{:.1f}"),
     ("rankings_per_s", "{:.1f}"), ("requests_per_s", "{:.1f}"), ("wall_s", "{:.0f}"),
     ("exactly_once", "{}"), ("load", "{}"),
 ]  # fmt: skip
 HEADERS = [
-    "database", "workers", "participants", "think ms", "rankings", "requests", "errors",
+    "database", "belief", "workers", "participants", "think ms", "rankings", "requests", "errors",
     "ranking p50 ms", "ranking p95 ms", "ranking p99 ms", "ranking max ms",
-    "other requests p95 ms", "rankings/s", "requests/s", "wall s", "every ranking once",
-    "load avg before / after",
+    "in server p50 ms", "in server p95 ms", "other requests p95 ms", "rankings/s",
+    "requests/s", "wall s", "every ranking once", "load avg before / after",
 ]  # fmt: skip
 
 
@@ -195,6 +232,19 @@ def endpoint_table(rows: list[dict]) -> list[str]:
             row = r["endpoints"].get(name)
             cells.append(f"{row['p50_ms']:.1f} / {row['p95_ms']:.1f}" if row else "")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        phases = list(
+            dict.fromkeys(
+                p for r in rows for p in r["endpoints"].get(name, {}).get("server_phase_p50_ms", {})
+            )
+        )
+        for phase in phases:
+            cells = []
+            for r in rows:
+                row = r["endpoints"].get(name, {})
+                p50 = row.get("server_phase_p50_ms", {}).get(phase)
+                p95 = row.get("server_phase_p95_ms", {}).get(phase)
+                cells.append("" if p50 is None else f"{p50:.1f} / {p95:.1f}")
+            lines.append(f"| &nbsp;&nbsp;in server: {phase} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -208,7 +258,13 @@ def main() -> int:
     parser.add_argument("--algorithm", default="cmaes-ig")
     parser.add_argument("--n-particles", type=int, default=10_000)
     parser.add_argument(
-        "--think-ms", type=float, default=2000.0, help="mean pause before each action (ms)"
+        "--belief",
+        choices=("study", "resample-move"),
+        default="study",
+        help="the study protocol's belief setting, or the core's resample-move default",
+    )
+    parser.add_argument(
+        "--think-ms", type=float, default=1000.0, help="mean pause before each action (ms)"
     )
     parser.add_argument("--sqlite-workers", type=int, default=1)
     parser.add_argument("--postgres-workers", type=int, default=2)
@@ -227,7 +283,7 @@ def main() -> int:
     lines = [
         f"Load benchmark ({time.strftime('%Y-%m-%d %H:%M')}, {platform.machine()}, "
         f"Python {platform.python_version()}): {args.algorithm}, {args.iterations} rankings per "
-        f"participant, k = 3, {args.n_particles} particles, domain {domain_note}; all "
+        f"participant, optimizer {json.dumps(optimizer_settings(args))}, domain {domain_note}; all "
         "participants at once, clips off.",
         "",
         "| " + " | ".join(HEADERS) + " |",

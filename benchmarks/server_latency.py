@@ -40,6 +40,8 @@ from pathlib import Path
 import httpx
 import numpy as np
 
+from preflab.pilot.http import parse_server_timing
+
 ROOT = Path(__file__).resolve().parents[1]
 ADMIN = "benchmark-" + secrets.token_urlsafe(16)
 
@@ -100,16 +102,6 @@ def start_server(
     raise SystemExit("the server did not become ready within 60 s")
 
 
-def server_timing(header: str) -> dict[str, float]:
-    """``wait;dur=0.02, read;dur=1.3, ...`` -> {"wait": 0.02, "read": 1.3, ...} (ms)."""
-    out = {}
-    for part in header.split(","):
-        name, _, dur = part.strip().partition(";dur=")
-        if dur:
-            out[name] = float(dur)
-    return out
-
-
 def participant(
     base: str,
     token: str,
@@ -141,7 +133,7 @@ def participant(
                 errors.append(f"{response.status_code}: {response.text[:200]}")
                 return
             out.append(elapsed * 1000)
-            phases.append(server_timing(response.headers.get("server-timing", "")))
+            phases.append(parse_server_timing(response.headers.get("server-timing", "")))
             doc = response.json()
 
 

@@ -21,6 +21,8 @@ import numpy as np
 import pytest
 from factories import ADMIN_TOKEN, Researcher, make_settings, serve_in_thread, sqlite_url
 
+from preflab.pilot.http import parse_server_timing
+
 pytestmark = pytest.mark.slow
 
 
@@ -72,6 +74,13 @@ def test_pilot_command_runs_a_study_and_the_export_holds_it(server: str, tmp_pat
         assert -1.0 <= a["final_alignment"]["mean"] <= 1.0
         assert 0.0 <= a["predicted_best_percentile"]["mean"] <= 1.0
         assert [q["iteration"] for q in a["quality_by_iteration"]][:2] == [0, 1]
+
+    # Where the server spent a ranking's time, from its Server-Timing header.
+    rankings_row = next(
+        r for r in summary["latency"] if r["endpoint"] == "POST /api/v1/session/rankings"
+    )
+    assert {"read", "optimizer", "write"} <= set(rankings_row["server_phase_p50_ms"])
+    assert 0.0 < rankings_row["server_p50_ms"] <= rankings_row["max_ms"]
 
     # The export holds them like real participants, flagged as simulated.
     people = researcher.export_rows(study["id"], "participants")
@@ -162,3 +171,13 @@ def test_the_simulated_person_is_seeded_and_follows_its_hidden_reward() -> None:
             assert all(1 <= v <= 7 for v in answers.values())
     with pytest.raises(ValueError, match="noise"):
         Persona(seed=0, number=0, noise="loud")  # type: ignore[arg-type]
+
+
+def test_server_timing_header_is_read_per_phase() -> None:
+    assert parse_server_timing("wait;dur=0.02, read;dur=1.5,optimizer;dur=3") == {
+        "wait": 0.02,
+        "read": 1.5,
+        "optimizer": 3.0,
+    }
+    # A metric without a (numeric) duration is skipped, not an error.
+    assert parse_server_timing("cache, write;dur=x, db;dur=2.25") == {"db": 2.25}

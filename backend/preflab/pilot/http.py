@@ -39,10 +39,19 @@ class LatencyLog:
         default_factory=lambda: defaultdict(lambda: defaultdict(int))
     )
     transport_errors: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+    # Where the server says the time went (its Server-Timing header, ms per phase),
+    # for the endpoints that send one: the rest of a round trip is queueing and transit.
+    server_phases: dict[str, list[dict[str, float]]] = field(
+        default_factory=lambda: defaultdict(list)
+    )
 
-    def add(self, endpoint: str, seconds: float, status: int) -> None:
+    def add(
+        self, endpoint: str, seconds: float, status: int, server_timing: str | None = None
+    ) -> None:
         self.samples[endpoint].append(seconds)
         self.statuses[endpoint][status] += 1
+        if server_timing:
+            self.server_phases[endpoint].append(parse_server_timing(server_timing))
 
     def table(self) -> list[dict[str, Any]]:
         """One row per endpoint: count, p50/p95/p99/max in milliseconds, statuses seen."""
@@ -59,9 +68,39 @@ class LatencyLog:
                     "max_ms": float(ms.max()),
                     "statuses": {str(k): v for k, v in sorted(self.statuses[endpoint].items())},
                     "transport_errors": self.transport_errors.get(endpoint, 0),
+                    **self._server_columns(endpoint),
                 }
             )
         return rows
+
+    def _server_columns(self, endpoint: str) -> dict[str, Any]:
+        phases = self.server_phases.get(endpoint)
+        if not phases:
+            return {}
+        names = list(dict.fromkeys(name for p in phases for name in p))
+        totals = np.array([sum(p.values()) for p in phases])
+        return {
+            "server_p50_ms": float(np.percentile(totals, 50)),
+            "server_p95_ms": float(np.percentile(totals, 95)),
+            "server_phase_p50_ms": {
+                name: float(np.percentile([p.get(name, 0.0) for p in phases], 50)) for name in names
+            },
+            "server_phase_p95_ms": {
+                name: float(np.percentile([p.get(name, 0.0) for p in phases], 95)) for name in names
+            },
+        }
+
+
+def parse_server_timing(header: str) -> dict[str, float]:
+    """``wait;dur=0.02, read;dur=1.3, ...`` -> {"wait": 0.02, "read": 1.3, ...} (ms)."""
+    out = {}
+    for part in header.split(","):
+        name, _, dur = part.strip().partition(";dur=")
+        try:
+            out[name] = float(dur)
+        except ValueError:
+            continue  # a metric without a duration says nothing about time
+    return out
 
 
 _ORDER = ("rankings", "session", "plays", "favorite", "predicted-best")
@@ -145,7 +184,12 @@ class Http:
                     raise PilotError(f"{endpoint}: {type(exc).__name__}: {exc}") from exc
             else:
                 elapsed = time.perf_counter() - started
-                self.latencies.add(endpoint, elapsed, response.status_code)
+                self.latencies.add(
+                    endpoint,
+                    elapsed,
+                    response.status_code,
+                    response.headers.get("server-timing"),
+                )
                 if response.status_code not in RETRYABLE_STATUS or (
                     time.monotonic() + delay > deadline
                 ):
