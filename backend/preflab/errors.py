@@ -34,6 +34,24 @@ class NotFound(PrefLabError):
     code = "not_found"
 
 
+class ClipNotReady(PrefLabError):
+    """A clip is still rendering: ask again after ``retry_after`` seconds (HTTP Retry-After)."""
+
+    status_code = 503
+    code = "clip_not_ready"
+
+    def __init__(self, message: str, *, retry_after: int) -> None:
+        super().__init__(message, extra={"retry_after": retry_after})
+        self.retry_after = retry_after
+
+
+class ClipFailed(PrefLabError):
+    """Rendering a clip failed; the next request for it renders it afresh."""
+
+    status_code = 500
+    code = "clip_failed"
+
+
 class Unauthorized(PrefLabError):
     status_code = 401
     code = "unauthorized"

@@ -45,6 +45,11 @@ class Settings(BaseSettings):
     )
     clip_cache_dir: Path = Field(default=Path("var/clips"), description="Rendered clip cache")
     clip_jobs: int = Field(default=2, ge=1, description="Clip rendering worker processes")
+    clip_wait_s: float = Field(
+        default=20.0,
+        gt=0,
+        description="Seconds a clip request waits for its render before a 503 with Retry-After",
+    )
     public_url: str | None = Field(
         default=None, description="Base URL put in participant links (default: the request's own)"
     )

@@ -193,18 +193,29 @@ class ClipService:
 
         Raises :class:`KeyError` for an unknown domain, variant or trajectory id.
         """
+        path, pending = self.render_clip(domain, variant, trajectory_id)
+        if pending is not None:
+            pending.result()
+        return path
+
+    def render_clip(
+        self, domain: str, variant: str, trajectory_id: int | str
+    ) -> tuple[Path, Future[dict[str, float]] | None]:
+        """The clip's file and, when it is not cached yet, its render (started if needed).
+
+        Returns at once; the file exists when the render has finished. Raises
+        :class:`KeyError` for an unknown domain, variant or trajectory id.
+        """
         path, trajectory = self._job(domain, variant, trajectory_id)
         if path.is_file():
             with self._lock:
                 self.stats.cache_hits += 1
-            return path
+            return path, None
         with self._lock:
             if path.is_file():  # finished while we waited for the lock
                 self.stats.cache_hits += 1
-                return path
-            future = self._submit(domain, variant, path, trajectory)
-        future.result()
-        return path
+                return path, None
+            return path, self._submit(domain, variant, path, trajectory)
 
     def prefetch(self, domain: str, variant: str, trajectory_ids: Any) -> None:
         """Queue the clips for rendering in the background and return at once.
@@ -237,9 +248,19 @@ class ClipService:
 _renderer: Any = None
 
 
+# How much lower than the server's the render workers' CPU priority is (nice).
+# Rendering is background work that a study can wait for; a ranking round trip
+# is not: on a machine with few cores the participants' requests come first.
+WORKER_NICENESS = 10
+
+
 def _worker_init() -> None:
+    import os
+
     from preflab_robots.gl import configure_headless_gl
 
+    if hasattr(os, "nice"):
+        os.nice(WORKER_NICENESS)  # ffmpeg, started from the worker, inherits it
     configure_headless_gl()
 
 

@@ -2,15 +2,26 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 import os
 import subprocess
 import sys
+import threading
+from concurrent.futures import Future
 from pathlib import Path
 
+import httpx
 import numpy as np
 import pytest
-from factories import REPO, Researcher, app_client, make_settings, start_participant
+from factories import (
+    REPO,
+    Researcher,
+    app_client,
+    make_settings,
+    serve_in_thread,
+    start_participant,
+)
 
 CLIP_BYTES = 10_000
 
@@ -35,6 +46,9 @@ class FileClips:
             rng = np.random.default_rng(trajectory_id)
             path.write_bytes(rng.integers(0, 256, CLIP_BYTES, dtype=np.uint8).tobytes())
         return path
+
+    def render_clip(self, domain: str, variant: str, trajectory_id: int):
+        return self.clip_path(domain, variant, trajectory_id), None
 
     def prefetch(self, domain: str, variant: str, trajectory_ids) -> None:
         self.prefetched.append((domain, variant, list(trajectory_ids)))
@@ -112,6 +126,79 @@ def test_clip_urls_and_prefetch_follow_the_queries(clips_client) -> None:
     shown = [c["trajectory_id"] for c in p.doc["query"]["candidates"]]
     assert provider.prefetched[-1] == ("toy-clips", variant, shown)
     assert len(provider.prefetched) == 2
+
+
+class SlowClips(FileClips):
+    """Renders that finish only when the test says so (or fail, for id 13)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.renders: dict[int, Future] = {}
+        self.lock = threading.Lock()
+
+    def render_clip(self, domain: str, variant: str, trajectory_id: int):
+        path = self.folder / f"{domain}-{variant}-{trajectory_id}.mp4"
+        with self.lock:
+            future = self.renders.setdefault(trajectory_id, Future())
+        return path, None if future.done() and future.exception() is None else future
+
+    def finish(self, trajectory_id: int) -> None:
+        self.clip_path("toy-clips", "red", trajectory_id)  # writes the file
+        self.renders[trajectory_id].set_result({})
+
+
+def test_clips_still_rendering_wait_off_thread_then_answer_503_retry_after(
+    tmp_path: Path, sqlite_database_url: str
+) -> None:
+    # More clip requests waiting for renders than the server has worker threads
+    # (40): the participant API must still answer, and each waiting request
+    # ends in a 503 with Retry-After once clip_wait_s has passed.
+    (tmp_path / "domains").mkdir()
+    write_toy_domain(tmp_path / "domains")
+    provider = SlowClips(tmp_path, 40, ("red", "blue"))
+    settings = make_settings(sqlite_database_url, tmp_path, clip_wait_s=3.0)
+    with serve_in_thread(settings, clip_provider=provider) as base:
+        researcher = Researcher(httpx.Client(base_url=base, timeout=30))
+        study = researcher.create_study(TOY_PROTOCOL)
+        (created,) = researcher.add_participants(study["id"], count=1)
+        headers = {"X-Participant-Token": created["token"]}
+
+        async def flood() -> tuple[list[httpx.Response], httpx.Response]:
+            limits = httpx.Limits(max_connections=100)
+            async with httpx.AsyncClient(base_url=base, timeout=30, limits=limits) as client:
+                waiting = [
+                    asyncio.create_task(client.get(f"/clips/toy-clips/red/{i % 30}.mp4"))
+                    for i in range(60)
+                ]
+                await asyncio.sleep(0.5)  # every clip request is now waiting
+                session = await client.get("/api/v1/session", headers=headers, timeout=2.5)
+                return await asyncio.gather(*waiting), session
+
+        clip_answers, session = asyncio.run(flood())
+        assert session.status_code == 200 and session.json()["step"] == "consent"
+        assert {r.status_code for r in clip_answers} == {503}
+        body = clip_answers[0].json()
+        assert body["code"] == "clip_not_ready" and body["retry_after"] == 2
+        assert "still rendering" in body["detail"]
+        assert clip_answers[0].headers["retry-after"] == "2"
+
+        # A render that finishes while a request waits: that request gets the clip.
+        async def finish_while_waiting() -> httpx.Response:
+            async with httpx.AsyncClient(base_url=base, timeout=30) as client:
+                request = asyncio.create_task(client.get("/clips/toy-clips/red/7.mp4"))
+                await asyncio.sleep(0.3)
+                provider.finish(7)
+                return await request
+
+        done = asyncio.run(finish_while_waiting())
+        assert done.status_code == 200
+        assert done.content == provider.clip_path("toy-clips", "red", 7).read_bytes()
+
+        # A render that fails: 500 naming the clip, not a hang.
+        provider.renders[13].set_exception(RuntimeError("GL context lost"))
+        failed = httpx.get(f"{base}/clips/toy-clips/red/13.mp4", timeout=10)
+        assert failed.status_code == 500 and failed.json()["code"] == "clip_failed"
+        assert "toy-clips/red/13" in failed.json()["detail"]
 
 
 def test_clips_are_served_with_ranges_and_a_long_cache_life(clips_client) -> None:

@@ -319,6 +319,9 @@ class _CacheClips:
         self.asked.append((domain, variant, trajectory_id))
         return self.folder / f"{domain}-{variant}-{int(trajectory_id)}.mp4"
 
+    def render_clip(self, domain: str, variant: str, trajectory_id: int) -> tuple[Path, None]:
+        return self.clip_path(domain, variant, trajectory_id), None
+
     def prefetch(self, domain: str, variant: str, trajectory_ids: Any) -> None:
         pass
 

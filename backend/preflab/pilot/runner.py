@@ -31,6 +31,19 @@ from preflab.pilot.persona import FinishPolicy, Noise, Persona
 
 SESSION = "/api/v1/session"
 CLIP_ENDPOINT = "GET /clips/{domain}/{variant}/{trajectory_id}.mp4"
+# How long a simulated person keeps asking for a clip that is still rendering
+# (the front end's limit too) before the pilot counts it as an error.
+CLIP_RENDER_WAIT_S = 180.0
+
+
+def _retry_after(body: Any) -> float:
+    """Seconds a 503 clip answer asks the client to wait (its ``retry_after``; else 2)."""
+    value = body.get("retry_after") if isinstance(body, dict) else None
+    if isinstance(value, int | float) and not isinstance(value, bool) and 0 <= value <= 60:
+        return float(value)
+    return 2.0
+
+
 # Participants created per researcher request (the API accepts up to 1000).
 CREATE_CHUNK = 200
 # A participant whose requests keep failing stops after this many errors.
@@ -379,6 +392,15 @@ class _Person:
             reply = await self.http.request(
                 "GET", clip_url, headers=self.headers, endpoint=CLIP_ENDPOINT
             )
+            waited = 0.0
+            # A clip still rendering is 503 with retry_after: ask again, as a browser does.
+            while reply.status == 503 and waited < CLIP_RENDER_WAIT_S:
+                pause = _retry_after(reply.body)
+                await asyncio.sleep(pause)
+                waited += pause
+                reply = await self.http.request(
+                    "GET", clip_url, headers=self.headers, endpoint=CLIP_ENDPOINT
+                )
             if reply.status != 200:
                 self.fail("GET", clip_url, reply)
         await self.call("POST", f"{SESSION}/plays", body, expect=201)

@@ -10,15 +10,26 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
+from concurrent.futures import Future
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 log = logging.getLogger(__name__)
 
 
 class ClipProvider(Protocol):
     def clip_path(self, domain: str, variant: str, trajectory_id: int) -> Path:
-        """The rendered clip (rendering it first if needed); KeyError for unknown ids."""
+        """The rendered clip (rendering it first if needed, blocking); KeyError for unknown ids."""
+        ...
+
+    def render_clip(
+        self, domain: str, variant: str, trajectory_id: int
+    ) -> tuple[Path, Future[Any] | None]:
+        """The clip's path and, while it is not rendered yet, its render (started if needed).
+
+        Never waits for the render, so the server can wait for it without
+        holding a worker thread. KeyError for unknown ids.
+        """
         ...
 
     def prefetch(self, domain: str, variant: str, trajectory_ids: Sequence[int]) -> None:

@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { ClipStore, describeProgress, progressFraction } from "./clips";
+import { ClipStore, describeProgress, progressFraction, retryAfterMs } from "./clips";
 
 function streamResponse(chunks: Uint8Array[], { status = 200, length = true } = {}): Response {
   const total = chunks.reduce((n, c) => n + c.byteLength, 0);
@@ -91,6 +91,55 @@ describe("ClipStore", () => {
     await settle(store, ["/c.mp4"]);
     expect(store.get("/c.mp4")?.status).toBe("loaded");
     expect(calls).toBe(2);
+  });
+
+  it("asks again for a clip still rendering, as Retry-After says, until it is there", async () => {
+    let calls = 0;
+    const pauses: number[] = [];
+    const store = new ClipStore({
+      fetchFn: async () => {
+        calls += 1;
+        if (calls <= 2) {
+          return new Response("{}", { status: 503, headers: { "Retry-After": "2" } });
+        }
+        return streamResponse([new Uint8Array(4)]);
+      },
+      createObjectUrl: () => "blob:1",
+      sleep: async (ms) => {
+        pauses.push(ms);
+      },
+    });
+    store.preload(["/r.mp4"]);
+    await settle(store, ["/r.mp4"]);
+    expect(store.get("/r.mp4")).toEqual({ status: "loaded", object_url: "blob:1", bytes: 4 });
+    expect(pauses).toEqual([2000, 2000]);
+  });
+
+  it("gives up on a clip that stays unrendered and says so", async () => {
+    const errors: string[] = [];
+    const store = new ClipStore({
+      fetchFn: async () => new Response("{}", { status: 503, headers: { "Retry-After": "5" } }),
+      sleep: async () => {},
+      maxRenderWaitMs: 12_000,
+      onError: (url, message) => errors.push(`${url}: ${message}`),
+    });
+    store.preload(["/slow.mp4"]);
+    await settle(store, ["/slow.mp4"]);
+    expect(store.get("/slow.mp4")).toEqual({
+      status: "error",
+      message: "the clip is still being prepared (HTTP 503)",
+    });
+    expect(errors).toEqual(["/slow.mp4: the clip is still being prepared (HTTP 503)"]);
+  });
+
+  it("reads Retry-After as seconds or a date, within bounds", () => {
+    expect(retryAfterMs("3")).toBe(3000);
+    expect(retryAfterMs(null)).toBe(2000);
+    expect(retryAfterMs("soon")).toBe(2000);
+    expect(retryAfterMs("86400")).toBe(60_000);
+    const now = Date.parse("2026-12-13T10:00:00Z");
+    expect(retryAfterMs("Sun, 13 Dec 2026 10:00:04 GMT", now)).toBe(4000);
+    expect(retryAfterMs("Sun, 13 Dec 2026 09:00:00 GMT", now)).toBe(0);
   });
 
   it("fetches each clip once, however often it is preloaded", async () => {

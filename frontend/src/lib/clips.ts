@@ -21,6 +21,37 @@ export interface ClipStoreOptions {
   /** Clips fetched at the same time; more would only split the bandwidth. */
   concurrency?: number;
   onError?: (clipUrl: string, message: string) => void;
+  /**
+   * How long to keep asking for a clip the server is still rendering (HTTP 503
+   * with Retry-After) before showing it as failed, in milliseconds.
+   */
+  maxRenderWaitMs?: number;
+  /** Waits `ms` (rejecting when `signal` aborts); replaceable in tests. */
+  sleep?: (ms: number, signal: AbortSignal) => Promise<void>;
+}
+
+/** Milliseconds a Retry-After header asks for (seconds, or an HTTP date); 2 s if absent. */
+export function retryAfterMs(header: string | null, now: number = Date.now()): number {
+  const fallback = 2000;
+  if (!header) return fallback;
+  const seconds = Number(header);
+  if (Number.isFinite(seconds) && seconds >= 0) return Math.min(seconds * 1000, 60_000);
+  const date = Date.parse(header);
+  return Number.isNaN(date) ? fallback : Math.min(Math.max(date - now, 0), 60_000);
+}
+
+function abortableSleep(ms: number, signal: AbortSignal): Promise<void> {
+  return new Promise((resolve, reject) => {
+    const timer = setTimeout(resolve, ms);
+    signal.addEventListener(
+      "abort",
+      () => {
+        clearTimeout(timer);
+        reject(new DOMException("aborted", "AbortError"));
+      },
+      { once: true },
+    );
+  });
 }
 
 export function describeProgress(state: ClipState | undefined): string {
@@ -61,12 +92,16 @@ export class ClipStore {
   private readonly createObjectUrl: (blob: Blob) => string;
   private readonly revokeObjectUrl: (url: string) => void;
   private readonly concurrency: number;
+  private readonly maxRenderWaitMs: number;
+  private readonly sleep: (ms: number, signal: AbortSignal) => Promise<void>;
 
   constructor(private readonly options: ClipStoreOptions = {}) {
     this.fetchFn = options.fetchFn ?? ((input, init) => globalThis.fetch(input, init));
     this.createObjectUrl = options.createObjectUrl ?? ((blob) => URL.createObjectURL(blob));
     this.revokeObjectUrl = options.revokeObjectUrl ?? ((url) => URL.revokeObjectURL(url));
     this.concurrency = options.concurrency ?? 3;
+    this.maxRenderWaitMs = options.maxRenderWaitMs ?? 180_000;
+    this.sleep = options.sleep ?? abortableSleep;
   }
 
   subscribe = (listener: () => void): (() => void) => {
@@ -139,7 +174,17 @@ export class ClipStore {
     const controller = new AbortController();
     this.controllers.set(url, controller);
     try {
-      const response = await this.fetchFn(url, { signal: controller.signal });
+      // A clip the server is still rendering comes back 503 with Retry-After:
+      // ask again as told (the state stays "Preparing clip") until it is there.
+      let waited = 0;
+      let response = await this.fetchFn(url, { signal: controller.signal });
+      while (response.status === 503 && waited < this.maxRenderWaitMs) {
+        const pause = retryAfterMs(response.headers.get("Retry-After"));
+        await this.sleep(pause, controller.signal);
+        waited += pause;
+        response = await this.fetchFn(url, { signal: controller.signal });
+      }
+      if (response.status === 503) throw new Error("the clip is still being prepared (HTTP 503)");
       if (!response.ok) {
         throw new Error(
           response.status === 404 ? "the clip was not found (HTTP 404)" : `HTTP ${response.status}`,

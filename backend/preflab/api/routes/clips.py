@@ -6,13 +6,21 @@ cache lifetime: a clip is a pure function of domain, variant and trajectory.
 
 from __future__ import annotations
 
+import asyncio
+import logging
 from typing import Annotated
 
 from fastapi import APIRouter, Path
 from fastapi.responses import FileResponse
+from starlette.concurrency import run_in_threadpool
 
 from preflab.api.deps import ContextDep
-from preflab.errors import NotFound
+from preflab.errors import ClipFailed, ClipNotReady, NotFound
+
+log = logging.getLogger(__name__)
+
+# Seconds a client is asked to wait before asking again for a clip still rendering.
+RETRY_AFTER_S = 2
 
 router = APIRouter(tags=["clips"])
 
@@ -26,15 +34,23 @@ CACHE_CONTROL = "public, max-age=31536000, immutable"
         200: {"content": {"video/mp4": {}}},
         206: {"description": "partial content"},
         404: {"description": "no such clip"},
+        500: {"description": "rendering the clip failed"},
+        503: {"description": "the clip is still rendering; ask again after Retry-After seconds"},
     },
 )
-def get_clip(
+async def get_clip(
     domain: Annotated[str, Path(max_length=64)],
     variant: Annotated[str, Path(max_length=64)],
     trajectory_id: Annotated[int, Path(ge=0, le=2**31 - 1)],
     ctx: ContextDep,
 ) -> FileResponse:
-    """The rendered clip of one trajectory (rendered on first request)."""
+    """The rendered clip of one trajectory (rendered on first request).
+
+    A clip not rendered yet is waited for up to ``clip_wait_s`` seconds
+    without holding one of the server's worker threads (a study's clips
+    may queue behind many others, and every blocked thread would be one
+    fewer for rankings); after that the answer is 503 with Retry-After.
+    """
     if ctx.clips is None:
         raise NotFound("this server has no clip service (robot clips are disabled)")
     d = ctx.domains.get(domain)
@@ -44,9 +60,30 @@ def get_clip(
         raise NotFound(f"domain {domain!r} has no variant {variant!r}")
     if not 0 <= trajectory_id < d.n_items:
         raise NotFound(f"domain {domain!r} has no trajectory {trajectory_id}")
+    name = f"{domain}/{variant}/{trajectory_id}"
     try:
-        path = ctx.clips.clip_path(domain, variant, trajectory_id)
+        path, pending = await run_in_threadpool(
+            ctx.clips.render_clip, domain, variant, trajectory_id
+        )
     except KeyError as exc:
-        raise NotFound(f"no clip for {domain}/{variant}/{trajectory_id}: {exc}") from None
+        raise NotFound(f"no clip for {name}: {exc}") from None
+    if pending is not None:
+        render = asyncio.wrap_future(pending)
+        # Retrieved here so that a render failing after this request gave up is
+        # not reported again as an exception nobody retrieved.
+        render.add_done_callback(lambda f: f.cancelled() or f.exception())
+        try:
+            # shield: a timeout or a client that goes away must not cancel the render.
+            await asyncio.wait_for(asyncio.shield(render), ctx.settings.clip_wait_s)
+        except TimeoutError:
+            raise ClipNotReady(
+                f"clip {name} is still rendering; ask again in {RETRY_AFTER_S} s",
+                retry_after=RETRY_AFTER_S,
+            ) from None
+        except Exception as exc:
+            log.error("rendering clip %s failed: %s: %s", name, type(exc).__name__, exc)
+            raise ClipFailed(
+                f"rendering clip {name} failed ({type(exc).__name__}); ask again to retry"
+            ) from None
     # FileResponse answers Range requests itself (206 + Content-Range, 416 if unsatisfiable).
     return FileResponse(path, media_type="video/mp4", headers={"Cache-Control": CACHE_CONTROL})
