@@ -4,7 +4,7 @@
  * `{ranking: [trial ids, most preferred first]}`.
  */
 import { useEffect, useMemo, useState } from "react";
-import { ApiError, type SessionDoc } from "../api";
+import type { SessionDoc } from "../api";
 import { DragBoard } from "../components/dnd";
 import { useAnnounce } from "../components/LiveRegion";
 import { type BoardItem, RankBoardView, applyDrop } from "../components/RankBoardView";
@@ -17,7 +17,7 @@ import {
   reset,
   restore,
 } from "../lib/rankBoard";
-import { type ParticipantContext, describeError, sessionFromConflict } from "./context";
+import { type ParticipantContext, reportSubmitError } from "./context";
 
 export function BlockRankingScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
   const announce = useAnnounce();
@@ -78,17 +78,7 @@ export function BlockRankingScreen({ doc, ctx }: { doc: SessionDoc; ctx: Partici
       ctx.setDoc(next);
     } catch (e) {
       setBusy(false);
-      const current = sessionFromConflict(e);
-      if (current) {
-        ctx.setDoc(current);
-        return;
-      }
-      const message =
-        e instanceof ApiError && e.status === 422
-          ? `The ranking was not accepted: ${e.message}`
-          : `The ranking could not be sent: ${describeError(e)}`;
-      setError(message);
-      announce(message, "assertive");
+      reportSubmitError(e, "ranking", { setDoc: ctx.setDoc, setError, announce });
     }
   };
 

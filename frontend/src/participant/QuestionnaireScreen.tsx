@@ -3,11 +3,11 @@
  * required, on the protocol's scale. Produces `{answers: {item id: value}}`.
  */
 import { useEffect, useMemo, useRef, useState } from "react";
-import { ApiError, type SessionDoc } from "../api";
+import type { SessionDoc } from "../api";
 import { useAnnounce } from "../components/LiveRegion";
 import { loadAnswers, prune, saveAnswers } from "../lib/draft";
 import { anchorLabels, cleanAnswers, scaleValues, unanswered } from "../lib/likert";
-import { type ParticipantContext, describeError, sessionFromConflict } from "./context";
+import { type ParticipantContext, reportSubmitError } from "./context";
 
 export function QuestionnaireScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
   const q = doc.questionnaire;
@@ -64,17 +64,7 @@ export function QuestionnaireScreen({ doc, ctx }: { doc: SessionDoc; ctx: Partic
       ctx.setDoc(next);
     } catch (e) {
       setBusy(false);
-      const current = sessionFromConflict(e);
-      if (current) {
-        ctx.setDoc(current);
-        return;
-      }
-      const message =
-        e instanceof ApiError && e.status === 422
-          ? `The answers were not accepted: ${e.message}`
-          : `The answers could not be sent: ${describeError(e)}`;
-      setError(message);
-      announce(message, "assertive");
+      reportSubmitError(e, "answers", { setDoc: ctx.setDoc, setError, announce });
     }
   };
 

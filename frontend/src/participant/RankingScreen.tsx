@@ -9,7 +9,6 @@
  */
 import { useCallback, useEffect, useMemo, useRef, useState, useSyncExternalStore } from "react";
 import {
-  ApiError,
   type Candidate,
   type Favorite,
   type RankingSubmit,
@@ -29,7 +28,12 @@ import {
   reset,
   restore,
 } from "../lib/rankBoard";
-import { type ParticipantContext, describeError, sessionFromConflict } from "./context";
+import {
+  type ParticipantContext,
+  describeError,
+  reportSubmitError,
+  sessionFromConflict,
+} from "./context";
 
 export const FAVORITE_ZONE = "favorite";
 
@@ -326,18 +330,12 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
       } catch (e) {
         setBusy(null);
         setPending(null);
-        const current = sessionFromConflict(e);
-        if (current) {
-          announce("The study had already moved on; showing the current screen.", "assertive");
-          ctx.setDoc(current);
-          return;
-        }
-        const message =
-          e instanceof ApiError && e.status === 422
-            ? `The ranking was not accepted: ${e.message}`
-            : `The ranking could not be sent: ${describeError(e)}`;
-        setError(message);
-        announce(message, "assertive");
+        reportSubmitError(
+          e,
+          "ranking",
+          { setDoc: ctx.setDoc, setError, announce },
+          "The study had already moved on; showing the current screen.",
+        );
       }
     },
     [announce, board, ctx, elapsed, plays, query.id, screenId],

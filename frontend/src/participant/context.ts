@@ -60,3 +60,38 @@ export function describeError(error: unknown): string {
   if (error instanceof Error) return error.message;
   return String(error);
 }
+
+/** What a screen does with the outcome of a failed submit (see `reportSubmitError`). */
+export interface SubmitErrorHandlers {
+  setDoc: (doc: SessionDoc) => void;
+  setError: (message: string) => void;
+  announce: (text: string, urgency?: "polite" | "assertive") => void;
+}
+
+/**
+ * After a submit failed: when the server says the session has moved on (a
+ * 409 with its document), follow it there, announcing `movedOn` if given;
+ * otherwise show and announce why, naming the `subject` ("ranking",
+ * "answers"): a 422 was refused with the server's reason, anything else
+ * could not be sent.
+ */
+export function reportSubmitError(
+  error: unknown,
+  subject: "ranking" | "answers",
+  handlers: SubmitErrorHandlers,
+  movedOn?: string,
+): void {
+  const current = sessionFromConflict(error);
+  if (current) {
+    if (movedOn) handlers.announce(movedOn, "assertive");
+    handlers.setDoc(current);
+    return;
+  }
+  const verb = subject === "answers" ? "were" : "was";
+  const message =
+    error instanceof ApiError && error.status === 422
+      ? `The ${subject} ${verb} not accepted: ${error.message}`
+      : `The ${subject} could not be sent: ${describeError(error)}`;
+  handlers.setError(message);
+  handlers.announce(message, "assertive");
+}
