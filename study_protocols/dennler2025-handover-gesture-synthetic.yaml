@@ -44,8 +44,8 @@ instructions:
     rounds.
 
     In every round the robot shows you three movements. Play each one (as often
-    as you like), then put them in order from the one you like most to the one
-    you like least, and submit. The robot uses your ranking to suggest new
+    as you like), then drag them into the ranking row, the one you like least on
+    the left and the one you like most on the right, and submit. The robot uses your ranking to suggest new
     movements, so the movements may change as you go.
 
     - Mark a movement as your "Favorite" to keep it at hand for comparison; you

@@ -17,9 +17,10 @@ consent:
 instructions:
   title: What to do
   text: |
-    Each round shows you three candidates. Rank them from the one you like most
-    to the one you like least and submit. After two rankings you may finish the
-    round; it ends by itself after three.
+    Each round shows you three candidates. Drag them into the ranking row, the
+    one you like least on the left and the one you like most on the right, and
+    submit. After two rankings you may finish the round; it ends by itself
+    after three.
 
 optimizer:
   k: 3
