@@ -23,8 +23,9 @@ p95 per endpoint, with the ranking's server phases (read, optimizer, write).
 
 The domain is ``var/domains/blossom-gesture.npz`` when it exists (the study's
 own build), else a Blossom domain built here with the PCA representation.
-Clips are off: rendering is measured by benchmarks/render.py and, in a study,
-runs in its own processes.
+Clips are off unless ``--clips``: then the server renders every clip on
+first request into an empty cache, and each simulated participant downloads a
+clip before it plays it (the ``GET /clips/...`` row shows how long clips lag).
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ blocks:
 """
 
 
+CLIP_JOBS = 2  # the server's default PREFLAB_CLIP_JOBS
 STUDY_PROTOCOL = ROOT / "study_protocols" / "dennler2025-handover-gesture.yaml"
 
 
@@ -131,6 +133,7 @@ def one_run(args: argparse.Namespace, kind: str, n: int, domains: Path, workdir:
             workers=workers,
             domains_dir=domains,
             protocols_dir=ROOT / "study_protocols",
+            clips=args.clips,
         )
         with server:
             study = httpx.post(
@@ -156,6 +159,7 @@ def one_run(args: argparse.Namespace, kind: str, n: int, domains: Path, workdir:
                 finish="never",
                 think_ms=args.think_ms,
                 seed=args.seed,
+                fetch_clips=args.clips,
             )
             started = time.perf_counter()
             result = PilotRun(config).run()
@@ -269,6 +273,11 @@ def main() -> int:
     parser.add_argument("--sqlite-workers", type=int, default=1)
     parser.add_argument("--postgres-workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--clips",
+        action="store_true",
+        help="render clips (into an empty cache) and have every participant fetch each one",
+    )
     parser.add_argument("--out", type=Path, help="append the table to this markdown file")
     args = parser.parse_args()
 
@@ -284,7 +293,13 @@ def main() -> int:
         f"Load benchmark ({time.strftime('%Y-%m-%d %H:%M')}, {platform.machine()}, "
         f"Python {platform.python_version()}): {args.algorithm}, {args.iterations} rankings per "
         f"participant, optimizer {json.dumps(optimizer_settings(args))}, domain {domain_note}; all "
-        "participants at once, clips off.",
+        "participants at once, "
+        + (
+            f"clips on (rendered on first request, {CLIP_JOBS} render processes at nice 10, "
+            "each fetched before it is played)."
+            if args.clips
+            else "clips off."
+        ),
         "",
         "| " + " | ".join(HEADERS) + " |",
         "|" + "---|" * len(HEADERS),
