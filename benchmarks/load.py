@@ -295,7 +295,7 @@ def main() -> int:
         f"participant, optimizer {json.dumps(optimizer_settings(args))}, domain {domain_note}; all "
         "participants at once, "
         + (
-            f"clips on (rendered on first request, {CLIP_JOBS} render processes at nice 10, "
+            f"clips on (rendered on first request, {CLIP_JOBS} render processes at SCHED_IDLE, "
             "each fetched before it is played)."
             if args.clips
             else "clips off."

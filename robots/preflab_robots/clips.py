@@ -248,19 +248,33 @@ class ClipService:
 _renderer: Any = None
 
 
-# How much lower than the server's the render workers' CPU priority is (nice).
-# Rendering is background work that a study can wait for; a ranking round trip
-# is not: on a machine with few cores the participants' requests come first.
-WORKER_NICENESS = 10
+def lower_priority() -> str:
+    """Make this process (and the threads and children it starts) yield the CPU to the server.
+
+    Rendering is background work a study can wait for; a ranking round trip
+    is not. SCHED_IDLE runs a process only on CPU time nothing else wants (on
+    a 2-core machine, nice 10 still let the render threads delay rankings);
+    where it is unavailable, nice 10. MuJoCo's GL threads and ffmpeg inherit
+    it. Returns which one took effect.
+    """
+    import os
+
+    if hasattr(os, "sched_setscheduler") and hasattr(os, "SCHED_IDLE"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+            return "SCHED_IDLE"
+        except OSError:
+            pass
+    if hasattr(os, "nice"):
+        os.nice(10)
+        return "nice 10"
+    return "unchanged"
 
 
 def _worker_init() -> None:
-    import os
-
     from preflab_robots.gl import configure_headless_gl
 
-    if hasattr(os, "nice"):
-        os.nice(WORKER_NICENESS)  # ffmpeg, started from the worker, inherits it
+    lower_priority()
     configure_headless_gl()
 
 

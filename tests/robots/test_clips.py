@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import threading
@@ -40,6 +41,22 @@ def test_concurrent_requests_render_a_clip_once(service: ClipService) -> None:
     assert results[0].is_file() and results[0].stat().st_size > 1000
     assert service.stats.renders_submitted == 1
     assert service.stats.renders_finished == 1
+
+
+@pytest.mark.skipif(not hasattr(os, "SCHED_IDLE"), reason="SCHED_IDLE is Linux-only")
+def test_render_workers_yield_the_cpu_to_the_server(service: ClipService) -> None:
+    # Rendering runs only on CPU time the server does not want (see lower_priority).
+    path, pending = service.render_clip("blossom-gesture", "happy", 4)
+    assert pending is not None
+    pending.result(timeout=120)
+    assert path.is_file()
+    workers = list(service._pool._processes)  # type: ignore[union-attr]
+    assert workers
+    for pid in workers:
+        assert os.sched_getscheduler(pid) == os.SCHED_IDLE
+    assert os.sched_getscheduler(0) != os.SCHED_IDLE  # the server's own process is untouched
+    again, none = service.render_clip("blossom-gesture", "happy", 4)
+    assert again == path and none is None  # rendered: nothing to wait for
 
 
 def test_a_cached_clip_is_served_without_rendering(service: ClipService) -> None:
