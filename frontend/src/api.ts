@@ -146,6 +146,14 @@ export interface RankingSubmit {
 
 export type PlayKind = "candidate" | "favorite" | "predicted_best";
 
+/** What the browser reports and the server cannot see (stored and exported as client_events). */
+export interface ClientEvent {
+  client_event_id: string;
+  kind: "clip_error";
+  message: string;
+  clip_url?: string;
+}
+
 export type PlayEvent =
   | { candidate_id: string; kind: "candidate" | "favorite" }
   | { trajectory_id: number; kind: PlayKind };
@@ -295,6 +303,7 @@ export const EXPORT_TABLES = [
   "plays",
   "favorites",
   "predicted_best",
+  "client_events",
   "questionnaire",
   "block_rankings",
 ] as const;
@@ -458,6 +467,10 @@ export class ParticipantApi {
 
   logPlay(event: PlayEvent): Promise<unknown> {
     return this.post("/api/v1/session/plays", event);
+  }
+
+  logClientEvent(event: ClientEvent): Promise<unknown> {
+    return this.post("/api/v1/session/client-events", event);
   }
 
   setFavorite(candidateId: string | null): Promise<SessionDoc> {

@@ -108,6 +108,7 @@ def test_zip_export_holds_every_table_dictionary_and_protocol(client) -> None:
         "plays",
         "favorites",
         "predicted_best",
+        "client_events",
         "questionnaire",
         "block_rankings",
     ]

@@ -175,5 +175,5 @@ def test_db_commands_and_a_database_that_is_not_migrated(tmp_path: Path) -> None
     refused = run(["study", "list"], tmp_path, PREFLAB_AUTO_MIGRATE="false")
     assert refused.returncode == 2 and "preflab db upgrade" in refused.stderr
     upgraded = run(["db", "upgrade"], tmp_path)
-    assert upgraded.returncode == 0 and "is at revision 0004" in upgraded.stdout
+    assert upgraded.returncode == 0 and "is at revision 0005" in upgraded.stdout
     assert run(["study", "list"], tmp_path, PREFLAB_AUTO_MIGRATE="false").returncode == 0

@@ -363,3 +363,70 @@ def test_a_ranking_answer_says_where_its_time_went(client, study) -> None:
     phases = dict(part.strip().split(";dur=") for part in r.headers["server-timing"].split(","))
     assert set(phases) == {"wait", "read", "optimizer", "write"}
     assert all(float(v) >= 0 for v in phases.values())
+
+
+# ----------------------------------------------------------------- client events
+
+
+def client_events_of(client, study_id: int, participant_id: int) -> list[dict[str, str]]:
+    rows = Researcher(client).export_rows(study_id, "client_events")
+    return [r for r in rows if r["participant_id"] == str(participant_id)]
+
+
+def test_client_events_are_stored_once_with_where_the_session_was(client, study) -> None:
+    (created,) = Researcher(client).add_participants(study["id"], count=1)
+    p = start_participant(client, created["token"])
+    early = {"client_event_id": "e-consent", "kind": "clip_error", "message": "HTTP 503"}
+    r = p.post("/api/v1/session/client-events", early)
+    assert r.status_code == 201, r.text
+    assert r.json()["step"] == "consent" and r.json()["trial_id"] is None
+    p.consent()
+    p.instructions_done()
+    clip = p.doc["query"]["candidates"][1]["clip_url"] or "/clips/synthetic-d4/v1/3.mp4"
+    body = {
+        "client_event_id": "e-ranking",
+        "kind": "clip_error",
+        "message": "the clip is still being prepared (HTTP 503)",
+        "clip_url": clip,
+    }
+    first = p.post("/api/v1/session/client-events", body)
+    again = p.post("/api/v1/session/client-events", body)  # a resend after a lost answer
+    assert first.status_code == again.status_code == 201
+    assert first.json() == again.json()
+    assert first.json()["trial_id"] == p.doc["trial"]["id"] and first.json()["iteration"] == 0
+
+    rows = client_events_of(client, study["id"], created["id"])
+    assert [(r["client_event_id"], r["step"]) for r in rows] == [
+        ("e-consent", "consent"),
+        ("e-ranking", "ranking"),
+    ]
+    assert rows[1]["query_id"] == p.doc["query"]["id"]
+    assert (rows[1]["clip_url"], rows[1]["message"]) == (clip, body["message"])
+
+    # The same id for a different event is refused, with the session document.
+    other = p.post("/api/v1/session/client-events", {**body, "message": "HTTP 500"})
+    assert other.status_code == 409 and other.json()["step"] == "ranking"
+    assert "already used" in other.json()["detail"]
+    assert len(client_events_of(client, study["id"], created["id"])) == 2
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"kind": "crash"}, "kind"),
+        ({"message": ""}, "message"),
+        ({"message": "x" * 501}, "message"),
+        ({"message": "line\nbreak"}, "message"),
+        ({"clip_url": "https://elsewhere.example/x.mp4"}, "clip_url"),
+        ({"client_event_id": ""}, "client_event_id"),
+        ({"extra": 1}, "extra"),
+    ],
+)
+def test_bad_client_events_are_refused_naming_the_field(client, study, change, field) -> None:
+    (created,) = Researcher(client).add_participants(study["id"], count=1)
+    p = start_participant(client, created["token"])
+    body = {"client_event_id": str(uuid.uuid4()), "kind": "clip_error", "message": "HTTP 404"}
+    r = p.post("/api/v1/session/client-events", {**body, **change})
+    assert r.status_code == 422, r.text
+    assert field in r.text
+    assert client_events_of(client, study["id"], created["id"]) == []

@@ -8,6 +8,8 @@ H.264 MP4 (made here with ffmpeg) when and how each test decides.
 
 from __future__ import annotations
 
+import csv
+import io
 import subprocess
 from collections.abc import Iterator
 from pathlib import Path
@@ -106,7 +108,7 @@ def _box(page: Page, cid: str):  # type: ignore[no-untyped-def]
 
 @pytest.mark.slow
 def test_ranking_waits_for_clips_and_a_failed_clip_can_be_retried(
-    clip_page: tuple[Page, ClipDesk], clip_bytes: bytes
+    clip_page: tuple[Page, ClipDesk], clip_bytes: bytes, server: Server
 ) -> None:
     page, desk = clip_page
     errors: list[str] = []
@@ -172,6 +174,16 @@ def test_ranking_waits_for_clips_and_a_failed_clip_can_be_retried(
     expect(page.get_by_test_id("submit")).to_be_enabled()
     page.get_by_test_id("submit").click()
     wait_new_query(page, query_id)
+
+    # The failure is in the study's data, not only in the console.
+    with server.admin() as admin:
+        study_id = max(s["id"] for s in admin.get("/api/v1/studies").json())
+        text = admin.get(f"/api/v1/studies/{study_id}/export/client_events.csv").text
+    rows = list(csv.DictReader(io.StringIO(text)))
+    assert [(r["kind"], r["message"], r["step"]) for r in rows] == [
+        ("clip_error", "HTTP 500", "ranking")
+    ]
+    assert rows[0]["query_id"] == query_id
 
 
 def test_predicted_best_and_favorite_play_their_clips(

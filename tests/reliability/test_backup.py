@@ -41,6 +41,7 @@ TABLES = (
     "plays",
     "favorites",
     "predicted_best",
+    "client_events",
     "questionnaire",
     "block_rankings",
 )

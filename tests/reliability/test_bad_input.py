@@ -22,6 +22,7 @@ TABLES = (
     "plays",
     "favorites",
     "predicted_best",
+    "client_events",
     "questionnaire",
     "block_rankings",
 )

@@ -138,7 +138,7 @@ def _participant_routes(client: Any) -> set[tuple[str, str]]:
 
 def _own_data(researcher: Researcher, study_id: int, pid: int) -> dict[str, list[dict[str, str]]]:
     tables = ("participants", "trials", "queries", "rankings", "plays", "favorites")
-    tables += ("predicted_best", "questionnaire", "block_rankings")
+    tables += ("predicted_best", "client_events", "questionnaire", "block_rankings")
     return {
         t: [r for r in researcher.export_rows(study_id, t) if r["participant_id"] == str(pid)]
         for t in tables
@@ -189,6 +189,10 @@ def test_one_participant_can_never_read_or_change_another(client: Any) -> None:
         ("POST", f"{SESSION}/plays", a,
          {"trajectory_id": vq["candidates"][0]["trajectory_id"], "kind": "favorite"}, {422}),
         ("POST", f"{SESSION}/favorite", a, {"candidate_id": vc[1]}, {422}),
+        ("POST", f"{SESSION}/client-events", a,
+         {"client_event_id": str(uuid.uuid4()), "kind": "clip_error", "message": "HTTP 503",
+          "clip_url": f"/clips/synthetic-d4/v1/{vq['candidates'][0]['trajectory_id']}.mp4"},
+         {201}),
         ("POST", f"{SESSION}/block-ranking", ab,
          {"ranking": [t["id"] for t in vb.doc["block_ranking"]["trials"]]}, {422}),
         ("POST", f"{SESSION}/questionnaire", a, {"answers": {"ba1": 3, "eou1": 4}}, {409}),
@@ -375,6 +379,12 @@ def test_every_exported_text_cell_is_neutralised(client: Any) -> None:
     for person in people[:2]:
         p = start_participant(client, person["token"])
         p.complete()
+    # A client event's text comes from the browser: it is neutralised too.
+    reported = p.post(
+        "/api/v1/session/client-events",
+        {"client_event_id": "=evt", "kind": "clip_error", "message": '=HYPERLINK("x")'},
+    )
+    assert reported.status_code == 201, reported.text
     for table in (
         "participants",
         "trials",
@@ -383,6 +393,7 @@ def test_every_exported_text_cell_is_neutralised(client: Any) -> None:
         "plays",
         "favorites",
         "predicted_best",
+        "client_events",
         "questionnaire",
         "block_rankings",
     ):
@@ -393,6 +404,8 @@ def test_every_exported_text_cell_is_neutralised(client: Any) -> None:
                     _number(cell, table)
     labels = [r["label"] for r in researcher.export_rows(study["id"], "participants")]
     assert labels == ["'" + d for d in dangerous]
+    (event,) = researcher.export_rows(study["id"], "client_events")
+    assert (event["client_event_id"], event["message"]) == ("'=evt", '\'=HYPERLINK("x")')
 
 
 def _number(cell: str, table: str) -> None:

@@ -242,6 +242,26 @@ class PlayEvent(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
+class ClientEvent(Base):
+    """Something the participant's browser reports that the server cannot see (a clip
+    that failed to load), kept with the study data so an analysis can account for it."""
+
+    __tablename__ = "client_events"
+    __table_args__ = (UniqueConstraint("participant_id", "client_event_id"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    client_event_id: Mapped[str] = mapped_column(String(100))
+    step: Mapped[str] = mapped_column(String(16))  # the session step at the time
+    trial_id: Mapped[str | None] = mapped_column(ForeignKey("trials.id"))
+    query_id: Mapped[str | None] = mapped_column(String(24))
+    iteration: Mapped[int | None]
+    kind: Mapped[str] = mapped_column(String(32))  # clip_error
+    clip_url: Mapped[str | None] = mapped_column(String(512))
+    message: Mapped[str] = mapped_column(String(500))
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
 class FavoriteEvent(Base):
     __tablename__ = "favorite_events"
 

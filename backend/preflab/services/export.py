@@ -27,6 +27,7 @@ from preflab import __version__
 from preflab.db.models import (
     BlockRankingAnswer,
     Candidate,
+    ClientEvent,
     FavoriteEvent,
     Participant,
     PlayEvent,
@@ -216,6 +217,33 @@ def _event_rows(model: Any, fields: tuple[str, ...]) -> Callable[..., Iterator[d
             yield {f: getattr(e, f) for f in fields}
 
     return rows
+
+
+_CLIENT_EVENT_FIELDS = (
+    "id",
+    "participant_id",
+    "client_event_id",
+    "step",
+    "trial_id",
+    "query_id",
+    "iteration",
+    "kind",
+    "clip_url",
+    "message",
+    "created_at",
+)
+
+
+def _client_event_rows(s: Session, study: Study, protocol: Protocol) -> Iterator[dict[str, Any]]:
+    # By participant, then insertion order; an event need not belong to a trial.
+    for participant in _participants(s, study):
+        events = s.scalars(
+            select(ClientEvent)
+            .where(ClientEvent.participant_id == participant.id)
+            .order_by(ClientEvent.id)
+        )
+        for e in events:
+            yield {f: getattr(e, f) for f in _CLIENT_EVENT_FIELDS}
 
 
 def _questionnaire_rows(s: Session, study: Study, protocol: Protocol) -> Iterator[dict[str, Any]]:
@@ -487,6 +515,24 @@ TABLES: tuple[Table, ...] = (
         _event_rows(
             PredictedBestView, ("id", _ID, "trial_id", "iteration", "trajectory_id", "created_at")
         ),
+    ),
+    Table(
+        "client_events",
+        "One row per event the participant's browser reported (e.g. a clip that failed to load).",
+        (
+            ("id", "Client event id (server side)."),
+            (_ID, "Participant id."),
+            ("client_event_id", "The client's id for the event (resends are stored once)."),
+            ("step", "The session step at the time (consent, ranking, ...)."),
+            ("trial_id", "The current trial, if any."),
+            ("query_id", "The pending query, if any."),
+            ("iteration", "Rankings the trial had received at the time, if any."),
+            ("kind", "clip_error: a clip failed to load in the browser."),
+            ("clip_url", "The clip concerned."),
+            ("message", "What the browser saw (e.g. the HTTP status)."),
+            ("created_at", "When the server stored the event (UTC)."),
+        ),
+        _client_event_rows,
     ),
     Table(
         "questionnaire",

@@ -40,6 +40,7 @@ from sqlalchemy.orm import Session
 from preflab.db.models import (
     BlockRankingAnswer,
     Candidate,
+    ClientEvent,
     FavoriteEvent,
     OptimizerStatePart,
     Participant,
@@ -74,6 +75,7 @@ from preflab.services.optimizer import CachedOptimizer, TrialOptimizer, checksum
 
 STEPS = ("consent", "instructions", "ranking", "questionnaire", "block_ranking", "done")
 PLAY_KINDS = ("candidate", "favorite", "predicted_best")
+CLIENT_EVENT_KINDS = ("clip_error",)
 
 
 # --------------------------------------------------------------------- state
@@ -1077,6 +1079,68 @@ def log_play(
             "trajectory_id": trajectory_id,
             "iteration": trial.iterations,
             "created_at": now,
+        }
+
+
+def log_client_event(
+    *,
+    ctx: ServerContext,
+    token: str,
+    client_event_id: str,
+    kind: str,
+    message: str,
+    clip_url: str | None = None,
+) -> dict[str, Any]:
+    """Store what the participant's browser reports (e.g. a clip that would not load).
+
+    Accepted at any step, with where the session was at the time; a resend
+    with the same ``client_event_id`` is stored once and answered the same.
+    """
+    if kind not in CLIENT_EVENT_KINDS:
+        raise InvalidInput(f"kind must be one of {list(CLIENT_EVENT_KINDS)}, got {kind!r}")
+    with ctx.db.write() as s:
+        st = _load(s, ctx, token=token)
+        event = s.scalar(
+            select(ClientEvent).where(
+                ClientEvent.participant_id == st.participant.id,
+                ClientEvent.client_event_id == client_event_id,
+            )
+        )
+        if event is not None:
+            if (event.kind, event.message, event.clip_url) != (kind, message, clip_url):
+                raise _conflict(
+                    ctx,
+                    st,
+                    Conflict,
+                    f"client_event_id {client_event_id!r} was already used for a different "
+                    "event; send a new id for a new event",
+                )
+        else:
+            now = utcnow()
+            trial = st.trial
+            event = ClientEvent(
+                participant_id=st.participant.id,
+                client_event_id=client_event_id,
+                step=st.step,
+                trial_id=trial.id if trial is not None else None,
+                query_id=st.query.id if st.query is not None else None,
+                iteration=trial.iterations if trial is not None else None,
+                kind=kind,
+                clip_url=clip_url,
+                message=message,
+                created_at=now,
+            )
+            s.add(event)
+            st.participant.last_seen_at = now
+            s.flush()
+        return {
+            "id": event.id,
+            "client_event_id": event.client_event_id,
+            "kind": event.kind,
+            "step": event.step,
+            "trial_id": event.trial_id,
+            "iteration": event.iteration,
+            "created_at": event.created_at,
         }
 
 

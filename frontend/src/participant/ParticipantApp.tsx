@@ -5,9 +5,10 @@
  * localStorage restores what was on it).
  */
 import { useCallback, useEffect, useLayoutEffect, useMemo, useRef, useState } from "react";
-import { ParticipantApi, type SessionDoc } from "../api";
+import { type ClientEvent, ParticipantApi, type SessionDoc } from "../api";
 import { useAnnounce } from "../components/LiveRegion";
 import { ClipStore } from "../lib/clips";
+import { uuid4 } from "../lib/draft";
 import { Outbox, retryUntilAnswered } from "../lib/retry";
 import { type ParticipantContext, describeError } from "./context";
 import { BlockRankingScreen } from "./BlockRankingScreen";
@@ -63,9 +64,19 @@ export function ParticipantApp({ token }: { token: string }) {
       new ClipStore({
         onError: (clipUrl, message) => {
           console.error(`PrefLab: clip ${clipUrl} failed to load: ${message}`);
+          // Into the study's data too (client_events), so an analysis can see which
+          // participants could not watch which clips. Sent through the outbox, so it
+          // survives a lost connection and keeps its place among the other events.
+          const event: ClientEvent = {
+            client_event_id: uuid4(),
+            kind: "clip_error",
+            message: message.slice(0, 500),
+            ...(clipUrl.startsWith("/clips/") ? { clip_url: clipUrl } : {}),
+          };
+          outbox.push("a clip failure report", () => api.logClientEvent(event));
         },
       }),
-    [],
+    [api, outbox],
   );
 
   const send = useCallback(

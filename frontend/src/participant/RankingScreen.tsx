@@ -8,12 +8,7 @@
  * predicted-best views are sent as they happen through the outbox.
  */
 import { useCallback, useEffect, useMemo, useRef, useState, useSyncExternalStore } from "react";
-import {
-  type Candidate,
-  type Favorite,
-  type RankingSubmit,
-  type SessionDoc,
-} from "../api";
+import { type Candidate, type Favorite, type RankingSubmit, type SessionDoc } from "../api";
 import { DragBoard, DropZone } from "../components/dnd";
 import { useAnnounce } from "../components/LiveRegion";
 import { type BoardItem, RankBoardView, applyDrop } from "../components/RankBoardView";

@@ -13,6 +13,8 @@ from fastapi import APIRouter, Response
 from preflab.api.deps import ContextDep, ParticipantToken
 from preflab.api.schemas.participant import (
     BlockRankingIn,
+    ClientEventIn,
+    ClientEventOut,
     ConflictBody,
     ConsentIn,
     ErrorBody,
@@ -93,6 +95,21 @@ def log_play(body: PlayIn, ctx: ContextDep, token: ParticipantToken) -> dict[str
         kind=body.kind,
         candidate_id=body.candidate_id,
         trajectory_id=body.trajectory_id,
+    )
+
+
+@router.post("/client-events", response_model=ClientEventOut, status_code=201)
+def log_client_event(
+    body: ClientEventIn, ctx: ContextDep, token: ParticipantToken
+) -> dict[str, Any]:
+    """Report what the browser saw and the server cannot (a clip that failed to load)."""
+    return session.log_client_event(
+        ctx=ctx,
+        token=token,
+        client_event_id=body.client_event_id,
+        kind=body.kind,
+        message=body.message,
+        clip_url=body.clip_url,
     )
 
 

@@ -3,11 +3,24 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictStr, StringConstraints
 
-from preflab.api.schemas.common import Answer, EventId, Id, Milliseconds, PlayCount, TrajectoryId
+from preflab.api.schemas.common import (
+    NO_CONTROL,
+    Answer,
+    EventId,
+    Id,
+    Milliseconds,
+    PlayCount,
+    TrajectoryId,
+)
+
+# A clip path as the session document gives it (/clips/...), never a full URL.
+ClipUrl = Annotated[
+    StrictStr, StringConstraints(min_length=1, max_length=512, pattern=r"^/clips/[A-Za-z0-9._/-]+$")
+]
 
 Step = Literal["consent", "instructions", "ranking", "questionnaire", "block_ranking", "done"]
 
@@ -187,6 +200,25 @@ class PlayOut(_Out):
     candidate_id: str | None
     trajectory_id: int
     iteration: int
+    created_at: datetime
+
+
+class ClientEventIn(_In):
+    client_event_id: EventId = Field(description="the client's id; a resend is stored once")
+    kind: Literal["clip_error"] = Field(description="clip_error: a clip failed to load")
+    message: Annotated[
+        StrictStr, StringConstraints(min_length=1, max_length=500, pattern=NO_CONTROL)
+    ] = Field(description="what the client saw, e.g. 'HTTP 503'")
+    clip_url: ClipUrl | None = Field(default=None, description="the clip concerned")
+
+
+class ClientEventOut(_Out):
+    id: int
+    client_event_id: str
+    kind: str
+    step: str = Field(description="the session step when the event was stored")
+    trial_id: str | None
+    iteration: int | None
     created_at: datetime
 
 
