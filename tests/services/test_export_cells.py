@@ -41,6 +41,7 @@ def test_every_table_explains_every_column() -> None:
         "plays",
         "favorites",
         "predicted_best",
+        "client_events",
         "questionnaire",
         "block_rankings",
     ]
