@@ -24,6 +24,7 @@ from e2e_helpers import (
     expect_slots,
     wait_new_query,
 )
+from playwright.sync_api import Error as PlaywrightError
 from playwright.sync_api import Page, Route, expect
 
 pytestmark = pytest.mark.e2e
@@ -76,7 +77,12 @@ class ClipDesk:
 
     @staticmethod
     def _rewrite(route: Route) -> None:
-        response = route.fetch()
+        try:
+            response = route.fetch()
+        except PlaywrightError:
+            # The page is closing at teardown while it reports the clips aborted
+            # above (POST /api/v1/session/client-events): nothing left to rewrite.
+            return
         if "application/json" not in response.headers.get("content-type", ""):
             route.fulfill(response=response)
             return
