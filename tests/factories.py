@@ -440,20 +440,12 @@ def check_export_matches(
     ``created`` is the participant as returned when it was created (id, label,
     condition order). Raises AssertionError naming the first difference.
     """
+    from preflab.services.export import TABLE_NAMES
+
     pid = str(created["id"])
     tables = {
         t: [r for r in researcher.export_rows(study_id, t) if r["participant_id"] == pid]
-        for t in (
-            "participants",
-            "trials",
-            "queries",
-            "rankings",
-            "plays",
-            "favorites",
-            "predicted_best",
-            "questionnaire",
-            "block_rankings",
-        )
+        for t in TABLE_NAMES
     }
 
     (row,) = tables["participants"]

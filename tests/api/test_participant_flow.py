@@ -19,6 +19,8 @@ from factories import (
     start_participant,
 )
 
+from preflab.services.export import TABLE_NAMES
+
 
 @pytest.fixture(scope="module")
 def client(database_url: str, tmp_path_factory: pytest.TempPathFactory):
@@ -100,26 +102,14 @@ def test_zip_export_holds_every_table_dictionary_and_protocol(client) -> None:
     assert r.status_code == 200 and r.headers["content-type"] == "application/zip"
     zf = zipfile.ZipFile(io.BytesIO(r.content))
     names = {Path(n).name for n in zf.namelist()}
-    tables = [
-        "participants",
-        "trials",
-        "queries",
-        "rankings",
-        "plays",
-        "favorites",
-        "predicted_best",
-        "client_events",
-        "questionnaire",
-        "block_rankings",
-    ]
-    assert names == {f"{t}.csv" for t in tables} | {
+    assert names == {f"{t}.csv" for t in TABLE_NAMES} | {
         "data_dictionary.md",
         "quick-pilot.yaml",
         "study.json",
     }
     prefix = f"study-{study['id']}/"
     dictionary = zf.read(prefix + "data_dictionary.md").decode()
-    for t in tables:
+    for t in TABLE_NAMES:
         header = next(csv.reader(io.StringIO(zf.read(f"{prefix}{t}.csv").decode())))
         for column in header:
             assert f"| `{column}` |" in dictionary, (t, column)

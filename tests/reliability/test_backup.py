@@ -31,20 +31,9 @@ from factories import (
 )
 from reliability_support import create_study, pilot_config, two_trial_protocol
 
-pytestmark = pytest.mark.slow
+from preflab.services.export import TABLE_NAMES as TABLES
 
-TABLES = (
-    "participants",
-    "trials",
-    "queries",
-    "rankings",
-    "plays",
-    "favorites",
-    "predicted_best",
-    "client_events",
-    "questionnaire",
-    "block_rankings",
-)
+pytestmark = pytest.mark.slow
 
 
 def _preflab(server: Any, *args: str, database_url: str | None = None) -> Any:

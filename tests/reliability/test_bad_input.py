@@ -14,18 +14,7 @@ from typing import Any
 import pytest
 from factories import Researcher, make_settings, start_participant
 
-TABLES = (
-    "participants",
-    "trials",
-    "queries",
-    "rankings",
-    "plays",
-    "favorites",
-    "predicted_best",
-    "client_events",
-    "questionnaire",
-    "block_rankings",
-)
+from preflab.services.export import TABLE_NAMES as TABLES
 
 
 @pytest.fixture(scope="module")

@@ -40,6 +40,8 @@ from factories import (
     start_participant,
 )
 
+from preflab.services.export import TABLE_NAMES
+
 SESSION = "/api/v1/session"
 
 
@@ -385,18 +387,7 @@ def test_every_exported_text_cell_is_neutralised(client: Any) -> None:
         {"client_event_id": "=evt", "kind": "clip_error", "message": '=HYPERLINK("x")'},
     )
     assert reported.status_code == 201, reported.text
-    for table in (
-        "participants",
-        "trials",
-        "queries",
-        "rankings",
-        "plays",
-        "favorites",
-        "predicted_best",
-        "client_events",
-        "questionnaire",
-        "block_rankings",
-    ):
+    for table in TABLE_NAMES:
         text = researcher.get(f"/api/v1/studies/{study['id']}/export/{table}.csv").text
         for row in csv.reader(io.StringIO(text)):
             for cell in row:
