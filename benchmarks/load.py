@@ -119,7 +119,14 @@ def database(kind: str, workdir: Path, tag: str) -> Any:
             conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
-def one_run(args: argparse.Namespace, kind: str, n: int, domains: Path, workdir: Path) -> dict:
+def one_run(
+    args: argparse.Namespace,
+    optimizer: dict[str, Any],
+    kind: str,
+    n: int,
+    domains: Path,
+    workdir: Path,
+) -> dict:
     from preflab.pilot import PilotConfig, PilotRun, summarise
     from preflab.pilot.local import LocalServer
 
@@ -140,7 +147,7 @@ def one_run(args: argparse.Namespace, kind: str, n: int, domains: Path, workdir:
                 f"{server.url}/api/v1/studies",
                 json={
                     "protocol": PROTOCOL.format(
-                        optimizer=json.dumps(optimizer_settings(args)),
+                        optimizer=json.dumps(optimizer),
                         iterations=args.iterations,
                         algorithm=args.algorithm,
                     )
@@ -177,7 +184,7 @@ def one_run(args: argparse.Namespace, kind: str, n: int, domains: Path, workdir:
     requests = sum(row["n"] for row in summary["latency"])
     return {
         "database": kind,
-        "belief": belief_label(optimizer_settings(args)),
+        "belief": belief_label(optimizer),
         "workers": workers,
         "participants": n,
         "think_ms": args.think_ms,
@@ -281,6 +288,7 @@ def main() -> int:
     parser.add_argument("--out", type=Path, help="append the table to this markdown file")
     args = parser.parse_args()
 
+    optimizer = optimizer_settings(args)
     rows = []
     with tempfile.TemporaryDirectory(prefix="preflab-load-") as tmp:
         workdir = Path(tmp)
@@ -288,11 +296,11 @@ def main() -> int:
         for kind in args.databases:
             for n in args.participants:
                 print(f"running {kind}, {n} participants ...", file=sys.stderr, flush=True)
-                rows.append(one_run(args, kind, n, domains, workdir))
+                rows.append(one_run(args, optimizer, kind, n, domains, workdir))
     lines = [
         f"Load benchmark ({time.strftime('%Y-%m-%d %H:%M')}, {platform.machine()}, "
         f"Python {platform.python_version()}): {args.algorithm}, {args.iterations} rankings per "
-        f"participant, optimizer {json.dumps(optimizer_settings(args))}, domain {domain_note}; all "
+        f"participant, optimizer {json.dumps(optimizer)}, domain {domain_note}; all "
         "participants at once, "
         + (
             f"clips on (rendered on first request, {CLIP_JOBS} render processes at SCHED_IDLE, "

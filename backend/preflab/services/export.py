@@ -235,15 +235,16 @@ _CLIENT_EVENT_FIELDS = (
 
 
 def _client_event_rows(s: Session, study: Study, protocol: Protocol) -> Iterator[dict[str, Any]]:
-    # By participant, then insertion order; an event need not belong to a trial.
-    for participant in _participants(s, study):
-        events = s.scalars(
-            select(ClientEvent)
-            .where(ClientEvent.participant_id == participant.id)
-            .order_by(ClientEvent.id)
-        )
-        for e in events:
-            yield {f: getattr(e, f) for f in _CLIENT_EVENT_FIELDS}
+    # By participant, then insertion order; an event need not belong to a trial,
+    # so it is found through its participant, in one query for the whole study.
+    events = s.scalars(
+        select(ClientEvent)
+        .join(Participant, ClientEvent.participant_id == Participant.id)
+        .where(Participant.study_id == study.id)
+        .order_by(Participant.number, ClientEvent.id)
+    )
+    for e in events:
+        yield {f: getattr(e, f) for f in _CLIENT_EVENT_FIELDS}
 
 
 def _questionnaire_rows(s: Session, study: Study, protocol: Protocol) -> Iterator[dict[str, Any]]:
