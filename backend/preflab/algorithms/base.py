@@ -12,6 +12,7 @@ from ._serial import pack_rng, unpack_rng
 from ._validation import FloatArray, IntArray, check_bounds, check_dim, check_k, check_query
 from ._validation import check_ranking as _check_ranking
 from .belief import ParticleBelief
+from .options import BOUNDS, Option
 
 
 class QueryGenerator(ABC):
@@ -24,6 +25,8 @@ class QueryGenerator(ABC):
     """
 
     name: ClassVar[str]
+    # The settings a study protocol may give this generator (see options.py).
+    options: ClassVar[tuple[Option, ...]] = (BOUNDS,)
 
     def __init__(
         self,

@@ -12,6 +12,7 @@ from .base import QueryGenerator
 from .belief import ParticleBelief
 from .cma import CMAES
 from .kmeans import kmeans
+from .options import BOUNDS, N_SAMPLES, SIGMA, Option
 
 
 class CMAESGenerator(QueryGenerator):
@@ -27,6 +28,7 @@ class CMAESGenerator(QueryGenerator):
     """
 
     name: ClassVar[str] = "cmaes"
+    options: ClassVar[tuple[Option, ...]] = (SIGMA, BOUNDS)
 
     def __init__(
         self,
@@ -74,6 +76,7 @@ class CMAESIGGenerator(CMAESGenerator):
     """
 
     name: ClassVar[str] = "cmaes-ig"
+    options: ClassVar[tuple[Option, ...]] = (SIGMA, N_SAMPLES, BOUNDS)
 
     def __init__(
         self,

@@ -15,10 +15,9 @@ from preflab.protocols.loader import (
     parse_protocol,
     resolve_protocol,
 )
-from preflab.protocols.schema import ALGORITHMS, Protocol
+from preflab.protocols.schema import Protocol
 
 __all__ = [
-    "ALGORITHMS",
     "ConditionOrder",
     "LoadedProtocol",
     "PlannedBlock",

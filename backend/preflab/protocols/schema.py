@@ -9,14 +9,37 @@ default.
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    create_model,
+    field_validator,
+    model_validator,
+)
 
-# The query generators of the numerical core (``preflab.algorithms.make_generator``).
-ALGORITHMS: tuple[str, ...] = ("cmaes-ig", "cmaes", "infogain", "random")
+from preflab.algorithms.options import Option
+from preflab.algorithms.registry import GENERATORS, algorithm_names, protocol_options
 
-Algorithm = Literal["cmaes-ig", "cmaes", "infogain", "random"]
+
+def _registered_algorithm(name: str) -> str:
+    # Checked against the registry when a protocol is validated (not frozen at
+    # import), so a generator registered later is accepted like a built-in one.
+    names = [repr(n) for n in algorithm_names()]
+    if name not in algorithm_names():
+        choices = names[0] if len(names) == 1 else f"{', '.join(names[:-1])} or {names[-1]}"
+        raise ValueError(f"unknown algorithm {name!r}; it should be {choices}")
+    return name
+
+
+Algorithm = Annotated[
+    str,
+    AfterValidator(_registered_algorithm),
+    Field(description="a registered query generator, e.g. " + ", ".join(algorithm_names())),
+]
 Slug = Annotated[
     str,
     Field(
@@ -87,15 +110,46 @@ class Block(_Model):
         return len(self.algorithms)
 
 
-class Optimizer(_Model):
-    """Settings of each trial's query generator and belief (the paper's user-study values)."""
+def _option_field(option: Option) -> Any:
+    """The pydantic field of one generator option, from its declaration."""
+    if option.kind == "interval":
+        return (tuple[float, float], Field(default=option.default, description=option.description))
+    annotation = float if option.kind == "float" else int
+    field = Field(
+        default=option.default,
+        description=option.description,
+        gt=option.gt,
+        ge=option.ge,
+        le=option.le,
+    )
+    return (annotation, field)
+
+
+# The generator options of every registered generator, as protocol fields
+# (sigma, n_samples, bounds, ...): declared once, beside each generator.
+_GeneratorOptions: type[BaseModel] = create_model(
+    "GeneratorOptions",
+    __base__=_Model,
+    **{name: _option_field(option) for name, option in protocol_options().items()},
+)
+
+if TYPE_CHECKING:
+    _OptimizerBase = _Model
+else:
+    _OptimizerBase = _GeneratorOptions
+
+
+class Optimizer(_OptimizerBase):
+    """Settings of each trial's query generator and belief (the paper's user-study values).
+
+    Besides the belief settings below, every option a registered generator
+    declares (``preflab.algorithms.options``) is a setting here; a generator
+    receives only its own.
+    """
 
     k: int = Field(default=3, ge=2, le=8, description="candidates per query")
     n_particles: int = Field(default=10_000, ge=100, le=200_000)
     rationality: float = Field(default=10.0, gt=0, description="Plackett-Luce rationality (beta)")
-    sigma: float = Field(default=0.5, gt=0, description="initial CMA-ES step size")
-    n_samples: int = Field(default=200, ge=2, description="CMA-ES-IG draws per query")
-    bounds: tuple[float, float] = (-1.0, 1.0)
     # The belief resamples (with Metropolis-Hastings moves) when its effective
     # sample size drops below ess_threshold * n_particles; 0 never resamples,
     # which is the plain importance weighting of the paper's code. Unset: the
@@ -105,12 +159,23 @@ class Optimizer(_Model):
 
     @model_validator(mode="after")
     def _check(self) -> Optimizer:
-        lo, hi = self.bounds
-        if not lo < hi:
-            raise ValueError(f"bounds: lower bound {lo} must be below upper bound {hi}")
-        if self.n_samples < self.k:
-            raise ValueError(f"n_samples ({self.n_samples}) must be at least k ({self.k})")
+        for name, option in protocol_options().items():
+            if option.kind == "interval":
+                lo, hi = getattr(self, name)
+                if not lo < hi:
+                    raise ValueError(f"{name}: lower bound {lo} must be below upper bound {hi}")
+        n_samples = getattr(self, "n_samples", None)
+        if n_samples is not None and n_samples < self.k:
+            raise ValueError(f"n_samples ({n_samples}) must be at least k ({self.k})")
         return self
+
+    def generator_options(self, algorithm: str) -> dict[str, Any]:
+        """The keyword arguments of ``algorithm``'s generator, from these settings."""
+        options = {}
+        for option in GENERATORS[algorithm].options:
+            value = getattr(self, option.name)
+            options[option.name] = tuple(value) if option.kind == "interval" else value
+        return options
 
 
 class Trials(_Model):

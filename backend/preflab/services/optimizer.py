@@ -23,13 +23,6 @@ from preflab.algorithms import ParticleBelief, make_generator, project_to_datase
 from preflab.algorithms.base import QueryGenerator
 from preflab.protocols.schema import Optimizer
 
-# Which protocol optimizer settings each generator takes.
-_GENERATOR_OPTIONS: dict[str, tuple[str, ...]] = {
-    "cmaes-ig": ("sigma", "n_samples", "bounds"),
-    "cmaes": ("sigma", "bounds"),
-    "infogain": ("bounds",),
-    "random": ("bounds",),
-}
 # State-dict entries whose JSON is larger than this are stored as parts of
 # their own, so an unchanged big array (e.g. the particles between two
 # resampling moves) is not rewritten.
@@ -68,11 +61,13 @@ class TrialOptimizer:
     @classmethod
     def fresh(cls, *, algorithm: str, dim: int, settings: Optimizer, seed: int) -> TrialOptimizer:
         gen_seed, belief_seed = component_seeds(seed)
-        options = {
-            name: tuple(getattr(settings, name)) if name == "bounds" else getattr(settings, name)
-            for name in _GENERATOR_OPTIONS[algorithm]
-        }
-        generator = make_generator(algorithm, dim=dim, k=settings.k, seed=gen_seed, **options)
+        generator = make_generator(
+            algorithm,
+            dim=dim,
+            k=settings.k,
+            seed=gen_seed,
+            **settings.generator_options(algorithm),
+        )
         resampling = {
             name: getattr(settings, name)
             for name in ("ess_threshold", "mh_steps")

@@ -44,16 +44,16 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from preflab.algorithms import ALGORITHMS
+    from preflab.algorithms.registry import algorithm_names
 
     from .experiment import ExperimentConfig, run_experiment
     from .report import write_report
 
-    unknown = [a for a in args.algorithms if a not in ALGORITHMS]
+    unknown = [a for a in args.algorithms if a not in algorithm_names()]
     if unknown:
         print(
             f"error: unknown algorithm(s) {', '.join(unknown)}; "
-            f"choose from {', '.join(ALGORITHMS)}",
+            f"choose from {', '.join(algorithm_names())}",
             file=sys.stderr,
         )
         return 2
