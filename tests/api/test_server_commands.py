@@ -14,6 +14,8 @@ import httpx
 import pytest
 from factories import PROTOCOLS_DIR, free_port
 
+from preflab.db.migrate import head_revision
+
 PREFLAB = str(Path(sys.executable).with_name("preflab"))
 
 
@@ -175,5 +177,5 @@ def test_db_commands_and_a_database_that_is_not_migrated(tmp_path: Path) -> None
     refused = run(["study", "list"], tmp_path, PREFLAB_AUTO_MIGRATE="false")
     assert refused.returncode == 2 and "preflab db upgrade" in refused.stderr
     upgraded = run(["db", "upgrade"], tmp_path)
-    assert upgraded.returncode == 0 and "is at revision 0005" in upgraded.stdout
+    assert upgraded.returncode == 0 and f"is at revision {head_revision()}" in upgraded.stdout
     assert run(["study", "list"], tmp_path, PREFLAB_AUTO_MIGRATE="false").returncode == 0

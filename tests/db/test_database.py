@@ -36,6 +36,37 @@ def test_migrations_build_exactly_the_models(db: Database) -> None:
     ensure_schema(db.engine, db.url, auto_migrate=True)
 
 
+def test_named_values_outside_their_enums_are_refused_by_the_database(db: Database) -> None:
+    """The migrated database holds the models' check constraints, value for value."""
+    from sqlalchemy import CheckConstraint
+    from sqlalchemy.exc import IntegrityError
+
+    ensure_schema(db.engine, db.url, auto_migrate=True)
+    reflected = inspect(db.engine)
+    for table in Base.metadata.sorted_tables:
+        declared = {c.name for c in table.constraints if isinstance(c, CheckConstraint)}
+        found = {c["name"] for c in reflected.get_check_constraints(table.name)}
+        assert declared <= found, f"{table.name}: migrations lack {declared - found}"
+    with db.engine.begin() as conn:
+        conn.execute(
+            text(
+                "INSERT INTO studies (id, name, protocol_name, protocol_source, protocol_yaml, "
+                "protocol, seed, domains, created_at, version) VALUES (1, 's', 'p', 'f', 'y', "
+                "'{}', 1, '{}', CURRENT_TIMESTAMP, 0)"
+            )
+        )
+    insert = (
+        "INSERT INTO participants (study_id, number, label, token, token_hash, simulated, "
+        "condition_key, condition_order, step, trial_position, created_at, version) VALUES "
+        "(1, :n, :label, :token, :token, false, 'c', '{}', :step, 0, CURRENT_TIMESTAMP, 0)"
+    )
+    with db.engine.begin() as conn:
+        for n, step in enumerate(("consent", "block_ranking", "done")):
+            conn.execute(text(insert), {"n": n, "label": step, "token": step, "step": step})
+    with pytest.raises(IntegrityError), db.engine.begin() as conn:
+        conn.execute(text(insert), {"n": 9, "label": "x", "token": "x", "step": "rankings"})
+
+
 def test_an_outdated_database_is_refused_without_auto_migrate(db: Database) -> None:
     with pytest.raises(DatabaseNotReady) as info:
         ensure_schema(db.engine, db.url, auto_migrate=False)

@@ -12,11 +12,13 @@ participants) are integers.
 from __future__ import annotations
 
 from datetime import datetime
+from enum import StrEnum
 from typing import Any, ClassVar
 
 from sqlalchemy import (
     JSON,
     BigInteger,
+    CheckConstraint,
     ForeignKey,
     Index,
     LargeBinary,
@@ -29,6 +31,15 @@ from sqlalchemy import (
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 from preflab.db.types import UTCDateTime, utcnow
+from preflab.enums import (
+    ClientEventKind,
+    FinishReason,
+    PlayKind,
+    QueryStatus,
+    Step,
+    TrialStatus,
+    values,
+)
 
 # Named constraints, so that Alembic's batch mode (SQLite) can alter them.
 NAMING_CONVENTION = {
@@ -47,6 +58,17 @@ class Base(DeclarativeBase):
         dict[str, Any]: JSON,
         list[Any]: JSON,
     }
+
+
+def one_of(
+    column: str, enum: type[StrEnum], *, name: str, nullable: bool = False
+) -> CheckConstraint:
+    """A check constraint: ``column`` holds one of ``enum``'s values (or NULL if ``nullable``)."""
+    listed = ", ".join(f"'{v}'" for v in values(enum))
+    condition = f"{column} IN ({listed})"
+    if nullable:
+        condition = f"{column} IS NULL OR {condition}"
+    return CheckConstraint(condition, name=name)
 
 
 def _id(prefix: str) -> str:
@@ -104,6 +126,7 @@ class Participant(Base):
     __table_args__ = (
         UniqueConstraint("study_id", "label"),
         UniqueConstraint("study_id", "number"),
+        one_of("step", Step, name="step"),
     )
 
     id: Mapped[int] = mapped_column(primary_key=True)
@@ -123,7 +146,7 @@ class Participant(Base):
     condition_index: Mapped[int | None]
     condition_key: Mapped[str] = mapped_column(Text)
     condition_order: Mapped[dict[str, Any]]
-    step: Mapped[str] = mapped_column(String(20), default="consent")
+    step: Mapped[str] = mapped_column(String(20), default=Step.consent)
     trial_position: Mapped[int] = mapped_column(default=0)  # current trial (0-based overall)
     consented_at: Mapped[datetime | None]
     consent_declined_at: Mapped[datetime | None]
@@ -139,7 +162,11 @@ class Participant(Base):
 
 class Trial(Base):
     __tablename__ = "trials"
-    __table_args__ = (UniqueConstraint("participant_id", "position"),)
+    __table_args__ = (
+        UniqueConstraint("participant_id", "position"),
+        one_of("status", TrialStatus, name="status"),
+        one_of("finish_reason", FinishReason, name="finish_reason", nullable=True),
+    )
 
     id: Mapped[str] = mapped_column(String(24), primary_key=True, default=new_trial_id)
     participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
@@ -151,11 +178,11 @@ class Trial(Base):
     variant: Mapped[str] = mapped_column(String(64))
     domain: Mapped[str] = mapped_column(String(64))
     seed: Mapped[int] = mapped_column(BigInteger)
-    status: Mapped[str] = mapped_column(String(16), default="pending")  # pending|active|finished
+    status: Mapped[str] = mapped_column(String(16), default=TrialStatus.pending)
     iterations: Mapped[int] = mapped_column(default=0)  # rankings received
     started_at: Mapped[datetime | None]
     finished_at: Mapped[datetime | None]
-    finish_reason: Mapped[str | None] = mapped_column(String(32))  # participant|max_iterations
+    finish_reason: Mapped[str | None] = mapped_column(String(32))
     favorite_candidate_id: Mapped[str | None] = mapped_column(String(24))
     favorite_trajectory_id: Mapped[int | None]
     belief_mean: Mapped[list[Any] | None]  # posterior mean after the latest ranking
@@ -164,17 +191,26 @@ class Trial(Base):
     # Bumped with every write of the optimizer state (see OptimizerStatePart).
     state_version: Mapped[int] = mapped_column(default=0)
 
+    @property
+    def label(self) -> str:
+        """How the trial is named to participants: by its place in the block, never its
+        algorithm."""
+        return f"Trial {self.trial_index + 1}"
+
 
 class Query(Base):
     __tablename__ = "queries"
-    __table_args__ = (UniqueConstraint("trial_id", "iteration"),)
+    __table_args__ = (
+        UniqueConstraint("trial_id", "iteration"),
+        one_of("status", QueryStatus, name="status"),
+    )
 
     id: Mapped[str] = mapped_column(String(24), primary_key=True, default=new_query_id)
     trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"), index=True)
     iteration: Mapped[int]  # rankings the trial had received when this query was made
     # The generator's query in feature space (k x d) before projection.
     points: Mapped[list[Any]]
-    status: Mapped[str] = mapped_column(String(16), default="pending")  # pending|answered|closed
+    status: Mapped[str] = mapped_column(String(16), default=QueryStatus.pending)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
@@ -216,7 +252,7 @@ class OptimizerStatePart(Base):
     """The latest optimizer state of a trial, one row per top-level part of its state dict.
 
     Only parts whose content changed are rewritten (the belief's particles,
-    for instance, are written once), each compressed; see docs/server.md.
+    for instance, are written once); see docs/server.md.
     """
 
     __tablename__ = "optimizer_state_parts"
@@ -224,19 +260,20 @@ class OptimizerStatePart(Base):
     trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"), primary_key=True)
     name: Mapped[str] = mapped_column(String(64), primary_key=True)  # e.g. belief.particles
     digest: Mapped[str] = mapped_column(String(32))
-    data: Mapped[bytes] = mapped_column(LargeBinary)  # zlib-compressed JSON of the part
+    data: Mapped[bytes] = mapped_column(LargeBinary)  # the part's JSON (see services.optimizer)
     updated_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
 class PlayEvent(Base):
     __tablename__ = "play_events"
+    __table_args__ = (one_of("kind", PlayKind, name="kind"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
     trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"), index=True)
     query_id: Mapped[str | None] = mapped_column(String(24))
     iteration: Mapped[int]
-    kind: Mapped[str] = mapped_column(String(16))  # candidate|favorite|predicted_best
+    kind: Mapped[str] = mapped_column(String(16))
     candidate_id: Mapped[str | None] = mapped_column(String(24))
     trajectory_id: Mapped[int]
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
@@ -247,7 +284,11 @@ class ClientEvent(Base):
     that failed to load), kept with the study data so an analysis can account for it."""
 
     __tablename__ = "client_events"
-    __table_args__ = (UniqueConstraint("participant_id", "client_event_id"),)
+    __table_args__ = (
+        UniqueConstraint("participant_id", "client_event_id"),
+        one_of("step", Step, name="step"),
+        one_of("kind", ClientEventKind, name="kind"),
+    )
 
     id: Mapped[int] = mapped_column(primary_key=True)
     participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
@@ -256,7 +297,7 @@ class ClientEvent(Base):
     trial_id: Mapped[str | None] = mapped_column(ForeignKey("trials.id"))
     query_id: Mapped[str | None] = mapped_column(String(24))
     iteration: Mapped[int | None]
-    kind: Mapped[str] = mapped_column(String(32))  # clip_error
+    kind: Mapped[str] = mapped_column(String(32))
     clip_url: Mapped[str | None] = mapped_column(String(512))
     message: Mapped[str] = mapped_column(String(500))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
