@@ -82,7 +82,7 @@ def test_participant_tokens_are_compared_in_constant_time(
 ) -> None:
     import hmac
 
-    from preflab.services import session
+    from preflab.services import auth
 
     researcher = Researcher(client)
     study = researcher.create_study(protocol_yaml())
@@ -94,7 +94,7 @@ def test_participant_tokens_are_compared_in_constant_time(
         compared.append((a, b))
         return real(a, b)
 
-    monkeypatch.setattr(session.hmac, "compare_digest", spy)
+    monkeypatch.setattr(auth.hmac, "compare_digest", spy)
     assert client.get(SESSION, headers={"X-Participant-Token": person["token"]}).status_code == 200
     assert any(person["token"] in (_text(a), _text(b)) for a, b in compared), compared
     # A token that differs only in its last character is refused.

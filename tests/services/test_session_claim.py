@@ -18,6 +18,7 @@ from factories import Researcher, app_client, make_settings, protocol_yaml, star
 
 from preflab.errors import StaleQuery
 from preflab.services import session
+from preflab.services.session import engine
 
 
 def _ranked(doc, order):
@@ -41,7 +42,7 @@ def test_a_step_computed_from_an_old_snapshot_is_never_stored(
 
         computing = threading.Event()
         b_done = threading.Event()
-        real_compute = session._RankingStep.compute
+        real_compute = engine.RankingStep.compute
         calls: list[str] = []
 
         def slow_compute(self) -> None:
@@ -51,7 +52,7 @@ def test_a_step_computed_from_an_old_snapshot_is_never_stored(
                 computing.set()
                 assert b_done.wait(30)
 
-        monkeypatch.setattr(session._RankingStep, "compute", slow_compute)
+        monkeypatch.setattr(engine.RankingStep, "compute", slow_compute)
         event_a = str(uuid.uuid4())
         event_b = event_a if same_event else str(uuid.uuid4())
         order_b = [0, 1, 2] if same_event else [2, 1, 0]
@@ -86,7 +87,8 @@ def test_a_step_computed_from_an_old_snapshot_is_never_stored(
             assert outcome["a"] == outcome["b"]  # the retry found B's stored answer
         else:
             assert isinstance(outcome["a"], StaleQuery)
-            assert outcome["a"].extra["query"] == outcome["b"]["query"]
+            b_doc = outcome["b"].model_dump(mode="json", by_alias=True)  # type: ignore[attr-defined]
+            assert outcome["a"].extra["query"] == b_doc["query"]
         rows = researcher.export_rows(study["id"], "rankings")
         assert len(rows) == 3
         assert [r["candidate_id"] for r in sorted(rows, key=lambda r: int(r["rank"]))] == (

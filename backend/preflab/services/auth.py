@@ -1,4 +1,5 @@
-"""Researcher tokens: created by `preflab admin create-token`, stored as SHA-256 hashes."""
+"""Who is asking: researcher tokens (created by `preflab admin create-token`, stored as
+SHA-256 hashes) and participants' link tokens."""
 
 from __future__ import annotations
 
@@ -8,9 +9,10 @@ import secrets
 from typing import Any
 
 from sqlalchemy import func, select
+from sqlalchemy.orm import Session
 
 from preflab.db.engine import Database
-from preflab.db.models import AdminToken
+from preflab.db.models import AdminToken, Participant
 from preflab.db.types import utcnow
 from preflab.errors import ConfigurationError, NotFound, Unauthorized
 from preflab.settings import Settings
@@ -111,3 +113,15 @@ def verify_researcher(*, db: Database, settings: Settings, token: str | None) ->
         )
     if found is None:
         raise Unauthorized("the researcher token is not valid (unknown or revoked)")
+
+
+def find_participant(s: Session, token: str) -> Participant:
+    """The participant whose link token this is.
+
+    Looked up by the token's hash (an index walk whose timing says nothing
+    about how close a guess was), then compared in constant time.
+    """
+    participant = s.scalar(select(Participant).where(Participant.token_hash == hash_token(token)))
+    if participant is None or not hmac.compare_digest(participant.token, token):
+        raise Unauthorized("unknown participant token; use the link you were given")
+    return participant

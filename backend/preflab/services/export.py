@@ -41,7 +41,6 @@ from preflab.db.models import (
 from preflab.errors import NotFound
 from preflab.protocols import Protocol
 from preflab.services.context import ServerContext
-from preflab.services.session import trial_label
 
 _FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
 
@@ -128,7 +127,7 @@ def _trial_rows(s: Session, study: Study, protocol: Protocol) -> Iterator[dict[s
             "block_position": t.block_position,
             "block_name": t.block_name,
             "trial_index": t.trial_index,
-            "trial_label": trial_label(t),
+            "trial_label": t.label,
             "algorithm": t.algorithm,
             "variant": t.variant,
             "domain": t.domain,
@@ -265,7 +264,7 @@ def _questionnaire_rows(s: Session, study: Study, protocol: Protocol) -> Iterato
             "participant_id": a.participant_id,
             "trial_id": a.trial_id,
             "block_name": t.block_name,
-            "trial_label": trial_label(t),
+            "trial_label": t.label,
             "algorithm": t.algorithm,
             "variant": t.variant,
             "item_id": a.item_id,
@@ -300,7 +299,7 @@ def _block_ranking_rows(s: Session, study: Study, protocol: Protocol) -> Iterato
             "block_position": a.block_position,
             "block_name": a.block_name,
             "trial_id": a.trial_id,
-            "trial_label": trial_label(t),
+            "trial_label": t.label,
             "algorithm": t.algorithm,
             "variant": t.variant,
             "position": a.position + 1,

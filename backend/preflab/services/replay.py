@@ -17,7 +17,7 @@ from preflab.db.models import Candidate, Participant, Query, Ranking, Study, Tri
 from preflab.errors import NotFound
 from preflab.services.context import ServerContext
 from preflab.services.optimizer import join_parts, replay
-from preflab.services.session import load_state_parts
+from preflab.services.session.store import load_state_parts
 
 
 def verify_trial(*, ctx: ServerContext, trial_id: str) -> dict[str, Any]:

@@ -25,7 +25,6 @@ from preflab.db.models import (
 )
 from preflab.errors import InvalidInput, NotFound
 from preflab.services.context import ServerContext
-from preflab.services.session import trial_label
 
 REWARD_DEFINITION = (
     "For each trial with at least one ranking, w = its latest belief mean scaled to unit "
@@ -200,7 +199,7 @@ def participant_timeline(
                     "at": at,
                     "kind": kind,
                     "trial_id": trial.id if trial else None,
-                    "trial_label": trial_label(trial) if trial else None,
+                    "trial_label": trial.label if trial else None,
                     "block_name": trial.block_name if trial else None,
                     "algorithm": trial.algorithm if trial else None,
                     "variant": trial.variant if trial else None,

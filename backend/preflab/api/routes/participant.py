@@ -41,19 +41,19 @@ router = APIRouter(prefix="/api/v1/session", tags=["participant"], responses=_ER
 
 
 @router.get("", response_model=SessionDocument)
-def get_session(ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+def get_session(ctx: ContextDep, token: ParticipantToken) -> SessionDocument:
     """The participant's current step and everything needed to show it."""
     return session.get_session(ctx=ctx, token=token)
 
 
 @router.post("/consent", response_model=SessionDocument)
-def consent(body: ConsentIn, ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+def consent(body: ConsentIn, ctx: ContextDep, token: ParticipantToken) -> SessionDocument:
     """Agree (continue to the instructions) or decline (the session ends)."""
     return session.give_consent(ctx=ctx, token=token, agree=body.agree)
 
 
 @router.post("/instructions/done", response_model=SessionDocument)
-def instructions_done(ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+def instructions_done(ctx: ContextDep, token: ParticipantToken) -> SessionDocument:
     """Confirm the instructions; the first trial begins."""
     return session.finish_instructions(ctx=ctx, token=token)
 
@@ -61,7 +61,7 @@ def instructions_done(ctx: ContextDep, token: ParticipantToken) -> dict[str, Any
 @router.post("/rankings", response_model=SessionDocument)
 def submit_ranking(
     body: RankingIn, ctx: ContextDep, token: ParticipantToken, response: Response
-) -> dict[str, Any]:
+) -> SessionDocument:
     """Rank the pending query (most preferred first); returns the next session document.
 
     Resending the same ``client_event_id`` returns the same answer and changes
@@ -87,7 +87,7 @@ def submit_ranking(
 
 
 @router.post("/plays", response_model=PlayOut, status_code=201)
-def log_play(body: PlayIn, ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+def log_play(body: PlayIn, ctx: ContextDep, token: ParticipantToken) -> PlayOut:
     """Log that a clip was played: a candidate, the favorite or the predicted best."""
     return session.log_play(
         ctx=ctx,
@@ -101,7 +101,7 @@ def log_play(body: PlayIn, ctx: ContextDep, token: ParticipantToken) -> dict[str
 @router.post("/client-events", response_model=ClientEventOut, status_code=201)
 def log_client_event(
     body: ClientEventIn, ctx: ContextDep, token: ParticipantToken
-) -> dict[str, Any]:
+) -> ClientEventOut:
     """Report what the browser saw and the server cannot (a clip that failed to load)."""
     return session.log_client_event(
         ctx=ctx,
@@ -114,19 +114,19 @@ def log_client_event(
 
 
 @router.post("/favorite", response_model=SessionDocument)
-def set_favorite(body: FavoriteIn, ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+def set_favorite(body: FavoriteIn, ctx: ContextDep, token: ParticipantToken) -> SessionDocument:
     """Mark a candidate of the current query as the favorite (replacing any earlier one)."""
     return session.set_favorite(ctx=ctx, token=token, candidate_id=body.candidate_id)
 
 
 @router.get("/predicted-best", response_model=PredictedBestOut)
-def predicted_best(ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+def predicted_best(ctx: ContextDep, token: ParticipantToken) -> PredictedBestOut:
     """The item with the highest estimated reward under the current belief (the view is logged)."""
     return session.view_predicted_best(ctx=ctx, token=token)
 
 
 @router.post("/finish-trial", response_model=SessionDocument)
-def finish_trial(ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+def finish_trial(ctx: ContextDep, token: ParticipantToken) -> SessionDocument:
     """End the current trial (allowed once it has min_iterations rankings; else 409)."""
     return session.finish_trial(ctx=ctx, token=token)
 
@@ -134,12 +134,14 @@ def finish_trial(ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
 @router.post("/questionnaire", response_model=SessionDocument)
 def questionnaire(
     body: QuestionnaireIn, ctx: ContextDep, token: ParticipantToken
-) -> dict[str, Any]:
+) -> SessionDocument:
     """Answer every item of the trial's questionnaire."""
     return session.answer_questionnaire(ctx=ctx, token=token, answers=body.answers)
 
 
 @router.post("/block-ranking", response_model=SessionDocument)
-def block_ranking(body: BlockRankingIn, ctx: ContextDep, token: ParticipantToken) -> dict[str, Any]:
+def block_ranking(
+    body: BlockRankingIn, ctx: ContextDep, token: ParticipantToken
+) -> SessionDocument:
     """Rank the block's trials (their ids, most preferred first)."""
     return session.rank_block(ctx=ctx, token=token, ranking=body.ranking)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Literal
+from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictStr, StringConstraints
 
@@ -16,13 +16,12 @@ from preflab.api.schemas.common import (
     PlayCount,
     TrajectoryId,
 )
+from preflab.enums import ClientEventKind, CompletionStatus, PlayKind, Step
 
 # A clip path as the session document gives it (/clips/...), never a full URL.
 ClipUrl = Annotated[
     StrictStr, StringConstraints(min_length=1, max_length=512, pattern=r"^/clips/[A-Za-z0-9._/-]+$")
 ]
-
-Step = Literal["consent", "instructions", "ranking", "questionnaire", "block_ranking", "done"]
 
 
 class _Out(BaseModel):
@@ -127,7 +126,7 @@ class BlockRankingOut(_Out):
 
 
 class Completion(_Out):
-    status: Literal["completed", "declined"]
+    status: CompletionStatus
     message: str
     code: str | None
     redirect_url: str | None
@@ -189,14 +188,14 @@ class RankingIn(_In):
 
 
 class PlayIn(_In):
-    kind: Literal["candidate", "favorite", "predicted_best"]
+    kind: PlayKind
     candidate_id: Id | None = None
     trajectory_id: TrajectoryId | None = None
 
 
 class PlayOut(_Out):
     id: int
-    kind: str
+    kind: PlayKind
     candidate_id: str | None
     trajectory_id: int
     iteration: int
@@ -205,7 +204,7 @@ class PlayOut(_Out):
 
 class ClientEventIn(_In):
     client_event_id: EventId = Field(description="the client's id; a resend is stored once")
-    kind: Literal["clip_error"] = Field(description="clip_error: a clip failed to load")
+    kind: ClientEventKind = Field(description="clip_error: a clip failed to load")
     message: Annotated[
         StrictStr, StringConstraints(min_length=1, max_length=500, pattern=NO_CONTROL)
     ] = Field(description="what the client saw, e.g. 'HTTP 503'")
@@ -215,8 +214,8 @@ class ClientEventIn(_In):
 class ClientEventOut(_Out):
     id: int
     client_event_id: str
-    kind: str
-    step: str = Field(description="the session step when the event was stored")
+    kind: ClientEventKind
+    step: Step = Field(description="the session step when the event was stored")
     trial_id: str | None
     iteration: int | None
     created_at: datetime

@@ -1,0 +1,37 @@
+"""A participant's session: where they are in the study and what they may do next.
+
+- ``flow``: the steps, which actions each step allows, and where each leads;
+- ``snapshot``: the participant's state as read in one go;
+- ``document``: the session document the client renders, built from a snapshot;
+- ``engine``: the plan / claim / retry machinery that stores a change;
+- ``store``: the writes of queries and optimizer state, and the state's read;
+- ``actions``: the public actions below, which routes call.
+"""
+
+from preflab.services.session.actions import (
+    answer_questionnaire,
+    finish_instructions,
+    finish_trial,
+    get_session,
+    give_consent,
+    log_client_event,
+    log_play,
+    rank_block,
+    set_favorite,
+    submit_ranking,
+    view_predicted_best,
+)
+
+__all__ = [
+    "answer_questionnaire",
+    "finish_instructions",
+    "finish_trial",
+    "get_session",
+    "give_consent",
+    "log_client_event",
+    "log_play",
+    "rank_block",
+    "set_favorite",
+    "submit_ranking",
+    "view_predicted_best",
+]

@@ -1,0 +1,78 @@
+"""The participant's state as read in one go, at the start of every action."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from preflab.db.models import Candidate, Participant, Query, Study, Trial
+from preflab.enums import QueryStatus, Step
+from preflab.protocols import Protocol
+from preflab.services.auth import find_participant
+from preflab.services.context import ServerContext
+from preflab.services.session.flow import TRIAL_STEPS
+
+
+@dataclass
+class Snapshot:
+    """One consistent view of a participant, read in a single transaction."""
+
+    participant: Participant
+    study: Study
+    protocol: Protocol
+    trials: list[Trial]
+    query: Query | None  # the pending query of the current trial (step "ranking")
+    candidates: list[Candidate]  # of that query, in display order
+
+    @property
+    def step(self) -> str:
+        return self.participant.step
+
+    @property
+    def trial(self) -> Trial | None:
+        """The current trial, at the steps that belong to one."""
+        if self.step in TRIAL_STEPS:
+            return self.trials[self.participant.trial_position]
+        return None
+
+    def current_trial(self) -> Trial:
+        """The current trial, for code that runs only at a trial's steps."""
+        trial = self.trial
+        assert trial is not None, f"no current trial at step {self.step!r}"
+        return trial
+
+    def rows(self) -> list[Any]:
+        """The ORM rows of this state (the study is shared, read-only, and not among them)."""
+        rows: list[Any] = [self.participant, *self.trials, *self.candidates]
+        return rows if self.query is None else [*rows, self.query]
+
+    def block_trials(self, block_position: int) -> list[Trial]:
+        return [t for t in self.trials if t.block_position == block_position]
+
+
+def read_snapshot(s: Session, ctx: ServerContext, *, token: str) -> Snapshot:
+    """The participant with this link token and everything its current step shows."""
+    participant = find_participant(s, token)
+    study = ctx.study(s, participant.study_id)
+    trials = list(
+        s.scalars(
+            select(Trial).where(Trial.participant_id == participant.id).order_by(Trial.position)
+        )
+    )
+    query = None
+    candidates: list[Candidate] = []
+    if participant.step == Step.ranking:
+        trial = trials[participant.trial_position]
+        query = s.scalar(
+            select(Query).where(Query.trial_id == trial.id, Query.status == QueryStatus.pending)
+        )
+        assert query is not None, f"trial {trial.id} is active without a pending query"
+        candidates = list(
+            s.scalars(
+                select(Candidate).where(Candidate.query_id == query.id).order_by(Candidate.position)
+            )
+        )
+    return Snapshot(participant, study, ctx.protocol_of(study), trials, query, candidates)

@@ -1,0 +1,143 @@
+"""The session's writes of queries and optimizer state, and the state's read.
+
+Queries, candidates and state parts are written with plain statements (no
+unit of work): these rows are never changed again in the transaction that
+writes them, and a ranking's write is on every participant's critical path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from datetime import datetime
+from typing import Any
+
+import numpy as np
+from sqlalchemy import bindparam, delete, insert, select, update
+from sqlalchemy.orm import Session
+
+from preflab.db.models import Candidate, OptimizerStatePart, Query, new_candidate_id, new_query_id
+from preflab.enums import QueryStatus
+from preflab.services.optimizer import checksum
+
+
+def add_query(
+    s: Session,
+    *,
+    trial_id: str,
+    iteration: int,
+    points: list[list[float]],
+    items: list[int],
+    features: np.ndarray,
+    now: datetime,
+) -> tuple[Query, list[Candidate]]:
+    # Written with plain inserts (no unit of work: these rows are never changed in
+    # this transaction); the returned objects only feed the session document.
+    query = Query(
+        id=new_query_id(),
+        trial_id=trial_id,
+        iteration=iteration,
+        points=points,
+        status=QueryStatus.pending,
+        created_at=now,
+    )
+    candidates = [
+        Candidate(
+            id=new_candidate_id(),
+            query_id=query.id,
+            position=position,
+            trajectory_id=item,
+            features=features[item].tolist(),
+        )
+        for position, item in enumerate(items)
+    ]
+    connection = s.connection()
+    connection.execute(
+        insert(Query).values(
+            id=query.id,
+            trial_id=trial_id,
+            iteration=iteration,
+            points=points,
+            status=QueryStatus.pending,
+            created_at=now,
+        )
+    )
+    connection.execute(
+        insert(Candidate),
+        [
+            {
+                "id": c.id,
+                "query_id": query.id,
+                "position": c.position,
+                "trajectory_id": c.trajectory_id,
+                "features": c.features,
+            }
+            for c in candidates
+        ],
+    )
+    return query, candidates
+
+
+def write_parts(
+    s: Session,
+    trial_id: str,
+    parts: Mapping[str, bytes],
+    *,
+    old: Mapping[str, bytes],
+    now: datetime,
+) -> None:
+    """Store the parts that changed (byte comparison); drop parts that no longer exist.
+
+    The changed parts go in one statement each for updates and inserts (an
+    executemany, which psycopg pipelines): a ranking changes several parts,
+    and on PostgreSQL each extra round trip was a measurable share of the write.
+    """
+    part = OptimizerStatePart
+    connection = s.connection()
+    updates: list[dict[str, Any]] = []
+    inserts: list[dict[str, Any]] = []
+    for name, data in parts.items():
+        if old.get(name) == data:
+            continue
+        values = {"part_name": name, "digest": checksum(data), "data": data, "updated_at": now}
+        (updates if name in old else inserts).append(values)
+    if updates:
+        connection.execute(
+            update(part)
+            .where(part.trial_id == trial_id, part.name == bindparam("part_name"))
+            .values(
+                digest=bindparam("digest"),
+                data=bindparam("data"),
+                updated_at=bindparam("updated_at"),
+            ),
+            updates,
+        )
+    if inserts:
+        connection.execute(
+            insert(part).values(
+                trial_id=trial_id,
+                name=bindparam("part_name"),
+                digest=bindparam("digest"),
+                data=bindparam("data"),
+                updated_at=bindparam("updated_at"),
+            ),
+            inserts,
+        )
+    gone = [name for name in old if name not in parts]
+    if gone:
+        connection.execute(delete(part).where(part.trial_id == trial_id, part.name.in_(gone)))
+
+
+def load_state_parts(s: Session, trial_id: str) -> dict[str, bytes]:
+    """A trial's stored optimizer state parts, each checked against its checksum."""
+    rows = s.execute(
+        select(OptimizerStatePart.name, OptimizerStatePart.digest, OptimizerStatePart.data).where(
+            OptimizerStatePart.trial_id == trial_id
+        )
+    )
+    parts = {}
+    for name, check, data in rows:
+        data = bytes(data)
+        if checksum(data) != check:
+            raise RuntimeError(f"stored optimizer state {name!r} of trial {trial_id} is corrupt")
+        parts[name] = data
+    return parts
