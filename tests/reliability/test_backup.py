@@ -72,8 +72,18 @@ def test_sqlite_online_backup_and_restore(tmp_path: Path, start_server: Any) -> 
     live_db = tmp_path / "live" / "preflab.db"
     server = start_server(sqlite_url(live_db))
     study = create_study(server.url, two_trial_protocol(min_iterations=2, max_iterations=4))
+    # People who pause (mean 250 ms per action) keep writing for several seconds,
+    # so the backup below starts while rankings still arrive even on a busy machine.
     run = PilotRun(
-        pilot_config(server.url, study["id"], participants=6, concurrency=6, finish="never", seed=2)
+        pilot_config(
+            server.url,
+            study["id"],
+            participants=6,
+            concurrency=6,
+            finish="never",
+            seed=2,
+            think_ms=250.0,
+        )
     )
     thread = threading.Thread(target=run.run, daemon=True)
     thread.start()
