@@ -5,7 +5,8 @@
 - ``document``: the session document the client renders, built from a snapshot;
 - ``engine``: the plan / claim / retry machinery that stores a change;
 - ``store``: the writes of queries and optimizer state, and the state's read;
-- ``actions``: the public actions below, which routes call.
+- ``actions``: the public actions that change where the participant is;
+- ``events``: the public actions that only append an event row.
 """
 
 from preflab.services.session.actions import (
@@ -14,13 +15,11 @@ from preflab.services.session.actions import (
     finish_trial,
     get_session,
     give_consent,
-    log_client_event,
-    log_play,
     rank_block,
     set_favorite,
     submit_ranking,
-    view_predicted_best,
 )
+from preflab.services.session.events import log_client_event, log_play, view_predicted_best
 
 __all__ = [
     "answer_questionnaire",

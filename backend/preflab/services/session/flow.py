@@ -69,11 +69,6 @@ def refusal(action: Action, step: str) -> str | None:
     )
 
 
-def allowed_actions(step: str) -> list[Action]:
-    """The actions a participant at ``step`` may take."""
-    return [action for action, rule in RULES.items() if rule.step in (None, step)]
-
-
 # ------------------------------------------------------------------ transitions
 
 
