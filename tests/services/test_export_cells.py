@@ -46,6 +46,6 @@ def test_every_table_explains_every_column() -> None:
         "block_rankings",
     ]
     for table in TABLES:
-        columns = [c for c, _ in table.columns]
+        columns = table.column_names
         assert len(columns) == len(set(columns))
-        assert all(meaning.strip() for _, meaning in table.columns)
+        assert all(c.meaning.strip() for c in table.columns)

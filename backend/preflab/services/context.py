@@ -14,9 +14,10 @@ from sqlalchemy.orm import Session
 from preflab.db.engine import Database
 from preflab.db.models import Study
 from preflab.domains import Domain, DomainRegistry
-from preflab.errors import DomainChanged, NotFound
+from preflab.errors import DomainChanged
 from preflab.protocols import Protocol
 from preflab.services.clips import ClipProvider, clip_url
+from preflab.services.lookups import study_or_404
 from preflab.services.optimizer import OptimizerCache
 from preflab.settings import Settings
 
@@ -65,9 +66,7 @@ class ServerContext:
         """A study row, read once per process: what sessions use of it never changes."""
         study = self._studies.get(study_id)
         if study is None:
-            study = s.get(Study, study_id)
-            if study is None:
-                raise NotFound(f"no study with id {study_id}")
+            study = study_or_404(s, study_id)
             s.expunge(study)  # detached, with its loaded attributes, shared read-only
             self._studies[study_id] = study
         return study

@@ -14,9 +14,11 @@ import csv
 import io
 import json
 import zipfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from datetime import UTC, datetime
+from functools import cached_property
+from operator import attrgetter
 from pathlib import Path
 from typing import Any
 
@@ -38,9 +40,11 @@ from preflab.db.models import (
     Study,
     Trial,
 )
+from preflab.enums import PlayKind, Step, TrialStatus, values
 from preflab.errors import NotFound
 from preflab.protocols import Protocol
 from preflab.services.context import ServerContext
+from preflab.services.lookups import participants_of, study_or_404, trials_of
 
 _FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
 
@@ -65,512 +69,499 @@ def cell(value: Any) -> Any:
 
 
 @dataclass(frozen=True)
+class Column:
+    """One export column: its name, its meaning (for the data dictionary) and its value."""
+
+    name: str
+    meaning: str
+    value: Callable[[Any, StudyData], Any]  # (the table's record, the study's data) -> cell
+
+
+def attr(name: str, meaning: str) -> Column:
+    """A column holding the record's attribute of the same name."""
+    get = attrgetter(name)
+    return Column(name, meaning, lambda record, data: get(record))
+
+
+@dataclass(frozen=True)
 class Table:
+    """An export table: where its records come from and, once, its columns."""
+
     name: str
     description: str
-    columns: tuple[tuple[str, str], ...]  # (column, meaning)
-    rows: Callable[[Session, Study, Protocol], Iterator[dict[str, Any]]]
+    records: Callable[[StudyData], Iterable[Any]]
+    columns: tuple[Column, ...]
+
+    @property
+    def column_names(self) -> list[str]:
+        return [c.name for c in self.columns]
 
 
-# ---------------------------------------------------------------- row sources
+class StudyData:
+    """What one export reads of a study, each part read once and shared by every table."""
+
+    def __init__(self, s: Session, study: Study, protocol: Protocol) -> None:
+        self.s, self.study, self.protocol = s, study, protocol
+
+    @cached_property
+    def participants(self) -> list[Participant]:
+        return participants_of(self.s, self.study.id)
+
+    @cached_property
+    def labels(self) -> dict[int, str]:
+        return {p.id: p.label for p in self.participants}
+
+    @cached_property
+    def trials(self) -> dict[str, Trial]:
+        """The study's trials by id, by participant then each participant's order."""
+        return {t.id: t for t in trials_of(self.s, self.study.id)}
+
+    @cached_property
+    def trial_order(self) -> dict[str, int]:
+        return {tid: i for i, tid in enumerate(self.trials)}
+
+    def of_trials(self, model: Any) -> list[Any]:
+        """The rows of ``model`` (which has a ``trial_id``) that belong to the study's trials."""
+        return list(self.s.scalars(select(model).where(model.trial_id.in_(list(self.trials)))))
 
 
-def _participants(s: Session, study: Study) -> list[Participant]:
-    return list(
-        s.scalars(
-            select(Participant).where(Participant.study_id == study.id).order_by(Participant.number)
-        )
-    )
+# ---------------------------------------------------------------- records
 
 
-def _trials(s: Session, study: Study) -> dict[str, Trial]:
-    rows = s.scalars(
-        select(Trial)
-        .join(Participant, Trial.participant_id == Participant.id)
-        .where(Participant.study_id == study.id)
-        .order_by(Participant.number, Trial.position)
-    )
-    return {t.id: t for t in rows}
-
-
-def _participant_rows(s: Session, study: Study, protocol: Protocol) -> Iterator[dict[str, Any]]:
-    for p in _participants(s, study):
-        consent = "agreed" if p.consented_at else "declined" if p.consent_declined_at else ""
-        yield {
-            "participant_id": p.id,
-            "label": p.label,
-            "simulated": p.simulated,
-            "number": p.number,
-            "condition_index": p.condition_index,
-            "condition_key": p.condition_key,
-            "block_order": ";".join(b["name"] for b in p.condition_order["blocks"]),
-            "step": p.step,
-            "consent": consent,
-            "created_at": p.created_at,
-            "consented_at": p.consented_at,
-            "consent_declined_at": p.consent_declined_at,
-            "instructions_done_at": p.instructions_done_at,
-            "completed_at": p.completed_at,
-            "completion_code": protocol.completion.code if p.completed_at else None,
-            "last_seen_at": p.last_seen_at,
-        }
-
-
-def _trial_rows(s: Session, study: Study, protocol: Protocol) -> Iterator[dict[str, Any]]:
-    labels = {p.id: p.label for p in _participants(s, study)}
-    for t in _trials(s, study).values():
-        yield {
-            "trial_id": t.id,
-            "participant_id": t.participant_id,
-            "participant_label": labels[t.participant_id],
-            "position": t.position,
-            "block_position": t.block_position,
-            "block_name": t.block_name,
-            "trial_index": t.trial_index,
-            "trial_label": t.label,
-            "algorithm": t.algorithm,
-            "variant": t.variant,
-            "domain": t.domain,
-            "seed": t.seed,
-            "status": t.status,
-            "n_rankings": t.iterations,
-            "started_at": t.started_at,
-            "finished_at": t.finished_at,
-            "finish_reason": t.finish_reason,
-            "favorite_trajectory_id": t.favorite_trajectory_id,
-            "predicted_best": t.predicted_best if t.status != "pending" else None,
-            "belief_mean": t.belief_mean,
-            "questionnaire_done_at": t.questionnaire_done_at,
-        }
-
-
-def _query_rows(s: Session, study: Study, protocol: Protocol) -> Iterator[dict[str, Any]]:
-    trials = _trials(s, study)
+def _query_records(data: StudyData) -> list[tuple[Query, Candidate]]:
     rows = list(
-        s.execute(
+        data.s.execute(
             select(Query, Candidate)
             .join(Candidate, Candidate.query_id == Query.id)
-            .where(Query.trial_id.in_(list(trials)))
-        ).all()
+            .where(Query.trial_id.in_(list(data.trials)))
+        ).tuples()
     )
-    order = {tid: i for i, tid in enumerate(trials)}
-    rows.sort(key=lambda r: (order[r[0].trial_id], r[0].iteration, r[1].position))
-    for q, c in rows:
-        yield {
-            "query_id": q.id,
-            "trial_id": q.trial_id,
-            "participant_id": trials[q.trial_id].participant_id,
-            "iteration": q.iteration,
-            "status": q.status,
-            "created_at": q.created_at,
-            "candidate_id": c.id,
-            "display_position": c.position,
-            "trajectory_id": c.trajectory_id,
-            "features": c.features,
-            "query_point": q.points[c.position],
-        }
+    rows.sort(key=lambda r: (data.trial_order[r[0].trial_id], r[0].iteration, r[1].position))
+    return rows
 
 
-def _ranking_rows(s: Session, study: Study, protocol: Protocol) -> Iterator[dict[str, Any]]:
-    trials = _trials(s, study)
-    order = {tid: i for i, tid in enumerate(trials)}
-    responses = list(s.scalars(select(Ranking).where(Ranking.trial_id.in_(list(trials)))))
-    responses.sort(key=lambda r: (order[r.trial_id], r.iteration))
+def _ranking_records(data: StudyData) -> Iterator[tuple[Ranking, int, Candidate]]:
+    """(response, rank from 1, candidate) for every candidate of every ranking."""
+    responses = data.of_trials(Ranking)
+    responses.sort(key=lambda r: (data.trial_order[r.trial_id], r.iteration))
     candidates = {
         c.id: c
-        for c in s.scalars(
+        for c in data.s.scalars(
             select(Candidate).where(Candidate.query_id.in_([r.query_id for r in responses]))
         )
     }
     for r in responses:
         for rank, cid in enumerate(r.ranking, start=1):
-            c = candidates[cid]
-            yield {
-                "response_id": r.id,
-                "participant_id": r.participant_id,
-                "trial_id": r.trial_id,
-                "query_id": r.query_id,
-                "iteration": r.iteration,
-                "client_event_id": r.client_event_id,
-                "received_at": r.received_at,
-                "elapsed_ms": r.elapsed_ms,
-                "candidate_id": cid,
-                "trajectory_id": c.trajectory_id,
-                "display_position": c.position,
-                "rank": rank,
-                "n_candidates": len(r.ranking),
-                "plays": r.plays.get(cid, 0),
-                "predicted_best_after": r.predicted_best,
-                "belief_mean_after": r.belief_mean,
-            }
+            yield r, rank, candidates[cid]
 
 
-def _event_rows(model: Any, fields: tuple[str, ...]) -> Callable[..., Iterator[dict[str, Any]]]:
-    def rows(s: Session, study: Study, protocol: Protocol) -> Iterator[dict[str, Any]]:
-        trials = _trials(s, study)
-        order = {tid: i for i, tid in enumerate(trials)}
-        events = list(s.scalars(select(model).where(model.trial_id.in_(list(trials)))))
+def _event_records(model: Any) -> Callable[[StudyData], list[Any]]:
+    def records(data: StudyData) -> list[Any]:
+        events = data.of_trials(model)
         # Insertion order (the id), not the wall clock, which can step backwards.
-        events.sort(key=lambda e: (order[e.trial_id], e.id))
-        for e in events:
-            yield {f: getattr(e, f) for f in fields}
+        events.sort(key=lambda e: (data.trial_order[e.trial_id], e.id))
+        return events
 
-    return rows
-
-
-_CLIENT_EVENT_FIELDS = (
-    "id",
-    "participant_id",
-    "client_event_id",
-    "step",
-    "trial_id",
-    "query_id",
-    "iteration",
-    "kind",
-    "clip_url",
-    "message",
-    "created_at",
-)
+    return records
 
 
-def _client_event_rows(s: Session, study: Study, protocol: Protocol) -> Iterator[dict[str, Any]]:
+def _client_event_records(data: StudyData) -> Iterable[ClientEvent]:
     # By participant, then insertion order; an event need not belong to a trial,
     # so it is found through its participant, in one query for the whole study.
-    events = s.scalars(
+    return data.s.scalars(
         select(ClientEvent)
         .join(Participant, ClientEvent.participant_id == Participant.id)
-        .where(Participant.study_id == study.id)
+        .where(Participant.study_id == data.study.id)
         .order_by(Participant.number, ClientEvent.id)
     )
-    for e in events:
-        yield {f: getattr(e, f) for f in _CLIENT_EVENT_FIELDS}
 
 
-def _questionnaire_rows(s: Session, study: Study, protocol: Protocol) -> Iterator[dict[str, Any]]:
-    trials = _trials(s, study)
-    order = {tid: i for i, tid in enumerate(trials)}
-    texts = {
-        item.id: item.text
-        for item in (protocol.questionnaire.items if protocol.questionnaire else [])
-    }
-    scale = protocol.questionnaire.scale if protocol.questionnaire else None
-    answers = list(
-        s.scalars(select(QuestionnaireAnswer).where(QuestionnaireAnswer.trial_id.in_(list(trials))))
-    )
-    answers.sort(key=lambda a: (order[a.trial_id], a.display_position))
-    for a in answers:
-        t = trials[a.trial_id]
-        yield {
-            "participant_id": a.participant_id,
-            "trial_id": a.trial_id,
-            "block_name": t.block_name,
-            "trial_label": t.label,
-            "algorithm": t.algorithm,
-            "variant": t.variant,
-            "item_id": a.item_id,
-            "construct": a.construct,
-            "item_text": texts.get(a.item_id),
-            "display_position": a.display_position,
-            "value": a.value,
-            "scale_min": scale.min if scale else None,
-            "scale_max": scale.max if scale else None,
-            "submitted_at": a.submitted_at,
-        }
+def _questionnaire_records(data: StudyData) -> list[tuple[QuestionnaireAnswer, Trial]]:
+    answers = data.of_trials(QuestionnaireAnswer)
+    answers.sort(key=lambda a: (data.trial_order[a.trial_id], a.display_position))
+    return [(a, data.trials[a.trial_id]) for a in answers]
 
 
-def _block_ranking_rows(s: Session, study: Study, protocol: Protocol) -> Iterator[dict[str, Any]]:
-    trials = _trials(s, study)
-    answers = list(
-        s.scalars(select(BlockRankingAnswer).where(BlockRankingAnswer.trial_id.in_(list(trials))))
-    )
+def _block_ranking_records(data: StudyData) -> list[tuple[BlockRankingAnswer, Trial, int]]:
+    """(answer, its trial, the number of trials ranked in that block ranking)."""
+    answers = data.of_trials(BlockRankingAnswer)
     participant_order: dict[int, int] = {}
-    for t in trials.values():
+    for t in data.trials.values():
         participant_order.setdefault(t.participant_id, len(participant_order))
     answers.sort(key=lambda a: (participant_order[a.participant_id], a.block_position, a.position))
     sizes: dict[tuple[int, int], int] = {}
     for a in answers:
         key = (a.participant_id, a.block_position)
         sizes[key] = sizes.get(key, 0) + 1
-    for a in answers:
-        t = trials[a.trial_id]
-        n = sizes[(a.participant_id, a.block_position)]
-        yield {
-            "participant_id": a.participant_id,
-            "block_position": a.block_position,
-            "block_name": a.block_name,
-            "trial_id": a.trial_id,
-            "trial_label": t.label,
-            "algorithm": t.algorithm,
-            "variant": t.variant,
-            "position": a.position + 1,
-            "paper_rank": n - 1 - a.position,
-            "submitted_at": a.submitted_at,
-        }
+    return [
+        (a, data.trials[a.trial_id], sizes[(a.participant_id, a.block_position)]) for a in answers
+    ]
 
+
+def _consent(p: Participant) -> str:
+    return "agreed" if p.consented_at else "declined" if p.consent_declined_at else ""
+
+
+def _scale(data: StudyData) -> Any:
+    return data.protocol.questionnaire.scale if data.protocol.questionnaire else None
+
+
+def _item_texts(data: StudyData) -> dict[str, str]:
+    q = data.protocol.questionnaire
+    return {item.id: item.text for item in (q.items if q else [])}
+
+
+# ---------------------------------------------------------------- tables
 
 _ID = "participant_id"
+_PARTICIPANT_ID = attr(_ID, "Participant id.")
+_TRIAL_ID = attr("trial_id", "Trial id.")
+
 TABLES: tuple[Table, ...] = (
     Table(
         "participants",
         "One row per participant.",
+        lambda data: data.participants,
         (
-            (_ID, "Participant id (integer; also in every other table)."),
-            ("label", "The researcher's label for the participant (unique in the study)."),
-            (
+            Column(_ID, "Participant id (integer; also in every other table).", lambda p, d: p.id),
+            attr("label", "The researcher's label for the participant (unique in the study)."),
+            attr(
                 "simulated",
                 "true for participants created by a pilot or load test (`preflab "
                 "pilot`), not by a real person; leave them out of analyses.",
             ),
-            ("number", "0-based creation order within the study."),
-            (
+            attr("number", "0-based creation order within the study."),
+            attr(
                 "condition_index",
                 "Index of the counterbalanced condition order (empty when the "
                 "protocol draws orders at random).",
             ),
-            (
+            attr(
                 "condition_key",
                 "The condition order: blocks in order, each with its trials as "
                 "algorithm:variant in order.",
             ),
-            ("block_order", "Block names in the order this participant did them, ';'-separated."),
-            (
-                "step",
-                "Where the participant is: consent, instructions, ranking, questionnaire, "
-                "block_ranking or done.",
+            Column(
+                "block_order",
+                "Block names in the order this participant did them, ';'-separated.",
+                lambda p, d: ";".join(b["name"] for b in p.condition_order["blocks"]),
             ),
-            ("consent", "agreed, declined, or empty while undecided."),
-            ("created_at", "When the participant was created (UTC)."),
-            ("consented_at", "When consent was given (UTC)."),
-            ("consent_declined_at", "When consent was declined (UTC)."),
-            ("instructions_done_at", "When the instructions were confirmed (UTC)."),
-            ("completed_at", "When the last step was finished (UTC)."),
-            ("completion_code", "The protocol's completion code, for completed participants."),
-            ("last_seen_at", "Time of the participant's latest recorded action (UTC)."),
+            attr(
+                "step",
+                "Where the participant is: " + ", ".join(values(Step)[:-1]) + " or done.",
+            ),
+            Column(
+                "consent", "agreed, declined, or empty while undecided.", lambda p, d: _consent(p)
+            ),
+            attr("created_at", "When the participant was created (UTC)."),
+            attr("consented_at", "When consent was given (UTC)."),
+            attr("consent_declined_at", "When consent was declined (UTC)."),
+            attr("instructions_done_at", "When the instructions were confirmed (UTC)."),
+            attr("completed_at", "When the last step was finished (UTC)."),
+            Column(
+                "completion_code",
+                "The protocol's completion code, for completed participants.",
+                lambda p, d: d.protocol.completion.code if p.completed_at else None,
+            ),
+            attr("last_seen_at", "Time of the participant's latest recorded action (UTC)."),
         ),
-        _participant_rows,
     ),
     Table(
         "trials",
         "One row per trial (a block's pairing of one algorithm with one variant), "
         "in each participant's order; planned trials appear with status pending.",
+        lambda data: data.trials.values(),
         (
-            ("trial_id", "Trial id (opaque string)."),
-            (_ID, "Participant id."),
-            ("participant_label", "Participant label."),
-            ("position", "0-based position of the trial in the participant's whole session."),
-            ("block_position", "0-based position of the block in this participant's order."),
-            ("block_name", "Block name from the protocol."),
-            ("trial_index", "0-based position of the trial within its block."),
-            ("trial_label", "How the trial was named to the participant (Trial 1, 2, ...)."),
-            (
+            Column("trial_id", "Trial id (opaque string).", lambda t, d: t.id),
+            _PARTICIPANT_ID,
+            Column(
+                "participant_label", "Participant label.", lambda t, d: d.labels[t.participant_id]
+            ),
+            attr("position", "0-based position of the trial in the participant's whole session."),
+            attr("block_position", "0-based position of the block in this participant's order."),
+            attr("block_name", "Block name from the protocol."),
+            attr("trial_index", "0-based position of the trial within its block."),
+            Column(
+                "trial_label",
+                "How the trial was named to the participant (Trial 1, 2, ...).",
+                lambda t, d: t.label,
+            ),
+            attr(
                 "algorithm",
                 "Query generator (cmaes-ig, cmaes, infogain, random); never shown to participants.",
             ),
-            ("variant", "Task variant (e.g. marker, happy)."),
-            ("domain", "Domain (dataset) the trial's items come from."),
-            ("seed", "Trial seed: the generator and belief are seeded from it."),
-            ("status", "pending (not reached), active, or finished."),
-            ("n_rankings", "Rankings received in this trial."),
-            ("started_at", "When the trial's first query was made (UTC)."),
-            ("finished_at", "When the trial ended (UTC)."),
-            ("finish_reason", "participant (pressed finish) or max_iterations."),
-            ("favorite_trajectory_id", "The favorite at the end (or now), if any."),
-            ("predicted_best", "Item maximising features @ belief mean after the latest ranking."),
-            (
+            attr("variant", "Task variant (e.g. marker, happy)."),
+            attr("domain", "Domain (dataset) the trial's items come from."),
+            attr("seed", "Trial seed: the generator and belief are seeded from it."),
+            attr("status", "pending (not reached), active, or finished."),
+            Column("n_rankings", "Rankings received in this trial.", lambda t, d: t.iterations),
+            attr("started_at", "When the trial's first query was made (UTC)."),
+            attr("finished_at", "When the trial ended (UTC)."),
+            attr("finish_reason", "participant (pressed finish) or max_iterations."),
+            attr("favorite_trajectory_id", "The favorite at the end (or now), if any."),
+            Column(
+                "predicted_best",
+                "Item maximising features @ belief mean after the latest ranking.",
+                lambda t, d: t.predicted_best if t.status != TrialStatus.pending else None,
+            ),
+            attr(
                 "belief_mean",
                 "Posterior mean of the reward weights after the latest ranking (JSON).",
             ),
-            ("questionnaire_done_at", "When the trial's questionnaire was answered (UTC)."),
+            attr("questionnaire_done_at", "When the trial's questionnaire was answered (UTC)."),
         ),
-        _trial_rows,
     ),
     Table(
         "queries",
         "One row per candidate of every query shown (k rows per query).",
+        _query_records,
         (
-            ("query_id", "Query id."),
-            ("trial_id", "Trial id."),
-            (_ID, "Participant id."),
-            ("iteration", "Rankings the trial had received when the query was made (0 = first)."),
-            (
+            Column("query_id", "Query id.", lambda r, d: r[0].id),
+            Column("trial_id", "Trial id.", lambda r, d: r[0].trial_id),
+            Column(_ID, "Participant id.", lambda r, d: d.trials[r[0].trial_id].participant_id),
+            Column(
+                "iteration",
+                "Rankings the trial had received when the query was made (0 = first).",
+                lambda r, d: r[0].iteration,
+            ),
+            Column(
                 "status",
                 "answered, pending (awaiting a ranking) or closed (trial finished "
                 "without ranking it).",
+                lambda r, d: r[0].status,
             ),
-            ("created_at", "When the query was made (UTC)."),
-            ("candidate_id", "Candidate id (what the participant's client sends back)."),
-            ("display_position", "0-based position of the candidate in the query as shown."),
-            ("trajectory_id", "Row of the domain's feature matrix shown as this candidate."),
-            ("features", "That row's feature vector (JSON), as shown and told to the optimizer."),
-            (
+            Column("created_at", "When the query was made (UTC).", lambda r, d: r[0].created_at),
+            Column(
+                "candidate_id",
+                "Candidate id (what the participant's client sends back).",
+                lambda r, d: r[1].id,
+            ),
+            Column(
+                "display_position",
+                "0-based position of the candidate in the query as shown.",
+                lambda r, d: r[1].position,
+            ),
+            Column(
+                "trajectory_id",
+                "Row of the domain's feature matrix shown as this candidate.",
+                lambda r, d: r[1].trajectory_id,
+            ),
+            Column(
+                "features",
+                "That row's feature vector (JSON), as shown and told to the optimizer.",
+                lambda r, d: r[1].features,
+            ),
+            Column(
                 "query_point",
                 "The generator's point for this candidate before projection to the dataset (JSON).",
+                lambda r, d: r[0].points[r[1].position],
             ),
         ),
-        _query_rows,
     ),
     Table(
         "rankings",
         "One row per candidate of every ranking received (long format).",
+        _ranking_records,
         (
-            ("response_id", "Ranking response id."),
-            (_ID, "Participant id."),
-            ("trial_id", "Trial id."),
-            ("query_id", "The query ranked."),
-            ("iteration", "0-based index of the ranking within its trial."),
-            (
+            Column("response_id", "Ranking response id.", lambda r, d: r[0].id),
+            Column(_ID, "Participant id.", lambda r, d: r[0].participant_id),
+            Column("trial_id", "Trial id.", lambda r, d: r[0].trial_id),
+            Column("query_id", "The query ranked.", lambda r, d: r[0].query_id),
+            Column(
+                "iteration",
+                "0-based index of the ranking within its trial.",
+                lambda r, d: r[0].iteration,
+            ),
+            Column(
                 "client_event_id",
                 "The client's id for the submission (duplicates are applied once).",
+                lambda r, d: r[0].client_event_id,
             ),
-            ("received_at", "When the server received the ranking (UTC)."),
-            ("elapsed_ms", "Time from showing the query to submitting, as the client measured it."),
-            ("candidate_id", "Candidate id."),
-            ("trajectory_id", "The candidate's item."),
-            ("display_position", "0-based position of the candidate as shown."),
-            ("rank", "1 = most preferred ... n_candidates = least preferred."),
-            ("n_candidates", "Candidates in the query (k)."),
-            (
+            Column(
+                "received_at",
+                "When the server received the ranking (UTC).",
+                lambda r, d: r[0].received_at,
+            ),
+            Column(
+                "elapsed_ms",
+                "Time from showing the query to submitting, as the client measured it.",
+                lambda r, d: r[0].elapsed_ms,
+            ),
+            Column("candidate_id", "Candidate id.", lambda r, d: r[2].id),
+            Column("trajectory_id", "The candidate's item.", lambda r, d: r[2].trajectory_id),
+            Column(
+                "display_position",
+                "0-based position of the candidate as shown.",
+                lambda r, d: r[2].position,
+            ),
+            Column(
+                "rank", "1 = most preferred ... n_candidates = least preferred.", lambda r, d: r[1]
+            ),
+            Column("n_candidates", "Candidates in the query (k).", lambda r, d: len(r[0].ranking)),
+            Column(
                 "plays",
                 "Times the participant played this candidate before submitting, as the "
                 "client counted.",
+                lambda r, d: r[0].plays.get(r[2].id, 0),
             ),
-            ("predicted_best_after", "Predicted best item after this ranking."),
-            (
+            Column(
+                "predicted_best_after",
+                "Predicted best item after this ranking.",
+                lambda r, d: r[0].predicted_best,
+            ),
+            Column(
                 "belief_mean_after",
                 "Posterior mean of the reward weights after this ranking (JSON).",
+                lambda r, d: r[0].belief_mean,
             ),
         ),
-        _ranking_rows,
     ),
     Table(
         "plays",
         "One row per clip play logged by the client.",
+        _event_records(PlayEvent),
         (
-            ("id", "Play event id."),
-            (_ID, "Participant id."),
-            ("trial_id", "Trial id."),
-            ("query_id", "The query pending when the clip was played."),
-            ("iteration", "Rankings the trial had received at the time."),
-            ("kind", "candidate, favorite or predicted_best."),
-            (
+            attr("id", "Play event id."),
+            _PARTICIPANT_ID,
+            _TRIAL_ID,
+            attr("query_id", "The query pending when the clip was played."),
+            attr("iteration", "Rankings the trial had received at the time."),
+            attr("kind", ", ".join(values(PlayKind)[:-1]) + f" or {values(PlayKind)[-1]}."),
+            attr(
                 "candidate_id",
                 "The candidate played (kind candidate), else empty or the favorite's.",
             ),
-            ("trajectory_id", "The item played."),
-            ("created_at", "When the play was logged (UTC)."),
-        ),
-        _event_rows(
-            PlayEvent,
-            (
-                "id",
-                _ID,
-                "trial_id",
-                "query_id",
-                "iteration",
-                "kind",
-                "candidate_id",
-                "trajectory_id",
-                "created_at",
-            ),
+            attr("trajectory_id", "The item played."),
+            attr("created_at", "When the play was logged (UTC)."),
         ),
     ),
     Table(
         "favorites",
         "One row per change of a trial's favorite.",
+        _event_records(FavoriteEvent),
         (
-            ("id", "Favorite event id."),
-            (_ID, "Participant id."),
-            ("trial_id", "Trial id."),
-            ("query_id", "The query the favorite was chosen from."),
-            ("iteration", "Rankings the trial had received at the time."),
-            ("candidate_id", "The candidate marked as favorite (empty: favorite cleared)."),
-            ("trajectory_id", "Its item (empty: favorite cleared)."),
-            ("created_at", "When the change was made (UTC)."),
-        ),
-        _event_rows(
-            FavoriteEvent,
-            (
-                "id",
-                _ID,
-                "trial_id",
-                "query_id",
-                "iteration",
-                "candidate_id",
-                "trajectory_id",
-                "created_at",
-            ),
+            attr("id", "Favorite event id."),
+            _PARTICIPANT_ID,
+            _TRIAL_ID,
+            attr("query_id", "The query the favorite was chosen from."),
+            attr("iteration", "Rankings the trial had received at the time."),
+            attr("candidate_id", "The candidate marked as favorite (empty: favorite cleared)."),
+            attr("trajectory_id", "Its item (empty: favorite cleared)."),
+            attr("created_at", "When the change was made (UTC)."),
         ),
     ),
     Table(
         "predicted_best",
         "One row per 'view predicted best' request.",
+        _event_records(PredictedBestView),
         (
-            ("id", "View id."),
-            (_ID, "Participant id."),
-            ("trial_id", "Trial id."),
-            ("iteration", "Rankings the trial had received (the belief the prediction used)."),
-            ("trajectory_id", "The item shown: argmax of features @ belief mean."),
-            ("created_at", "When it was requested (UTC)."),
-        ),
-        _event_rows(
-            PredictedBestView, ("id", _ID, "trial_id", "iteration", "trajectory_id", "created_at")
+            attr("id", "View id."),
+            _PARTICIPANT_ID,
+            _TRIAL_ID,
+            attr("iteration", "Rankings the trial had received (the belief the prediction used)."),
+            attr("trajectory_id", "The item shown: argmax of features @ belief mean."),
+            attr("created_at", "When it was requested (UTC)."),
         ),
     ),
     Table(
         "client_events",
         "One row per event the participant's browser reported (e.g. a clip that failed to load).",
+        _client_event_records,
         (
-            ("id", "Client event id (server side)."),
-            (_ID, "Participant id."),
-            ("client_event_id", "The client's id for the event (resends are stored once)."),
-            ("step", "The session step at the time (consent, ranking, ...)."),
-            ("trial_id", "The current trial, if any."),
-            ("query_id", "The pending query, if any."),
-            ("iteration", "Rankings the trial had received at the time, if any."),
-            ("kind", "clip_error: a clip failed to load in the browser."),
-            ("clip_url", "The clip concerned."),
-            ("message", "What the browser saw (e.g. the HTTP status)."),
-            ("created_at", "When the server stored the event (UTC)."),
+            attr("id", "Client event id (server side)."),
+            _PARTICIPANT_ID,
+            attr("client_event_id", "The client's id for the event (resends are stored once)."),
+            attr("step", "The session step at the time (consent, ranking, ...)."),
+            attr("trial_id", "The current trial, if any."),
+            attr("query_id", "The pending query, if any."),
+            attr("iteration", "Rankings the trial had received at the time, if any."),
+            attr("kind", "clip_error: a clip failed to load in the browser."),
+            attr("clip_url", "The clip concerned."),
+            attr("message", "What the browser saw (e.g. the HTTP status)."),
+            attr("created_at", "When the server stored the event (UTC)."),
         ),
-        _client_event_rows,
     ),
     Table(
         "questionnaire",
         "One row per questionnaire item answered (long format).",
+        _questionnaire_records,
         (
-            (_ID, "Participant id."),
-            ("trial_id", "The trial the answers are about."),
-            ("block_name", "Its block."),
-            ("trial_label", "How the trial was named to the participant."),
-            ("algorithm", "The trial's algorithm."),
-            ("variant", "The trial's variant."),
-            ("item_id", "Item id from the protocol."),
-            ("construct", "The construct the item measures (e.g. BA, EOU)."),
-            ("item_text", "The item's text."),
-            ("display_position", "0-based position at which the item was shown."),
-            ("value", "The answer on the protocol's scale."),
-            ("scale_min", "Lowest scale value."),
-            ("scale_max", "Highest scale value."),
-            ("submitted_at", "When the answers were submitted (UTC)."),
+            Column(_ID, "Participant id.", lambda r, d: r[0].participant_id),
+            Column("trial_id", "The trial the answers are about.", lambda r, d: r[0].trial_id),
+            Column("block_name", "Its block.", lambda r, d: r[1].block_name),
+            Column(
+                "trial_label",
+                "How the trial was named to the participant.",
+                lambda r, d: r[1].label,
+            ),
+            Column("algorithm", "The trial's algorithm.", lambda r, d: r[1].algorithm),
+            Column("variant", "The trial's variant.", lambda r, d: r[1].variant),
+            Column("item_id", "Item id from the protocol.", lambda r, d: r[0].item_id),
+            Column(
+                "construct",
+                "The construct the item measures (e.g. BA, EOU).",
+                lambda r, d: r[0].construct,
+            ),
+            Column("item_text", "The item's text.", lambda r, d: _item_texts(d).get(r[0].item_id)),
+            Column(
+                "display_position",
+                "0-based position at which the item was shown.",
+                lambda r, d: r[0].display_position,
+            ),
+            Column("value", "The answer on the protocol's scale.", lambda r, d: r[0].value),
+            Column(
+                "scale_min",
+                "Lowest scale value.",
+                lambda r, d: _scale(d).min if _scale(d) else None,
+            ),
+            Column(
+                "scale_max",
+                "Highest scale value.",
+                lambda r, d: _scale(d).max if _scale(d) else None,
+            ),
+            Column(
+                "submitted_at",
+                "When the answers were submitted (UTC).",
+                lambda r, d: r[0].submitted_at,
+            ),
         ),
-        _questionnaire_rows,
     ),
     Table(
         "block_rankings",
         "One row per trial in each end-of-block ranking (long format).",
+        _block_ranking_records,
         (
-            (_ID, "Participant id."),
-            ("block_position", "0-based position of the block in the participant's order."),
-            ("block_name", "Block name."),
-            ("trial_id", "The trial ranked."),
-            ("trial_label", "How the trial was named to the participant."),
-            ("algorithm", "The trial's algorithm."),
-            ("variant", "The trial's variant."),
-            ("position", "1 = most preferred ... n = least preferred, as submitted."),
-            ("paper_rank", "The paper's coding: 0 = lowest ranked ... n-1 = highest ranked."),
-            ("submitted_at", "When the ranking was submitted (UTC)."),
+            Column(_ID, "Participant id.", lambda r, d: r[0].participant_id),
+            Column(
+                "block_position",
+                "0-based position of the block in the participant's order.",
+                lambda r, d: r[0].block_position,
+            ),
+            Column("block_name", "Block name.", lambda r, d: r[0].block_name),
+            Column("trial_id", "The trial ranked.", lambda r, d: r[0].trial_id),
+            Column(
+                "trial_label",
+                "How the trial was named to the participant.",
+                lambda r, d: r[1].label,
+            ),
+            Column("algorithm", "The trial's algorithm.", lambda r, d: r[1].algorithm),
+            Column("variant", "The trial's variant.", lambda r, d: r[1].variant),
+            Column(
+                "position",
+                "1 = most preferred ... n = least preferred, as submitted.",
+                lambda r, d: r[0].position + 1,
+            ),
+            Column(
+                "paper_rank",
+                "The paper's coding: 0 = lowest ranked ... n-1 = highest ranked.",
+                lambda r, d: r[2] - 1 - r[0].position,
+            ),
+            Column(
+                "submitted_at",
+                "When the ranking was submitted (UTC).",
+                lambda r, d: r[0].submitted_at,
+            ),
         ),
-        _block_ranking_rows,
     ),
 )
 TABLE_NAMES = tuple(t.name for t in TABLES)
@@ -583,28 +574,24 @@ def _table(name: str) -> Table:
     raise NotFound(f"no export table {name!r}; tables: {', '.join(TABLE_NAMES)}")
 
 
-def _load_study(s: Session, ctx: ServerContext, study_id: int) -> tuple[Study, Protocol]:
-    study = s.get(Study, study_id)
-    if study is None:
-        raise NotFound(f"no study with id {study_id}")
-    return study, ctx.protocol_of(study)
+def _study_data(s: Session, ctx: ServerContext, study_id: int) -> StudyData:
+    study = study_or_404(s, study_id)
+    return StudyData(s, study, ctx.protocol_of(study))
 
 
-def _csv(table: Table, rows: Iterator[dict[str, Any]]) -> str:
+def _csv(table: Table, data: StudyData) -> str:
     out = io.StringIO()
     writer = csv.writer(out)
-    names = [c for c, _ in table.columns]
-    writer.writerow(names)
-    for row in rows:
-        writer.writerow([cell(row[c]) for c in names])
+    writer.writerow(table.column_names)
+    for record in table.records(data):
+        writer.writerow([cell(c.value(record, data)) for c in table.columns])
     return out.getvalue()
 
 
 def export_table(*, ctx: ServerContext, study_id: int, table: str) -> str:
     t = _table(table)
     with ctx.db.read() as s:
-        study, protocol = _load_study(s, ctx, study_id)
-        return _csv(t, t.rows(s, study, protocol))
+        return _csv(t, _study_data(s, ctx, study_id))
 
 
 def data_dictionary(study: Study, protocol: Protocol) -> str:
@@ -623,7 +610,7 @@ def data_dictionary(study: Study, protocol: Protocol) -> str:
     ]
     for t in TABLES:
         lines += [f"## {t.name}.csv", "", t.description, "", "| column | meaning |", "|---|---|"]
-        lines += [f"| `{c}` | {m} |" for c, m in t.columns]
+        lines += [f"| `{c.name}` | {c.meaning} |" for c in t.columns]
         lines.append("")
     return "\n".join(lines)
 
@@ -636,9 +623,10 @@ def _protocol_file_name(study: Study) -> str:
 def export_files(*, ctx: ServerContext, study_id: int) -> dict[str, str]:
     """Every file of the export, by name (all tables, the dictionary, protocol, study.json)."""
     with ctx.db.read() as s:
-        study, protocol = _load_study(s, ctx, study_id)
-        files = {f"{t.name}.csv": _csv(t, t.rows(s, study, protocol)) for t in TABLES}
-        files["data_dictionary.md"] = data_dictionary(study, protocol)
+        data = _study_data(s, ctx, study_id)
+        study = data.study
+        files = {f"{t.name}.csv": _csv(t, data) for t in TABLES}
+        files["data_dictionary.md"] = data_dictionary(study, data.protocol)
         files[_protocol_file_name(study)] = study.protocol_yaml
         files["study.json"] = json.dumps(
             {

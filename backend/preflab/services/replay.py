@@ -14,8 +14,10 @@ import numpy as np
 from sqlalchemy import select
 
 from preflab.db.models import Candidate, Participant, Query, Ranking, Study, Trial
+from preflab.enums import TrialStatus
 from preflab.errors import NotFound
 from preflab.services.context import ServerContext
+from preflab.services.lookups import study_or_404, trials_of
 from preflab.services.optimizer import join_parts, replay
 from preflab.services.session.store import load_state_parts
 
@@ -97,14 +99,6 @@ def verify_trial(*, ctx: ServerContext, trial_id: str) -> dict[str, Any]:
 
 def verify_study(*, ctx: ServerContext, study_id: int) -> list[dict[str, Any]]:
     with ctx.db.read() as s:
-        if s.get(Study, study_id) is None:
-            raise NotFound(f"no study with id {study_id}")
-        trial_ids = list(
-            s.scalars(
-                select(Trial.id)
-                .join(Participant, Trial.participant_id == Participant.id)
-                .where(Participant.study_id == study_id, Trial.status != "pending")
-                .order_by(Participant.number, Trial.position)
-            )
-        )
+        study_or_404(s, study_id)
+        trial_ids = [t.id for t in trials_of(s, study_id) if t.status != TrialStatus.pending]
     return [verify_trial(ctx=ctx, trial_id=t) for t in trial_ids]

@@ -23,6 +23,7 @@ from preflab.protocols import (
 )
 from preflab.services.auth import hash_token
 from preflab.services.context import ServerContext
+from preflab.services.lookups import participants_of, study_or_404, trials_of
 from preflab.services.optimizer import trial_seed
 
 MAX_PARTICIPANTS_PER_REQUEST = 1000
@@ -120,13 +121,6 @@ def create_study(*, ctx: ServerContext, protocol: str, name: str | None = None) 
         return _study_public(ctx, s, study)
 
 
-def _get_study(s: Session, study_id: int) -> Study:
-    study = s.get(Study, study_id)
-    if study is None:
-        raise NotFound(f"no study with id {study_id}")
-    return study
-
-
 def _study_public(ctx: ServerContext, s: Session, study: Study) -> dict[str, Any]:
     protocol = ctx.protocol_of(study)
     counts = s.execute(
@@ -169,7 +163,7 @@ def list_studies(*, ctx: ServerContext) -> list[dict[str, Any]]:
 def get_study(*, ctx: ServerContext, study_id: int, base_url: str) -> dict[str, Any]:
     """The study with every participant's progress and the fill of each condition order."""
     with ctx.db.read() as s:
-        study = _get_study(s, study_id)
+        study = study_or_404(s, study_id)
         out = _study_public(ctx, s, study)
         participants = list_participants_in(ctx, s, study, base_url=base_url)
         out["participants"] = participants
@@ -192,7 +186,7 @@ def get_study(*, ctx: ServerContext, study_id: int, base_url: str) -> dict[str, 
 def get_study_protocol(*, ctx: ServerContext, study_id: int) -> tuple[str, str]:
     """(file name, YAML text) of the protocol a study was created with."""
     with ctx.db.read() as s:
-        study = _get_study(s, study_id)
+        study = study_or_404(s, study_id)
         file_name = (
             study.protocol_source
             if study.protocol_source.endswith((".yaml", ".yml"))
@@ -226,17 +220,8 @@ def list_participants_in(
     ctx: ServerContext, s: Session, study: Study, *, base_url: str
 ) -> list[dict[str, Any]]:
     protocol = ctx.protocol_of(study)
-    participants = list(
-        s.scalars(
-            select(Participant).where(Participant.study_id == study.id).order_by(Participant.number)
-        )
-    )
-    trials = s.scalars(
-        select(Trial)
-        .join(Participant, Trial.participant_id == Participant.id)
-        .where(Participant.study_id == study.id)
-        .order_by(Trial.participant_id, Trial.position)
-    )
+    participants = participants_of(s, study.id)
+    trials = trials_of(s, study.id)
     by_participant: dict[int, list[Trial]] = {}
     for t in trials:
         by_participant.setdefault(t.participant_id, []).append(t)
@@ -275,7 +260,7 @@ def list_participants_in(
 
 def list_participants(*, ctx: ServerContext, study_id: int, base_url: str) -> list[dict[str, Any]]:
     with ctx.db.read() as s:
-        return list_participants_in(ctx, s, _get_study(s, study_id), base_url=base_url)
+        return list_participants_in(ctx, s, study_or_404(s, study_id), base_url=base_url)
 
 
 def create_participants(
@@ -304,7 +289,7 @@ def create_participants(
         )
         if claimed.rowcount != 1:  # type: ignore[attr-defined]
             raise NotFound(f"no study with id {study_id}")
-        study = _get_study(s, study_id)
+        study = study_or_404(s, study_id)
         protocol = ctx.protocol_of(study)
         existing = {
             p.label: p

@@ -20,11 +20,11 @@ from preflab.db.models import (
     Query,
     QuestionnaireAnswer,
     Ranking,
-    Study,
     Trial,
 )
 from preflab.errors import InvalidInput, NotFound
 from preflab.services.context import ServerContext
+from preflab.services.lookups import study_or_404
 
 REWARD_DEFINITION = (
     "For each trial with at least one ranking, w = its latest belief mean scaled to unit "
@@ -62,9 +62,7 @@ def study_summary(
     if participants not in ("all", "real", "simulated"):
         raise InvalidInput(f"participants must be all, real or simulated, not {participants!r}")
     with ctx.db.read() as s:
-        study = s.get(Study, study_id)
-        if study is None:
-            raise NotFound(f"no study with id {study_id}")
+        study = study_or_404(s, study_id)
         protocol = ctx.protocol_of(study)
         query = select(Participant).where(Participant.study_id == study_id)
         if participants != "all":
