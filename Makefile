@@ -82,8 +82,9 @@ typecheck:
 frontend-test:
 	@if [ -f frontend/package.json ]; then cd frontend && npm test; fi
 
+# With the machine's PostgreSQL server, or a throwaway one when none answers.
 pytest:
-	$(BIN)/pytest
+	scripts/with-test-postgres $(BIN)/pytest
 
 simulate: python-env
 	$(BIN)/preflab simulate --dims 4 8 --users 10 --iterations 30 --k 4 --jobs 2 --out var/simulate

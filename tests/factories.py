@@ -1,7 +1,7 @@
 """Building blocks for tests of the study server (and of anything that needs one).
 
 Databases are real: a SQLite file in a temporary folder, or a temporary
-database on the PostgreSQL server at 127.0.0.1:5432, created for the caller
+database on the PostgreSQL server at 127.0.0.1 (POSTGRES_PORT), created for the caller
 and dropped afterwards. Apps are real (``create_app`` with migrations), driven
 through FastAPI's TestClient or served by uvicorn on a free port.
 
@@ -11,6 +11,7 @@ Import from a test module with ``from factories import ...`` (``tests/`` is on
 
 from __future__ import annotations
 
+import os
 import socket
 import threading
 import time
@@ -26,8 +27,16 @@ import httpx
 REPO = Path(__file__).resolve().parents[1]
 PROTOCOLS_DIR = REPO / "study_protocols"
 ADMIN_TOKEN = "test-researcher-token"
-POSTGRES_SERVER = "postgresql+psycopg://postgres@127.0.0.1:5432"
+# The PostgreSQL server the tests use: the machine's on 5432, or the throwaway one
+# that scripts/with-test-postgres starts when none answers there.
+POSTGRES_PORT = int(os.environ.get("PREFLAB_TEST_PG_PORT", "5432"))
+POSTGRES_SERVER = f"postgresql+psycopg://postgres@127.0.0.1:{POSTGRES_PORT}"
 POSTGRES_MAINTENANCE_DB = "test"
+POSTGRES_DOWN = (
+    f"PostgreSQL is not reachable on 127.0.0.1:{POSTGRES_PORT} (start it with `pg_ctlcluster "
+    "--skip-systemctl-redirect $(ls /etc/postgresql) main start`, or run the tests through "
+    "`make pytest`, which starts a throwaway server)"
+)
 
 
 # ------------------------------------------------------------------ databases
@@ -42,11 +51,32 @@ def postgres_available() -> bool:
         import psycopg
 
         with psycopg.connect(
-            "host=127.0.0.1 port=5432 user=postgres dbname=test", connect_timeout=3
+            f"host=127.0.0.1 port={POSTGRES_PORT} user=postgres dbname={POSTGRES_MAINTENANCE_DB}",
+            connect_timeout=3,
         ):
             return True
     except Exception:
         return False
+
+
+_postgres_state: dict[str, bool] = {}
+
+
+def require_postgres() -> None:
+    """Skip the calling test when PostgreSQL is not reachable, or fail it under ``make test``.
+
+    ``make test`` sets PREFLAB_TEST_REQUIRE_POSTGRES=1 after making sure a server
+    runs, so the PostgreSQL half of the suite is never skipped silently there.
+    """
+    import pytest
+
+    if "up" not in _postgres_state:
+        _postgres_state["up"] = postgres_available()
+    if _postgres_state["up"]:
+        return
+    if os.environ.get("PREFLAB_TEST_REQUIRE_POSTGRES") == "1":
+        pytest.fail(POSTGRES_DOWN)
+    pytest.skip(POSTGRES_DOWN)
 
 
 @contextmanager
@@ -55,7 +85,7 @@ def temporary_postgres_database(prefix: str = "preflab_test") -> Iterator[str]:
     import psycopg
 
     name = f"{prefix}_{uuid.uuid4().hex[:12]}"
-    dsn = f"host=127.0.0.1 port=5432 user=postgres dbname={POSTGRES_MAINTENANCE_DB}"
+    dsn = f"host=127.0.0.1 port={POSTGRES_PORT} user=postgres dbname={POSTGRES_MAINTENANCE_DB}"
     with psycopg.connect(dsn, autocommit=True) as conn:
         conn.execute(f'CREATE DATABASE "{name}"')
     try:

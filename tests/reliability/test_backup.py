@@ -25,7 +25,7 @@ from typing import Any
 import pytest
 from factories import (
     ADMIN_TOKEN,
-    postgres_available,
+    require_postgres,
     sqlite_url,
     temporary_postgres_database,
 )
@@ -133,8 +133,7 @@ def _rows(db: Path, sql: str) -> set[tuple[Any, ...]]:
 def test_postgres_backup_with_pg_dump_and_restore(tmp_path: Path, start_server: Any) -> None:
     from preflab.pilot import run_pilot
 
-    if not postgres_available():
-        pytest.skip("PostgreSQL is not reachable on 127.0.0.1:5432")
+    require_postgres()
     if shutil.which("pg_dump") is None or shutil.which("pg_restore") is None:
         pytest.fail("pg_dump and pg_restore must be installed (Debian: postgresql-client)")
     with temporary_postgres_database("preflab_src") as source:

@@ -20,7 +20,7 @@ from typing import Any
 
 import httpx
 import pytest
-from factories import ADMIN_TOKEN, postgres_available, temporary_postgres_database
+from factories import ADMIN_TOKEN, require_postgres, temporary_postgres_database
 from reliability_support import (
     Alternator,
     create_study,
@@ -37,8 +37,7 @@ RESEARCHER = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
 
 @pytest.fixture
 def postgres_url() -> Iterator[str]:
-    if not postgres_available():
-        pytest.skip("PostgreSQL is not reachable on 127.0.0.1:5432")
+    require_postgres()
     with temporary_postgres_database("preflab_two") as url:
         yield url
 
