@@ -80,6 +80,12 @@ class TooEarlyToFinish(Conflict):
     code = "too_early_to_finish"
 
 
+class NoPredictionYet(Conflict):
+    """The predicted best was asked for before the trial's first ranking."""
+
+    code = "no_prediction_yet"
+
+
 class ConcurrentUpdate(Conflict):
     """Another request for the same participant kept winning the race."""
 

@@ -120,12 +120,12 @@ def test_clip_urls_and_prefetch_follow_the_queries(clips_client) -> None:
     assert provider.prefetched == [("toy-clips", variant, shown)]
     p.favorite(0)
     assert p.doc["favorite"]["clip_url"].startswith(f"/clips/toy-clips/{variant}/")
-    best = p.view_predicted_best()
-    assert best["clip_url"] == f"/clips/toy-clips/{variant}/{best['trajectory_id']}.mp4"
     p.rank()
     shown = [c["trajectory_id"] for c in p.doc["query"]["candidates"]]
     assert provider.prefetched[-1] == ("toy-clips", variant, shown)
     assert len(provider.prefetched) == 2
+    best = p.view_predicted_best()
+    assert best["clip_url"] == f"/clips/toy-clips/{variant}/{best['trajectory_id']}.mp4"
 
 
 class SlowClips(FileClips):
@@ -254,6 +254,7 @@ def test_without_a_clip_service_clip_urls_are_null(tmp_path: Path, sqlite_databa
         p.consent()
         p.instructions_done()
         assert {c["clip_url"] for c in p.doc["query"]["candidates"]} == {None}
+        p.rank()
         assert p.view_predicted_best()["clip_url"] is None
         assert client.get("/clips/toy-clips/red/1.mp4").status_code == 404
         assert client.get("/api/v1/health").json()["clips"] is False

@@ -260,6 +260,19 @@ def test_favorite_is_one_at_a_time_and_persists_across_queries(client, study) ->
     assert cleared.status_code == 200 and cleared.json()["favorite"] is None
 
 
+def test_predicted_best_is_refused_until_the_first_ranking(client, study) -> None:
+    p = ranking_participant(client, study)
+    assert p.doc["trial"]["iteration"] == 0 and p.doc["trial"]["can_view_predicted_best"] is False
+    r = p.get("/api/v1/session/predicted-best")
+    assert r.status_code == 409 and r.json()["code"] == "no_prediction_yet"
+    assert "after the trial's first ranking" in r.json()["detail"]
+    assert r.json()["step"] == "ranking"  # the current document comes along, as with every 409
+    assert Researcher(client).export_rows(study["id"], "predicted_best") == []
+    p.rank()
+    assert p.doc["trial"]["can_view_predicted_best"] is True
+    assert isinstance(p.view_predicted_best()["trajectory_id"], int)
+
+
 def test_predicted_best_is_argmax_of_features_at_the_belief_mean(client, study) -> None:
     import numpy as np
 
@@ -347,8 +360,8 @@ def test_participant_documents_never_name_the_algorithm(client, study) -> None:
     texts = [p.session()]
     p.favorite(0)
     texts.append(p.doc)
-    texts.append(p.view_predicted_best())
     p.rank()
+    texts.append(p.view_predicted_best())
     p.rank()
     p.finish_trial()
     texts.append(p.doc)

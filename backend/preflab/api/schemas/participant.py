@@ -69,6 +69,10 @@ class TrialInfo(_Out):
     min_iterations: int
     max_iterations: int
     can_finish: bool = Field(description="whether 'finish' is allowed now")
+    can_view_predicted_best: bool = Field(
+        description="whether 'View Predicted Best' is available: from the trial's first ranking "
+        "on (before it the belief is the prior, under which no item is predicted better)"
+    )
 
 
 class CandidateOut(_Out):

@@ -118,7 +118,14 @@ def _trial_info(protocol: Protocol, trial: Trial) -> TrialInfo:
         max_iterations=protocol.trials.max_iterations,
         can_finish=trial.status == TrialStatus.active
         and trial.iterations >= protocol.trials.min_iterations,
+        can_view_predicted_best=predicted_best_available(trial),
     )
+
+
+def predicted_best_available(trial: Trial) -> bool:
+    """From the first ranking on: under the prior alone, the belief mean is about zero and its
+    argmax an arbitrary item, which would show the participant a meaningless "best"."""
+    return trial.iterations >= 1
 
 
 def _add_query(ctx: ServerContext, snap: Snapshot, trial: Trial, doc: SessionDocument) -> None:

@@ -14,8 +14,9 @@ from preflab.api.schemas.participant import ClientEventOut, PlayOut, PredictedBe
 from preflab.db.models import Candidate, ClientEvent, PlayEvent, PredictedBestView, Query
 from preflab.db.types import utcnow
 from preflab.enums import ClientEventKind, PlayKind, values
-from preflab.errors import Conflict, InvalidInput
+from preflab.errors import Conflict, InvalidInput, NoPredictionYet
 from preflab.services.context import ServerContext
+from preflab.services.session.document import predicted_best_available
 from preflab.services.session.engine import conflict, require_allowed
 from preflab.services.session.flow import Action
 from preflab.services.session.snapshot import Snapshot, read_snapshot
@@ -55,6 +56,14 @@ def view_predicted_best(*, ctx: ServerContext, token: str) -> PredictedBestOut:
 
     def write(s: Session, snap: Snapshot, now: datetime) -> tuple[PredictedBestOut, bool]:
         trial = snap.current_trial()
+        if not predicted_best_available(trial):
+            raise conflict(
+                ctx,
+                snap,
+                NoPredictionYet,
+                "the predicted best is available after the trial's first ranking (until then "
+                "nothing has been learned about what you prefer)",
+            )
         assert trial.predicted_best is not None
         domain = ctx.domain_of(snap.study, trial.domain)
         s.add(
