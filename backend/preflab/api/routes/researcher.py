@@ -12,6 +12,7 @@ from preflab.api.schemas.participant import ErrorBody
 from preflab.api.schemas.researcher import (
     DomainDetail,
     DomainPublic,
+    ExportTable,
     ParticipantProgress,
     ParticipantPublic,
     ParticipantsCreate,
@@ -37,7 +38,7 @@ router = APIRouter(
     responses=_ERRORS,
 )
 
-TableName = Path(description="one of: " + ", ".join(export.TABLE_NAMES))
+TableName = Annotated[ExportTable, Path(description="one of: " + ", ".join(export.TABLE_NAMES))]
 StudyId = Annotated[int, Path(ge=1, le=2**31 - 1, description="the study's id")]
 ParticipantId = Annotated[int, Path(ge=1, le=2**31 - 1, description="the participant's id")]
 
@@ -117,7 +118,7 @@ def study_summary(
     response_class=Response,
     responses={200: {"content": {"text/csv": {}}}},
 )
-def export_table(study_id: StudyId, ctx: ContextDep, table: str = TableName) -> Response:
+def export_table(study_id: StudyId, table: TableName, ctx: ContextDep) -> Response:
     """One table of the study's data as CSV (see data_dictionary.md in the zip)."""
     text = export.export_table(ctx=ctx, study_id=study_id, table=table)
     return Response(

@@ -3,11 +3,26 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any
+from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, StrictStr
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictBool,
+    StrictInt,
+    StrictStr,
+    WithJsonSchema,
+)
 
 from preflab.api.schemas.common import Label, Name
+from preflab.services.export import TABLE_NAMES
+
+# A table of the study export, listed in the OpenAPI document as an enum of the
+# export's own table names (so clients get them from the schema). It is checked
+# by the export service, not here: an unknown name keeps its 404 that names the
+# tables, rather than becoming a request-validation 422.
+ExportTable = Annotated[str, WithJsonSchema({"type": "string", "enum": list(TABLE_NAMES)})]
 
 
 class _Out(BaseModel):
