@@ -11,7 +11,7 @@ APT_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri ffmpeg
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: help serve simulate test lint typecheck pytest frontend-test setup python-env system-packages frontend robot-domains clean
+.PHONY: help serve simulate test lint typecheck pytest frontend-test frontend-format api-types api-types-check setup python-env system-packages frontend robot-domains clean
 
 help:
 	@echo "make serve     start the study server (SQLite, demo study) and print its links"
@@ -68,7 +68,7 @@ serve: setup robot-domains
 	$(BIN)/preflab serve --dev --demo
 
 test: setup
-	$(MAKE) --no-print-directory lint typecheck frontend-test pytest
+	$(MAKE) --no-print-directory lint typecheck api-types-check frontend-format frontend-test pytest
 
 # --- parts of the test command ------------------------------------------
 
@@ -81,6 +81,18 @@ typecheck:
 
 frontend-test:
 	@if [ -f frontend/package.json ]; then cd frontend && npm test; fi
+
+frontend-format:
+	cd frontend && npm run --silent format:check
+
+# frontend/src/generated/openapi.ts holds the TypeScript types of both APIs,
+# generated from the server's OpenAPI document; the check fails, showing the
+# difference, when a schema changed and the file was not regenerated.
+api-types-check:
+	cd frontend && PREFLAB=$(abspath $(BIN))/preflab node scripts/api-types.mjs --check
+
+api-types: python-env frontend/node_modules/.stamp
+	cd frontend && PREFLAB=$(abspath $(BIN))/preflab node scripts/api-types.mjs
 
 pytest:
 	$(BIN)/pytest

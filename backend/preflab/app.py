@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import logging
+import secrets
+import tempfile
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Any
 
 from fastapi import FastAPI
+from pydantic import SecretStr
 
 from preflab import __version__
 from preflab.api.errors import install_error_handlers
@@ -110,6 +115,30 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(SecurityHeaders)
     return app
+
+
+def openapi_document() -> dict[str, Any]:
+    """The server's OpenAPI document, as ``/openapi.json`` serves it, without serving.
+
+    The app is built on a throwaway SQLite database in a temporary folder (no
+    domains, no clips, no front end), because the document depends only on the
+    routes and schemas. The front end's TypeScript types are generated from it.
+    """
+    with tempfile.TemporaryDirectory(prefix="preflab-openapi-") as tmp:
+        work = Path(tmp)
+        settings = Settings(
+            database_url=f"sqlite:///{work / 'preflab.db'}",
+            admin_token=SecretStr(secrets.token_urlsafe(24)),
+            domains_dir=work / "domains",
+            frontend_dist=work / "dist",
+            clips_enabled=False,
+            clip_cache_dir=work / "clips",
+        )
+        app = create_app(settings)
+        try:
+            return app.openapi()
+        finally:
+            app.state.context.db.dispose()
 
 
 def create_app_from_env() -> FastAPI:

@@ -96,6 +96,14 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     synth.add_argument("--out", type=Path, help="folder (default: the domains folder)")
     synth.set_defaults(handler=_domains_synthetic)
 
+    openapi = subparsers.add_parser(
+        "openapi",
+        help="print the server's OpenAPI document as JSON (built without serving; "
+        "the front end's API types are generated from it)",
+    )
+    openapi.add_argument("--out", type=Path, help="write to this file instead of stdout")
+    openapi.set_defaults(handler=_openapi)
+
     db = subparsers.add_parser("db", help="database schema")
     db_sub = db.add_subparsers(dest="db_command", metavar="ACTION", required=True)
     db_sub.add_parser("upgrade", help="apply pending migrations").set_defaults(handler=_db_upgrade)
@@ -246,6 +254,17 @@ def _redacted(url: str) -> str:
     from sqlalchemy.engine import make_url
 
     return make_url(url).render_as_string(hide_password=True)
+
+
+def _openapi(args: argparse.Namespace) -> int:
+    from preflab.app import openapi_document
+
+    text = json.dumps(openapi_document(), indent=2) + "\n"
+    if args.out is None:
+        sys.stdout.write(text)
+    else:
+        args.out.write_text(text)
+    return 0
 
 
 @_guard
