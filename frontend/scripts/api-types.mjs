@@ -95,6 +95,9 @@ const ast = await openapiTS(spec, {
   // Runtime arrays of the enums (step names, play kinds, export tables) and
   // one exported type per schema, named as in Python.
   enumValues: true,
+  // A request field with a default may be left out (the generator's own default
+  // would make every such field required).
+  defaultNonNullable: false,
   rootTypes: true,
   rootTypesNoSchemaPrefix: true,
   rootTypesKeepCasing: true,

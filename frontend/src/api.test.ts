@@ -1,9 +1,17 @@
-import { describe, expect, it } from "vitest";
+import { describe, expect, expectTypeOf, it } from "vitest";
 import {
+  type Answer,
   ApiError,
+  type BodyArgs,
   NetworkError,
   ParticipantApi,
+  type PathParams,
+  type PathWith,
+  type PlayOut,
+  type RankingIn,
   ResearcherApi,
+  type SessionDocument,
+  type StudyDetail,
   isRetryable,
   parseProblems,
 } from "./api";
@@ -135,6 +143,22 @@ describe("ResearcherApi", () => {
       protocol: "quick-pilot.yaml",
       name: "Pilot",
     });
+  });
+});
+
+describe("the operation types", () => {
+  // Checked by the type checker (npm run typecheck, npm run build); at run time
+  // these assertions do nothing.
+  it("take answers, bodies and path parameters from the OpenAPI document", () => {
+    expectTypeOf<Answer<"/api/v1/session", "get">>().toEqualTypeOf<SessionDocument>();
+    expectTypeOf<Answer<"/api/v1/session/plays", "post">>().toEqualTypeOf<PlayOut>(); // a 201
+    expectTypeOf<Answer<"/api/v1/studies/{study_id}", "get">>().toEqualTypeOf<StudyDetail>();
+    expectTypeOf<BodyArgs<"/api/v1/session/rankings", "post">>().toEqualTypeOf<[body: RankingIn]>();
+    expectTypeOf<BodyArgs<"/api/v1/session/finish-trial", "post">>().toEqualTypeOf<[]>();
+    expectTypeOf<PathParams<"/api/v1/studies/{study_id}/summary", "get">>().toEqualTypeOf<{
+      study_id: string | number;
+    }>();
+    expectTypeOf<"/api/v1/session/rankings">().not.toExtend<PathWith<"get">>();
   });
 });
 

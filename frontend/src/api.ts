@@ -1,313 +1,92 @@
 /**
  * The typed client of the study server: the participant API v1 and the
- * researcher API. This is the one place that knows paths, headers and wire
- * field names; the names stay snake_case end to end (the same as in Python
- * and in the OpenAPI document), so nothing is renamed here either.
+ * researcher API. This is the one place that knows paths and headers; the
+ * paths, bodies and answers are typed by the server's OpenAPI document (a
+ * path that is not in it does not compile), and the names stay snake_case end
+ * to end, the same as in Python, so nothing is renamed here either.
  */
 
-// ---------------------------------------------------------------- participant
+import {
+  pathsApiV1StudiesStudy_idExportTableCsvGetParametersPathTableValues as exportTableValues,
+  type ClientEventIn,
+  type ClientEventOut,
+  type DomainPublic,
+  type ParticipantPublic,
+  type ParticipantsCreate,
+  type paths,
+  type PlayIn,
+  type PlayOut,
+  type PredictedBestOut,
+  type ProtocolFile,
+  type RankingIn,
+  type SessionDocument,
+  type StudyCreate,
+  type StudyDetail,
+  type StudyPublic,
+  type StudySummary,
+  type Timeline,
+} from "./generated/openapi";
 
-export type Step =
-  "consent" | "instructions" | "ranking" | "questionnaire" | "block_ranking" | "done";
+// Every shape on the wire comes from the server's OpenAPI document
+// (src/generated/openapi.ts, regenerated with `make api-types`), under the
+// names of the Python schemas.
+export type * from "./generated/openapi";
 
-export const STEPS: readonly Step[] = [
-  "consent",
-  "instructions",
-  "ranking",
-  "questionnaire",
-  "block_ranking",
-  "done",
-];
+/** The participant's step, as the session document names it. */
+export type Step = SessionDocument["step"];
 
-export interface BlockInfo {
-  index: number;
-  name: string;
-  title: string;
-  description: string;
-  n_blocks: number;
-  n_trials: number;
-}
+/** What a play is of: a candidate, the favorite or the predicted best. */
+export type PlayKind = PlayIn["kind"];
 
-export interface TrialInfo {
-  id: string;
-  index: number;
-  /** "Trial 1", "Trial 2", ... (never the algorithm). */
-  label: string;
-  variant: string;
-  /** What to rank for (the variant's prompt in the protocol); may be empty. */
-  prompt: string;
-  domain: string;
-  /** Rankings already submitted in this trial (0 while the first query is pending). */
-  iteration: number;
-  min_iterations: number;
-  max_iterations: number;
-  can_finish: boolean;
-}
+/** A play names its item by candidate id or by trajectory id (the server needs one). */
+export type PlayEvent = PlayIn & ({ candidate_id: string } | { trajectory_id: number });
 
-export interface Candidate {
-  id: string;
-  trajectory_id: number;
-  clip_url: string | null;
-}
-
-export interface Query {
-  id: string;
-  candidates: Candidate[];
-}
-
-/** An item shown outside a query: the predicted best. */
-export interface ClipRef {
-  trajectory_id: number;
-  clip_url: string | null;
-}
-
-/** The favorite: a copy of a candidate, kept across the trial's queries. */
-export interface Favorite extends ClipRef {
-  candidate_id: string | null;
-}
-
-export interface LikertItem {
-  id: string;
-  text: string;
-  construct: string;
-}
-
-export interface ScaleLabel {
-  value: number;
-  label: string;
-}
-
-export interface LikertScale {
-  min: number;
-  max: number;
-  /** Anchor labels (usually the two ends, sometimes every point). */
-  labels: ScaleLabel[];
-}
-
-export interface QuestionnaireInfo {
-  trial_id: string;
-  title: string;
-  prompt: string;
-  items: LikertItem[];
-  scale: LikertScale;
-}
-
-export interface BlockRankingTrial {
-  id: string;
-  label: string;
-}
-
-export interface BlockRankingInfo {
-  title: string;
-  prompt: string;
-  trials: BlockRankingTrial[];
-}
-
-export interface CompletionInfo {
-  status: "completed" | "declined";
-  message: string;
-  code: string | null;
-  redirect_url: string | null;
-}
-
-/** A text page of the protocol (consent form, instructions). */
-export interface PageInfo {
-  title: string;
-  text: string;
-  button_label: string;
-}
-
-export interface ConsentInfo extends PageInfo {
-  decline_label: string;
-}
-
-export interface SessionDoc {
-  step: Step;
-  study: { title: string } | null;
-  consent: ConsentInfo | null;
-  instructions: PageInfo | null;
-  block: BlockInfo | null;
-  trial: TrialInfo | null;
-  query: Query | null;
-  favorite: Favorite | null;
-  questionnaire: QuestionnaireInfo | null;
-  block_ranking: BlockRankingInfo | null;
-  completion: CompletionInfo | null;
-  progress: { trials_completed: number; n_trials: number } | null;
-}
-
-export interface RankingSubmit {
-  query_id: string;
-  ranking: string[];
-  client_event_id: string;
-  plays: Record<string, number>;
-  elapsed_ms: number;
-}
-
-export type PlayKind = "candidate" | "favorite" | "predicted_best";
-
-/** What the browser reports and the server cannot see (stored and exported as client_events). */
-export interface ClientEvent {
-  client_event_id: string;
-  kind: "clip_error";
-  message: string;
-  clip_url?: string;
-}
-
-export type PlayEvent =
-  | { candidate_id: string; kind: "candidate" | "favorite" }
-  | { trajectory_id: number; kind: PlayKind };
-
-// ------------------------------------------------------------------ researcher
-
-/** A participant as the researcher sees it, with where they are now. */
-export interface ParticipantPublic {
-  id: number;
-  label: string;
-  token: string;
-  url: string;
-  condition_index: number | null;
-  condition_key: string;
-  condition_order: unknown;
-  created_at: string | null;
-  // Progress (present in study and participant listings):
-  step?: Step;
-  block_index?: number | null;
-  block_name?: string | null;
-  trial_id?: string | null;
-  trial_index?: number | null;
-  algorithm?: string | null;
-  variant?: string | null;
-  iteration?: number | null;
-  trials_completed?: number;
-  n_trials?: number;
-  consented_at?: string | null;
-  completed_at?: string | null;
-  last_seen_at?: string | null;
-}
-
-export interface StudyBlock {
-  name: string;
-  title: string;
-  domain: string;
-  algorithms: string[];
-  variants: string[];
-}
-
-export interface StudyPublic {
-  id: number;
-  name: string;
-  title: string;
-  description: string;
-  protocol_name: string;
-  protocol_source: string;
-  seed: number;
-  created_at: string | null;
-  counterbalancing: string;
-  blocks: StudyBlock[];
-  /** domain name -> fingerprint of its features at creation */
-  domains: Record<string, string>;
-  n_participants: number;
-  participants_by_step: Record<string, number>;
-  /** Only in `GET /api/v1/studies/{id}`. */
-  participants?: ParticipantPublic[];
-  conditions?: Array<{ index: number | null; key: string; participants: number }>;
-}
-
-export interface ProtocolFile {
-  /** File name in study_protocols/, what `POST /api/v1/studies` takes as `protocol`. */
-  file: string;
-  name: string | null;
-  title: string | null;
-  description: string | null;
-  /** Why the file cannot be used as it is (validation error), else null. */
-  error: string | null;
-}
-
-export interface DomainPublic {
-  name: string;
-  dim: number;
-  n_items: number;
-  variants: string[];
-  synthetic: boolean;
-  has_clips: boolean;
-  description: string;
-  source: string;
-  fingerprint: string;
-  inspector_url?: string | null;
-}
-
-export interface MeanSe {
-  /** null when no participant contributes yet */
-  mean: number | null;
-  /** standard error over participants; null for n < 2 */
-  se: number | null;
-  n: number;
-}
-
-export interface RewardPoint extends MeanSe {
-  iteration: number;
-}
-
-export interface ConstructScore extends MeanSe {
-  construct: string;
-}
-
-export interface AlgorithmSummary {
-  algorithm: string;
-  n_trials_started: number;
-  n_trials_finished: number;
-  /** mean estimated reward of the shown items, by iteration (0-based) */
-  reward_by_iteration: RewardPoint[];
-  likert: ConstructScore[];
-  /** end-of-block rank, 0 = lowest */
-  block_rank: MeanSe;
-}
-
-export interface StudySummary {
-  study_id: number;
-  n_participants: number;
-  n_completed: number;
-  reward_definition: string;
-  block_rank_coding: string;
-  algorithms: AlgorithmSummary[];
-}
-
-export interface TimelineEvent {
-  at: string;
-  /** created, consent, instructions_done, trial_started, query_shown, ranking, play, favorite,
-   * predicted_best, trial_finished, questionnaire, block_ranking, completed */
-  kind: string;
-  trial_id: string | null;
-  trial_label: string | null;
-  block_name: string | null;
-  algorithm: string | null;
-  variant: string | null;
-  iteration: number | null;
-  data: Record<string, unknown>;
-}
-
-export interface Timeline {
-  participant_id: number;
-  label: string;
-  step: string;
-  condition_key: string;
-  events: TimelineEvent[];
-}
-
-export const EXPORT_TABLES = [
-  "participants",
-  "trials",
-  "queries",
-  "rankings",
-  "plays",
-  "favorites",
-  "predicted_best",
-  "client_events",
-  "questionnaire",
-  "block_rankings",
-] as const;
+/** The tables of the study export, in the export's order. */
+export const EXPORT_TABLES = exportTableValues;
 export type ExportTable = (typeof EXPORT_TABLES)[number];
+
+// ------------------------------------------------------------ typed operations
+
+type Method = "get" | "post";
+
+/** The paths of the schema that have a `method` operation. */
+export type PathWith<M extends Method> = {
+  [P in keyof paths]: paths[P][M] extends { responses: unknown } ? P : never;
+}[keyof paths];
+
+type Operation<P extends keyof paths, M extends Method> = Extract<
+  paths[P][M],
+  { responses: unknown }
+>;
+
+type JsonOf<R> = R extends { content: { "application/json": infer T } } ? T : never;
+
+/** What an operation answers with: the JSON of its 200 (or 201) response. */
+export type Answer<P extends keyof paths, M extends Method> =
+  Operation<P, M> extends { responses: { 200: infer R } }
+    ? JsonOf<R>
+    : Operation<P, M> extends { responses: { 201: infer R } }
+      ? JsonOf<R>
+      : never;
+
+/** The JSON body an operation takes, as arguments: none when it takes none. */
+export type BodyArgs<P extends keyof paths, M extends Method> =
+  Operation<P, M> extends { requestBody: { content: { "application/json": infer B } } }
+    ? [body: B]
+    : [];
+
+/** An operation's path parameters; ids may come as the strings of a page's route. */
+export type PathParams<P extends keyof paths, M extends Method> =
+  Operation<P, M> extends { parameters: { path: infer A } }
+    ? { [K in keyof A]: string | number }
+    : Record<string, never>;
+
+/** A path template of the schema with its parameters filled in (each URL-encoded). */
+function fill(template: string, params: Record<string, string | number>): string {
+  return template.replace(/\{(\w+)\}/g, (_, name: string) =>
+    encodeURIComponent(String(params[name])),
+  );
+}
 
 // ---------------------------------------------------------------------- errors
 
@@ -445,52 +224,59 @@ export class ParticipantApi {
     this.headers = { "X-Participant-Token": token };
   }
 
-  private post<T>(path: string, body?: unknown): Promise<T> {
-    return json<T>(this.fetchFn, path, { method: "POST", body: body ?? {}, headers: this.headers });
+  private get<P extends PathWith<"get">>(path: P): Promise<Answer<P, "get">> {
+    return json(this.fetchFn, path, { headers: this.headers });
   }
 
-  session(): Promise<SessionDoc> {
-    return json<SessionDoc>(this.fetchFn, "/api/v1/session", { headers: this.headers });
+  private post<P extends PathWith<"post">>(
+    path: P,
+    ...body: BodyArgs<P, "post">
+  ): Promise<Answer<P, "post">> {
+    return json(this.fetchFn, path, { method: "POST", body: body[0] ?? {}, headers: this.headers });
   }
 
-  consent(agree: boolean): Promise<SessionDoc> {
-    return this.post<SessionDoc>("/api/v1/session/consent", { agree });
+  session(): Promise<SessionDocument> {
+    return this.get("/api/v1/session");
   }
 
-  instructionsDone(): Promise<SessionDoc> {
-    return this.post<SessionDoc>("/api/v1/session/instructions/done");
+  consent(agree: boolean): Promise<SessionDocument> {
+    return this.post("/api/v1/session/consent", { agree });
   }
 
-  submitRanking(body: RankingSubmit): Promise<SessionDoc> {
-    return this.post<SessionDoc>("/api/v1/session/rankings", body);
+  instructionsDone(): Promise<SessionDocument> {
+    return this.post("/api/v1/session/instructions/done");
   }
 
-  logPlay(event: PlayEvent): Promise<unknown> {
+  submitRanking(body: RankingIn): Promise<SessionDocument> {
+    return this.post("/api/v1/session/rankings", body);
+  }
+
+  logPlay(event: PlayEvent): Promise<PlayOut> {
     return this.post("/api/v1/session/plays", event);
   }
 
-  logClientEvent(event: ClientEvent): Promise<unknown> {
+  logClientEvent(event: ClientEventIn): Promise<ClientEventOut> {
     return this.post("/api/v1/session/client-events", event);
   }
 
-  setFavorite(candidateId: string | null): Promise<SessionDoc> {
-    return this.post<SessionDoc>("/api/v1/session/favorite", { candidate_id: candidateId });
+  setFavorite(candidateId: string | null): Promise<SessionDocument> {
+    return this.post("/api/v1/session/favorite", { candidate_id: candidateId });
   }
 
-  predictedBest(): Promise<ClipRef> {
-    return json<ClipRef>(this.fetchFn, "/api/v1/session/predicted-best", { headers: this.headers });
+  predictedBest(): Promise<PredictedBestOut> {
+    return this.get("/api/v1/session/predicted-best");
   }
 
-  finishTrial(): Promise<SessionDoc> {
-    return this.post<SessionDoc>("/api/v1/session/finish-trial");
+  finishTrial(): Promise<SessionDocument> {
+    return this.post("/api/v1/session/finish-trial");
   }
 
-  submitQuestionnaire(answers: Record<string, number>): Promise<SessionDoc> {
-    return this.post<SessionDoc>("/api/v1/session/questionnaire", { answers });
+  submitQuestionnaire(answers: Record<string, number>): Promise<SessionDocument> {
+    return this.post("/api/v1/session/questionnaire", { answers });
   }
 
-  submitBlockRanking(ranking: string[]): Promise<SessionDoc> {
-    return this.post<SessionDoc>("/api/v1/session/block-ranking", { ranking });
+  submitBlockRanking(ranking: string[]): Promise<SessionDocument> {
+    return this.post("/api/v1/session/block-ranking", { ranking });
   }
 }
 
@@ -506,57 +292,69 @@ export class ResearcherApi {
     this.headers = { Authorization: `Bearer ${token}` };
   }
 
-  private get<T>(path: string): Promise<T> {
-    return json<T>(this.fetchFn, path, { headers: this.headers });
+  private get<P extends PathWith<"get">>(
+    path: P,
+    params: PathParams<P, "get">,
+  ): Promise<Answer<P, "get">> {
+    return json(this.fetchFn, fill(path, params), { headers: this.headers });
   }
 
-  private post<T>(path: string, body: unknown): Promise<T> {
-    return json<T>(this.fetchFn, path, { method: "POST", body, headers: this.headers });
+  private post<P extends PathWith<"post">>(
+    path: P,
+    params: PathParams<P, "post">,
+    ...body: BodyArgs<P, "post">
+  ): Promise<Answer<P, "post">> {
+    return json(this.fetchFn, fill(path, params), {
+      method: "POST",
+      body: body[0],
+      headers: this.headers,
+    });
   }
 
   studies(): Promise<StudyPublic[]> {
-    return this.get<StudyPublic[]>("/api/v1/studies");
+    return this.get("/api/v1/studies", {});
   }
 
-  study(id: string): Promise<StudyPublic> {
-    return this.get<StudyPublic>(`/api/v1/studies/${encodeURIComponent(id)}`);
+  study(id: string): Promise<StudyDetail> {
+    return this.get("/api/v1/studies/{study_id}", { study_id: id });
   }
 
-  createStudy(body: { protocol: string; name: string }): Promise<StudyPublic> {
-    return this.post<StudyPublic>("/api/v1/studies", body);
+  createStudy(body: StudyCreate): Promise<StudyPublic> {
+    return this.post("/api/v1/studies", {}, body);
   }
 
-  addParticipants(
-    studyId: string,
-    body: { count: number; labels?: string[] },
-  ): Promise<ParticipantPublic[]> {
-    return this.post<ParticipantPublic[]>(
-      `/api/v1/studies/${encodeURIComponent(studyId)}/participants`,
-      body,
-    );
+  addParticipants(studyId: string, body: ParticipantsCreate): Promise<ParticipantPublic[]> {
+    return this.post("/api/v1/studies/{study_id}/participants", { study_id: studyId }, body);
   }
 
   protocols(): Promise<ProtocolFile[]> {
-    return this.get<ProtocolFile[]>("/api/v1/protocols");
+    return this.get("/api/v1/protocols", {});
   }
 
   domains(): Promise<DomainPublic[]> {
-    return this.get<DomainPublic[]>("/api/v1/domains");
+    return this.get("/api/v1/domains", {});
   }
 
   summary(studyId: string): Promise<StudySummary> {
-    return this.get<StudySummary>(`/api/v1/studies/${encodeURIComponent(studyId)}/summary`);
+    return this.get("/api/v1/studies/{study_id}/summary", { study_id: studyId });
   }
 
   timeline(studyId: string, participantId: string): Promise<Timeline> {
-    return this.get<Timeline>(
-      `/api/v1/studies/${encodeURIComponent(studyId)}/participants/${encodeURIComponent(participantId)}/timeline`,
-    );
+    return this.get("/api/v1/studies/{study_id}/participants/{participant_id}/timeline", {
+      study_id: studyId,
+      participant_id: participantId,
+    });
   }
 
   exportPath(studyId: string, table: ExportTable | "zip"): string {
-    const base = `/api/v1/studies/${encodeURIComponent(studyId)}/export`;
-    return table === "zip" ? `${base}.zip` : `${base}/${table}.csv`;
+    return table === "zip"
+      ? fill("/api/v1/studies/{study_id}/export.zip" satisfies PathWith<"get">, {
+          study_id: studyId,
+        })
+      : fill("/api/v1/studies/{study_id}/export/{table}.csv" satisfies PathWith<"get">, {
+          study_id: studyId,
+          table,
+        });
   }
 
   /** Fetch an export with the bearer token (a plain link cannot carry it). */

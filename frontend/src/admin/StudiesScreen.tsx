@@ -44,8 +44,8 @@ export function StudiesScreen({ ctx }: { ctx: AdminContext }) {
                     {s.name}
                   </a>
                 </td>
-                <td>{s.protocol_name ?? "–"}</td>
-                <td>{participantCount(s)}</td>
+                <td>{s.protocol_name}</td>
+                <td>{s.n_participants}</td>
                 <td>{formatTime(s.created_at)}</td>
               </tr>
             ))}
@@ -61,11 +61,6 @@ export function StudiesScreen({ ctx }: { ctx: AdminContext }) {
       />
     </main>
   );
-}
-
-function participantCount(study: StudyPublic): string {
-  if (typeof study.n_participants === "number") return String(study.n_participants);
-  return Array.isArray(study.participants) ? String(study.participants.length) : "–";
 }
 
 function CreateStudy({

@@ -8,7 +8,7 @@ import {
   type DomainPublic,
   EXPORT_TABLES,
   type ExportTable,
-  type ParticipantPublic,
+  type ParticipantProgress,
   type StudySummary,
 } from "../api";
 import { BarChart, type BarGroup, LineChart, hasMean } from "../components/charts";
@@ -47,7 +47,7 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
     );
   }
 
-  const studyDomains = Object.keys(s.domains ?? {});
+  const studyDomains = Object.keys(s.domains);
   return (
     <main className="page wide" data-step="admin-study" data-study-id={s.id}>
       <nav aria-label="Breadcrumb" className="crumbs">
@@ -64,7 +64,7 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
       </nav>
       <h1>{s.name}</h1>
       <p className="meta">
-        Protocol <code>{s.protocol_name ?? "?"}</code> · created {formatTime(s.created_at)}
+        Protocol <code>{s.protocol_name}</code> · created {formatTime(s.created_at)}
         {study.updatedAt && <> · updated {study.updatedAt.toLocaleTimeString()}</>}
       </p>
       {study.error && (
@@ -76,7 +76,7 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
       <ParticipantsSection
         ctx={ctx}
         studyId={studyId}
-        participants={s.participants ?? []}
+        participants={s.participants}
         onAdded={study.reload}
       />
 
@@ -110,14 +110,13 @@ const INSPECTOR_PORT = 8080;
  * how to start it; synthetic domains have no robot to show.
  */
 function DomainsSection({ domains, names }: { domains: DomainPublic[] | null; names: string[] }) {
-  const host = window.location.hostname || "127.0.0.1";
+  const inspector = `http://${window.location.hostname || "127.0.0.1"}:${INSPECTOR_PORT}/`;
   return (
     <section className="card" aria-labelledby="domains-title">
       <h2 id="domains-title">Domains</h2>
       <ul className="domain-list">
         {names.map((name) => {
           const d = domains?.find((x) => x.name === name);
-          const inspector = d?.inspector_url ?? `http://${host}:${INSPECTOR_PORT}/`;
           return (
             <li key={name} data-testid="domain" data-domain={name}>
               <strong>{name}</strong>
@@ -163,7 +162,7 @@ function ParticipantsSection({
 }: {
   ctx: AdminContext;
   studyId: string;
-  participants: ParticipantPublic[];
+  participants: ParticipantProgress[];
   onAdded: () => void;
 }) {
   const announce = useAnnounce();
@@ -278,9 +277,9 @@ function ParticipantsSection({
                     </td>
                     <td data-testid="participant-progress">
                       {formatProgress(p)}
-                      {typeof p.n_trials === "number" && p.n_trials > 0 && (
+                      {p.n_trials > 0 && (
                         <div className="hint">
-                          {p.trials_completed ?? 0} of {p.n_trials} trials done
+                          {p.trials_completed} of {p.n_trials} trials done
                         </div>
                       )}
                     </td>

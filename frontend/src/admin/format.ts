@@ -1,8 +1,9 @@
 /** Text for the dashboard's tables. */
-import type { ParticipantPublic } from "../api";
+import type { ParticipantProgress, Step } from "../api";
 
-export type Progress = Pick<
-  ParticipantPublic,
+/** Where a participant is in the study. */
+export type ParticipantPosition = Pick<
+  ParticipantProgress,
   "step" | "block_index" | "trial_index" | "iteration"
 >;
 
@@ -25,7 +26,7 @@ export function formatAgo(iso: string | null | undefined, now: Date = new Date()
   return formatTime(iso);
 }
 
-const STEP_NAMES: Record<string, string> = {
+const STEP_NAMES: Record<Step, string> = {
   consent: "consent",
   instructions: "instructions",
   ranking: "ranking",
@@ -34,9 +35,9 @@ const STEP_NAMES: Record<string, string> = {
   done: "done",
 };
 
-export function formatProgress(p: Progress | null | undefined): string {
+export function formatProgress(p: ParticipantPosition | null | undefined): string {
   if (!p || !p.step) return "–";
-  const step = STEP_NAMES[p.step] ?? p.step;
+  const step = (STEP_NAMES as Record<string, string | undefined>)[p.step] ?? p.step;
   if (p.step === "consent" || p.step === "instructions" || p.step === "done") return step;
   const parts: string[] = [];
   if (p.block_index !== null && p.block_index !== undefined)

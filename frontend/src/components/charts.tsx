@@ -4,7 +4,7 @@
  * block ranks). Every chart also renders its numbers as a table, which is
  * what screen readers get.
  */
-import type { MeanSe } from "../api";
+import type { MeanSE } from "../api";
 import { extentWithErrors, formatNumber, linear, niceTicks } from "../lib/chart";
 
 /** A summary statistic that has a value (charts skip the ones without participants yet). */
@@ -14,7 +14,7 @@ export interface Stat {
   n: number;
 }
 
-export function hasMean<T extends MeanSe>(m: T | null | undefined): m is T & Stat {
+export function hasMean<T extends MeanSE>(m: T | null | undefined): m is T & Stat {
   return !!m && typeof m.mean === "number" && Number.isFinite(m.mean);
 }
 

@@ -921,7 +921,7 @@ export interface components {
              * @description created by a pilot or load test, not a real person
              * @default false
              */
-            simulated: boolean;
+            simulated?: boolean;
             /**
              * Labels
              * @description labels for the participants; an existing label returns that participant

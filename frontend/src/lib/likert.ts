@@ -1,8 +1,8 @@
 /** Likert scales as the protocol gives them, and the questionnaire's completeness rules. */
-import type { LikertScale, QuestionnaireInfo } from "../api";
+import type { Scale, QuestionnaireOut } from "../api";
 
 /** The scale's values from min to max (the order the radio inputs appear in). */
-export function scaleValues(scale: Pick<LikertScale, "min" | "max">): number[] {
+export function scaleValues(scale: Pick<Scale, "min" | "max">): number[] {
   const { min, max } = scale;
   if (!Number.isInteger(min) || !Number.isInteger(max) || max <= min) {
     throw new Error(`a Likert scale needs integer min < max, got ${min}..${max}`);
@@ -16,7 +16,7 @@ export function scaleValues(scale: Pick<LikertScale, "min" | "max">): number[] {
  * for the two ends are read too (protocol authors write all of these).
  */
 export function anchorLabels(
-  scale: LikertScale | { min: number; max: number; labels: unknown },
+  scale: Scale | { min: number; max: number; labels: unknown },
 ): Map<number, string> {
   const values = scaleValues(scale);
   const out = new Map<number, string>();
@@ -48,7 +48,7 @@ export function anchorLabels(
 
 /** Item ids still without an answer, in the questionnaire's order. */
 export function unanswered(
-  q: Pick<QuestionnaireInfo, "items" | "scale">,
+  q: Pick<QuestionnaireOut, "items" | "scale">,
   answers: Record<string, number>,
 ): string[] {
   const values = new Set(scaleValues(q.scale));
@@ -57,7 +57,7 @@ export function unanswered(
 
 /** Keep only answers that fit this questionnaire (a stale draft may hold others). */
 export function cleanAnswers(
-  q: Pick<QuestionnaireInfo, "items" | "scale">,
+  q: Pick<QuestionnaireOut, "items" | "scale">,
   answers: unknown,
 ): Record<string, number> {
   if (!answers || typeof answers !== "object") return {};

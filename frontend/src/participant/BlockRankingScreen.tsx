@@ -4,7 +4,7 @@
  * `{ranking: [trial ids, most preferred first]}`.
  */
 import { useEffect, useMemo, useState } from "react";
-import type { SessionDoc } from "../api";
+import type { SessionDocument } from "../api";
 import { DragBoard } from "../components/dnd";
 import { useAnnounce } from "../components/LiveRegion";
 import { type BoardItem, RankBoardView, applyDrop } from "../components/RankBoardView";
@@ -19,7 +19,13 @@ import {
 } from "../lib/rankBoard";
 import { type ParticipantContext, reportSubmitError } from "./context";
 
-export function BlockRankingScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
+export function BlockRankingScreen({
+  doc,
+  ctx,
+}: {
+  doc: SessionDocument;
+  ctx: ParticipantContext;
+}) {
   const announce = useAnnounce();
   const trials = doc.block_ranking?.trials ?? [];
   const screenId = `block_ranking:${doc.block?.index ?? "?"}`;

@@ -1,6 +1,6 @@
 /** The text pages of a session: consent, instructions, and the completion screen. */
 import { useEffect, useState } from "react";
-import type { SessionDoc } from "../api";
+import type { SessionDocument } from "../api";
 import { useAnnounce } from "../components/LiveRegion";
 import { TextBlock } from "../components/TextBlock";
 import { type ParticipantContext, describeError, sessionFromConflict } from "./context";
@@ -8,7 +8,7 @@ import { type ParticipantContext, describeError, sessionFromConflict } from "./c
 function useAction(ctx: ParticipantContext) {
   const [busy, setBusy] = useState(false);
   const [error, setError] = useState<string | null>(null);
-  const run = async (attempt: () => Promise<SessionDoc>): Promise<void> => {
+  const run = async (attempt: () => Promise<SessionDocument>): Promise<void> => {
     setBusy(true);
     setError(null);
     try {
@@ -24,7 +24,7 @@ function useAction(ctx: ParticipantContext) {
   return { busy, error, run };
 }
 
-export function ConsentScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
+export function ConsentScreen({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantContext }) {
   const { busy, error, run } = useAction(ctx);
   const [confirmDecline, setConfirmDecline] = useState(false);
   const page = doc.consent;
@@ -84,7 +84,13 @@ export function ConsentScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantC
   );
 }
 
-export function InstructionsScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
+export function InstructionsScreen({
+  doc,
+  ctx,
+}: {
+  doc: SessionDocument;
+  ctx: ParticipantContext;
+}) {
   const { busy, error, run } = useAction(ctx);
   const page = doc.instructions;
   return (
@@ -139,7 +145,7 @@ export function InstructionsScreen({ doc, ctx }: { doc: SessionDoc; ctx: Partici
 /** Long enough to read and copy the code before the study platform takes over. */
 const REDIRECT_SECONDS = 10;
 
-export function DoneScreen({ doc }: { doc: SessionDoc }) {
+export function DoneScreen({ doc }: { doc: SessionDocument }) {
   const announce = useAnnounce();
   const completion = doc.completion;
   const declined = completion?.status === "declined";

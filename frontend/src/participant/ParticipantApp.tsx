@@ -5,7 +5,7 @@
  * localStorage restores what was on it).
  */
 import { useCallback, useEffect, useLayoutEffect, useMemo, useRef, useState } from "react";
-import { type ClientEvent, ParticipantApi, type SessionDoc } from "../api";
+import { type ClientEventIn, ParticipantApi, type SessionDocument } from "../api";
 import { useAnnounce } from "../components/LiveRegion";
 import { ClipStore } from "../lib/clips";
 import { uuid4 } from "../lib/draft";
@@ -16,7 +16,7 @@ import { ConsentScreen, DoneScreen, InstructionsScreen } from "./PageScreens";
 import { QuestionnaireScreen } from "./QuestionnaireScreen";
 import { RankingScreen } from "./RankingScreen";
 
-function screenKey(doc: SessionDoc): string {
+function screenKey(doc: SessionDocument): string {
   switch (doc.step) {
     case "ranking":
       return `ranking:${doc.trial?.id}:${doc.query?.id}`;
@@ -31,7 +31,7 @@ function screenKey(doc: SessionDoc): string {
 
 export function ParticipantApp({ token }: { token: string }) {
   const announce = useAnnounce();
-  const [doc, setDocState] = useState<SessionDoc | null>(null);
+  const [doc, setDocState] = useState<SessionDocument | null>(null);
   const [fatal, setFatal] = useState<string | null>(null);
   const [offline, setOffline] = useState<{ attempt: number; delayMs: number } | null>(null);
   const heading = useRef<string>("");
@@ -67,7 +67,7 @@ export function ParticipantApp({ token }: { token: string }) {
           // Into the study's data too (client_events), so an analysis can see which
           // participants could not watch which clips. Sent through the outbox, so it
           // survives a lost connection and keeps its place among the other events.
-          const event: ClientEvent = {
+          const event: ClientEventIn = {
             client_event_id: uuid4(),
             kind: "clip_error",
             message: message.slice(0, 500),
@@ -84,7 +84,7 @@ export function ParticipantApp({ token }: { token: string }) {
     [hooks],
   );
 
-  const setDoc = useCallback((next: SessionDoc) => {
+  const setDoc = useCallback((next: SessionDocument) => {
     setDocState(next);
   }, []);
 
@@ -166,7 +166,7 @@ export function ParticipantApp({ token }: { token: string }) {
   );
 }
 
-function Screen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
+function Screen({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantContext }) {
   switch (doc.step) {
     case "consent":
       return <ConsentScreen doc={doc} ctx={ctx} />;

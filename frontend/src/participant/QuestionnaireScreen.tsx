@@ -3,13 +3,19 @@
  * required, on the protocol's scale. Produces `{answers: {item id: value}}`.
  */
 import { useEffect, useMemo, useRef, useState } from "react";
-import type { SessionDoc } from "../api";
+import type { SessionDocument } from "../api";
 import { useAnnounce } from "../components/LiveRegion";
 import { loadAnswers, prune, saveAnswers } from "../lib/draft";
 import { anchorLabels, cleanAnswers, scaleValues, unanswered } from "../lib/likert";
 import { type ParticipantContext, reportSubmitError } from "./context";
 
-export function QuestionnaireScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
+export function QuestionnaireScreen({
+  doc,
+  ctx,
+}: {
+  doc: SessionDocument;
+  ctx: ParticipantContext;
+}) {
   const q = doc.questionnaire;
   const announce = useAnnounce();
   const screenId = `questionnaire:${doc.trial?.id ?? "?"}`;

@@ -8,7 +8,7 @@
  * predicted-best views are sent as they happen through the outbox.
  */
 import { useCallback, useEffect, useMemo, useRef, useState, useSyncExternalStore } from "react";
-import { type Candidate, type Favorite, type RankingSubmit, type SessionDoc } from "../api";
+import type { CandidateOut, FavoriteOut, RankingIn, SessionDocument } from "../api";
 import { DragBoard, DropZone } from "../components/dnd";
 import { useAnnounce } from "../components/LiveRegion";
 import { type BoardItem, RankBoardView, applyDrop } from "../components/RankBoardView";
@@ -36,7 +36,7 @@ export function candidateLabel(index: number): string {
   return `Candidate ${String.fromCharCode(65 + index)}`;
 }
 
-export function RankingScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
+export function RankingScreen({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantContext }) {
   const query = doc.query;
   const trial = doc.trial;
   if (!query || !trial) {
@@ -52,9 +52,9 @@ export function RankingScreen({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantC
   return <RankingBoard doc={doc} ctx={ctx} />;
 }
 
-function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }) {
-  const query = doc.query as NonNullable<SessionDoc["query"]>;
-  const trial = doc.trial as NonNullable<SessionDoc["trial"]>;
+function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantContext }) {
+  const query = doc.query as NonNullable<SessionDocument["query"]>;
+  const trial = doc.trial as NonNullable<SessionDocument["trial"]>;
   const announce = useAnnounce();
   const screenId = `query:${query.id}`;
   const ids = useMemo(() => query.candidates.map((c) => c.id), [query]);
@@ -71,7 +71,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
     ...Object.fromEntries(ids.map((id) => [id, 0])),
     ...(initial?.plays ?? {}),
   }));
-  const [favorite, setFavorite] = useState<Favorite | null>(doc.favorite);
+  const [favorite, setFavorite] = useState<FavoriteOut | null>(doc.favorite);
   const [viewer, setViewer] = useState<ViewerItem | null>(null);
   const [viewerLoading, setViewerLoading] = useState<string | null>(null);
   const [pending, setPending] = useState<PendingSubmit | null>(initial?.pending_submit ?? null);
@@ -124,7 +124,8 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
 
   const clipOf = (c: { clip_url: string | null }) =>
     c.clip_url ? ctx.clips.get(c.clip_url) : undefined;
-  const isReady = (c: Candidate): boolean => c.clip_url === null || ctx.clips.isLoaded(c.clip_url);
+  const isReady = (c: CandidateOut): boolean =>
+    c.clip_url === null || ctx.clips.isLoaded(c.clip_url);
   const allReady = query.candidates.every(isReady);
 
   const items = new Map<string, BoardItem>(
@@ -313,7 +314,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
       try {
         // Favorite changes and plays go first, so the server sees events in the order they happened.
         await ctx.outbox.idle();
-        const request: RankingSubmit = { query_id: query.id, ...body };
+        const request: RankingIn = { query_id: query.id, ...body };
         const next = await ctx.send(() => ctx.api.submitRanking(request));
         prune(ctx.storage, ctx.token, null);
         announce(
@@ -556,7 +557,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDoc; ctx: ParticipantContext }
   );
 }
 
-function CandidateStatus({ candidate, ctx }: { candidate: Candidate; ctx: ParticipantContext }) {
+function CandidateStatus({ candidate, ctx }: { candidate: CandidateOut; ctx: ParticipantContext }) {
   if (candidate.clip_url === null) {
     return <span className="box-detail">{syntheticName(candidate.trajectory_id)}</span>;
   }

@@ -4,7 +4,7 @@
  * session document setter. Screens are like jsPsych plugins: each shows one
  * step of the session document and produces one answer.
  */
-import { ApiError, type ParticipantApi, type SessionDoc } from "../api";
+import { ApiError, type ParticipantApi, type SessionDocument } from "../api";
 import type { ClipStore } from "../lib/clips";
 import type { KeyValueStore } from "../lib/draft";
 import type { Outbox } from "../lib/retry";
@@ -18,12 +18,12 @@ export interface ParticipantContext {
   /** Send a request, retrying through lost connections (the banner shows meanwhile). */
   send: <T>(attempt: () => Promise<T>) => Promise<T>;
   /** Adopt a session document the server sent. */
-  setDoc: (doc: SessionDoc) => void;
+  setDoc: (doc: SessionDocument) => void;
   /** Reload the session document from the server. */
   refresh: () => Promise<void>;
 }
 
-export function looksLikeSessionDoc(value: unknown): value is SessionDoc {
+export function looksLikeSessionDocument(value: unknown): value is SessionDocument {
   return (
     typeof value === "object" &&
     value !== null &&
@@ -36,14 +36,14 @@ export function looksLikeSessionDoc(value: unknown): value is SessionDoc {
  * behind, e.g. a second tab moved on); take it from the body, either bare or
  * under `session`.
  */
-export function sessionFromConflict(error: unknown): SessionDoc | null {
+export function sessionFromConflict(error: unknown): SessionDocument | null {
   if (!(error instanceof ApiError) || error.status !== 409) return null;
   const body = error.body;
-  if (looksLikeSessionDoc(body)) return body;
+  if (looksLikeSessionDocument(body)) return body;
   if (typeof body === "object" && body !== null) {
     const record = body as Record<string, unknown>;
     for (const key of ["session", "detail"]) {
-      if (looksLikeSessionDoc(record[key])) return record[key] as SessionDoc;
+      if (looksLikeSessionDocument(record[key])) return record[key] as SessionDocument;
     }
   }
   return null;
@@ -63,7 +63,7 @@ export function describeError(error: unknown): string {
 
 /** What a screen does with the outcome of a failed submit (see `reportSubmitError`). */
 export interface SubmitErrorHandlers {
-  setDoc: (doc: SessionDoc) => void;
+  setDoc: (doc: SessionDocument) => void;
   setError: (message: string) => void;
   announce: (text: string, urgency?: "polite" | "assertive") => void;
 }
