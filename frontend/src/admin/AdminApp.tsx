@@ -5,6 +5,7 @@
 import { useCallback, useEffect, useMemo, useState } from "react";
 import { ApiError, ResearcherApi } from "../api";
 import { type AdminView, adminPath, routeOf } from "../route";
+import type { AdminContext } from "./context";
 import { ParticipantTimeline } from "./ParticipantTimeline";
 import { StudiesScreen } from "./StudiesScreen";
 import { StudyScreen } from "./StudyScreen";
@@ -14,13 +15,6 @@ const TOKEN_KEY = "preflab.admin_token";
 function currentView(): AdminView {
   const route = routeOf(window.location.pathname);
   return route.app === "admin" ? route.view : { name: "studies" };
-}
-
-export interface AdminContext {
-  api: ResearcherApi;
-  navigate: (view: AdminView) => void;
-  /** The token stopped working (revoked): back to the login form. */
-  onUnauthorized: () => void;
 }
 
 export function AdminApp() {
@@ -54,9 +48,12 @@ export function AdminApp() {
     setToken(null);
   }, []);
 
-  const api = useMemo(() => (token ? new ResearcherApi(token) : null), [token]);
+  const ctx = useMemo<AdminContext | null>(
+    () => (token ? { api: new ResearcherApi(token), navigate, onUnauthorized: logout } : null),
+    [token, navigate, logout],
+  );
 
-  if (!api) {
+  if (!ctx) {
     return (
       <Login
         onLogin={(t) => {
@@ -71,7 +68,6 @@ export function AdminApp() {
     );
   }
 
-  const ctx: AdminContext = { api, navigate, onUnauthorized: logout };
   return (
     <div className="admin">
       <header className="admin-bar">
@@ -164,46 +160,4 @@ function Login({ onLogin }: { onLogin: (token: string) => void }) {
       </form>
     </main>
   );
-}
-
-/** Run `load` now and every `intervalMs` while the tab is visible; the dashboard is "live" this way. */
-export function usePolling<T>(
-  load: () => Promise<T>,
-  intervalMs: number,
-  onUnauthorized: () => void,
-): { data: T | null; error: string | null; reload: () => void; updatedAt: Date | null } {
-  const [data, setData] = useState<T | null>(null);
-  const [error, setError] = useState<string | null>(null);
-  const [updatedAt, setUpdatedAt] = useState<Date | null>(null);
-  const [tick, setTick] = useState(0);
-
-  useEffect(() => {
-    let cancelled = false;
-    const run = async (): Promise<void> => {
-      try {
-        const value = await load();
-        if (cancelled) return;
-        setData(value);
-        setError(null);
-        setUpdatedAt(new Date());
-      } catch (e) {
-        if (cancelled) return;
-        if (e instanceof ApiError && e.status === 401) {
-          onUnauthorized();
-          return;
-        }
-        setError(e instanceof Error ? e.message : String(e));
-      }
-    };
-    void run();
-    const timer = window.setInterval(() => {
-      if (document.visibilityState === "visible") void run();
-    }, intervalMs);
-    return () => {
-      cancelled = true;
-      window.clearInterval(timer);
-    };
-  }, [load, intervalMs, onUnauthorized, tick]);
-
-  return { data, error, reload: () => setTick((t) => t + 1), updatedAt };
 }

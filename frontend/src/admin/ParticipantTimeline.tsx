@@ -1,7 +1,7 @@
 /** One participant's time-ordered events: rankings, plays, favorites, predicted-best views. */
 import { useCallback, useMemo, useState } from "react";
-import type { TimelineEvent } from "../api";
-import { type AdminContext, usePolling } from "./AdminApp";
+import type { Timeline, TimelineEvent } from "../api";
+import { type AdminContext, type ApiCall, usePolling } from "./context";
 import { formatTime } from "./format";
 
 const KIND_NAMES: Record<string, string> = {
@@ -65,11 +65,11 @@ export function ParticipantTimeline({
   studyId: string;
   participantId: string;
 }) {
-  const load = useCallback(
-    () => ctx.api.timeline(studyId, participantId),
-    [ctx.api, studyId, participantId],
+  const load = useCallback<ApiCall<Timeline>>(
+    (api) => api.timeline(studyId, participantId),
+    [studyId, participantId],
   );
-  const { data, error } = usePolling(load, 5_000, ctx.onUnauthorized);
+  const { data, error } = usePolling(ctx, load, 5_000);
   const [filter, setFilter] = useState<string>("all");
   const events: TimelineEvent[] = useMemo(() => data?.events ?? [], [data]);
   const kinds = useMemo(() => [...new Set(events.map((e) => e.kind))].sort(), [events]);

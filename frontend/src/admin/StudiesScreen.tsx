@@ -1,12 +1,12 @@
 /** The studies list and the form that creates a study from a protocol. */
 import { useCallback, useEffect, useState } from "react";
-import { ApiError, type FieldProblem, type ProtocolFile, type StudyPublic } from "../api";
-import { type AdminContext, usePolling } from "./AdminApp";
+import type { ProtocolFile, StudyPublic } from "../api";
+import { type AdminContext, type ApiCall, useApi, usePolling } from "./context";
 import { formatTime } from "./format";
 
 export function StudiesScreen({ ctx }: { ctx: AdminContext }) {
-  const load = useCallback(() => ctx.api.studies(), [ctx.api]);
-  const { data: studies, error, reload } = usePolling(load, 10_000, ctx.onUnauthorized);
+  const load = useCallback<ApiCall<StudyPublic[]>>((api) => api.studies(), []);
+  const { data: studies, error, reload } = usePolling(ctx, load, 10_000);
 
   return (
     <main className="page wide" data-step="admin-studies">
@@ -70,31 +70,28 @@ function CreateStudy({
   ctx: AdminContext;
   onCreated: (s: StudyPublic) => void;
 }) {
+  const { run, error, setError } = useApi(ctx);
+  const { run: listProtocols, error: listError } = useApi(ctx);
   const [protocols, setProtocols] = useState<ProtocolFile[] | null>(null);
   const [source, setSource] = useState<"file" | "yaml">("file");
   const [file, setFile] = useState("");
   const [yaml, setYaml] = useState("");
   const [name, setName] = useState("");
   const [busy, setBusy] = useState(false);
-  const [error, setError] = useState<{ message: string; problems: FieldProblem[] } | null>(null);
 
   useEffect(() => {
     let cancelled = false;
-    ctx.api
-      .protocols()
-      .then((list) => {
-        if (cancelled) return;
-        setProtocols(list);
-        const usable = list.find((p) => !p.error) ?? list[0];
-        if (usable) setFile((f) => f || usable.file);
-      })
-      .catch(() => {
-        if (!cancelled) setProtocols([]);
-      });
+    void listProtocols((api) => api.protocols()).then((list) => {
+      if (cancelled) return;
+      // Without the list, a file name can still be typed.
+      setProtocols(list ?? []);
+      const usable = list?.find((p) => !p.error) ?? list?.[0];
+      if (usable) setFile((f) => f || usable.file);
+    });
     return () => {
       cancelled = true;
     };
-  }, [ctx.api]);
+  }, [listProtocols]);
 
   const selectedProtocol = protocols?.find((p) => p.file === file) ?? null;
 
@@ -109,22 +106,11 @@ function CreateStudy({
     }
     setBusy(true);
     setError(null);
-    try {
-      const study = await ctx.api.createStudy({
-        protocol,
-        name: name.trim() || defaultName(protocol, source),
-      });
-      setBusy(false);
-      onCreated(study);
-    } catch (e) {
-      setBusy(false);
-      if (e instanceof ApiError) {
-        if (e.status === 401) return ctx.onUnauthorized();
-        setError({ message: e.message, problems: e.problems });
-      } else {
-        setError({ message: e instanceof Error ? e.message : String(e), problems: [] });
-      }
-    }
+    const study = await run((api) =>
+      api.createStudy({ protocol, name: name.trim() || defaultName(protocol, source) }),
+    );
+    setBusy(false);
+    if (study) onCreated(study);
   };
 
   return (
@@ -185,6 +171,12 @@ function CreateStudy({
                 onChange={(e) => setFile(e.target.value)}
                 data-testid="protocol-file"
               />
+            )}
+            {listError && (
+              <p className="hint">
+                The protocol files could not be listed ({listError.message}); type a file name
+                instead.
+              </p>
             )}
             {selectedProtocol?.error && (
               <p className="error" data-testid="protocol-file-error">

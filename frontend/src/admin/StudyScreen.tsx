@@ -4,32 +4,31 @@
  */
 import { useCallback, useEffect, useState } from "react";
 import {
-  ApiError,
   type DomainPublic,
   EXPORT_TABLES,
   type ExportTable,
   type ParticipantProgress,
+  type StudyDetail,
   type StudySummary,
 } from "../api";
 import { BarChart, type BarGroup, LineChart, hasMean } from "../components/charts";
 import { useAnnounce } from "../components/LiveRegion";
-import { type AdminContext, usePolling } from "./AdminApp";
+import { type AdminContext, type ApiCall, type RequestError, useApi, usePolling } from "./context";
 import { absoluteUrl, formatAgo, formatConditionOrder, formatProgress, formatTime } from "./format";
 import { QrCode } from "./QrCode";
 
 export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: string }) {
-  const loadStudy = useCallback(() => ctx.api.study(studyId), [ctx.api, studyId]);
-  const loadSummary = useCallback(() => ctx.api.summary(studyId), [ctx.api, studyId]);
-  const study = usePolling(loadStudy, 5_000, ctx.onUnauthorized);
-  const summary = usePolling(loadSummary, 10_000, ctx.onUnauthorized);
+  const loadStudy = useCallback<ApiCall<StudyDetail>>((api) => api.study(studyId), [studyId]);
+  const loadSummary = useCallback<ApiCall<StudySummary>>((api) => api.summary(studyId), [studyId]);
+  const study = usePolling(ctx, loadStudy, 5_000);
+  const summary = usePolling(ctx, loadSummary, 10_000);
+  const { run: listDomains, error: domainsError } = useApi(ctx);
   const [domains, setDomains] = useState<DomainPublic[] | null>(null);
 
   useEffect(() => {
-    ctx.api
-      .domains()
-      .then(setDomains)
-      .catch(() => setDomains([]));
-  }, [ctx.api]);
+    // Without the list, the study's domains are shown by name only.
+    void listDomains((api) => api.domains()).then((list) => setDomains(list ?? []));
+  }, [listDomains]);
 
   const s = study.data;
   if (!s) {
@@ -96,7 +95,7 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
 
       <ExportSection ctx={ctx} studyId={studyId} />
 
-      <DomainsSection domains={domains} names={studyDomains} />
+      <DomainsSection domains={domains} names={studyDomains} error={domainsError} />
     </main>
   );
 }
@@ -109,11 +108,20 @@ const INSPECTOR_PORT = 8080;
  * inspector is its own process (`preflab inspect DOMAIN`), so the link says
  * how to start it; synthetic domains have no robot to show.
  */
-function DomainsSection({ domains, names }: { domains: DomainPublic[] | null; names: string[] }) {
+function DomainsSection({
+  domains,
+  names,
+  error,
+}: {
+  domains: DomainPublic[] | null;
+  names: string[];
+  error: RequestError | null;
+}) {
   const inspector = `http://${window.location.hostname || "127.0.0.1"}:${INSPECTOR_PORT}/`;
   return (
     <section className="card" aria-labelledby="domains-title">
       <h2 id="domains-title">Domains</h2>
+      {error && <p className="hint">The domains' details could not be loaded: {error.message}</p>}
       <ul className="domain-list">
         {names.map((name) => {
           const d = domains?.find((x) => x.name === name);
@@ -168,8 +176,8 @@ function ParticipantsSection({
   const announce = useAnnounce();
   const [count, setCount] = useState(1);
   const [labels, setLabels] = useState("");
+  const { run, error, setError } = useApi(ctx);
   const [busy, setBusy] = useState(false);
-  const [error, setError] = useState<string | null>(null);
   const [qrFor, setQrFor] = useState<string | null>(null);
   const origin = window.location.origin;
 
@@ -180,25 +188,22 @@ function ParticipantsSection({
       .filter(Boolean);
     const n = labelList.length > 0 ? labelList.length : count;
     if (!Number.isInteger(n) || n < 1 || n > 500) {
-      setError("Add between 1 and 500 participants at a time.");
+      setError({ message: "Add between 1 and 500 participants at a time.", problems: [] });
       return;
     }
     setBusy(true);
     setError(null);
-    try {
-      const added = await ctx.api.addParticipants(
+    const added = await run((api) =>
+      api.addParticipants(
         studyId,
         labelList.length > 0 ? { count: n, labels: labelList } : { count: n },
-      );
-      announce(`${added.length} participant${added.length === 1 ? "" : "s"} ready.`);
-      setLabels("");
-      onAdded();
-    } catch (e) {
-      if (e instanceof ApiError && e.status === 401) return ctx.onUnauthorized();
-      setError(e instanceof Error ? e.message : String(e));
-    } finally {
-      setBusy(false);
-    }
+      ),
+    );
+    setBusy(false);
+    if (!added) return;
+    announce(`${added.length} participant${added.length === 1 ? "" : "s"} ready.`);
+    setLabels("");
+    onAdded();
   };
 
   const copy = async (text: string, label: string): Promise<void> => {
@@ -342,7 +347,7 @@ function ParticipantsSection({
         </div>
         {error && (
           <p className="error" role="alert">
-            {error}
+            {error.message}
           </p>
         )}
         <button type="submit" className="primary" disabled={busy} data-testid="add-participants">
@@ -428,30 +433,25 @@ function SummaryPlots({ summary }: { summary: StudySummary }) {
 
 function ExportSection({ ctx, studyId }: { ctx: AdminContext; studyId: string }) {
   const announce = useAnnounce();
+  const { run, error, setError } = useApi(ctx);
   const [busy, setBusy] = useState<string | null>(null);
-  const [error, setError] = useState<string | null>(null);
 
   const download = async (table: ExportTable | "zip"): Promise<void> => {
     setBusy(table);
     setError(null);
-    try {
-      const blob = await ctx.api.download(studyId, table);
-      const url = URL.createObjectURL(blob);
-      const a = document.createElement("a");
-      a.href = url;
-      a.download = table === "zip" ? `study-${studyId}.zip` : `study-${studyId}-${table}.csv`;
-      document.body.append(a);
-      a.click();
-      a.remove();
-      // Give the browser time to start the download before the blob goes away.
-      window.setTimeout(() => URL.revokeObjectURL(url), 60_000);
-      announce(`Downloading ${a.download}.`);
-    } catch (e) {
-      if (e instanceof ApiError && e.status === 401) return ctx.onUnauthorized();
-      setError(`The export failed: ${e instanceof Error ? e.message : String(e)}`);
-    } finally {
-      setBusy(null);
-    }
+    const blob = await run((api) => api.download(studyId, table));
+    setBusy(null);
+    if (!blob) return;
+    const url = URL.createObjectURL(blob);
+    const a = document.createElement("a");
+    a.href = url;
+    a.download = table === "zip" ? `study-${studyId}.zip` : `study-${studyId}-${table}.csv`;
+    document.body.append(a);
+    a.click();
+    a.remove();
+    // Give the browser time to start the download before the blob goes away.
+    window.setTimeout(() => URL.revokeObjectURL(url), 60_000);
+    announce(`Downloading ${a.download}.`);
   };
 
   return (
@@ -487,7 +487,7 @@ function ExportSection({ ctx, studyId }: { ctx: AdminContext; studyId: string })
       </ul>
       {error && (
         <p className="error" role="alert">
-          {error}
+          The export failed: {error.message}
         </p>
       )}
     </section>
