@@ -8,13 +8,13 @@
  * predicted-best views are sent as they happen through the outbox.
  */
 import { useCallback, useEffect, useMemo, useRef, useState, useSyncExternalStore } from "react";
-import type { CandidateOut, FavoriteOut, RankingIn, SessionDocument } from "../api";
+import type { CandidateOut, FavoriteOut, PlayEvent, RankingIn, SessionDocument } from "../api";
 import { DragBoard, DropZone } from "../components/dnd";
 import { useAnnounce } from "../components/LiveRegion";
 import { type BoardItem, RankBoardView, applyDrop } from "../components/RankBoardView";
 import { Viewer, type ViewerItem, syntheticName } from "../components/Viewer";
 import { describeProgress, progressFraction } from "../lib/clips";
-import { type PendingSubmit, loadDraft, prune, saveDraft, uuid4 } from "../lib/draft";
+import { type Draft, type PendingSubmit, loadDraft, prune, saveDraft, uuid4 } from "../lib/draft";
 import {
   type BoardState,
   filledCount,
@@ -101,26 +101,24 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
     if (favorite?.clip_url) ctx.clips.preload([favorite.clip_url]);
   }, [ctx, favorite]);
 
-  // Keep the draft current, and save the time spent when the page goes away.
-  useEffect(() => {
-    saveDraft(ctx.storage, ctx.token, screenId, {
+  /** The screen as a reload must find it, with the submit that is not yet acknowledged. */
+  const draftOf = useCallback(
+    (pendingSubmit: PendingSubmit | null, elapsedMs: number = elapsed()): Draft => ({
       slots: [...board.slots],
       plays,
-      elapsed_ms: elapsed(),
-      pending_submit: pending,
-    });
-  }, [ctx, screenId, board, plays, pending, elapsed]);
+      elapsed_ms: elapsedMs,
+      pending_submit: pendingSubmit,
+    }),
+    [board, plays, elapsed],
+  );
+
+  // Keep the draft current, and save the time spent when the page goes away.
   useEffect(() => {
-    const save = (): void =>
-      saveDraft(ctx.storage, ctx.token, screenId, {
-        slots: [...board.slots],
-        plays,
-        elapsed_ms: elapsed(),
-        pending_submit: pending,
-      });
+    const save = (): void => saveDraft(ctx.storage, ctx.token, screenId, draftOf(pending));
+    save();
     window.addEventListener("pagehide", save);
     return () => window.removeEventListener("pagehide", save);
-  }, [ctx, screenId, board, plays, pending, elapsed]);
+  }, [ctx, screenId, draftOf, pending]);
 
   const clipOf = (c: { clip_url: string | null }) =>
     c.clip_url ? ctx.clips.get(c.clip_url) : undefined;
@@ -170,27 +168,33 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
     }),
   );
 
-  const logPlay = (event: Parameters<typeof ctx.api.logPlay>[0], label: string): void => {
-    ctx.outbox.push(label, () => ctx.api.logPlay(event));
+  /**
+   * Show an item in the viewer (from the start, even if it is there already),
+   * log the play through the outbox as `what`, and say so.
+   */
+  const play = (
+    shown: Omit<ViewerItem, "play_count">,
+    event: PlayEvent,
+    what: string,
+    announcement: string,
+  ): void => {
+    playSerial.current += 1;
+    setViewerLoading(null);
+    setViewer({ ...shown, play_count: playSerial.current });
+    ctx.outbox.push(what, () => ctx.api.logPlay(event));
+    announce(announcement);
   };
 
   const playCandidate = (candidateId: string): void => {
     const c = byId.get(candidateId);
     if (!c) return;
     const label = labels.get(candidateId) as string;
-    playSerial.current += 1;
-    setViewerLoading(null);
-    setViewer({
-      kind: "candidate",
-      title: label,
-      trajectory_id: c.trajectory_id,
-      clip_url: c.clip_url,
-      play_count: playSerial.current,
-    });
-    setPlays((p) => ({ ...p, [candidateId]: (p[candidateId] ?? 0) + 1 }));
-    logPlay({ candidate_id: candidateId, kind: "candidate" }, `the play of ${label}`);
     const state = clipOf(c);
-    announce(
+    setPlays((p) => ({ ...p, [candidateId]: (p[candidateId] ?? 0) + 1 }));
+    play(
+      { kind: "candidate", title: label, trajectory_id: c.trajectory_id, clip_url: c.clip_url },
+      { candidate_id: candidateId, kind: "candidate" },
+      `the play of ${label}`,
       c.clip_url === null
         ? `Showing ${label}: ${syntheticName(c.trajectory_id)}.`
         : state?.status === "loaded"
@@ -201,20 +205,15 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
 
   const playFavorite = (): void => {
     if (!favorite) return;
-    playSerial.current += 1;
-    setViewerLoading(null);
-    setViewer({
-      kind: "favorite",
-      title: "Your favorite",
-      trajectory_id: favorite.trajectory_id,
-      clip_url: favorite.clip_url,
-      play_count: playSerial.current,
-    });
-    logPlay(
+    play(
+      {
+        kind: "favorite",
+        title: "Your favorite",
+        trajectory_id: favorite.trajectory_id,
+        clip_url: favorite.clip_url,
+      },
       { trajectory_id: favorite.trajectory_id, kind: "favorite" },
       "the play of the favorite",
-    );
-    announce(
       favorite.clip_url
         ? "Playing your favorite."
         : `Showing your favorite: ${syntheticName(favorite.trajectory_id)}.`,
@@ -227,19 +226,15 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
     try {
       const best = await ctx.send(() => ctx.api.predictedBest());
       if (best.clip_url) ctx.clips.preload([best.clip_url]);
-      playSerial.current += 1;
-      setViewer({
-        kind: "predicted_best",
-        title: "Predicted best",
-        trajectory_id: best.trajectory_id,
-        clip_url: best.clip_url,
-        play_count: playSerial.current,
-      });
-      logPlay(
+      play(
+        {
+          kind: "predicted_best",
+          title: "Predicted best",
+          trajectory_id: best.trajectory_id,
+          clip_url: best.clip_url,
+        },
         { trajectory_id: best.trajectory_id, kind: "predicted_best" },
         "the predicted-best view",
-      );
-      announce(
         best.clip_url
           ? "Playing the predicted best."
           : `Predicted best: ${syntheticName(best.trajectory_id)}.`,
@@ -304,12 +299,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
       setBusy("submit");
       setError(null);
       // The draft holds the submit before it is sent, so a reload resends the same event id.
-      saveDraft(ctx.storage, ctx.token, screenId, {
-        slots: [...board.slots],
-        plays,
-        elapsed_ms: body.elapsed_ms,
-        pending_submit: body,
-      });
+      saveDraft(ctx.storage, ctx.token, screenId, draftOf(body, body.elapsed_ms));
       announce("Submitting your ranking…");
       try {
         // Favorite changes and plays go first, so the server sees events in the order they happened.
@@ -334,7 +324,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
         );
       }
     },
-    [announce, board, ctx, elapsed, plays, query.id, screenId],
+    [announce, board, ctx, draftOf, elapsed, plays, query.id, screenId],
   );
 
   // A submit pressed before a reload (or a closed tab) and never acknowledged is resent as it was.
