@@ -4,32 +4,31 @@
  */
 import { useCallback, useEffect, useState } from "react";
 import {
-  ApiError,
   type DomainPublic,
   EXPORT_TABLES,
   type ExportTable,
-  type ParticipantPublic,
+  type ParticipantProgress,
+  type StudyDetail,
   type StudySummary,
 } from "../api";
 import { BarChart, type BarGroup, LineChart, hasMean } from "../components/charts";
 import { useAnnounce } from "../components/LiveRegion";
-import { type AdminContext, usePolling } from "./AdminApp";
+import { type AdminContext, type ApiCall, type RequestError, useApi, usePolling } from "./context";
 import { absoluteUrl, formatAgo, formatConditionOrder, formatProgress, formatTime } from "./format";
 import { QrCode } from "./QrCode";
 
 export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: string }) {
-  const loadStudy = useCallback(() => ctx.api.study(studyId), [ctx.api, studyId]);
-  const loadSummary = useCallback(() => ctx.api.summary(studyId), [ctx.api, studyId]);
-  const study = usePolling(loadStudy, 5_000, ctx.onUnauthorized);
-  const summary = usePolling(loadSummary, 10_000, ctx.onUnauthorized);
+  const loadStudy = useCallback<ApiCall<StudyDetail>>((api) => api.study(studyId), [studyId]);
+  const loadSummary = useCallback<ApiCall<StudySummary>>((api) => api.summary(studyId), [studyId]);
+  const study = usePolling(ctx, loadStudy, 5_000);
+  const summary = usePolling(ctx, loadSummary, 10_000);
+  const { run: listDomains, error: domainsError } = useApi(ctx);
   const [domains, setDomains] = useState<DomainPublic[] | null>(null);
 
   useEffect(() => {
-    ctx.api
-      .domains()
-      .then(setDomains)
-      .catch(() => setDomains([]));
-  }, [ctx.api]);
+    // Without the list, the study's domains are shown by name only.
+    void listDomains((api) => api.domains()).then((list) => setDomains(list ?? []));
+  }, [listDomains]);
 
   const s = study.data;
   if (!s) {
@@ -47,7 +46,7 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
     );
   }
 
-  const studyDomains = Object.keys(s.domains ?? {});
+  const studyDomains = Object.keys(s.domains);
   return (
     <main className="page wide" data-step="admin-study" data-study-id={s.id}>
       <nav aria-label="Breadcrumb" className="crumbs">
@@ -64,7 +63,7 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
       </nav>
       <h1>{s.name}</h1>
       <p className="meta">
-        Protocol <code>{s.protocol_name ?? "?"}</code> · created {formatTime(s.created_at)}
+        Protocol <code>{s.protocol_name}</code> · created {formatTime(s.created_at)}
         {study.updatedAt && <> · updated {study.updatedAt.toLocaleTimeString()}</>}
       </p>
       {study.error && (
@@ -76,7 +75,7 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
       <ParticipantsSection
         ctx={ctx}
         studyId={studyId}
-        participants={s.participants ?? []}
+        participants={s.participants}
         onAdded={study.reload}
       />
 
@@ -96,7 +95,7 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
 
       <ExportSection ctx={ctx} studyId={studyId} />
 
-      <DomainsSection domains={domains} names={studyDomains} />
+      <DomainsSection domains={domains} names={studyDomains} error={domainsError} />
     </main>
   );
 }
@@ -109,15 +108,23 @@ const INSPECTOR_PORT = 8080;
  * inspector is its own process (`preflab inspect DOMAIN`), so the link says
  * how to start it; synthetic domains have no robot to show.
  */
-function DomainsSection({ domains, names }: { domains: DomainPublic[] | null; names: string[] }) {
-  const host = window.location.hostname || "127.0.0.1";
+function DomainsSection({
+  domains,
+  names,
+  error,
+}: {
+  domains: DomainPublic[] | null;
+  names: string[];
+  error: RequestError | null;
+}) {
+  const inspector = `http://${window.location.hostname || "127.0.0.1"}:${INSPECTOR_PORT}/`;
   return (
     <section className="card" aria-labelledby="domains-title">
       <h2 id="domains-title">Domains</h2>
+      {error && <p className="hint">The domains' details could not be loaded: {error.message}</p>}
       <ul className="domain-list">
         {names.map((name) => {
           const d = domains?.find((x) => x.name === name);
-          const inspector = d?.inspector_url ?? `http://${host}:${INSPECTOR_PORT}/`;
           return (
             <li key={name} data-testid="domain" data-domain={name}>
               <strong>{name}</strong>
@@ -163,14 +170,14 @@ function ParticipantsSection({
 }: {
   ctx: AdminContext;
   studyId: string;
-  participants: ParticipantPublic[];
+  participants: ParticipantProgress[];
   onAdded: () => void;
 }) {
   const announce = useAnnounce();
   const [count, setCount] = useState(1);
   const [labels, setLabels] = useState("");
+  const { run, error, setError } = useApi(ctx);
   const [busy, setBusy] = useState(false);
-  const [error, setError] = useState<string | null>(null);
   const [qrFor, setQrFor] = useState<string | null>(null);
   const origin = window.location.origin;
 
@@ -181,25 +188,22 @@ function ParticipantsSection({
       .filter(Boolean);
     const n = labelList.length > 0 ? labelList.length : count;
     if (!Number.isInteger(n) || n < 1 || n > 500) {
-      setError("Add between 1 and 500 participants at a time.");
+      setError({ message: "Add between 1 and 500 participants at a time.", problems: [] });
       return;
     }
     setBusy(true);
     setError(null);
-    try {
-      const added = await ctx.api.addParticipants(
+    const added = await run((api) =>
+      api.addParticipants(
         studyId,
         labelList.length > 0 ? { count: n, labels: labelList } : { count: n },
-      );
-      announce(`${added.length} participant${added.length === 1 ? "" : "s"} ready.`);
-      setLabels("");
-      onAdded();
-    } catch (e) {
-      if (e instanceof ApiError && e.status === 401) return ctx.onUnauthorized();
-      setError(e instanceof Error ? e.message : String(e));
-    } finally {
-      setBusy(false);
-    }
+      ),
+    );
+    setBusy(false);
+    if (!added) return;
+    announce(`${added.length} participant${added.length === 1 ? "" : "s"} ready.`);
+    setLabels("");
+    onAdded();
   };
 
   const copy = async (text: string, label: string): Promise<void> => {
@@ -278,9 +282,9 @@ function ParticipantsSection({
                     </td>
                     <td data-testid="participant-progress">
                       {formatProgress(p)}
-                      {typeof p.n_trials === "number" && p.n_trials > 0 && (
+                      {p.n_trials > 0 && (
                         <div className="hint">
-                          {p.trials_completed ?? 0} of {p.n_trials} trials done
+                          {p.trials_completed} of {p.n_trials} trials done
                         </div>
                       )}
                     </td>
@@ -343,7 +347,7 @@ function ParticipantsSection({
         </div>
         {error && (
           <p className="error" role="alert">
-            {error}
+            {error.message}
           </p>
         )}
         <button type="submit" className="primary" disabled={busy} data-testid="add-participants">
@@ -429,30 +433,25 @@ function SummaryPlots({ summary }: { summary: StudySummary }) {
 
 function ExportSection({ ctx, studyId }: { ctx: AdminContext; studyId: string }) {
   const announce = useAnnounce();
+  const { run, error, setError } = useApi(ctx);
   const [busy, setBusy] = useState<string | null>(null);
-  const [error, setError] = useState<string | null>(null);
 
   const download = async (table: ExportTable | "zip"): Promise<void> => {
     setBusy(table);
     setError(null);
-    try {
-      const blob = await ctx.api.download(studyId, table);
-      const url = URL.createObjectURL(blob);
-      const a = document.createElement("a");
-      a.href = url;
-      a.download = table === "zip" ? `study-${studyId}.zip` : `study-${studyId}-${table}.csv`;
-      document.body.append(a);
-      a.click();
-      a.remove();
-      // Give the browser time to start the download before the blob goes away.
-      window.setTimeout(() => URL.revokeObjectURL(url), 60_000);
-      announce(`Downloading ${a.download}.`);
-    } catch (e) {
-      if (e instanceof ApiError && e.status === 401) return ctx.onUnauthorized();
-      setError(`The export failed: ${e instanceof Error ? e.message : String(e)}`);
-    } finally {
-      setBusy(null);
-    }
+    const blob = await run((api) => api.download(studyId, table));
+    setBusy(null);
+    if (!blob) return;
+    const url = URL.createObjectURL(blob);
+    const a = document.createElement("a");
+    a.href = url;
+    a.download = table === "zip" ? `study-${studyId}.zip` : `study-${studyId}-${table}.csv`;
+    document.body.append(a);
+    a.click();
+    a.remove();
+    // Give the browser time to start the download before the blob goes away.
+    window.setTimeout(() => URL.revokeObjectURL(url), 60_000);
+    announce(`Downloading ${a.download}.`);
   };
 
   return (
@@ -488,7 +487,7 @@ function ExportSection({ ctx, studyId }: { ctx: AdminContext; studyId: string })
       </ul>
       {error && (
         <p className="error" role="alert">
-          {error}
+          The export failed: {error.message}
         </p>
       )}
     </section>
