@@ -587,12 +587,8 @@ export interface components {
              * @description the client's id; a resend is stored once
              */
             client_event_id: string;
-            /**
-             * Kind
-             * @description clip_error: a clip failed to load
-             * @constant
-             */
-            kind: "clip_error";
+            /** @description clip_error: a clip failed to load */
+            kind: components["schemas"]["ClientEventKind"];
             /**
              * Message
              * @description what the client saw, e.g. 'HTTP 503'
@@ -604,19 +600,20 @@ export interface components {
              */
             clip_url?: string | null;
         };
+        /**
+         * ClientEventKind
+         * @enum {string}
+         */
+        ClientEventKind: "clip_error";
         /** ClientEventOut */
         ClientEventOut: {
             /** Id */
             id: number;
             /** Client Event Id */
             client_event_id: string;
-            /** Kind */
-            kind: string;
-            /**
-             * Step
-             * @description the session step when the event was stored
-             */
-            step: string;
+            kind: components["schemas"]["ClientEventKind"];
+            /** @description the session step when the event was stored */
+            step: components["schemas"]["Step"];
             /** Trial Id */
             trial_id: string | null;
             /** Iteration */
@@ -629,11 +626,7 @@ export interface components {
         };
         /** Completion */
         Completion: {
-            /**
-             * Status
-             * @enum {string}
-             */
-            status: "completed" | "declined";
+            status: components["schemas"]["CompletionStatus"];
             /** Message */
             message: string;
             /** Code */
@@ -641,6 +634,11 @@ export interface components {
             /** Redirect Url */
             redirect_url: string | null;
         };
+        /**
+         * CompletionStatus
+         * @enum {string}
+         */
+        CompletionStatus: "completed" | "declined";
         /** ConditionFill */
         ConditionFill: {
             /** Index */
@@ -930,22 +928,23 @@ export interface components {
         };
         /** PlayIn */
         PlayIn: {
-            /**
-             * Kind
-             * @enum {string}
-             */
-            kind: "candidate" | "favorite" | "predicted_best";
+            kind: components["schemas"]["PlayKind"];
             /** Candidate Id */
             candidate_id?: string | null;
             /** Trajectory Id */
             trajectory_id?: number | null;
         };
+        /**
+         * PlayKind
+         * @description Which clip a play was of.
+         * @enum {string}
+         */
+        PlayKind: "candidate" | "favorite" | "predicted_best";
         /** PlayOut */
         PlayOut: {
             /** Id */
             id: number;
-            /** Kind */
-            kind: string;
+            kind: components["schemas"]["PlayKind"];
             /** Candidate Id */
             candidate_id: string | null;
             /** Trajectory Id */
@@ -1078,11 +1077,7 @@ export interface components {
          *     null.
          */
         SessionDocument: {
-            /**
-             * Step
-             * @enum {string}
-             */
-            step: "consent" | "instructions" | "ranking" | "questionnaire" | "block_ranking" | "done";
+            step: components["schemas"]["Step"];
             study: components["schemas"]["StudyInfo"];
             consent: components["schemas"]["ConsentPage"] | null;
             instructions: components["schemas"]["PageText"] | null;
@@ -1095,6 +1090,12 @@ export interface components {
             completion: components["schemas"]["Completion"] | null;
             progress: components["schemas"]["Progress"];
         };
+        /**
+         * Step
+         * @description Where a participant is in the study, in the order a session passes through them.
+         * @enum {string}
+         */
+        Step: "consent" | "instructions" | "ranking" | "questionnaire" | "block_ranking" | "done";
         /** StudyCreate */
         StudyCreate: {
             /**
@@ -1298,6 +1299,11 @@ export interface components {
              * @description whether 'finish' is allowed now
              */
             can_finish: boolean;
+            /**
+             * Can View Predicted Best
+             * @description whether 'View Predicted Best' is available: from the trial's first ranking on (before it the belief is the prior, under which no item is predicted better)
+             */
+            can_view_predicted_best: boolean;
         };
     };
     responses: never;
@@ -1314,8 +1320,10 @@ export type BlockRankingTrial = components['schemas']['BlockRankingTrial'];
 export type BlockSummary = components['schemas']['BlockSummary'];
 export type CandidateOut = components['schemas']['CandidateOut'];
 export type ClientEventIn = components['schemas']['ClientEventIn'];
+export type ClientEventKind = components['schemas']['ClientEventKind'];
 export type ClientEventOut = components['schemas']['ClientEventOut'];
 export type Completion = components['schemas']['Completion'];
+export type CompletionStatus = components['schemas']['CompletionStatus'];
 export type ConditionFill = components['schemas']['ConditionFill'];
 export type ConflictBody = components['schemas']['ConflictBody'];
 export type ConsentIn = components['schemas']['ConsentIn'];
@@ -1334,6 +1342,7 @@ export type ParticipantProgress = components['schemas']['ParticipantProgress'];
 export type ParticipantPublic = components['schemas']['ParticipantPublic'];
 export type ParticipantsCreate = components['schemas']['ParticipantsCreate'];
 export type PlayIn = components['schemas']['PlayIn'];
+export type PlayKind = components['schemas']['PlayKind'];
 export type PlayOut = components['schemas']['PlayOut'];
 export type PredictedBestOut = components['schemas']['PredictedBestOut'];
 export type Progress = components['schemas']['Progress'];
@@ -1346,6 +1355,7 @@ export type RankingIn = components['schemas']['RankingIn'];
 export type Scale = components['schemas']['Scale'];
 export type ScaleLabel = components['schemas']['ScaleLabel'];
 export type SessionDocument = components['schemas']['SessionDocument'];
+export type Step = components['schemas']['Step'];
 export type StudyCreate = components['schemas']['StudyCreate'];
 export type StudyDetail = components['schemas']['StudyDetail'];
 export type StudyInfo = components['schemas']['StudyInfo'];
@@ -3123,6 +3133,7 @@ type ReadonlyArray<T> = [
 ] ? Readonly<Exclude<T, undefined>> : Readonly<Exclude<T, undefined>[]>;
 export const pathsApiV1StudiesStudy_idSummaryGetParametersQueryParticipantsValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/summary"]["get"]["parameters"]["query"]["participants"]> = ["all", "real", "simulated"];
 export const pathsApiV1StudiesStudy_idExportTableCsvGetParametersPathTableValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/export/{table}.csv"]["get"]["parameters"]["path"]["table"]> = ["participants", "trials", "queries", "rankings", "plays", "favorites", "predicted_best", "client_events", "questionnaire", "block_rankings"];
-export const completionStatusValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Completion"]["status"]> = ["completed", "declined"];
-export const playInKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["PlayIn"]["kind"]> = ["candidate", "favorite", "predicted_best"];
-export const sessionDocumentStepValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["SessionDocument"]["step"]> = ["consent", "instructions", "ranking", "questionnaire", "block_ranking", "done"];
+export const clientEventKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ClientEventKind"]> = ["clip_error"];
+export const completionStatusValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["CompletionStatus"]> = ["completed", "declined"];
+export const playKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["PlayKind"]> = ["candidate", "favorite", "predicted_best"];
+export const stepValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Step"]> = ["consent", "instructions", "ranking", "questionnaire", "block_ranking", "done"];
