@@ -22,6 +22,7 @@ from e2e_helpers import (
     current_query,
     drag,
     expect_slots,
+    rank_by_mouse,
     wait_new_query,
 )
 from playwright.sync_api import Error as PlaywrightError
@@ -213,6 +214,18 @@ def test_predicted_best_and_favorite_play_their_clips(
     expect(viewer).to_have_attribute("data-kind", "favorite")
     assert viewer.evaluate("v => v.tagName") == "VIDEO"
 
+    # Until the first ranking there is no prediction: the button says so and waits.
+    expect(page.get_by_test_id("predicted-best")).to_be_disabled()
+    expect(page.locator(".predicted-note")).to_contain_text("after your first ranking")
+    rank_by_mouse(page, ids)
+    _, ids = current_query(page)
+    for cid in ids:  # the next query's clips, requested after the ranking
+        for _ in range(100):
+            serve_all()
+            if _box(page, cid).get_attribute("data-rankable") == "true":
+                break
+            page.wait_for_timeout(50)
+        expect(_box(page, cid)).to_have_attribute("data-rankable", "true")
     page.get_by_test_id("predicted-best").click()
     # The predicted best's clip is fetched on demand; the viewer shows its progress meanwhile.
     for _ in range(100):

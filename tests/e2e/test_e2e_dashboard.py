@@ -70,10 +70,10 @@ def _complete_participant(page: Page, url: str) -> Record:
     _, ids = current_query(page)
     page.locator(f'[data-testid="candidate"][data-candidate-id="{ids[0]}"]').click()
     drag(page, page.locator(f'[data-candidate-id="{ids[0]}"]'), page.get_by_test_id("favorite"))
+    record.rankings.append(rank_by_mouse(page, current_query(page)[1]))
     page.get_by_test_id("predicted-best").click()
     expect(page.get_by_test_id("viewer")).to_have_attribute("data-kind", "predicted_best")
-    for _ in range(2):
-        record.rankings.append(rank_by_mouse(page, current_query(page)[1]))
+    record.rankings.append(rank_by_mouse(page, current_query(page)[1]))
     page.get_by_test_id("finish-trial").click()
     record.answers.append(answer_questionnaire_by_mouse(page, pick=1))
     for _ in range(3):

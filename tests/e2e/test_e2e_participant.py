@@ -81,7 +81,7 @@ def test_participant_completes_quick_pilot_by_mouse(page: Page, server: Server, 
     page.get_by_test_id("instructions-done").click()
     wait_step(page, "ranking")
 
-    # Trial 1: play every candidate, favorite one, view the predicted best, rank twice, finish.
+    # Trial 1: play every candidate, favorite one, rank, view the predicted best, rank, finish.
     for n in range(2):
         _, ids = current_query(page)
         for cid in ids:
@@ -94,14 +94,17 @@ def test_participant_completes_quick_pilot_by_mouse(page: Page, server: Server, 
                 page.get_by_test_id("favorite"),
             )
             expect(page.get_by_test_id("favorite-item")).to_be_visible()
-            page.get_by_test_id("predicted-best").click()
-            expect(page.get_by_test_id("viewer")).to_have_attribute("data-kind", "predicted_best")
+            # No prediction before the first ranking: the button waits, and says why.
+            expect(page.get_by_test_id("predicted-best")).to_be_disabled()
             slots = page.locator('[data-testid="rank-slot"]')
             drag(page, page.locator(f'[data-candidate-id="{ids[0]}"]'), slots.nth(0))
             drag(page, page.locator(f'[data-candidate-id="{ids[1]}"]'), slots.nth(1))
             expect_slots(page, [ids[0], ids[1], None])
             expect(page.get_by_test_id("submit")).to_be_disabled()
             screenshot(page, "ranking")
+        else:
+            page.get_by_test_id("predicted-best").click()
+            expect(page.get_by_test_id("viewer")).to_have_attribute("data-kind", "predicted_best")
         expect(page.get_by_test_id("finish-trial")).to_be_disabled()
         record.rankings.append(rank_by_mouse(page, _lowest_first(ids, n)))
     expect(page.get_by_test_id("finish-trial")).to_be_enabled()
@@ -151,6 +154,8 @@ def test_participant_completes_quick_pilot_by_keyboard_only(
             page.keyboard.press("f")
             expect(page.get_by_test_id("favorite-item")).to_be_visible()
             expect(page.get_by_test_id("live-polite")).to_contain_text("is now your favorite")
+            expect(page.get_by_test_id("predicted-best")).to_be_disabled()
+        else:
             press_button_by_keyboard(page, "predicted-best")
             expect(page.get_by_test_id("viewer")).to_have_attribute("data-kind", "predicted_best")
         record.rankings.append(rank_by_keyboard(page, _lowest_first(ids, n)))

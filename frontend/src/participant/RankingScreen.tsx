@@ -475,11 +475,18 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
               type="button"
               className="predicted"
               data-testid="predicted-best"
-              disabled={viewerLoading !== null}
+              disabled={viewerLoading !== null || !trial.can_view_predicted_best}
+              aria-describedby={trial.can_view_predicted_best ? undefined : `${helpId}-predicted`}
               onClick={() => void playPredictedBest()}
             >
               View Predicted Best
             </button>
+            {!trial.can_view_predicted_best && (
+              <p className="predicted-note" id={`${helpId}-predicted`}>
+                Available after your first ranking: until then nothing has been learned about what
+                you prefer.
+              </p>
+            )}
           </aside>
         </div>
 
