@@ -10,7 +10,7 @@ IMMEDIATE) on SQLite.
 from __future__ import annotations
 
 from alembic import context
-from sqlalchemy import text
+from sqlalchemy import Connection, text
 
 from preflab.db.engine import Database
 from preflab.db.models import Base
@@ -33,6 +33,10 @@ def run_migrations_offline() -> None:
         context.run_migrations()
 
 
+def _sqlite_pragma(connection: Connection, statement: str) -> None:
+    connection.connection.driver_connection.execute(statement)  # type: ignore[union-attr]
+
+
 def run_migrations_online() -> None:
     database = Database(_url())
     try:
@@ -43,6 +47,12 @@ def run_migrations_online() -> None:
             if database.dialect == "postgresql":
                 connection.execute(text("SELECT pg_advisory_lock(:k)"), {"k": _PG_MIGRATION_LOCK})
                 connection.commit()
+            if database.dialect == "sqlite":
+                # SQLite alters a table by copying it and dropping the original, which a
+                # table that other rows reference cannot survive with foreign keys
+                # enforced; they are checked once the migrations are done instead. The
+                # pragma only takes effect outside a transaction, hence the raw connection.
+                _sqlite_pragma(connection, "PRAGMA foreign_keys=OFF")
             try:
                 context.configure(
                     connection=connection,
@@ -52,7 +62,15 @@ def run_migrations_online() -> None:
                 )
                 with context.begin_transaction():
                     context.run_migrations()
+                    if database.dialect == "sqlite":
+                        broken = connection.exec_driver_sql("PRAGMA foreign_key_check").all()
+                        if broken:
+                            raise RuntimeError(
+                                f"the migration left rows whose references are broken: {broken}"
+                            )
             finally:
+                if database.dialect == "sqlite":
+                    _sqlite_pragma(connection, "PRAGMA foreign_keys=ON")
                 if database.dialect == "postgresql":
                     connection.execute(
                         text("SELECT pg_advisory_unlock(:k)"), {"k": _PG_MIGRATION_LOCK}
