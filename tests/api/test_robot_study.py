@@ -9,6 +9,7 @@ clips are rendered by the robots' clip service and served with ranges.
 from __future__ import annotations
 
 import re
+import time
 from pathlib import Path
 
 import pytest
@@ -60,7 +61,15 @@ def test_the_papers_study_runs_on_the_robot_domains_with_clips(
             assert match.group(2) == trial["variant"]
             assert int(match.group(3)) == c["trajectory_id"]
 
-        clip = client.get(candidates[0]["clip_url"], headers={"Range": "bytes=0-1023"})
+        # A clip still rendering answers 503 with Retry-After (as a busy machine may have
+        # it); the participant's browser asks again, and so does this test.
+        deadline = time.monotonic() + 180
+        while True:
+            clip = client.get(candidates[0]["clip_url"], headers={"Range": "bytes=0-1023"})
+            if clip.status_code != 503 or time.monotonic() > deadline:
+                break
+            assert "retry-after" in clip.headers
+            time.sleep(min(float(clip.headers["retry-after"]), 5.0))
         assert clip.status_code == 206
         assert clip.headers["content-type"] == "video/mp4"
         assert len(clip.content) == 1024

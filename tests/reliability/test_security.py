@@ -181,7 +181,8 @@ def test_one_participant_can_never_read_or_change_another(client: Any) -> None:
     attempts: list[tuple[str, str, Any, Any, set[int]]] = [
         # (method, path, who, body, acceptable statuses)
         ("GET", SESSION, a, None, {200}),
-        ("GET", f"{SESSION}/predicted-best", a, None, {200}),
+        # The attacker's own trial has no ranking yet: no prediction (and nothing of B's).
+        ("GET", f"{SESSION}/predicted-best", a, None, {409}),
         ("POST", f"{SESSION}/rankings", a,
          {"query_id": vq["id"], "ranking": vc, "client_event_id": str(uuid.uuid4())}, {409}),
         ("POST", f"{SESSION}/rankings", a,
