@@ -16,7 +16,7 @@ from pydantic import SecretStr
 from preflab import __version__
 from preflab.api.errors import install_error_handlers
 from preflab.api.middleware import BodySizeLimit, SecurityHeaders
-from preflab.api.routes import clips, participant, researcher
+from preflab.api.routes import clips, join, participant, researcher
 from preflab.api.routes.frontend import mount_frontend
 from preflab.api.schemas.participant import ErrorBody
 from preflab.api.schemas.researcher import Health
@@ -100,6 +100,7 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
     app.include_router(participant.router)
     app.include_router(researcher.router)
     app.include_router(clips.router)
+    app.include_router(join.router)
 
     @app.get("/api/v1/health", response_model=Health, tags=["meta"])
     def health() -> dict[str, object]:

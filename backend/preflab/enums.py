@@ -13,13 +13,21 @@ from enum import StrEnum
 
 
 class Step(StrEnum):
-    """Where a participant is in the study, in the order a session passes through them."""
+    """Where a participant is in the study, in the order a session passes through them.
 
+    ``device_check``, ``comprehension`` and ``survey`` appear only when the protocol asks
+    for them; a survey comes right after consent (``when: before_trials``) or here, after
+    the last trial.
+    """
+
+    device_check = "device_check"
     consent = "consent"
     instructions = "instructions"
+    comprehension = "comprehension"
     ranking = "ranking"
     questionnaire = "questionnaire"
     block_ranking = "block_ranking"
+    survey = "survey"
     done = "done"
 
 
@@ -54,9 +62,38 @@ class ClientEventKind(StrEnum):
     clip_error = "clip_error"  # a clip failed to load in the participant's browser
 
 
-class CompletionStatus(StrEnum):
+class Outcome(StrEnum):
+    """How a participant's session ended."""
+
     completed = "completed"
-    declined = "declined"
+    declined = "declined"  # consent declined
+    screened_out = "screened_out"  # failed the device check or the comprehension check
+    timed_out = "timed_out"  # inactive past the protocol's activity timeout
+
+
+class EnrolmentStatus(StrEnum):
+    """Whether the public study link takes new participants."""
+
+    open = "open"
+    paused = "paused"  # for now: the page asks people to come back later
+    closed = "closed"
+
+
+class ParticipantSource(StrEnum):
+    """How a participant came to exist."""
+
+    researcher = "researcher"  # a link made by the researcher (dashboard, API, CLI)
+    public_link = "join"  # the public study link /join/<study_key>
+    enrol = "enrol"  # the researcher API's enrol endpoint (e.g. a panel integration)
+
+
+class ViewEventKind(StrEnum):
+    """What the clip player reports."""
+
+    play = "play"
+    pause = "pause"
+    seek = "seek"
+    ended = "ended"
 
 
 def values(enum: type[StrEnum]) -> tuple[str, ...]:

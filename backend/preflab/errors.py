@@ -86,6 +86,18 @@ class NoPredictionYet(Conflict):
     code = "no_prediction_yet"
 
 
+class StudyFull(Conflict):
+    """No place is free: every condition order is at its cap, or the study at its total cap."""
+
+    code = "study_full"
+
+
+class EnrolmentClosed(Conflict):
+    """The study's public link does not take new participants (paused or closed)."""
+
+    code = "enrolment_closed"
+
+
 class ConcurrentUpdate(Conflict):
     """Another request for the same participant kept winning the race."""
 

@@ -231,7 +231,7 @@ def _ensure_demo(ctx: Any, base: str) -> None:
     from sqlalchemy import select
 
     from preflab.db.models import Study
-    from preflab.services import studies
+    from preflab.services import participants, studies
 
     with ctx.db.read() as s:
         study_id = s.scalar(
@@ -242,7 +242,7 @@ def _ensure_demo(ctx: Any, base: str) -> None:
         print(f"Created demo study {study_id} (quick-pilot on synthetic-d6)")
     else:
         print(f"Demo study {study_id} (quick-pilot on synthetic-d6)")
-    people = studies.create_participants(
+    people = participants.create_participants(
         ctx=ctx, study_id=study_id, labels=list(DEMO_LABELS), base_url=base
     )
     print("Participant links:")
@@ -383,11 +383,11 @@ def _study_list(args: argparse.Namespace) -> int:
 
 @_guard
 def _add_participants(args: argparse.Namespace) -> int:
-    from preflab.services import studies
+    from preflab.services import participants
 
     ctx = _context(_settings())
     try:
-        people = studies.create_participants(
+        people = participants.create_participants(
             ctx=ctx,
             study_id=args.study_id,
             count=args.count,

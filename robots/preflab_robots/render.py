@@ -158,7 +158,7 @@ def ffmpeg_exe() -> str:
 def encode_mp4(
     frames: Iterator[np.ndarray], path: Path, *, settings: RenderSettings, timing: RenderTiming
 ) -> None:
-    """Encode RGB frames to ``path`` (H.264, yuv420p, faststart), atomically.
+    """Encode RGB frames to ``path`` (H.264 Main, yuv420p, faststart), atomically.
 
     The file appears under its final name only once complete, so a reader never
     sees half a clip. Time spent producing frames counts as ``render_s``; the
@@ -172,6 +172,9 @@ def encode_mp4(
         "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{settings.width}x{settings.height}",
         "-r", str(settings.fps), "-i", "-",
         "-c:v", "libx264", "-preset", preset, "-crf", str(settings.crf),
+        # Main profile, level 3.1: plays on every browser and phone (iOS Safari included);
+        # the index goes first so that playback starts before the file is complete.
+        "-profile:v", "main", "-level", "3.1",
         "-pix_fmt", "yuv420p", "-movflags", "+faststart", "-an", str(partial),
     ]  # fmt: skip
     process = subprocess.Popen(command, stdin=subprocess.PIPE, stderr=subprocess.PIPE)

@@ -383,7 +383,7 @@ def test_health_and_openapi_document_the_fixed_participant_api(client) -> None:
         "can_finish",
     } <= set(trial)
     item = spec["components"]["schemas"]["QuestionnaireItem"]["properties"]
-    assert set(item) == {"id", "text", "construct"}
+    assert set(item) == {"id", "text", "construct", "attention_check"}
 
 
 def test_export_cli_writes_the_same_files(researcher: Researcher, client, tmp_path: Path) -> None:

@@ -51,8 +51,8 @@ def test_named_values_outside_their_enums_are_refused_by_the_database(db: Databa
         conn.execute(
             text(
                 "INSERT INTO studies (id, name, protocol_name, protocol_source, protocol_yaml, "
-                "protocol, seed, domains, created_at, version) VALUES (1, 's', 'p', 'f', 'y', "
-                "'{}', 1, '{}', CURRENT_TIMESTAMP, 0)"
+                "protocol, seed, domains, created_at, version, study_key) VALUES (1, 's', 'p', "
+                "'f', 'y', '{}', 1, '{}', CURRENT_TIMESTAMP, 0, 'k')"
             )
         )
     insert = (
@@ -65,6 +65,70 @@ def test_named_values_outside_their_enums_are_refused_by_the_database(db: Databa
             conn.execute(text(insert), {"n": n, "label": step, "token": step, "step": step})
     with pytest.raises(IntegrityError), db.engine.begin() as conn:
         conn.execute(text(insert), {"n": 9, "label": "x", "token": "x", "step": "rankings"})
+
+
+def test_migrations_keep_existing_data_and_give_studies_links_and_sessions_outcomes(
+    db: Database,
+) -> None:
+    """A populated database from revision 0005 migrates (tables that other rows reference
+    are rebuilt on SQLite): studies get link keys, ended sessions their outcome
+    (completed, declined), sessions under way none."""
+    from alembic import command
+
+    from preflab.db.migrate import alembic_config
+
+    command.upgrade(alembic_config(db.url), "0005")
+    with db.engine.begin() as conn:
+        for study_id in (1, 2):
+            conn.execute(
+                text(
+                    "INSERT INTO studies (id, name, protocol_name, protocol_source, "
+                    "protocol_yaml, protocol, seed, domains, created_at, version) VALUES "
+                    "(:id, 's', 'p', 'f', 'y', '{}', 1, '{}', CURRENT_TIMESTAMP, 0)"
+                ),
+                {"id": study_id},
+            )
+        for n, (done, declined) in enumerate([(True, False), (False, True), (False, False)]):
+            conn.execute(
+                text(
+                    "INSERT INTO participants (study_id, number, label, token, token_hash, "
+                    "simulated, condition_key, condition_order, step, trial_position, "
+                    "created_at, version, completed_at, consent_declined_at) VALUES (1, :n, :n, "
+                    ":t, :t, false, 'c', '{}', :step, 0, CURRENT_TIMESTAMP, 0, :done, :declined)"
+                ),
+                {
+                    "n": n,
+                    "t": f"token{n}",
+                    "step": "done" if done or declined else "ranking",
+                    "done": datetime(2026, 1, 1, tzinfo=UTC) if done else None,
+                    "declined": datetime(2026, 1, 2, tzinfo=UTC) if declined else None,
+                },
+            )
+        conn.execute(
+            text(
+                "INSERT INTO trials (id, participant_id, position, block_position, block_name, "
+                "trial_index, algorithm, variant, domain, seed, status, iterations, "
+                "state_version) SELECT 't_1', id, 0, 0, 'b', 0, 'cmaes', 'v', 'd', 1, 'active', "
+                "0, 0 FROM participants WHERE number = 2"
+            )
+        )
+    ensure_schema(db.engine, db.url, auto_migrate=True)
+    with db.engine.connect() as conn:
+        keys = [r[0] for r in conn.execute(text("SELECT study_key FROM studies ORDER BY id"))]
+        outcomes = [
+            tuple(r)
+            for r in conn.execute(text("SELECT outcome, source FROM participants ORDER BY number"))
+        ]
+        enrolment = {r[0] for r in conn.execute(text("SELECT enrolment FROM studies"))}
+    assert len(set(keys)) == 2 and all(len(k) >= 16 for k in keys)
+    assert outcomes == [
+        ("completed", "researcher"),
+        ("declined", "researcher"),
+        (None, "researcher"),
+    ]
+    assert enrolment == {"open"}
+    with db.engine.connect() as conn:
+        assert conn.execute(text("SELECT count(*) FROM trials")).scalar() == 1
 
 
 def test_an_outdated_database_is_refused_without_auto_migrate(db: Database) -> None:

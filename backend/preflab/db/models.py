@@ -33,11 +33,15 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 from preflab.db.types import UTCDateTime, utcnow
 from preflab.enums import (
     ClientEventKind,
+    EnrolmentStatus,
     FinishReason,
+    Outcome,
+    ParticipantSource,
     PlayKind,
     QueryStatus,
     Step,
     TrialStatus,
+    ViewEventKind,
     values,
 )
 
@@ -89,6 +93,13 @@ def new_candidate_id() -> str:
     return _id("c")
 
 
+def new_study_key() -> str:
+    """The unguessable part of a study's public link (/join/<study_key>), 128 random bits."""
+    import secrets
+
+    return secrets.token_urlsafe(16)
+
+
 class AdminToken(Base):
     """A researcher token; only its SHA-256 is stored."""
 
@@ -104,6 +115,7 @@ class AdminToken(Base):
 
 class Study(Base):
     __tablename__ = "studies"
+    __table_args__ = (one_of("enrolment", EnrolmentStatus, name="enrolment"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     name: Mapped[str] = mapped_column(String(200))
@@ -119,6 +131,8 @@ class Study(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     # Bumped by every participant creation: serialises condition assignment.
     version: Mapped[int] = mapped_column(default=0)
+    study_key: Mapped[str] = mapped_column(String(32), unique=True, default=new_study_key)
+    enrolment: Mapped[str] = mapped_column(String(16), default=EnrolmentStatus.open)
 
 
 class Participant(Base):
@@ -126,7 +140,11 @@ class Participant(Base):
     __table_args__ = (
         UniqueConstraint("study_id", "label"),
         UniqueConstraint("study_id", "number"),
+        # One participant per person of a panel and study: a returning id resumes.
+        UniqueConstraint("study_id", "external_id"),
         one_of("step", Step, name="step"),
+        one_of("source", ParticipantSource, name="source"),
+        one_of("outcome", Outcome, name="outcome", nullable=True),
     )
 
     id: Mapped[int] = mapped_column(primary_key=True)
@@ -158,6 +176,16 @@ class Participant(Base):
     # with `UPDATE ... WHERE version = <read>`, so two requests (or two server
     # processes) can never both apply a change computed from the same state.
     version: Mapped[int] = mapped_column(default=0)
+    source: Mapped[str] = mapped_column(
+        String(16), default=ParticipantSource.researcher, server_default="researcher"
+    )
+    # The panel's id of the person (e.g. PROLIFIC_PID) and every captured entry parameter.
+    external_id: Mapped[str | None] = mapped_column(String(128))
+    entry_params: Mapped[dict[str, Any] | None]
+    # How the session ended (None while it goes on); see preflab.enums.Outcome.
+    outcome: Mapped[str | None] = mapped_column(String(16))
+    outcome_at: Mapped[datetime | None]
+    outcome_reason: Mapped[str | None] = mapped_column(String(500))
 
 
 class Trial(Base):
@@ -303,6 +331,76 @@ class ClientEvent(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
+class ViewEvent(Base):
+    """What the clip player saw: a play, pause, seek or the end of a clip, with how much of
+    the clip had been watched so far (the union of the played intervals)."""
+
+    __tablename__ = "view_events"
+    __table_args__ = (
+        UniqueConstraint("participant_id", "client_event_id"),
+        one_of("kind", ViewEventKind, name="kind"),
+        one_of("clip_kind", PlayKind, name="clip_kind"),
+    )
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    client_event_id: Mapped[str] = mapped_column(String(100))
+    trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"), index=True)
+    query_id: Mapped[str | None] = mapped_column(String(24))
+    iteration: Mapped[int]
+    clip_kind: Mapped[str] = mapped_column(String(16))  # candidate | favorite | predicted_best
+    candidate_id: Mapped[str | None] = mapped_column(String(24))
+    trajectory_id: Mapped[int]
+    kind: Mapped[str] = mapped_column(String(16))
+    position_s: Mapped[float]  # the clip's playback position at the event
+    duration_s: Mapped[float | None]
+    watched_fraction: Mapped[float]  # share of the clip played so far, 0..1
+    client_time_ms: Mapped[float | None]  # the page's monotonic clock (performance.now())
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class DeviceCheckResult(Base):
+    """One run of the device screen: what the browser reported and the server's verdict."""
+
+    __tablename__ = "device_checks"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    passed: Mapped[bool]
+    reasons: Mapped[list[Any]]  # why it failed (sentences), empty when passed
+    report: Mapped[dict[str, Any]]  # viewport, pointer, can_play, clip_loaded, user agent
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class ComprehensionAttempt(Base):
+    __tablename__ = "comprehension_attempts"
+    __table_args__ = (UniqueConstraint("participant_id", "attempt"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    attempt: Mapped[int]  # 1-based
+    answers: Mapped[dict[str, Any]]  # question id -> option chosen
+    wrong: Mapped[list[Any]]  # ids of the questions answered wrongly
+    passed: Mapped[bool]
+    submitted_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class SurveyAnswer(Base):
+    __tablename__ = "survey_answers"
+    __table_args__ = (UniqueConstraint("participant_id", "item_id"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    item_id: Mapped[str] = mapped_column(String(64))
+    kind: Mapped[str] = mapped_column(String(16))  # single | multiple | number | text
+    # The answer as JSON: an option (single), a list of options (multiple), a number, a
+    # text; null when unanswered or when the participant preferred not to say.
+    value: Mapped[Any] = mapped_column(JSON, nullable=True)
+    prefer_not_to_say: Mapped[bool] = mapped_column(default=False)
+    display_position: Mapped[int]
+    submitted_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
 class FavoriteEvent(Base):
     __tablename__ = "favorite_events"
 
@@ -362,6 +460,8 @@ __all__ = [
     "Base",
     "BlockRankingAnswer",
     "Candidate",
+    "ComprehensionAttempt",
+    "DeviceCheckResult",
     "FavoriteEvent",
     "OptimizerStatePart",
     "Participant",
@@ -370,5 +470,7 @@ __all__ = [
     "QuestionnaireAnswer",
     "Ranking",
     "Study",
+    "SurveyAnswer",
     "Trial",
+    "ViewEvent",
 ]

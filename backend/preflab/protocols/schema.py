@@ -23,6 +23,16 @@ from pydantic import (
 
 from preflab.algorithms.options import Option
 from preflab.algorithms.registry import GENERATORS, algorithm_names, protocol_options
+from preflab.protocols.online import (
+    Assignment,
+    Comprehension,
+    DeviceCheck,
+    Entry,
+    Outcomes,
+    Quality,
+    Survey,
+    Viewing,
+)
 
 
 def _registered_algorithm(name: str) -> str:
@@ -49,6 +59,8 @@ Slug = Annotated[
     ),
 ]
 Text = Annotated[str, Field(min_length=1)]
+# The construct of attention-check items: no scale of the study's.
+ATTENTION_CONSTRUCT = "attention_check"
 
 
 class _Model(BaseModel):
@@ -233,6 +245,19 @@ class Item(_Model):
     # because pydantic models already have a `construct` method.
     construct_name: Text = Field(alias="construct")
     text: Text
+    attention_check: int | None = Field(
+        default=None,
+        description="an instructed-response item (e.g. 'select 2 for this row'): the value "
+        "asked for; its answers are recorded as passed or failed and kept out of the scales",
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _attention_construct(cls, value: Any) -> Any:
+        # An attention check measures no construct of its own; one need not be named.
+        if isinstance(value, dict) and value.get("attention_check") is not None:
+            value = {"construct": ATTENTION_CONSTRUCT, **value}
+        return value
 
 
 class Questionnaire(_Model):
@@ -248,6 +273,17 @@ class Questionnaire(_Model):
         dupes = sorted({i for i in ids if ids.count(i) > 1})
         if dupes:
             raise ValueError(f"items: duplicate item ids {dupes}")
+        outside = [
+            item.id
+            for item in self.items
+            if item.attention_check is not None
+            and not self.scale.min <= item.attention_check <= self.scale.max
+        ]
+        if outside:
+            raise ValueError(
+                f"items {outside}: attention_check must be a value of the scale "
+                f"{self.scale.min}..{self.scale.max}"
+            )
         return self
 
 
@@ -290,6 +326,16 @@ class Protocol(_Model):
     questionnaire: Questionnaire | None = None
     block_ranking: BlockRanking = BlockRanking()
     completion: Completion = Completion()
+    # Online studies (see protocols/online.py): how people arrive and are balanced, how a
+    # session can end, and the checks a protocol may ask for.
+    entry: Entry = Entry()
+    assignment: Assignment = Assignment()
+    outcomes: Outcomes = Outcomes()
+    device_check: DeviceCheck | None = None
+    comprehension: Comprehension | None = None
+    survey: Survey | None = None
+    viewing: Viewing = Viewing()
+    quality: Quality = Quality()
 
     @model_validator(mode="after")
     def _unique_blocks(self) -> Protocol:

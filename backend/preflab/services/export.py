@@ -129,13 +129,14 @@ class StudyData:
 
 
 def _query_records(data: StudyData) -> list[tuple[Query, Candidate]]:
-    rows = list(
-        data.s.execute(
+    rows: list[tuple[Query, Candidate]] = [
+        (q, c)
+        for q, c in data.s.execute(
             select(Query, Candidate)
             .join(Candidate, Candidate.query_id == Query.id)
             .where(Query.trial_id.in_(list(data.trials)))
-        ).tuples()
-    )
+        )
+    ]
     rows.sort(key=lambda r: (data.trial_order[r[0].trial_id], r[0].iteration, r[1].position))
     return rows
 

@@ -3,28 +3,25 @@
 from __future__ import annotations
 
 import secrets
-from collections.abc import Sequence
 from typing import Any
 
-from sqlalchemy import func, select, update
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from preflab.db.models import Participant, Study, Trial
+from preflab.db.models import Participant, Study
 from preflab.db.types import utcnow
-from preflab.errors import Conflict, InvalidInput, NotFound, PrefLabError, ProtocolError
+from preflab.errors import InvalidInput, NotFound, PrefLabError, ProtocolError
 from preflab.protocols import (
     LoadedProtocol,
-    Protocol,
-    assign_condition,
     condition_orders,
     list_protocol_files,
     load_protocol_file,
     resolve_protocol,
 )
-from preflab.services.auth import hash_token
 from preflab.services.context import ServerContext
-from preflab.services.lookups import participants_of, study_or_404, trials_of
-from preflab.services.optimizer import trial_seed
+from preflab.services.enrolment import enrolment_state, join_path
+from preflab.services.lookups import study_or_404
+from preflab.services.participants import list_participants_in, places_of
 
 MAX_PARTICIPANTS_PER_REQUEST = 1000
 
@@ -171,15 +168,24 @@ def get_study(*, ctx: ServerContext, study_id: int, base_url: str) -> dict[str, 
         filled: dict[str, int] = {}
         for p in participants:
             filled[p["condition_key"]] = filled.get(p["condition_key"], 0) + 1
+        places = places_of(s, study, protocol, simulated=False)
+
+        def fill(index: int | None, key: str) -> dict[str, Any]:
+            return {
+                "index": index,
+                "key": key,
+                "participants": filled.get(key, 0),
+                "completed": places.completed[key],
+                "active": places.active[key],
+                "dropped": places.dropped[key],
+            }
+
         if protocol.counterbalancing.method == "balanced_latin_square":
-            out["conditions"] = [
-                {"index": o.index, "key": o.key, "participants": filled.get(o.key, 0)}
-                for o in condition_orders(protocol)
-            ]
+            out["conditions"] = [fill(o.index, o.key) for o in condition_orders(protocol)]
         else:
-            out["conditions"] = [
-                {"index": None, "key": key, "participants": n} for key, n in sorted(filled.items())
-            ]
+            out["conditions"] = [fill(None, key) for key in sorted(filled)]
+        out["join_url"] = base_url.rstrip("/") + join_path(study)
+        out["enrolment"] = enrolment_state(ctx, s, study)
         return out
 
 
@@ -193,222 +199,6 @@ def get_study_protocol(*, ctx: ServerContext, study_id: int) -> tuple[str, str]:
             else f"{study.protocol_name}.yaml"
         )
         return file_name, study.protocol_yaml
-
-
-# --------------------------------------------------------------- participants
-
-
-def participant_url(base_url: str, token: str) -> str:
-    return f"{base_url.rstrip('/')}/p/{token}"
-
-
-def _participant_public(p: Participant, *, base_url: str) -> dict[str, Any]:
-    return {
-        "id": p.id,
-        "label": p.label,
-        "simulated": p.simulated,
-        "token": p.token,
-        "url": participant_url(base_url, p.token),
-        "condition_index": p.condition_index,
-        "condition_key": p.condition_key,
-        "condition_order": p.condition_order,
-        "created_at": p.created_at,
-    }
-
-
-def list_participants_in(
-    ctx: ServerContext, s: Session, study: Study, *, base_url: str
-) -> list[dict[str, Any]]:
-    protocol = ctx.protocol_of(study)
-    participants = participants_of(s, study.id)
-    trials = trials_of(s, study.id)
-    by_participant: dict[int, list[Trial]] = {}
-    for t in trials:
-        by_participant.setdefault(t.participant_id, []).append(t)
-    out = []
-    for p in participants:
-        mine = by_participant.get(p.id, [])
-        entry = _participant_public(p, base_url=base_url)
-        current = (
-            mine[p.trial_position]
-            if p.step in ("ranking", "questionnaire", "block_ranking") and mine
-            else None
-        )
-        entry.update(
-            step=p.step,
-            block_index=current.block_position if current else None,
-            block_name=current.block_name if current else None,
-            trial_id=current.id if current else None,
-            trial_index=current.trial_index if current else None,
-            algorithm=current.algorithm if current else None,
-            variant=current.variant if current else None,
-            iteration=current.iterations if current and p.step == "ranking" else None,
-            trials_completed=sum(
-                1
-                for t in mine
-                if t.status == "finished"
-                and (t.questionnaire_done_at or not protocol.questionnaire)
-            ),
-            n_trials=len(mine),
-            consented_at=p.consented_at,
-            completed_at=p.completed_at,
-            last_seen_at=p.last_seen_at,
-        )
-        out.append(entry)
-    return out
-
-
-def list_participants(*, ctx: ServerContext, study_id: int, base_url: str) -> list[dict[str, Any]]:
-    with ctx.db.read() as s:
-        return list_participants_in(ctx, s, study_or_404(s, study_id), base_url=base_url)
-
-
-def create_participants(
-    *,
-    ctx: ServerContext,
-    study_id: int,
-    count: int | None = None,
-    labels: Sequence[str] | None = None,
-    simulated: bool = False,
-    base_url: str,
-) -> list[dict[str, Any]]:
-    """Create participants (or return existing ones with the same labels), in request order.
-
-    Each new participant gets the least-filled condition order at that moment,
-    counted among participants of its own kind: simulated participants (pilots,
-    load tests) never shift the balance of the real ones, nor the other way
-    round. Creations for one study are serialised by a claim on the study row.
-    """
-    wanted = _wanted_labels(count, labels)
-    with ctx.db.write() as s:
-        claimed = s.execute(
-            update(Study)
-            .where(Study.id == study_id)
-            .values(version=Study.version + 1)
-            .execution_options(synchronize_session=False)
-        )
-        if claimed.rowcount != 1:  # type: ignore[attr-defined]
-            raise NotFound(f"no study with id {study_id}")
-        study = study_or_404(s, study_id)
-        protocol = ctx.protocol_of(study)
-        existing = {
-            p.label: p
-            for p in s.scalars(select(Participant).where(Participant.study_id == study_id))
-        }
-        counts: dict[str, int] = {}
-        for p in existing.values():
-            if p.simulated == simulated:
-                counts[p.condition_key] = counts.get(p.condition_key, 0) + 1
-        number = max((p.number for p in existing.values()), default=-1) + 1
-        result = []
-        for label in wanted:
-            if label is None:
-                label = _next_free_label(existing, number)
-            elif label in existing:
-                if existing[label].simulated != simulated:
-                    kind = "a simulated" if existing[label].simulated else "a real"
-                    raise Conflict(
-                        f"label {label!r} belongs to {kind} participant of study {study_id}; "
-                        "real and simulated participants need labels of their own"
-                    )
-                result.append(existing[label])
-                continue
-            p = _new_participant(
-                s,
-                study,
-                protocol,
-                label=label,
-                number=number,
-                counts=counts,
-                simulated=simulated,
-            )
-            existing[label] = p
-            counts[p.condition_key] = counts.get(p.condition_key, 0) + 1
-            number += 1
-            result.append(p)
-        s.flush()
-        return [_participant_public(p, base_url=base_url) for p in result]
-
-
-def _wanted_labels(count: int | None, labels: Sequence[str] | None) -> list[str | None]:
-    if labels is None:
-        if count is None:
-            raise InvalidInput("send 'count' (how many participants) and/or 'labels'")
-        if not 1 <= count <= MAX_PARTICIPANTS_PER_REQUEST:
-            raise InvalidInput(f"count must be in 1..{MAX_PARTICIPANTS_PER_REQUEST}, got {count}")
-        return [None] * count
-    cleaned = [label.strip() if isinstance(label, str) else label for label in labels]
-    bad = [label for label in cleaned if not isinstance(label, str) or not 1 <= len(label) <= 100]
-    if bad:
-        raise InvalidInput(f"labels must be strings of 1 to 100 characters; bad: {bad}")
-    if len(cleaned) > MAX_PARTICIPANTS_PER_REQUEST:
-        raise InvalidInput(f"at most {MAX_PARTICIPANTS_PER_REQUEST} labels per request")
-    dupes = sorted({label for label in cleaned if cleaned.count(label) > 1})
-    if dupes:
-        raise InvalidInput(f"labels repeat within the request: {dupes}")
-    if count is not None and count != len(cleaned):
-        raise InvalidInput(f"count ({count}) differs from the number of labels ({len(cleaned)})")
-    return list(cleaned)
-
-
-def _next_free_label(existing: dict[str, Participant], number: int) -> str:
-    n = number + 1
-    while f"P{n:03d}" in existing:
-        n += 1
-    return f"P{n:03d}"
-
-
-def _new_participant(
-    s: Session,
-    study: Study,
-    protocol: Protocol,
-    *,
-    label: str,
-    number: int,
-    counts: dict[str, int],
-    simulated: bool,
-) -> Participant:
-    order = assign_condition(protocol, counts=counts, seed=study.seed, participant_number=number)
-    token = secrets.token_urlsafe(24)  # 192 random bits
-    p = Participant(
-        study_id=study.id,
-        number=number,
-        label=label,
-        token=token,
-        token_hash=hash_token(token),
-        simulated=simulated,
-        condition_index=order.index,
-        condition_key=order.key,
-        condition_order=order.to_json(),
-        step="consent",
-        trial_position=0,
-        created_at=utcnow(),
-        version=0,
-    )
-    s.add(p)
-    s.flush()
-    position = 0
-    for block_position, block in enumerate(order.blocks):
-        domain = protocol.block(block.name).domain
-        for trial_index, planned in enumerate(block.trials):
-            s.add(
-                Trial(
-                    participant_id=p.id,
-                    position=position,
-                    block_position=block_position,
-                    block_name=block.name,
-                    trial_index=trial_index,
-                    algorithm=planned.algorithm,
-                    variant=planned.variant,
-                    domain=domain,
-                    seed=trial_seed(
-                        study_seed=study.seed, participant_number=number, position=position
-                    ),
-                    status="pending",
-                )
-            )
-            position += 1
-    return p
 
 
 # -------------------------------------------------------------------- domains

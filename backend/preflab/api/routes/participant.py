@@ -15,8 +15,10 @@ from preflab.api.schemas.participant import (
     BlockRankingIn,
     ClientEventIn,
     ClientEventOut,
+    ComprehensionIn,
     ConflictBody,
     ConsentIn,
+    DeviceCheckIn,
     ErrorBody,
     FavoriteIn,
     PlayIn,
@@ -25,6 +27,9 @@ from preflab.api.schemas.participant import (
     QuestionnaireIn,
     RankingIn,
     SessionDocument,
+    SurveyIn,
+    ViewEventIn,
+    ViewEventOut,
 )
 from preflab.services import session
 
@@ -50,6 +55,30 @@ def get_session(ctx: ContextDep, token: ParticipantToken) -> SessionDocument:
 def consent(body: ConsentIn, ctx: ContextDep, token: ParticipantToken) -> SessionDocument:
     """Agree (continue to the instructions) or decline (the session ends)."""
     return session.give_consent(ctx=ctx, token=token, agree=body.agree)
+
+
+@router.post("/device-check", response_model=SessionDocument)
+def device_check(body: DeviceCheckIn, ctx: ContextDep, token: ParticipantToken) -> SessionDocument:
+    """Report what the browser found; a device that meets the protocol goes on to consent."""
+    report = body.model_dump(exclude={"leave"})
+    return session.check_device(ctx=ctx, token=token, report=report, leave=body.leave)
+
+
+@router.post("/comprehension", response_model=SessionDocument)
+def comprehension(
+    body: ComprehensionIn, ctx: ContextDep, token: ParticipantToken
+) -> SessionDocument:
+    """Answer the comprehension questions (another attempt follows a wrong answer, up to the
+    protocol's limit)."""
+    return session.answer_comprehension(ctx=ctx, token=token, answers=body.answers)
+
+
+@router.post("/survey", response_model=SessionDocument)
+def survey(body: SurveyIn, ctx: ContextDep, token: ParticipantToken) -> SessionDocument:
+    """Answer the survey (demographics and other questions)."""
+    return session.answer_survey(
+        ctx=ctx, token=token, answers=body.answers, prefer_not_to_say=body.prefer_not_to_say
+    )
 
 
 @router.post("/instructions/done", response_model=SessionDocument)
@@ -111,6 +140,12 @@ def log_client_event(
         message=body.message,
         clip_url=body.clip_url,
     )
+
+
+@router.post("/views", response_model=ViewEventOut, status_code=201)
+def log_view(body: ViewEventIn, ctx: ContextDep, token: ParticipantToken) -> ViewEventOut:
+    """Record a clip player event (play, pause, seek, ended) with the share watched so far."""
+    return session.log_view(ctx=ctx, token=token, **body.model_dump())
 
 
 @router.post("/favorite", response_model=SessionDocument)

@@ -12,6 +12,10 @@ from preflab.api.schemas.participant import ErrorBody
 from preflab.api.schemas.researcher import (
     DomainDetail,
     DomainPublic,
+    EnrolIn,
+    Enrolled,
+    Enrolment,
+    EnrolmentIn,
     ExportTable,
     ParticipantProgress,
     ParticipantPublic,
@@ -23,7 +27,8 @@ from preflab.api.schemas.researcher import (
     StudySummary,
     Timeline,
 )
-from preflab.services import export, studies, summary
+from preflab.services import enrolment, export, participants, studies, summary
+from preflab.services.participants import participant_url
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorBody, "description": "missing or invalid researcher token"},
@@ -75,7 +80,7 @@ def create_participants(
 ) -> list[dict[str, Any]]:
     """Create participants (counterbalanced, least-filled condition first); a label that
     already exists returns that participant."""
-    return studies.create_participants(
+    return participants.create_participants(
         ctx=ctx,
         study_id=study_id,
         count=body.count,
@@ -85,10 +90,35 @@ def create_participants(
     )
 
 
+@router.post("/studies/{study_id}/enrol", response_model=Enrolled, status_code=201)
+def enrol(study_id: StudyId, body: EnrolIn, ctx: ContextDep, base: BaseUrl) -> Enrolled:
+    """Enrol a person as the public link would (balance, caps, enrolment status); the same
+    external id returns its existing participant (``resumed``)."""
+    done = enrolment.enrol(
+        ctx=ctx,
+        study_id=study_id,
+        external_id=body.external_id,
+        parameters=body.parameters,
+        simulated=body.simulated,
+    )
+    return Enrolled(
+        participant_id=done.participant_id,
+        token=done.token,
+        url=participant_url(base, done.token),
+        resumed=done.resumed,
+    )
+
+
+@router.put("/studies/{study_id}/enrolment", response_model=Enrolment)
+def set_enrolment(study_id: StudyId, body: EnrolmentIn, ctx: ContextDep) -> dict[str, Any]:
+    """Open, pause or close the study's public link (people already in it continue)."""
+    return enrolment.set_enrolment(ctx=ctx, study_id=study_id, status=body.status)
+
+
 @router.get("/studies/{study_id}/participants", response_model=list[ParticipantProgress])
 def list_participants(study_id: StudyId, ctx: ContextDep, base: BaseUrl) -> list[dict[str, Any]]:
     """The study's participants with their links and progress."""
-    return studies.list_participants(ctx=ctx, study_id=study_id, base_url=base)
+    return participants.list_participants(ctx=ctx, study_id=study_id, base_url=base)
 
 
 @router.get("/studies/{study_id}/participants/{participant_id}/timeline", response_model=Timeline)

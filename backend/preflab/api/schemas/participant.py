@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictStr, StringConstraints
 
@@ -16,7 +16,7 @@ from preflab.api.schemas.common import (
     PlayCount,
     TrajectoryId,
 )
-from preflab.enums import ClientEventKind, CompletionStatus, PlayKind, Step
+from preflab.enums import ClientEventKind, Outcome, PlayKind, Step, ViewEventKind
 
 # A clip path as the session document gives it (/clips/...), never a full URL.
 ClipUrl = Annotated[
@@ -84,6 +84,9 @@ class CandidateOut(_Out):
 class QueryOut(_Out):
     id: str
     candidates: list[CandidateOut]
+    require_full_view: bool = Field(
+        description="Submit needs every candidate's clip watched to the end once"
+    )
 
 
 class FavoriteOut(_Out):
@@ -97,6 +100,9 @@ class QuestionnaireItem(_Out):
     text: str
     # `construct` on the wire (the attribute name avoids BaseModel.construct).
     construct_name: str = Field(alias="construct")
+    attention_check: bool = Field(
+        description="an instructed-response item (its text says which answer to give)"
+    )
 
 
 class ScaleLabel(_Out):
@@ -129,8 +135,58 @@ class BlockRankingOut(_Out):
     trials: list[BlockRankingTrial]
 
 
+# The device screen's test clip: H.264 Main profile in MP4 with its index first, as every
+# study clip (frontend/public/device-test.mp4, made by scripts/make-device-test-clip).
+DEVICE_TEST_CLIP = "/device-test.mp4"
+CLIP_TYPE = 'video/mp4; codecs="avc1.4D401F"'
+
+
+class DeviceCheckOut(_Out):
+    min_width: int = Field(description="viewport width needed, CSS px (0: any)")
+    min_height: int = Field(description="viewport height needed, CSS px (0: any)")
+    pointer: list[Literal["mouse", "touch"]] = Field(description="input devices allowed")
+    test_clip_url: str | None = Field(description="a clip the browser must load and play")
+    clip_type: str = Field(description="the clips' MIME type, for canPlayType")
+    problems: list[str] = Field(description="why the previous check failed (empty at first)")
+
+
+class ChoiceQuestionOut(_Out):
+    id: str
+    text: str
+    options: list[str]
+
+
+class ComprehensionOut(_Out):
+    title: str
+    prompt: str
+    instructions: PageText = Field(description="the instructions, to read again")
+    questions: list[ChoiceQuestionOut]
+    attempt: int = Field(description="the attempt this answer will be (1-based)")
+    max_attempts: int
+    wrong: list[str] = Field(description="questions answered wrongly in the previous attempt")
+
+
+class SurveyItemOut(_Out):
+    id: str
+    kind: Literal["single", "multiple", "number", "text"]
+    text: str
+    options: list[str]
+    min: float | None
+    max: float | None
+    integer: bool
+    max_length: int
+    required: bool
+    prefer_not_to_say: bool
+
+
+class SurveyOut(_Out):
+    title: str
+    prompt: str
+    items: list[SurveyItemOut]
+
+
 class Completion(_Out):
-    status: CompletionStatus
+    status: Outcome
     message: str
     code: str | None
     redirect_url: str | None
@@ -156,6 +212,9 @@ class SessionDocument(_Out):
     questionnaire: QuestionnaireOut | None
     block_ranking: BlockRankingOut | None
     completion: Completion | None
+    device_check: DeviceCheckOut | None
+    comprehension: ComprehensionOut | None
+    survey: SurveyOut | None
     progress: Progress
 
 
@@ -244,3 +303,72 @@ class BlockRankingIn(_In):
     ranking: list[Id] = Field(
         max_length=32, description="the block's trial ids, most preferred first"
     )
+
+
+class DeviceCheckIn(_In):
+    """What the browser found; the server decides whether it meets the protocol."""
+
+    viewport_width: int = Field(ge=0, le=100_000)
+    viewport_height: int = Field(ge=0, le=100_000)
+    pointer: list[Literal["mouse", "touch"]] = Field(
+        max_length=2, description="the input devices the browser reports"
+    )
+    can_play: bool = Field(description="canPlayType(clip_type) answered probably or maybe")
+    clip_loaded: bool | None = Field(
+        default=None, description="the test clip loaded and played (null: not asked)"
+    )
+    user_agent: Annotated[StrictStr, StringConstraints(max_length=500)] = ""
+    leave: StrictBool = Field(
+        default=False, description="the participant gives up on a failing device"
+    )
+
+
+class ComprehensionIn(_In):
+    answers: dict[Id, Annotated[StrictStr, StringConstraints(max_length=500)]] = Field(
+        max_length=50, description="question id -> the option chosen"
+    )
+
+
+SurveyValue = (
+    StrictBool
+    | int
+    | float
+    | Annotated[StrictStr, StringConstraints(max_length=10_000)]
+    | list[Annotated[StrictStr, StringConstraints(max_length=500)]]
+    | None
+)
+
+
+class SurveyIn(_In):
+    answers: dict[Id, SurveyValue] = Field(
+        max_length=200, description="item id -> answer (an option, options, a number or text)"
+    )
+    prefer_not_to_say: list[Id] = Field(
+        default_factory=list, max_length=200, description="items answered 'Prefer not to say'"
+    )
+
+
+class ViewEventIn(_In):
+    client_event_id: EventId = Field(description="the client's id; a resend is stored once")
+    clip_kind: PlayKind
+    candidate_id: Id | None = None
+    trajectory_id: TrajectoryId | None = None
+    kind: ViewEventKind
+    position_s: float = Field(ge=0, le=86_400, description="playback position at the event")
+    duration_s: float | None = Field(default=None, ge=0, le=86_400)
+    watched_fraction: float = Field(ge=0, le=1, description="share of the clip played so far")
+    client_time_ms: float | None = Field(
+        default=None, ge=0, description="the page's performance.now() at the event"
+    )
+
+
+class ViewEventOut(_Out):
+    id: int
+    client_event_id: str
+    kind: ViewEventKind
+    clip_kind: PlayKind
+    candidate_id: str | None
+    trajectory_id: int
+    iteration: int
+    watched_fraction: float
+    created_at: datetime

@@ -12,10 +12,12 @@ from pydantic import (
     StrictBool,
     StrictInt,
     StrictStr,
+    StringConstraints,
     WithJsonSchema,
 )
 
 from preflab.api.schemas.common import Label, Name
+from preflab.enums import EnrolmentStatus, Outcome, ParticipantSource
 from preflab.services.export import TABLE_NAMES
 
 # A table of the study export, listed in the OpenAPI document as an enum of the
@@ -115,17 +117,59 @@ class ParticipantProgress(ParticipantPublic):
     consented_at: datetime | None
     completed_at: datetime | None
     last_seen_at: datetime | None
+    source: ParticipantSource = Field(description="researcher link, public link or enrol API")
+    external_id: str | None = Field(description="the panel's id of the person (PROLIFIC_PID)")
+    outcome: Outcome | None = Field(description="how the session ended; null while it goes on")
+    quality_flags: list[str] = Field(description="data-quality flags (see the data dictionary)")
 
 
 class ConditionFill(_Out):
     index: int | None
     key: str
-    participants: int
+    participants: int = Field(description="every participant given this condition order")
+    completed: int = Field(description="real participants who completed")
+    active: int = Field(description="real participants under way (not timed out)")
+    dropped: int = Field(
+        description="real participants who declined, were screened out or timed out"
+    )
+
+
+class Enrolment(_Out):
+    status: EnrolmentStatus
+    accepting: bool = Field(description="whether the public link takes new people now")
+    reason: str | None = Field(description="why not, when it does not")
+    held: int = Field(description="real participants completed or active")
+    total_cap: int | None
+    per_condition_cap: int | None
 
 
 class StudyDetail(StudyPublic):
     participants: list[ParticipantProgress]
     conditions: list[ConditionFill]
+    join_url: str = Field(description="the public study link to give a panel")
+    enrolment: Enrolment
+
+
+class EnrolmentIn(_In):
+    status: EnrolmentStatus
+
+
+class EnrolIn(_In):
+    external_id: Annotated[StrictStr, StringConstraints(min_length=1, max_length=200)] | None = (
+        Field(default=None, description="the panel's id of the person; the same id resumes")
+    )
+    parameters: dict[
+        Annotated[StrictStr, StringConstraints(max_length=64)],
+        Annotated[StrictStr, StringConstraints(max_length=200)],
+    ] = Field(default_factory=dict, max_length=20, description="entry parameters, as in the link")
+    simulated: StrictBool = Field(default=False, description="a pilot's or load test's person")
+
+
+class Enrolled(_Out):
+    participant_id: int
+    token: str
+    url: str
+    resumed: bool = Field(description="true when this external id already had a participant")
 
 
 class DomainPublic(_Out):

@@ -6,6 +6,7 @@
 - ``engine``: the plan / claim / retry machinery that stores a change;
 - ``store``: the writes of queries and optimizer state, and the state's read;
 - ``actions``: the public actions that change where the participant is;
+- ``checks``: the device screen, comprehension questions and survey;
 - ``events``: the public actions that only append an event row.
 """
 
@@ -19,16 +20,26 @@ from preflab.services.session.actions import (
     set_favorite,
     submit_ranking,
 )
-from preflab.services.session.events import log_client_event, log_play, view_predicted_best
+from preflab.services.session.checks import answer_comprehension, answer_survey, check_device
+from preflab.services.session.events import (
+    log_client_event,
+    log_play,
+    log_view,
+    view_predicted_best,
+)
 
 __all__ = [
+    "answer_comprehension",
     "answer_questionnaire",
+    "answer_survey",
+    "check_device",
     "finish_instructions",
     "finish_trial",
     "get_session",
     "give_consent",
     "log_client_event",
     "log_play",
+    "log_view",
     "rank_block",
     "set_favorite",
     "submit_ranking",

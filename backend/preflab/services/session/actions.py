@@ -67,7 +67,7 @@ def give_consent(*, ctx: ServerContext, token: str, agree: bool) -> SessionDocum
             else:
                 snap.participant.consent_declined_at = now
 
-        return plan_transition(ctx, snap, flow.after_consent(agree=agree), mutate)
+        return plan_transition(ctx, snap, flow.after_consent(snap.protocol, agree=agree), mutate)
 
     return run_action(ctx, token, prepare)
 
@@ -79,7 +79,7 @@ def finish_instructions(*, ctx: ServerContext, token: str) -> SessionDocument:
         def mutate(s: Session, snap: Snapshot, now: datetime) -> None:
             snap.participant.instructions_done_at = now
 
-        return plan_transition(ctx, snap, flow.after_instructions(), mutate)
+        return plan_transition(ctx, snap, flow.after_instructions(snap.protocol), mutate)
 
     return run_action(ctx, token, prepare)
 

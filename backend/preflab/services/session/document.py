@@ -9,12 +9,17 @@ from __future__ import annotations
 import numpy as np
 
 from preflab.api.schemas.participant import (
+    CLIP_TYPE,
+    DEVICE_TEST_CLIP,
     BlockInfo,
     BlockRankingOut,
     BlockRankingTrial,
     CandidateOut,
+    ChoiceQuestionOut,
     Completion,
+    ComprehensionOut,
     ConsentPage,
+    DeviceCheckOut,
     FavoriteOut,
     PageText,
     Progress,
@@ -25,11 +30,14 @@ from preflab.api.schemas.participant import (
     ScaleLabel,
     SessionDocument,
     StudyInfo,
+    SurveyItemOut,
+    SurveyOut,
     TrialInfo,
 )
-from preflab.db.models import Trial
-from preflab.enums import CompletionStatus, Step, TrialStatus
+from preflab.db.models import Participant, Trial
+from preflab.enums import Outcome, Step, TrialStatus
 from preflab.protocols import Protocol
+from preflab.protocols.online import OutcomePage
 from preflab.protocols.schema import Item
 from preflab.services.context import ServerContext
 from preflab.services.session.snapshot import Snapshot
@@ -37,8 +45,9 @@ from preflab.services.session.snapshot import Snapshot
 
 def build_document(ctx: ServerContext, snap: Snapshot) -> SessionDocument:
     p, protocol = snap.participant, snap.protocol
+    step = snap.step
     doc = SessionDocument(
-        step=Step(p.step),
+        step=Step(step),
         study=StudyInfo(title=protocol.title),
         consent=None,
         instructions=None,
@@ -49,18 +58,29 @@ def build_document(ctx: ServerContext, snap: Snapshot) -> SessionDocument:
         questionnaire=None,
         block_ranking=None,
         completion=None,
+        device_check=None,
+        comprehension=None,
+        survey=None,
         progress=_progress(snap),
     )
-    if p.step == Step.consent:
+    if step == Step.device_check:
+        doc.device_check = _device_check(protocol, snap)
+    elif step == Step.comprehension:
+        doc.comprehension = _comprehension(protocol, snap)
+    elif step == Step.survey:
+        doc.survey = _survey(protocol)
+    elif step == Step.consent:
         c = protocol.consent
         doc.consent = ConsentPage(
             title=c.title, text=c.text, button_label=c.button_label, decline_label=c.decline_label
         )
-    elif p.step == Step.instructions:
+    elif step == Step.instructions:
         i = protocol.instructions
         doc.instructions = PageText(title=i.title, text=i.text, button_label=i.button_label)
-    elif p.step == Step.done:
-        doc.completion = completion(protocol, declined=p.consent_declined_at is not None)
+    elif step == Step.done:
+        doc.completion = completion(
+            protocol, snap.outcome or _legacy_outcome(p), reason=p.outcome_reason
+        )
     else:
         trial = snap.current_trial()
         block = protocol.block(trial.block_name)
@@ -72,13 +92,13 @@ def build_document(ctx: ServerContext, snap: Snapshot) -> SessionDocument:
             n_blocks=len(protocol.blocks),
             n_trials=block.n_trials,
         )
-        if p.step in (Step.ranking, Step.questionnaire):
+        if step in (Step.ranking, Step.questionnaire):
             doc.trial = _trial_info(protocol, trial)
-        if p.step == Step.ranking:
+        if step == Step.ranking:
             _add_query(ctx, snap, trial, doc)
-        elif p.step == Step.questionnaire:
+        elif step == Step.questionnaire:
             doc.questionnaire = _questionnaire(protocol, trial)
-        elif p.step == Step.block_ranking:
+        elif step == Step.block_ranking:
             br = protocol.block_ranking
             doc.block_ranking = BlockRankingOut(
                 title=br.title,
@@ -89,6 +109,63 @@ def build_document(ctx: ServerContext, snap: Snapshot) -> SessionDocument:
                 ],
             )
     return doc
+
+
+def _device_check(protocol: Protocol, snap: Snapshot) -> DeviceCheckOut:
+    check = protocol.device_check
+    assert check is not None
+    last = snap.last_device_check
+    return DeviceCheckOut(
+        min_width=check.min_width,
+        min_height=check.min_height,
+        pointer=list(check.pointer),
+        test_clip_url=DEVICE_TEST_CLIP if check.test_clip else None,
+        clip_type=CLIP_TYPE,
+        problems=list(last.reasons) if last is not None and not last.passed else [],
+    )
+
+
+def _comprehension(protocol: Protocol, snap: Snapshot) -> ComprehensionOut:
+    c = protocol.comprehension
+    assert c is not None
+    i = protocol.instructions
+    attempts = snap.comprehension_attempts
+    last = attempts[-1] if attempts else None
+    return ComprehensionOut(
+        title=c.title,
+        prompt=c.prompt,
+        instructions=PageText(title=i.title, text=i.text, button_label=i.button_label),
+        questions=[
+            ChoiceQuestionOut(id=q.id, text=q.text, options=list(q.options)) for q in c.questions
+        ],
+        attempt=len(attempts) + 1,
+        max_attempts=c.max_attempts,
+        wrong=list(last.wrong) if last is not None and not last.passed else [],
+    )
+
+
+def _survey(protocol: Protocol) -> SurveyOut:
+    survey = protocol.survey
+    assert survey is not None
+    return SurveyOut(
+        title=survey.title,
+        prompt=survey.prompt,
+        items=[
+            SurveyItemOut(
+                id=item.id,
+                kind=item.kind,
+                text=item.text,
+                options=list(item.options),
+                min=item.min,
+                max=item.max,
+                integer=item.integer,
+                max_length=item.max_length,
+                required=item.required,
+                prefer_not_to_say=item.prefer_not_to_say,
+            )
+            for item in survey.items
+        ],
+    )
 
 
 def _progress(snap: Snapshot) -> Progress:
@@ -133,6 +210,7 @@ def _add_query(ctx: ServerContext, snap: Snapshot, trial: Trial, doc: SessionDoc
     assert snap.query is not None
     doc.query = QueryOut(
         id=snap.query.id,
+        require_full_view=snap.protocol.viewing.require_full_view,
         candidates=[
             CandidateOut(
                 id=c.id,
@@ -158,7 +236,12 @@ def _questionnaire(protocol: Protocol, trial: Trial) -> QuestionnaireOut:
         title=q.title,
         prompt=q.prompt,
         items=[
-            QuestionnaireItem(id=item.id, text=item.text, construct=item.construct_name)
+            QuestionnaireItem(
+                id=item.id,
+                text=item.text,
+                construct=item.construct_name,
+                attention_check=item.attention_check is not None,
+            )
             for item in questionnaire_items(protocol, trial)
         ],
         scale=Scale(
@@ -180,16 +263,35 @@ def questionnaire_items(protocol: Protocol, trial: Trial) -> list[Item]:
     return items
 
 
-def completion(protocol: Protocol, *, declined: bool) -> Completion:
-    if declined:
-        return Completion(
-            status=CompletionStatus.declined,
-            message="You chose not to take part. Thank you for your time; you can close this page.",
-            code=None,
-            redirect_url=None,
+# What each way of ending says when the protocol gives no message of its own.
+DEFAULT_MESSAGES = {
+    Outcome.completed: "Thank you for taking part.",
+    Outcome.declined: "You chose not to take part. Thank you for your time; you can close "
+    "this page.",
+    Outcome.screened_out: "Thank you for your interest. This study cannot go on in this session.",
+    Outcome.timed_out: "This session has ended because nothing happened in it for too long. "
+    "Thank you for your time.",
+}
+
+
+def _legacy_outcome(p: Participant) -> Outcome:
+    # Sessions that ended before outcomes were stored (migration 0007 fills them in).
+    return Outcome.declined if p.consent_declined_at is not None else Outcome.completed
+
+
+def completion(protocol: Protocol, outcome: str, *, reason: str | None = None) -> Completion:
+    """The end page of a session that ended with ``outcome``: message, code and redirect."""
+    kind = Outcome(outcome)
+    if kind == Outcome.completed:
+        page = protocol.outcomes.completed or OutcomePage(
+            message=protocol.completion.message,
+            code=protocol.completion.code,
+            redirect_url=protocol.completion.redirect_url,
         )
-    c = protocol.completion
-    redirect = c.redirect_url.replace("{code}", c.code or "") if c.redirect_url else None
-    return Completion(
-        status=CompletionStatus.completed, message=c.message, code=c.code, redirect_url=redirect
-    )
+    else:
+        page = getattr(protocol.outcomes, kind.value)
+    redirect = page.redirect_url.replace("{code}", page.code or "") if page.redirect_url else None
+    message = page.message or DEFAULT_MESSAGES[kind]
+    if reason and kind == Outcome.screened_out:
+        message = f"{message} ({reason[0].upper()}{reason[1:]}.)"
+    return Completion(status=kind, message=message, code=page.code, redirect_url=redirect)

@@ -37,7 +37,7 @@ from preflab.api.schemas.participant import SessionDocument
 from preflab.db.models import Candidate, Participant, Query, Ranking, Trial
 from preflab.db.types import utcnow
 from preflab.domains import Domain
-from preflab.enums import FinishReason, QueryStatus, Step, TrialStatus
+from preflab.enums import FinishReason, Outcome, QueryStatus, Step, TrialStatus
 from preflab.errors import ConcurrentUpdate, PrefLabError, WrongStep
 from preflab.protocols import Protocol
 from preflab.services.context import ServerContext
@@ -239,8 +239,14 @@ class Plan:
             self.start.apply(s, snap, now)
         elif self.transition is not None:
             snap.participant.step = self.transition.step
-            if self.transition.step == Step.done and snap.participant.consent_declined_at is None:
-                snap.participant.completed_at = now
+            outcome = self.transition.outcome
+            if outcome is not None:
+                snap.participant.outcome = outcome
+                snap.participant.outcome_at = now
+                snap.participant.outcome_reason = self.transition.reason
+                if outcome == Outcome.completed:
+                    snap.participant.completed_at = now
+        resume(snap.participant)
 
     def abandon(self) -> None:
         # The optimizer was stepped for a change that was not stored: drop it.
@@ -361,6 +367,15 @@ def conflict(
 ) -> PrefLabError:
     """A conflict error carrying the current session document, for the client to re-render."""
     return cls(message, extra=build_document(ctx, snap).model_dump(mode="json", by_alias=True))
+
+
+def resume(participant: Participant) -> None:
+    """A participant marked timed out who acts again is active again (the protocol allows
+    it, or the action would have been refused as the session being over)."""
+    if participant.outcome == Outcome.timed_out and participant.step != Step.done:
+        participant.outcome = None
+        participant.outcome_at = None
+        participant.outcome_reason = None
 
 
 def require_allowed(ctx: ServerContext, snap: Snapshot, action: Action) -> None:

@@ -10,14 +10,26 @@ from typing import TypeVar
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from preflab.api.schemas.participant import ClientEventOut, PlayOut, PredictedBestOut
-from preflab.db.models import Candidate, ClientEvent, PlayEvent, PredictedBestView, Query
+from preflab.api.schemas.participant import (
+    ClientEventOut,
+    PlayOut,
+    PredictedBestOut,
+    ViewEventOut,
+)
+from preflab.db.models import (
+    Candidate,
+    ClientEvent,
+    PlayEvent,
+    PredictedBestView,
+    Query,
+    ViewEvent,
+)
 from preflab.db.types import utcnow
-from preflab.enums import ClientEventKind, PlayKind, values
+from preflab.enums import ClientEventKind, PlayKind, ViewEventKind, values
 from preflab.errors import Conflict, InvalidInput, NoPredictionYet
 from preflab.services.context import ServerContext
 from preflab.services.session.document import predicted_best_available
-from preflab.services.session.engine import conflict, require_allowed
+from preflab.services.session.engine import conflict, require_allowed, resume
 from preflab.services.session.flow import Action
 from preflab.services.session.snapshot import Snapshot, read_snapshot
 
@@ -48,6 +60,7 @@ def record_event(
         answer, stored = write(s, snap, now)
         if stored:
             snap.participant.last_seen_at = now
+            resume(snap.participant)
         return answer
 
 
@@ -228,3 +241,65 @@ def log_client_event(
         return ClientEventOut.model_validate(event, from_attributes=True), stored
 
     return record_event(ctx, token, Action.log_client_event, write)
+
+
+def log_view(
+    *,
+    ctx: ServerContext,
+    token: str,
+    client_event_id: str,
+    clip_kind: str,
+    kind: str,
+    position_s: float,
+    watched_fraction: float,
+    candidate_id: str | None = None,
+    trajectory_id: int | None = None,
+    duration_s: float | None = None,
+    client_time_ms: float | None = None,
+) -> ViewEventOut:
+    """Record what the clip player saw (play, pause, seek, ended) and how much was watched.
+
+    The clip is named as in a play (a candidate, the favorite, the predicted
+    best) and checked against what was shown; a resend with the same
+    ``client_event_id`` is stored once.
+    """
+    if clip_kind not in values(PlayKind):
+        raise InvalidInput(f"clip_kind must be one of {list(values(PlayKind))}, got {clip_kind!r}")
+    if kind not in values(ViewEventKind):
+        raise InvalidInput(f"kind must be one of {list(values(ViewEventKind))}, got {kind!r}")
+    if (candidate_id is None) == (trajectory_id is None):
+        raise InvalidInput("send exactly one of candidate_id and trajectory_id")
+
+    def write(s: Session, snap: Snapshot, now: datetime) -> tuple[ViewEventOut, bool]:
+        event = s.scalar(
+            select(ViewEvent).where(
+                ViewEvent.participant_id == snap.participant.id,
+                ViewEvent.client_event_id == client_event_id,
+            )
+        )
+        stored = event is None
+        if event is None:
+            trial = snap.current_trial()
+            assert snap.query is not None
+            played_candidate, played = _played_item(s, snap, clip_kind, candidate_id, trajectory_id)
+            event = ViewEvent(
+                participant_id=snap.participant.id,
+                client_event_id=client_event_id,
+                trial_id=trial.id,
+                query_id=snap.query.id,
+                iteration=trial.iterations,
+                clip_kind=clip_kind,
+                candidate_id=played_candidate,
+                trajectory_id=played,
+                kind=kind,
+                position_s=position_s,
+                duration_s=duration_s,
+                watched_fraction=watched_fraction,
+                client_time_ms=client_time_ms,
+                created_at=now,
+            )
+            s.add(event)
+            s.flush()
+        return ViewEventOut.model_validate(event, from_attributes=True), stored
+
+    return record_event(ctx, token, Action.log_view, write)

@@ -2,15 +2,26 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from datetime import datetime
 from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from preflab.db.models import Candidate, Participant, Query, Study, Trial
-from preflab.enums import QueryStatus, Step
+from preflab.db.models import (
+    Candidate,
+    ComprehensionAttempt,
+    DeviceCheckResult,
+    Participant,
+    Query,
+    Study,
+    Trial,
+)
+from preflab.db.types import utcnow
+from preflab.enums import Outcome, QueryStatus, Step
 from preflab.protocols import Protocol
+from preflab.services.activity import effective_outcome
 from preflab.services.auth import find_participant
 from preflab.services.context import ServerContext
 from preflab.services.session.flow import TRIAL_STEPS
@@ -26,10 +37,28 @@ class Snapshot:
     trials: list[Trial]
     query: Query | None  # the pending query of the current trial (step "ranking")
     candidates: list[Candidate]  # of that query, in display order
+    read_at: datetime = field(default_factory=utcnow)
+    # The comprehension attempts so far (read at step "comprehension" only).
+    comprehension_attempts: list[ComprehensionAttempt] = field(default_factory=list)
+    # The latest run of the device screen (read at step "device_check" only).
+    last_device_check: DeviceCheckResult | None = None
+
+    @property
+    def outcome(self) -> str | None:
+        """How the session ended, as of the read (None while it goes on)."""
+        return effective_outcome(self.participant, self.protocol, self.read_at)
+
+    @property
+    def expired(self) -> bool:
+        """Timed out, and the protocol does not let a timed-out participant resume."""
+        return (
+            self.outcome == Outcome.timed_out and not self.protocol.assignment.resume_after_timeout
+        )
 
     @property
     def step(self) -> str:
-        return self.participant.step
+        """The step to show: the stored one, or ``done`` for an expired session."""
+        return Step.done if self.expired else self.participant.step
 
     @property
     def trial(self) -> Trial | None:
@@ -75,4 +104,30 @@ def read_snapshot(s: Session, ctx: ServerContext, *, token: str) -> Snapshot:
                 select(Candidate).where(Candidate.query_id == query.id).order_by(Candidate.position)
             )
         )
-    return Snapshot(participant, study, ctx.protocol_of(study), trials, query, candidates)
+    attempts: list[ComprehensionAttempt] = []
+    if participant.step == Step.comprehension:
+        attempts = list(
+            s.scalars(
+                select(ComprehensionAttempt)
+                .where(ComprehensionAttempt.participant_id == participant.id)
+                .order_by(ComprehensionAttempt.attempt)
+            )
+        )
+    last_check = None
+    if participant.step == Step.device_check:
+        last_check = s.scalar(
+            select(DeviceCheckResult)
+            .where(DeviceCheckResult.participant_id == participant.id)
+            .order_by(DeviceCheckResult.id.desc())
+            .limit(1)
+        )
+    return Snapshot(
+        participant,
+        study,
+        ctx.protocol_of(study),
+        trials,
+        query,
+        candidates,
+        comprehension_attempts=attempts,
+        last_device_check=last_check,
+    )

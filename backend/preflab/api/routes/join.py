@@ -1,0 +1,111 @@
+"""The public study link ``/join/<study_key>``: a visit resumes or enrols, then goes to
+the participant page ``/p/<token>``; a study that takes nobody shows a page that says why.
+
+This is the URL a researcher gives a panel (Prolific appends ``PROLIFIC_PID``,
+``STUDY_ID`` and ``SESSION_ID``). Without an external id in the link, a cookie
+scoped to this link brings a reload or a second tab back to the same
+participant.
+"""
+
+from __future__ import annotations
+
+import html
+from typing import Annotated
+
+from fastapi import APIRouter, Cookie, Request
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
+
+from preflab.api.deps import ContextDep
+from preflab.errors import EnrolmentClosed, InvalidInput, NotFound, StudyFull
+from preflab.services import enrolment
+
+router = APIRouter(include_in_schema=False)
+
+COOKIE = "preflab_participant"
+COOKIE_DAYS = 30
+DEFAULT_NO_PLACES = (
+    "This study is not taking new participants at the moment. Thank you for your interest."
+)
+
+
+@router.get("/join/{study_key}")
+def join_study(
+    study_key: str,
+    request: Request,
+    ctx: ContextDep,
+    returning: Annotated[str | None, Cookie(alias=COOKIE)] = None,
+) -> Response:
+    """Resume or enrol the visitor, then redirect to their participant page."""
+    try:
+        enrolled = enrolment.join(
+            ctx=ctx,
+            study_key=study_key,
+            query=dict(request.query_params),
+            returning_token=returning,
+        )
+    except NotFound as exc:
+        return _page("Study not found", exc.message, status=404)
+    except InvalidInput as exc:
+        return _page("This link is incomplete", exc.message, status=400)
+    except (EnrolmentClosed, StudyFull) as exc:
+        page = enrolment.no_places_page(ctx=ctx, study_key=study_key)
+        return _page(
+            "No places",
+            page.message or DEFAULT_NO_PLACES,
+            code=page.code,
+            redirect=page.redirect_url.replace("{code}", page.code or "")
+            if page.redirect_url
+            else None,
+            status=409,
+            detail=exc.message,
+        )
+    response = RedirectResponse(f"/p/{enrolled.token}", status_code=303)
+    response.set_cookie(
+        COOKIE,
+        enrolled.token,
+        max_age=COOKIE_DAYS * 24 * 3600,
+        path=f"/join/{study_key}",
+        httponly=True,
+        samesite="lax",
+        secure=request.url.scheme == "https",
+    )
+    return response
+
+
+def _page(
+    title: str,
+    message: str,
+    *,
+    status: int,
+    code: str | None = None,
+    redirect: str | None = None,
+    detail: str | None = None,
+) -> HTMLResponse:
+    """A small self-contained page (no script) for the visitor."""
+    parts = [
+        "<!doctype html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<title>{html.escape(title)}</title>",
+    ]
+    if redirect:
+        parts.append(f'<meta http-equiv="refresh" content="10;url={html.escape(redirect)}">')
+    parts += [
+        "<style>body{font-family:system-ui,sans-serif;max-width:38em;margin:3em auto;"
+        "padding:0 1em;line-height:1.5}code{font-size:1.2em}</style></head><body>",
+        f'<main data-page="join-{status}"><h1>{html.escape(title)}</h1>',
+        f"<p>{html.escape(message)}</p>",
+    ]
+    if detail:
+        parts.append(f"<p><small>{html.escape(detail[0].upper() + detail[1:])}.</small></p>")
+    if code:
+        parts.append(
+            f'<p>Your code: <code data-testid="outcome-code">{html.escape(code)}</code></p>'
+        )
+    if redirect:
+        parts.append(
+            f'<p>You will be taken back in 10 seconds, or <a href="{html.escape(redirect)}">'
+            "continue now</a>.</p>"
+        )
+    parts.append("</main></body></html>")
+    return HTMLResponse("".join(parts), status_code=status, headers={"Cache-Control": "no-store"})

@@ -1,0 +1,266 @@
+"""The public study link: people arriving from a panel, enrolment, and places per condition.
+
+A visit to ``/join/<study_key>?PROLIFIC_PID=...`` either resumes the
+participant that person already is (the same external id, or this browser's
+earlier visit) or enrols a new one, assigned the condition order with the
+fewest participants holding a place (``services.activity``). Enrolment can be
+paused or closed, and a protocol can cap participants per condition order and
+in total; a visit that finds no place gets the protocol's ``no_places`` page.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from preflab.db.models import Participant, Study
+from preflab.db.types import utcnow
+from preflab.enums import EnrolmentStatus, ParticipantSource
+from preflab.errors import EnrolmentClosed, InvalidInput, NotFound, StudyFull
+from preflab.protocols import Protocol
+from preflab.protocols.online import OutcomePage
+from preflab.services.auth import hash_token
+from preflab.services.context import ServerContext
+from preflab.services.lookups import study_or_404
+from preflab.services.participants import (
+    choose_condition,
+    claim_study,
+    mark_timed_out,
+    new_participant,
+    next_number,
+    places_of,
+)
+
+MAX_PARAM_LENGTH = 200
+# What a panel's ids and codes look like; anything else in a captured parameter is refused
+# (it ends up in exports and spreadsheets).
+_PARAM_VALUE = re.compile(r"^[A-Za-z0-9_.:@+-]*$")
+
+
+@dataclass(frozen=True)
+class Enrolled:
+    """A participant's way in, and whether it is one that existed already."""
+
+    participant_id: int
+    token: str
+    resumed: bool
+
+
+def study_by_key(s: Session, study_key: str) -> Study:
+    study = s.scalar(select(Study).where(Study.study_key == study_key))
+    if study is None:
+        raise NotFound("there is no study at this link; check the link you were given")
+    return study
+
+
+def entry_parameters(protocol: Protocol, query: Mapping[str, str]) -> dict[str, str]:
+    """The protocol's entry parameters found in a visit's query string, checked."""
+    found = {}
+    for name in protocol.entry.parameters:
+        value = query.get(name)
+        if value is None:
+            continue
+        if len(value) > MAX_PARAM_LENGTH or not _PARAM_VALUE.match(value):
+            raise InvalidInput(
+                f"the link's {name} parameter is not a valid id (at most {MAX_PARAM_LENGTH} "
+                "letters, digits and _ . : @ + -)"
+            )
+        found[name] = value
+    return found
+
+
+def join(
+    *,
+    ctx: ServerContext,
+    study_key: str,
+    query: Mapping[str, str],
+    returning_token: str | None = None,
+) -> Enrolled:
+    """Resume or enrol the person visiting the public link with these query parameters.
+
+    ``returning_token`` is the participant token this browser was given on an
+    earlier visit (a cookie), used when the link carries no external id.
+    """
+    with ctx.db.read() as s:
+        study = study_by_key(s, study_key)
+        study_id = study.id
+        protocol = ctx.protocol_of(study)
+    params = entry_parameters(protocol, query)
+    external_id = params.get(protocol.entry.external_id or "") or None
+    if external_id is None and protocol.entry.require_external_id:
+        raise InvalidInput(
+            f"this study link needs the {protocol.entry.external_id} parameter your panel adds; "
+            "open the study from the panel's page"
+        )
+    return _enrol(
+        ctx,
+        study_id,
+        external_id=external_id,
+        params=params,
+        returning_token=returning_token,
+        source=ParticipantSource.public_link,
+        simulated=False,
+    )
+
+
+def enrol(
+    *,
+    ctx: ServerContext,
+    study_id: int,
+    external_id: str | None,
+    parameters: Mapping[str, str],
+    simulated: bool = False,
+) -> Enrolled:
+    """The researcher API's enrolment (a panel integration, ``preflab pilot``): as a visit to
+    the public link with these parameters would."""
+    with ctx.db.read() as s:
+        protocol = ctx.protocol_of(study_or_404(s, study_id))
+    params = entry_parameters(protocol, parameters)
+    if external_id is not None and (
+        len(external_id) > MAX_PARAM_LENGTH or not _PARAM_VALUE.match(external_id)
+    ):
+        raise InvalidInput(f"external_id {external_id[:40]!r} is not a valid id")
+    return _enrol(
+        ctx,
+        study_id,
+        external_id=external_id,
+        params=params,
+        returning_token=None,
+        source=ParticipantSource.enrol,
+        simulated=simulated,
+    )
+
+
+def _enrol(
+    ctx: ServerContext,
+    study_id: int,
+    *,
+    external_id: str | None,
+    params: Mapping[str, str],
+    returning_token: str | None,
+    source: ParticipantSource,
+    simulated: bool,
+) -> Enrolled:
+    for _ in range(2):
+        try:
+            with ctx.db.write() as s:
+                # The claim serialises enrolments of the study: the look-up below and the
+                # place counted are current, and two arrivals never take one last place.
+                study = claim_study(s, study_id)
+                protocol = ctx.protocol_of(study)
+                earlier = _returning(s, study, external_id, returning_token)
+                if earlier is not None:
+                    return Enrolled(earlier.id, earlier.token, resumed=True)
+                _check_accepting(study)
+                now = utcnow()
+                mark_timed_out(s, study, protocol, now)
+                number = next_number(s, study.id)
+                places = places_of(s, study, protocol, simulated=simulated)
+                order = choose_condition(
+                    protocol, places, seed=study.seed, participant_number=number
+                )
+                p = new_participant(
+                    s,
+                    study,
+                    protocol,
+                    label=_label(s, study, external_id, number),
+                    number=number,
+                    order=order,
+                    simulated=simulated,
+                    source=source,
+                    external_id=external_id,
+                    entry_params=params,
+                )
+                s.flush()
+                return Enrolled(p.id, p.token, resumed=False)
+        except IntegrityError:
+            # The same external id enrolled by another server process in the meantime
+            # (the unique constraint caught it): the next round finds and resumes it.
+            continue
+    raise StudyFull("could not enrol: the study was changing too fast; try the link again")
+
+
+def _returning(
+    s: Session, study: Study, external_id: str | None, returning_token: str | None
+) -> Participant | None:
+    if external_id is not None:
+        return s.scalar(
+            select(Participant).where(
+                Participant.study_id == study.id, Participant.external_id == external_id
+            )
+        )
+    if returning_token:
+        p = s.scalar(
+            select(Participant).where(Participant.token_hash == hash_token(returning_token))
+        )
+        if p is not None and p.study_id == study.id and p.token == returning_token:
+            return p
+    return None
+
+
+def _check_accepting(study: Study) -> None:
+    if study.enrolment == EnrolmentStatus.paused:
+        raise EnrolmentClosed("this study is paused and takes no new participants at the moment")
+    if study.enrolment == EnrolmentStatus.closed:
+        raise EnrolmentClosed("this study is closed and takes no new participants")
+
+
+def _label(s: Session, study: Study, external_id: str | None, number: int) -> str:
+    """The researcher's name for an enrolled participant: the panel id, else J<number>."""
+    taken = set(s.scalars(select(Participant.label).where(Participant.study_id == study.id)))
+    base = external_id[:90] if external_id else f"J{number + 1:04d}"
+    label, n = base, 2
+    while label in taken:
+        label, n = f"{base}-{n}", n + 1
+    return label
+
+
+# ------------------------------------------------------------------ researcher
+
+
+def set_enrolment(*, ctx: ServerContext, study_id: int, status: str) -> dict[str, Any]:
+    if status not in EnrolmentStatus.__members__:
+        raise InvalidInput(f"status must be one of {', '.join(EnrolmentStatus)}, not {status!r}")
+    with ctx.db.write() as s:
+        study = study_or_404(s, study_id)
+        study.enrolment = EnrolmentStatus(status)
+    with ctx.db.read() as s:
+        return enrolment_state(ctx, s, study_or_404(s, study_id))
+
+
+def enrolment_state(ctx: ServerContext, s: Session, study: Study) -> dict[str, Any]:
+    """Whether the public link takes people now, and if not, why."""
+    protocol = ctx.protocol_of(study)
+    places = places_of(s, study, protocol, simulated=False)
+    reason = None
+    if study.enrolment != EnrolmentStatus.open:
+        reason = f"enrolment is {study.enrolment}"
+    else:
+        try:
+            choose_condition(protocol, places, seed=study.seed, participant_number=0)
+        except StudyFull as exc:
+            reason = exc.message
+    return {
+        "status": study.enrolment,
+        "accepting": reason is None,
+        "reason": reason,
+        "held": places.total_held,
+        "total_cap": protocol.assignment.total_cap,
+        "per_condition_cap": protocol.assignment.per_condition_cap,
+    }
+
+
+def join_path(study: Study) -> str:
+    return f"/join/{study.study_key}"
+
+
+def no_places_page(*, ctx: ServerContext, study_key: str) -> OutcomePage:
+    """The protocol's page for a visit that finds no place."""
+    with ctx.db.read() as s:
+        return ctx.protocol_of(study_by_key(s, study_key)).outcomes.no_places
