@@ -77,7 +77,7 @@ lint:
 	$(BIN)/ruff format --check .
 
 typecheck:
-	$(BIN)/mypy backend/preflab/algorithms backend/preflab/simulation
+	$(BIN)/mypy backend/preflab/algorithms backend/preflab/simulation backend/preflab/analysis
 
 frontend-test:
 	@if [ -f frontend/package.json ]; then cd frontend && npm test; fi
