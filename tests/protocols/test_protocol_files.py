@@ -70,6 +70,32 @@ def test_a_minimal_protocol_takes_the_papers_defaults() -> None:
     assert (p.optimizer.n_samples, p.optimizer.bounds) == (200, (-1.0, 1.0))
     assert (p.trials.min_iterations, p.trials.max_iterations) == (6, 10)
     assert p.questionnaire is None and p.completion.redirect_url is None
+    # The analysis defaults: the paper's tests, Holm-corrected, real completers only.
+    assert (p.analysis.alpha, p.analysis.correction, p.analysis.zero_method) == (
+        0.05,
+        "holm",
+        "wilcox",
+    )
+    assert p.analysis.exclude.simulated and p.analysis.exclude.incomplete
+    assert p.analysis.exclude.flags == []
+
+
+def test_items_can_be_reverse_keyed_and_analysis_settings_changed() -> None:
+    text = MINIMAL + (
+        "questionnaire:\n"
+        "  scale: {min: 1, max: 7}\n"
+        "  items:\n"
+        "    - {id: e1, construct: EOU, text: Easy.}\n"
+        "    - {id: e2, construct: EOU, text: Tiring., reverse: true}\n"
+        "analysis: {correction: none, exclude: {simulated: false, flags: [fast_rankings]}}\n"
+    )
+    p = parse_protocol(text, source="reverse")
+    assert p.questionnaire is not None
+    assert [item.reverse for item in p.questionnaire.items] == [False, True]
+    assert p.analysis.correction == "none" and not p.analysis.exclude.simulated
+    assert p.analysis.exclude.incomplete and p.analysis.exclude.flags == ["fast_rankings"]
+    with pytest.raises(ProtocolError, match="correction"):
+        parse_protocol(MINIMAL + "analysis: {correction: tukey}\n", source="bad")
 
 
 @pytest.mark.parametrize(

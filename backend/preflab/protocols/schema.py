@@ -168,6 +168,11 @@ class Item(_Model):
     # because pydantic models already have a `construct` method.
     construct_name: Text = Field(alias="construct")
     text: Text
+    reverse: bool = Field(
+        default=False,
+        description="reverse-keyed: agreeing means less of the construct; the analysis "
+        "scores it as scale min + max - answer",
+    )
 
 
 class Questionnaire(_Model):
@@ -207,6 +212,34 @@ class Completion(_Model):
         return value
 
 
+Correction = Literal["holm", "bonferroni", "fdr_bh", "none"]
+
+
+class Exclusions(_Model):
+    """Who `preflab analyze` leaves out by default (the command line can override each)."""
+
+    simulated: bool = Field(default=True, description="participants made by `preflab pilot`")
+    incomplete: bool = Field(default=True, description="participants who did not reach the end")
+    flags: list[Slug] = Field(
+        default_factory=list,
+        description="data-quality flags that exclude a participant, when the export has them",
+    )
+
+
+class Analysis(_Model):
+    """How `preflab analyze` tests the study (defaults: the paper's tests, Holm-corrected)."""
+
+    alpha: float = Field(default=0.05, gt=0, lt=1, description="significance level")
+    correction: Correction = Field(
+        default="holm", description="correction over each family of pairwise tests"
+    )
+    zero_method: Literal["wilcox", "pratt"] = Field(
+        default="wilcox",
+        description="zero differences in the Wilcoxon test: dropped, or ranked (Pratt)",
+    )
+    exclude: Exclusions = Exclusions()
+
+
 class Protocol(_Model):
     """One study's design. See ``study_protocols/README.md`` for an annotated example."""
 
@@ -225,6 +258,7 @@ class Protocol(_Model):
     questionnaire: Questionnaire | None = None
     block_ranking: BlockRanking = BlockRanking()
     completion: Completion = Completion()
+    analysis: Analysis = Analysis()
 
     @model_validator(mode="after")
     def _unique_blocks(self) -> Protocol:
