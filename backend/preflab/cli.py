@@ -18,6 +18,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "preflab_robots.cli",
     "preflab.server_cli",
     "preflab.pilot.cli",
+    "preflab.analysis.cli",
 )
 
 

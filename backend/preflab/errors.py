@@ -101,6 +101,12 @@ class InvalidAnswers(InvalidInput):
     code = "invalid_answers"
 
 
+class InvalidExport(InvalidInput):
+    """A study export (folder or zip) that lacks a file or holds one that cannot be read."""
+
+    code = "invalid_export"
+
+
 class ProtocolError(InvalidInput):
     """A protocol file that does not validate; the message names file and field."""
 

@@ -111,7 +111,7 @@ def test_wilcoxon_with_ties_and_zeros_matches_enumeration_and_scipy(
     ref = sps.wilcoxon(
         a, b, zero_method=zero_method, method=sps.PermutationMethod(n_resamples=np.inf)
     )
-    assert res.W == pytest.approx(float(ref.statistic))
+    assert float(ref.statistic) == pytest.approx(res.W)
     assert res.p == pytest.approx(float(ref.pvalue), abs=1e-12)
 
 
@@ -122,7 +122,7 @@ def test_wilcoxon_statistic_matches_pingouin_with_a_half_rank() -> None:
     res = wilcoxon_signed_rank(b + d, b)
     ref = pg.wilcoxon(b + d, b)
     assert res.W == 6.5
-    assert res.W == pytest.approx(float(ref["W_val"].iloc[0]))
+    assert float(ref["W_val"].iloc[0]) == pytest.approx(res.W)
 
 
 def test_wilcoxon_without_ties_matches_scipys_exact_table() -> None:

@@ -162,7 +162,9 @@ class Persona:
 
     # ------------------------------------------------------------ after a trial
 
-    def likert(self, mem: TrialMemory | None, items: list[dict[str, Any]], scale: dict[str, Any]):
+    def likert(
+        self, mem: TrialMemory | None, items: list[dict[str, Any]], scale: dict[str, Any]
+    ) -> dict[str, int]:
         """Answers {item id: value} on the protocol's scale (see the module docstring)."""
         lo, hi = int(scale["min"]), int(scale["max"])
         last = 0.5 if mem is None or mem.last_quality is None else mem.last_quality

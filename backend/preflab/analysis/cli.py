@@ -1,0 +1,128 @@
+"""``preflab analyze`` and ``preflab plan``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+CORRECTIONS = ("holm", "bonferroni", "fdr_bh", "none")
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    a = subparsers.add_parser(
+        "analyze",
+        help="the paper's RQ3 statistics of a study: analysis.json, report, figures",
+        description=(
+            "Analyse a study from the database (STUDY_ID) or from an export folder or zip: "
+            "Cronbach's alpha per questionnaire scale, Friedman and pairwise Wilcoxon "
+            "signed-rank tests across algorithms with Hedges' g, per block and pooled, and the "
+            "same for the end-of-block ranks. Writes analysis.json, report.md, report.html and "
+            "figures into --out. Defaults for exclusions and tests come from the protocol's "
+            "`analysis` section (simulated and incomplete participants left out, Holm "
+            "correction). See docs/analysis.md."
+        ),
+    )
+    a.add_argument("source", help="a study id, or an export folder or zip (preflab export)")
+    a.add_argument("--out", type=Path, required=True, help="folder to write into")
+    a.add_argument(
+        "--include-simulated",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="analyse simulated participants (preflab pilot) too [protocol: no]",
+    )
+    a.add_argument(
+        "--include-incomplete",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="analyse participants who have not finished, with the data they have [protocol: no]",
+    )
+    a.add_argument(
+        "--exclude-flag",
+        action="append",
+        default=None,
+        metavar="FLAG",
+        help="leave out participants with this data-quality flag (repeatable) [protocol's list]",
+    )
+    a.add_argument(
+        "--exclude",
+        action="append",
+        default=[],
+        metavar="ID[:REASON]",
+        help="leave out a participant (by participant_id), with the reason to report",
+    )
+    a.add_argument("--correction", choices=CORRECTIONS, default=None, help="[protocol: holm]")
+    a.add_argument("--alpha", type=float, default=None, help="significance level [protocol: 0.05]")
+    a.add_argument(
+        "--zero-method",
+        choices=("wilcox", "pratt"),
+        default=None,
+        help="zero differences in the signed-rank test [protocol: wilcox]",
+    )
+    a.set_defaults(handler=run_analyze)
+
+
+def _fail(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def _exclusions(specs: list[str]) -> dict[int, str]:
+    out = {}
+    for spec in specs:
+        ident, _, reason = spec.partition(":")
+        if not ident.strip().isdigit():
+            raise ValueError(f"--exclude {spec!r}: expected a participant id, e.g. 12:fell asleep")
+        out[int(ident)] = reason.strip() or "no reason given"
+    return out
+
+
+def _load(source: str) -> Any:
+    from preflab.analysis.data import StudyExport
+
+    path = Path(source)
+    if path.exists() or not source.isdigit():
+        return StudyExport.from_path(path)
+    from preflab.server_cli import _context, _settings
+    from preflab.services import export
+
+    ctx = _context(_settings())
+    try:
+        files = export.export_files(ctx=ctx, study_id=int(source))
+    finally:
+        ctx.db.dispose()
+    return StudyExport.from_files(files, source=f"study {source}")
+
+
+def run_analyze(args: argparse.Namespace) -> int:
+    from preflab.analysis.analyze import Options
+    from preflab.analysis.outputs import write_analysis
+    from preflab.errors import PrefLabError
+
+    try:
+        options = Options(
+            include_simulated=args.include_simulated,
+            include_incomplete=args.include_incomplete,
+            exclude_flags=tuple(args.exclude_flag) if args.exclude_flag is not None else None,
+            exclude_participants=_exclusions(args.exclude),
+            correction=args.correction,
+            alpha=args.alpha,
+            zero_method=args.zero_method,
+        )
+        data = _load(args.source)
+        analysis, paths = write_analysis(data, out=args.out, options=options)
+    except PrefLabError as exc:
+        return _fail(exc.message)
+    except ValueError as exc:
+        return _fail(str(exc))
+    n = analysis["n"]
+    print(
+        f"study {analysis['study']['id']} ({analysis['study']['protocol_name']}): "
+        f"{n['analysed']} of {n['enrolled']} participants analysed, {len(n['excluded'])} excluded"
+    )
+    for note in analysis["notes"]:
+        print(f"note: {note}")
+    for path in paths:
+        print(path)
+    return 0
