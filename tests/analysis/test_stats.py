@@ -243,6 +243,18 @@ def test_friedman_needs_three_conditions() -> None:
     assert res.chi2 is None and res.p is None
 
 
+@pytest.mark.parametrize("method", ["holm", "bonferroni", "fdr_bh"])
+def test_corrections_match_statsmodels(method: str) -> None:
+    from statsmodels.stats.multitest import multipletests
+
+    rng = np.random.default_rng(8)
+    for m in (1, 2, 3, 6, 15):
+        p = rng.uniform(0, 0.2, m) ** 2
+        p[0] = p[-1]  # a tie
+        ref = multipletests(p, method=method)[1]
+        assert adjust(list(p), method) == pytest.approx(list(ref), abs=1e-15)  # type: ignore[arg-type]
+
+
 def test_holm_and_none() -> None:
     assert adjust([0.01, 0.04, 0.03], "holm") == pytest.approx([0.03, 0.06, 0.06])
     assert adjust([0.01, None, 0.04], "none") == [0.01, None, 0.04]

@@ -168,7 +168,7 @@ class Design:
     def score(self, scale: Scale, answers: dict[str, float]) -> float | None:
         """A trial's scale score: the mean of its (recoded) items; None if one is missing."""
         values = self.item_values(scale, answers)
-        return None if values is None else float(np.mean(values))
+        return None if values is None else sum(values) / len(values)
 
     def item_values(self, scale: Scale, answers: dict[str, float]) -> list[float] | None:
         if any(i not in answers for i in scale.items):
@@ -238,12 +238,12 @@ def collect_scores(data: StudyExport, design: Design, analysed: set[int]) -> Sco
     scores: Scores = {}
     pooled: dict[tuple[str, str], dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
     for (measure, block, algorithm), values in per_block.items():
-        means = {pid: float(np.mean(v)) for pid, v in values.items()}
+        means = {pid: sum(v) / len(v) for pid, v in values.items()}
         scores[(measure, block, algorithm)] = means
         for pid, m in means.items():
             pooled[(measure, algorithm)][pid].append(m)
     for (measure, algorithm), values in pooled.items():
-        scores[(measure, POOLED, algorithm)] = {pid: float(np.mean(v)) for pid, v in values.items()}
+        scores[(measure, POOLED, algorithm)] = {pid: sum(v) / len(v) for pid, v in values.items()}
     return scores
 
 

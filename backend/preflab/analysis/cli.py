@@ -61,6 +61,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="zero differences in the signed-rank test [protocol: wilcox]",
     )
     a.set_defaults(handler=run_analyze)
+    register_plan(subparsers)
 
 
 def _fail(message: str) -> int:
@@ -125,4 +126,90 @@ def run_analyze(args: argparse.Namespace) -> int:
         print(f"note: {note}")
     for path in paths:
         print(path)
+    return 0
+
+
+def register_plan(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = subparsers.add_parser(
+        "plan",
+        help="power of a protocol's planned comparisons by simulated participants",
+        description=(
+            "Estimate, for each sample size, the probability that each comparison `preflab "
+            "analyze` will run comes out significant: simulated participants go through the "
+            "protocol's design (its counterbalanced orders, blocks, questionnaire items and "
+            "block rankings) and answer by a documented response model whose effect sizes come "
+            "from the paper (--effect paper) or from a YAML file. Writes power.md, power.csv, "
+            "power.json, power_curve.png/.svg and the effect model used (effect.yaml). See "
+            "docs/analysis.md."
+        ),
+    )
+    p.add_argument("protocol", help="a protocol file, or a file name in the protocols folder")
+    p.add_argument(
+        "--participants",
+        required=True,
+        help="comma-separated sample sizes, e.g. 10,20,30,40",
+    )
+    p.add_argument("--effect", required=True, help="'paper' or an effect-model YAML file")
+    p.add_argument("--sims", type=int, default=1000, help="simulated studies per size [1000]")
+    p.add_argument("--seed", type=int, default=0, help="seeds every simulated study [0]")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes [1]")
+    p.add_argument("--out", type=Path, required=True, help="folder to write into")
+    p.add_argument("--correction", choices=CORRECTIONS, default=None, help="[protocol: holm]")
+    p.add_argument("--alpha", type=float, default=None, help="significance level [protocol: 0.05]")
+    p.set_defaults(handler=run_plan)
+
+
+def _sizes(text: str) -> list[int]:
+    try:
+        sizes = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise ValueError(f"--participants {text!r}: expected sizes like 10,20,30") from None
+    if not sizes or min(sizes) < 2:
+        raise ValueError(f"--participants {text!r}: each size must be at least 2")
+    return sorted(set(sizes))
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    from preflab.analysis.analyze import Options
+    from preflab.analysis.plan import EffectModel, paper_effects, power_table, write_plan
+    from preflab.analysis.plan import run_plan as simulate
+    from preflab.errors import PrefLabError
+    from preflab.protocols import load_protocol_file, resolve_protocol
+    from preflab.settings import Settings
+
+    try:
+        sizes = _sizes(args.participants)
+        path = Path(args.protocol)
+        if path.is_file():
+            protocol = load_protocol_file(path).protocol
+        else:
+            protocol = resolve_protocol(
+                args.protocol, protocols_dir=Settings().protocols_dir
+            ).protocol
+        model = paper_effects() if args.effect == "paper" else EffectModel.load(Path(args.effect))
+        result = simulate(
+            protocol,
+            model,
+            sizes=sizes,
+            sims=args.sims,
+            seed=args.seed,
+            options=Options(correction=args.correction, alpha=args.alpha),
+            jobs=args.jobs,
+        )
+        paths = write_plan(result, args.out)
+    except PrefLabError as exc:
+        return _fail(exc.message)
+    except ValueError as exc:
+        return _fail(str(exc))
+    header, rows = power_table(result)
+    print(
+        f"protocol {result.protocol}, effect model {result.model.source}: {result.sims} "
+        f"simulated studies per size, {result.seconds:.1f} s"
+    )
+    print("| " + " | ".join(header) + " |")
+    print("|" + "---|" * len(header))
+    for row in rows:
+        print("| " + " | ".join(row) + " |")
+    for p in paths:
+        print(p)
     return 0

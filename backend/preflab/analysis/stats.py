@@ -1,16 +1,19 @@
 """The statistics of the paper's RQ3 analysis, each as one small, tested function.
 
 Library code does the heavy lifting: scipy for distributions, the Friedman
-test and the large-sample Wilcoxon test, statsmodels for corrections over
-several tests. Written here are only what neither offers in the form the
-analysis needs, each checked in ``tests/analysis`` against an independent
-computation (pingouin, scipy's permutation test, published examples):
+test, the large-sample Wilcoxon test and the Benjamini-Hochberg correction.
+Written here are only what it does not offer in the form the analysis needs,
+each checked in ``tests/analysis`` against an independent computation
+(pingouin, statsmodels, scipy's permutation test, published examples):
 
 * Cronbach's alpha with Feldt's confidence interval;
 * Hedges' g for paired data (g_av) and Cohen's d_z;
 * the exact null distribution of the Wilcoxon signed-rank statistic given the
   observed (mid)ranks, which stays exact with tied differences, where the
-  classic table does not apply.
+  classic table does not apply;
+* the Holm and Bonferroni corrections: statsmodels' ``multipletests`` runs a
+  full garbage collection on every Holm call (tens of milliseconds), which a
+  power simulation of ~10^5 tests cannot afford.
 
 Definitions (also in docs/analysis.md):
 
@@ -243,20 +246,30 @@ def friedman(table: np.ndarray) -> Friedman:
 
 
 def adjust(p_values: Sequence[float | None], method: Correction) -> list[float | None]:
-    """Adjusted p-values over one family of tests (None stays None and does not count)."""
+    """Adjusted p-values over one family of tests (None stays None and does not count).
+
+    holm: step-down, ``p_(i) * (m - i + 1)`` made monotone (Holm 1979);
+    bonferroni: ``p * m``; fdr_bh: Benjamini-Hochberg (scipy). Capped at 1.
+    """
     if method not in ("holm", "bonferroni", "fdr_bh", "none"):
         raise ValueError(f"correction must be holm, bonferroni, fdr_bh or none, got {method!r}")
     present = [i for i, p in enumerate(p_values) if p is not None]
     out: list[float | None] = [None] * len(p_values)
     if not present:
         return out
-    values = np.array([p_values[i] for i in present], dtype=np.float64)
-    if method == "none":
-        adjusted = values
+    p = np.array([p_values[i] for i in present], dtype=np.float64)
+    m = p.size
+    if method == "holm":
+        order = np.argsort(p, kind="stable")
+        stepped = np.maximum.accumulate(p[order] * np.arange(m, 0, -1))
+        adjusted = np.empty(m)
+        adjusted[order] = np.minimum(stepped, 1.0)
+    elif method == "bonferroni":
+        adjusted = np.minimum(p * m, 1.0)
+    elif method == "fdr_bh":
+        adjusted = sps.false_discovery_control(p, method="bh")
     else:
-        from statsmodels.stats.multitest import multipletests
-
-        adjusted = multipletests(values, method=method)[1]
-    for i, p in zip(present, adjusted, strict=True):
-        out[i] = float(p)
+        adjusted = p
+    for i, value in zip(present, adjusted, strict=True):
+        out[i] = float(value)
     return out
