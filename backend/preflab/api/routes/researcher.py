@@ -7,6 +7,7 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Depends, Path, Query
 from fastapi.responses import Response
 
+from preflab.analysis.analyze import Options
 from preflab.api.deps import BaseUrl, ContextDep, require_researcher
 from preflab.api.schemas.participant import ErrorBody
 from preflab.api.schemas.researcher import (
@@ -16,13 +17,14 @@ from preflab.api.schemas.researcher import (
     ParticipantPublic,
     ParticipantsCreate,
     ProtocolFile,
+    StudyAnalysis,
     StudyCreate,
     StudyDetail,
     StudyPublic,
     StudySummary,
     Timeline,
 )
-from preflab.services import export, studies, summary
+from preflab.services import analysis, export, studies, summary
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorBody, "description": "missing or invalid researcher token"},
@@ -139,6 +141,52 @@ def export_zip(study_id: StudyId, ctx: ContextDep) -> Response:
         data,
         media_type="application/zip",
         headers={"Content-Disposition": f'attachment; filename="study-{study_id}.zip"'},
+    )
+
+
+def _analysis_options(
+    include_simulated: Annotated[
+        bool | None,
+        Query(description="analyse simulated participants too (default: the protocol's rule)"),
+    ] = None,
+    include_incomplete: Annotated[
+        bool | None,
+        Query(description="analyse unfinished participants with their data so far"),
+    ] = None,
+    correction: Annotated[
+        Literal["holm", "bonferroni", "fdr_bh", "none"] | None,
+        Query(description="correction over each family of pairwise tests (default: protocol)"),
+    ] = None,
+) -> Options:
+    return Options(
+        include_simulated=include_simulated,
+        include_incomplete=include_incomplete,
+        correction=correction,
+    )
+
+
+AnalysisOptions = Annotated[Options, Depends(_analysis_options)]
+
+
+@router.get("/studies/{study_id}/analysis", response_model=StudyAnalysis)
+def study_analysis(study_id: StudyId, ctx: ContextDep, options: AnalysisOptions) -> dict[str, Any]:
+    """The paper's RQ3 analysis of the study's data so far (what `preflab analyze` writes to
+    analysis.json): reliability, Friedman and pairwise Wilcoxon tests with Hedges' g."""
+    return analysis.study_analysis(ctx=ctx, study_id=study_id, options=options)
+
+
+@router.get(
+    "/studies/{study_id}/analysis.zip",
+    response_class=Response,
+    responses={200: {"content": {"application/zip": {}}}},
+)
+def study_analysis_zip(study_id: StudyId, ctx: ContextDep, options: AnalysisOptions) -> Response:
+    """The analysis report as one zip: analysis.json, report.md, report.html, figures."""
+    data = analysis.study_analysis_zip(ctx=ctx, study_id=study_id, options=options)
+    return Response(
+        data,
+        media_type="application/zip",
+        headers={"Content-Disposition": f'attachment; filename="study-{study_id}-analysis.zip"'},
     )
 
 

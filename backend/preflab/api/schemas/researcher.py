@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, StrictStr
 
@@ -194,3 +194,160 @@ class Health(_Out):
     version: str
     database: str
     clips: bool
+
+
+# ------------------------------------------------------------------ analysis
+# The analysis.json document (docs/analysis.md, docs/analysis.schema.json).
+
+
+class AnalysisStudy(_Out):
+    id: int | None
+    name: str | None
+    protocol_name: str
+    seed: int | None
+    exported_at: str | None
+
+
+class AnalysisSettings(_Out):
+    include_simulated: bool
+    include_incomplete: bool
+    exclude_flags: list[str]
+    correction: Literal["holm", "bonferroni", "fdr_bh", "none"]
+    alpha: float
+    zero_method: Literal["wilcox", "pratt"]
+    confidence: float
+    wilcoxon_exact_max_n: int
+
+
+class AnalysisBlock(_Out):
+    name: str
+    algorithms: list[str]
+
+
+class AnalysisScaleRange(_Out):
+    min: float
+    max: float
+
+
+class AnalysisDesign(_Out):
+    algorithms: list[str]
+    blocks: list[AnalysisBlock]
+    units: list[str] = Field(description="'pooled', then each block when there are several")
+    scale: AnalysisScaleRange | None
+
+
+class ExcludedParticipant(_Out):
+    participant_id: int
+    label: str
+    reasons: list[str]
+
+
+class AnalysisN(_Out):
+    enrolled: int
+    consented: int
+    declined: int
+    completed: int
+    in_progress: int
+    simulated: int
+    analysed: int
+    excluded: list[ExcludedParticipant]
+
+
+class Reliability(_Out):
+    cronbach_alpha: float | None
+    alpha_ci: list[float] | None
+    n_responses: int
+
+
+class ScaleAnalysis(Reliability):
+    items: list[str]
+    reverse_keyed: list[str]
+    per_block: dict[str, Reliability]
+
+
+class Descriptive(_Out):
+    measure: str = Field(description="a scale name, or block_rank")
+    block: str
+    algorithm: str
+    n: int
+    mean: float | None
+    sd: float | None
+    se: float | None
+    median: float | None
+    q1: float | None
+    q3: float | None
+    min: float | None
+    max: float | None
+
+
+class Omnibus(_Out):
+    measure: str
+    block: str
+    algorithms: list[str]
+    test: Literal["friedman"]
+    n: int
+    chi2: float | None
+    df: int
+    p: float | None
+    kendall_w: float | None
+
+
+class Comparison(_Out):
+    measure: str
+    block: str = Field(description="a block name or 'pooled'")
+    a: str
+    b: str
+    n: int
+    n_zero: int
+    W: float | None = Field(description="min(W+, W-)")
+    W_plus: float | None
+    p: float | None = Field(description="two-sided, uncorrected")
+    p_method: Literal["exact", "normal"] | None
+    p_adjusted: float | None
+    significant: bool | None
+    hedges_g: float | None
+    cohens_dz: float | None
+    mean_a: float | None
+    mean_b: float | None
+    sd_a: float | None
+    sd_b: float | None
+
+
+class BlockRankAnalysis(_Out):
+    coding: str
+    means: dict[str, float | None]
+    per_block_means: dict[str, dict[str, float | None]]
+    omnibus: list[Omnibus]
+    comparisons: list[Comparison]
+
+
+class CurvePoint(_Out):
+    iteration: int
+    mean: float
+    se: float | None
+    n: int
+
+
+class Curves(_Out):
+    reference: str
+    n_with_hidden_reward: int
+    by_algorithm: dict[str, dict[str, list[CurvePoint]]] = Field(
+        description="algorithm -> convergence | quality | alignment | quality_true -> points"
+    )
+
+
+class StudyAnalysis(_Out):
+    schema_version: str
+    generated_at: str
+    preflab_version: str
+    study: AnalysisStudy
+    settings: AnalysisSettings
+    design: AnalysisDesign
+    n: AnalysisN
+    scales: dict[str, ScaleAnalysis]
+    descriptives: list[Descriptive]
+    omnibus: list[Omnibus]
+    comparisons: list[Comparison]
+    block_rank: BlockRankAnalysis | None
+    curves: Curves | None
+    notes: list[str]
