@@ -226,10 +226,10 @@ def write_figures(analysis: dict[str, Any], scores: Scores, out: Path) -> dict[s
         if fig is None:
             continue
         png = out / f"{name}.png"
-        fig.savefig(png, dpi=150)
+        fig.savefig(png, dpi=150, bbox_inches="tight")
         # A fixed id salt and no date keep the SVG the same for the same data.
         with matplotlib.rc_context({"svg.hashsalt": "preflab"}):
-            fig.savefig(out / f"{name}.svg", metadata={"Date": None})
+            fig.savefig(out / f"{name}.svg", metadata={"Date": None}, bbox_inches="tight")
         plt.close(fig)
         written[name] = png
     return written
