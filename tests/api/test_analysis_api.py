@@ -106,3 +106,20 @@ def test_bad_requests_name_the_problem(running: Any, path: str, status: int, fra
     r = researcher.get(path.format(id=study["id"]))
     assert r.status_code == status, r.text
     assert fragment in r.text
+
+
+def test_a_study_without_participants_or_questionnaire(running: Any) -> None:
+    researcher, _, _ = running
+    empty = researcher.create_study(protocol_yaml(name="empty", questionnaire=False))
+    doc = researcher.get(f"/api/v1/studies/{empty['id']}/analysis").json()
+    jsonschema.validate(doc, SCHEMA)
+    assert doc["n"]["enrolled"] == 0 and doc["scales"] == {}
+    assert doc["comparisons"] == [] and doc["curves"] is None
+    assert any("no questionnaire" in note for note in doc["notes"])
+    r = researcher.get(f"/api/v1/studies/{empty['id']}/analysis.zip")
+    names = zipfile.ZipFile(io.BytesIO(r.content)).namelist()
+    # Only the participant flow has something to draw.
+    assert [n for n in names if "/figures/" in n] == [
+        f"study-{empty['id']}-analysis/figures/flow.png",
+        f"study-{empty['id']}-analysis/figures/flow.svg",
+    ]

@@ -87,7 +87,7 @@ def _paired_panel(
 
 def scales_figure(analysis: dict[str, Any], scores: Scores) -> Figure | None:
     scales = list(analysis["scales"])
-    if not scales:
+    if not scales or not analysis["n"]["analysed"]:
         return None
     units = analysis["design"]["units"]
     scale = analysis["design"]["scale"]
@@ -110,7 +110,7 @@ def scales_figure(analysis: dict[str, Any], scores: Scores) -> Figure | None:
 
 
 def rank_figure(analysis: dict[str, Any], scores: Scores) -> Figure | None:
-    if analysis["block_rank"] is None:
+    if analysis["block_rank"] is None or not analysis["n"]["analysed"]:
         return None
     units = analysis["design"]["units"]
     fig, axes = plt.subplots(1, len(units), figsize=(3.6 * len(units), 3.2), squeeze=False)

@@ -124,28 +124,29 @@ def document(analysis: dict[str, Any], figures: dict[str, Path]) -> list[Block]:
         if "scales" in figures:
             out.append(("figure", ("scales", "Scale scores by algorithm")))
 
-    out.append(("h2", "Means by algorithm"))
-    out.append(
-        (
-            "table",
-            Table(
-                ["measure", "block", "algorithm", "n", "mean", "SD", "SE", "median"],
-                [
+    if analysis["descriptives"]:
+        out.append(("h2", "Means by algorithm"))
+        out.append(
+            (
+                "table",
+                Table(
+                    ["measure", "block", "algorithm", "n", "mean", "SD", "SE", "median"],
                     [
-                        _measure(d["measure"]),
-                        _unit(d["block"]),
-                        label(d["algorithm"]),
-                        str(d["n"]),
-                        num(d["mean"]),
-                        num(d["sd"]),
-                        num(d["se"]),
-                        num(d["median"]),
-                    ]
-                    for d in analysis["descriptives"]
-                ],
-            ),
+                        [
+                            _measure(d["measure"]),
+                            _unit(d["block"]),
+                            label(d["algorithm"]),
+                            str(d["n"]),
+                            num(d["mean"]),
+                            num(d["sd"]),
+                            num(d["se"]),
+                            num(d["median"]),
+                        ]
+                        for d in analysis["descriptives"]
+                    ],
+                ),
+            )
         )
-    )
 
     omnibus = analysis["omnibus"] + (analysis["block_rank"] or {}).get("omnibus", [])
     comparisons = analysis["comparisons"] + (analysis["block_rank"] or {}).get("comparisons", [])
