@@ -25,7 +25,7 @@ from typing import Any
 import pytest
 from factories import (
     ADMIN_TOKEN,
-    postgres_available,
+    require_postgres,
     sqlite_url,
     temporary_postgres_database,
 )
@@ -72,8 +72,18 @@ def test_sqlite_online_backup_and_restore(tmp_path: Path, start_server: Any) -> 
     live_db = tmp_path / "live" / "preflab.db"
     server = start_server(sqlite_url(live_db))
     study = create_study(server.url, two_trial_protocol(min_iterations=2, max_iterations=4))
+    # People who pause (mean 250 ms per action) keep writing for several seconds,
+    # so the backup below starts while rankings still arrive even on a busy machine.
     run = PilotRun(
-        pilot_config(server.url, study["id"], participants=6, concurrency=6, finish="never", seed=2)
+        pilot_config(
+            server.url,
+            study["id"],
+            participants=6,
+            concurrency=6,
+            finish="never",
+            seed=2,
+            think_ms=250.0,
+        )
     )
     thread = threading.Thread(target=run.run, daemon=True)
     thread.start()
@@ -123,8 +133,7 @@ def _rows(db: Path, sql: str) -> set[tuple[Any, ...]]:
 def test_postgres_backup_with_pg_dump_and_restore(tmp_path: Path, start_server: Any) -> None:
     from preflab.pilot import run_pilot
 
-    if not postgres_available():
-        pytest.skip("PostgreSQL is not reachable on 127.0.0.1:5432")
+    require_postgres()
     if shutil.which("pg_dump") is None or shutil.which("pg_restore") is None:
         pytest.fail("pg_dump and pg_restore must be installed (Debian: postgresql-client)")
     with temporary_postgres_database("preflab_src") as source:
