@@ -59,6 +59,22 @@ class CompletionStatus(StrEnum):
     declined = "declined"
 
 
+class Correction(StrEnum):
+    """How `preflab analyze` corrects a family of pairwise tests for multiple comparisons."""
+
+    holm = "holm"
+    bonferroni = "bonferroni"
+    fdr_bh = "fdr_bh"  # Benjamini-Hochberg
+    none = "none"
+
+
+class ZeroMethod(StrEnum):
+    """Zero differences in the Wilcoxon signed-rank test: dropped, or ranked then dropped."""
+
+    wilcox = "wilcox"
+    pratt = "pratt"
+
+
 def values(enum: type[StrEnum]) -> tuple[str, ...]:
     """The string values of ``enum``, in declaration order."""
     return tuple(member.value for member in enum)

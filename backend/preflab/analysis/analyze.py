@@ -41,6 +41,7 @@ import numpy as np
 from preflab import __version__
 from preflab.analysis import stats
 from preflab.analysis.data import StudyExport
+from preflab.enums import Correction, ZeroMethod
 from preflab.protocols import Protocol
 
 SCHEMA_VERSION = "1.0"
@@ -57,9 +58,9 @@ class Options:
     include_incomplete: bool | None = None
     exclude_flags: tuple[str, ...] | None = None
     exclude_participants: dict[int, str] = field(default_factory=dict)  # id -> reason
-    correction: stats.Correction | None = None
+    correction: Correction | None = None
     alpha: float | None = None
-    zero_method: stats.ZeroMethod | None = None
+    zero_method: ZeroMethod | None = None
     confidence: float = 0.95
 
 
@@ -70,9 +71,9 @@ class Settings:
     include_simulated: bool
     include_incomplete: bool
     exclude_flags: tuple[str, ...]
-    correction: stats.Correction
+    correction: Correction
     alpha: float
-    zero_method: stats.ZeroMethod
+    zero_method: ZeroMethod
     confidence: float
 
     @classmethod

@@ -7,7 +7,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-CORRECTIONS = ("holm", "bonferroni", "fdr_bh", "none")
+from preflab.enums import Correction, ZeroMethod, values
+
+CORRECTIONS = values(Correction)
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -56,7 +58,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     a.add_argument("--alpha", type=float, default=None, help="significance level [protocol: 0.05]")
     a.add_argument(
         "--zero-method",
-        choices=("wilcox", "pratt"),
+        choices=values(ZeroMethod),
         default=None,
         help="zero differences in the signed-rank test [protocol: wilcox]",
     )

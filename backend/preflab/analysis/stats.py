@@ -51,8 +51,7 @@ from typing import Literal
 import numpy as np
 from scipy import stats as sps
 
-ZeroMethod = Literal["wilcox", "pratt"]
-Correction = Literal["holm", "bonferroni", "fdr_bh", "none"]
+from preflab.enums import Correction, ZeroMethod, values
 
 # Above this many non-zero differences the Wilcoxon p-value uses the normal
 # approximation (scipy's switch-over for its own exact test).
@@ -178,11 +177,11 @@ def signed_rank_null(ranks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def wilcoxon_signed_rank(
-    a: np.ndarray, b: np.ndarray, *, zero_method: ZeroMethod = "wilcox"
+    a: np.ndarray, b: np.ndarray, *, zero_method: ZeroMethod = ZeroMethod.wilcox
 ) -> SignedRank:
     """Two-sided Wilcoxon signed-rank test of paired samples (see the module docstring)."""
     a, b = _pairs(a, b)
-    if zero_method not in ("wilcox", "pratt"):
+    if zero_method not in values(ZeroMethod):
         raise ValueError(f"zero_method must be 'wilcox' or 'pratt', got {zero_method!r}")
     d = a - b
     n, n_zero = int(d.size), int(np.count_nonzero(d == 0))
@@ -251,7 +250,7 @@ def adjust(p_values: Sequence[float | None], method: Correction) -> list[float |
     holm: step-down, ``p_(i) * (m - i + 1)`` made monotone (Holm 1979);
     bonferroni: ``p * m``; fdr_bh: Benjamini-Hochberg (scipy). Capped at 1.
     """
-    if method not in ("holm", "bonferroni", "fdr_bh", "none"):
+    if method not in values(Correction):
         raise ValueError(f"correction must be holm, bonferroni, fdr_bh or none, got {method!r}")
     present = [i for i, p in enumerate(p_values) if p is not None]
     out: list[float | None] = [None] * len(p_values)

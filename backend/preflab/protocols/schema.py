@@ -23,6 +23,7 @@ from pydantic import (
 
 from preflab.algorithms.options import Option
 from preflab.algorithms.registry import GENERATORS, algorithm_names, protocol_options
+from preflab.enums import Correction, ZeroMethod
 
 
 def _registered_algorithm(name: str) -> str:
@@ -277,9 +278,6 @@ class Completion(_Model):
         return value
 
 
-Correction = Literal["holm", "bonferroni", "fdr_bh", "none"]
-
-
 class Exclusions(_Model):
     """Who `preflab analyze` leaves out by default (the command line can override each)."""
 
@@ -296,10 +294,10 @@ class Analysis(_Model):
 
     alpha: float = Field(default=0.05, gt=0, lt=1, description="significance level")
     correction: Correction = Field(
-        default="holm", description="correction over each family of pairwise tests"
+        default=Correction.holm, description="correction over each family of pairwise tests"
     )
-    zero_method: Literal["wilcox", "pratt"] = Field(
-        default="wilcox",
+    zero_method: ZeroMethod = Field(
+        default=ZeroMethod.wilcox,
         description="zero differences in the Wilcoxon test: dropped, or ranked (Pratt)",
     )
     exclude: Exclusions = Exclusions()

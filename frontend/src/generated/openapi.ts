@@ -401,6 +401,47 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/v1/studies/{study_id}/analysis": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * Study Analysis
+         * @description The paper's RQ3 analysis of the study's data so far (what `preflab analyze` writes to
+         *     analysis.json): reliability, Friedman and pairwise Wilcoxon tests with Hedges' g.
+         */
+        get: operations["study_analysis_api_v1_studies__study_id__analysis_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/analysis.zip": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * Study Analysis Zip
+         * @description The analysis report as one zip: analysis.json, report.md, report.html, figures.
+         */
+        get: operations["study_analysis_zip_api_v1_studies__study_id__analysis_zip_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/v1/domains": {
         parameters: {
             query?: never;
@@ -504,6 +545,82 @@ export interface components {
             likert: components["schemas"]["ConstructScore"][];
             block_rank: components["schemas"]["MeanSE"];
         };
+        /** AnalysisBlock */
+        AnalysisBlock: {
+            /** Name */
+            name: string;
+            /** Algorithms */
+            algorithms: string[];
+        };
+        /** AnalysisDesign */
+        AnalysisDesign: {
+            /** Algorithms */
+            algorithms: string[];
+            /** Blocks */
+            blocks: components["schemas"]["AnalysisBlock"][];
+            /**
+             * Units
+             * @description 'pooled', then each block when there are several
+             */
+            units: string[];
+            scale: components["schemas"]["AnalysisScaleRange"] | null;
+        };
+        /** AnalysisN */
+        AnalysisN: {
+            /** Enrolled */
+            enrolled: number;
+            /** Consented */
+            consented: number;
+            /** Declined */
+            declined: number;
+            /** Completed */
+            completed: number;
+            /** In Progress */
+            in_progress: number;
+            /** Simulated */
+            simulated: number;
+            /** Analysed */
+            analysed: number;
+            /** Excluded */
+            excluded: components["schemas"]["ExcludedParticipant"][];
+        };
+        /** AnalysisScaleRange */
+        AnalysisScaleRange: {
+            /** Min */
+            min: number;
+            /** Max */
+            max: number;
+        };
+        /** AnalysisSettings */
+        AnalysisSettings: {
+            /** Include Simulated */
+            include_simulated: boolean;
+            /** Include Incomplete */
+            include_incomplete: boolean;
+            /** Exclude Flags */
+            exclude_flags: string[];
+            correction: components["schemas"]["Correction"];
+            /** Alpha */
+            alpha: number;
+            zero_method: components["schemas"]["ZeroMethod"];
+            /** Confidence */
+            confidence: number;
+            /** Wilcoxon Exact Max N */
+            wilcoxon_exact_max_n: number;
+        };
+        /** AnalysisStudy */
+        AnalysisStudy: {
+            /** Id */
+            id: number | null;
+            /** Name */
+            name: string | null;
+            /** Protocol Name */
+            protocol_name: string;
+            /** Seed */
+            seed: number | null;
+            /** Exported At */
+            exported_at: string | null;
+        };
         /** BlockInfo */
         BlockInfo: {
             /**
@@ -524,6 +641,25 @@ export interface components {
              * @description trials in this block
              */
             n_trials: number;
+        };
+        /** BlockRankAnalysis */
+        BlockRankAnalysis: {
+            /** Coding */
+            coding: string;
+            /** Means */
+            means: {
+                [key: string]: number | null;
+            };
+            /** Per Block Means */
+            per_block_means: {
+                [key: string]: {
+                    [key: string]: number | null;
+                };
+            };
+            /** Omnibus */
+            omnibus: components["schemas"]["Omnibus"][];
+            /** Comparisons */
+            comparisons: components["schemas"]["Comparison"][];
         };
         /** BlockRankingIn */
         BlockRankingIn: {
@@ -624,6 +760,54 @@ export interface components {
              */
             created_at: string;
         };
+        /** Comparison */
+        Comparison: {
+            /** Measure */
+            measure: string;
+            /**
+             * Block
+             * @description a block name or 'pooled'
+             */
+            block: string;
+            /** A */
+            a: string;
+            /** B */
+            b: string;
+            /** N */
+            n: number;
+            /** N Zero */
+            n_zero: number;
+            /**
+             * W
+             * @description min(W+, W-)
+             */
+            W: number | null;
+            /** W Plus */
+            W_plus: number | null;
+            /**
+             * P
+             * @description two-sided, uncorrected
+             */
+            p: number | null;
+            /** P Method */
+            p_method: ("exact" | "normal") | null;
+            /** P Adjusted */
+            p_adjusted: number | null;
+            /** Significant */
+            significant: boolean | null;
+            /** Hedges G */
+            hedges_g: number | null;
+            /** Cohens Dz */
+            cohens_dz: number | null;
+            /** Mean A */
+            mean_a: number | null;
+            /** Mean B */
+            mean_b: number | null;
+            /** Sd A */
+            sd_a: number | null;
+            /** Sd B */
+            sd_b: number | null;
+        };
         /** Completion */
         Completion: {
             status: components["schemas"]["CompletionStatus"];
@@ -696,6 +880,69 @@ export interface components {
             /** Construct */
             construct: string;
         };
+        /**
+         * Correction
+         * @description How `preflab analyze` corrects a family of pairwise tests for multiple comparisons.
+         * @enum {string}
+         */
+        Correction: "holm" | "bonferroni" | "fdr_bh" | "none";
+        /** CurvePoint */
+        CurvePoint: {
+            /** Iteration */
+            iteration: number;
+            /** Mean */
+            mean: number;
+            /** Se */
+            se: number | null;
+            /** N */
+            n: number;
+        };
+        /** Curves */
+        Curves: {
+            /** Reference */
+            reference: string;
+            /** N With Hidden Reward */
+            n_with_hidden_reward: number;
+            /**
+             * By Algorithm
+             * @description algorithm -> convergence | quality | alignment | quality_true -> points
+             */
+            by_algorithm: {
+                [key: string]: {
+                    [key: string]: components["schemas"]["CurvePoint"][];
+                };
+            };
+        };
+        /** Descriptive */
+        Descriptive: {
+            /**
+             * Measure
+             * @description a scale name, or block_rank
+             */
+            measure: string;
+            /** Block */
+            block: string;
+            /** Algorithm */
+            algorithm: string;
+            /** N */
+            n: number;
+            /** Mean */
+            mean: number | null;
+            /** Sd */
+            sd: number | null;
+            /** Se */
+            se: number | null;
+            /** Median */
+            median: number | null;
+            /** Q1 */
+            q1: number | null;
+            /** Q3 */
+            q3: number | null;
+            /** Min */
+            min: number | null;
+            /** Max */
+            max: number | null;
+        };
         /** DomainDetail */
         DomainDetail: {
             /** Name */
@@ -753,6 +1000,15 @@ export interface components {
             detail: string;
             /** Code */
             code: string;
+        };
+        /** ExcludedParticipant */
+        ExcludedParticipant: {
+            /** Participant Id */
+            participant_id: number;
+            /** Label */
+            label: string;
+            /** Reasons */
+            reasons: string[];
         };
         /** FavoriteIn */
         FavoriteIn: {
@@ -813,6 +1069,30 @@ export interface components {
              * @description participants contributing
              */
             n: number;
+        };
+        /** Omnibus */
+        Omnibus: {
+            /** Measure */
+            measure: string;
+            /** Block */
+            block: string;
+            /** Algorithms */
+            algorithms: string[];
+            /**
+             * Test
+             * @constant
+             */
+            test: "friedman";
+            /** N */
+            n: number;
+            /** Chi2 */
+            chi2: number | null;
+            /** Df */
+            df: number;
+            /** P */
+            p: number | null;
+            /** Kendall W */
+            kendall_w: number | null;
         };
         /** PageText */
         PageText: {
@@ -1052,6 +1332,15 @@ export interface components {
              */
             elapsed_ms?: number | null;
         };
+        /** Reliability */
+        Reliability: {
+            /** Cronbach Alpha */
+            cronbach_alpha: number | null;
+            /** Alpha Ci */
+            alpha_ci: number[] | null;
+            /** N Responses */
+            n_responses: number;
+        };
         /** Scale */
         Scale: {
             /** Min */
@@ -1063,6 +1352,23 @@ export interface components {
              * @description anchor labels for some scale values
              */
             labels: components["schemas"]["ScaleLabel"][];
+        };
+        /** ScaleAnalysis */
+        ScaleAnalysis: {
+            /** Cronbach Alpha */
+            cronbach_alpha: number | null;
+            /** Alpha Ci */
+            alpha_ci: number[] | null;
+            /** N Responses */
+            n_responses: number;
+            /** Items */
+            items: string[];
+            /** Reverse Keyed */
+            reverse_keyed: string[];
+            /** Per Block */
+            per_block: {
+                [key: string]: components["schemas"]["Reliability"];
+            };
         };
         /** ScaleLabel */
         ScaleLabel: {
@@ -1096,6 +1402,33 @@ export interface components {
          * @enum {string}
          */
         Step: "consent" | "instructions" | "ranking" | "questionnaire" | "block_ranking" | "done";
+        /** StudyAnalysis */
+        StudyAnalysis: {
+            /** Schema Version */
+            schema_version: string;
+            /** Generated At */
+            generated_at: string;
+            /** Preflab Version */
+            preflab_version: string;
+            study: components["schemas"]["AnalysisStudy"];
+            settings: components["schemas"]["AnalysisSettings"];
+            design: components["schemas"]["AnalysisDesign"];
+            n: components["schemas"]["AnalysisN"];
+            /** Scales */
+            scales: {
+                [key: string]: components["schemas"]["ScaleAnalysis"];
+            };
+            /** Descriptives */
+            descriptives: components["schemas"]["Descriptive"][];
+            /** Omnibus */
+            omnibus: components["schemas"]["Omnibus"][];
+            /** Comparisons */
+            comparisons: components["schemas"]["Comparison"][];
+            block_rank: components["schemas"]["BlockRankAnalysis"] | null;
+            curves: components["schemas"]["Curves"] | null;
+            /** Notes */
+            notes: string[];
+        };
         /** StudyCreate */
         StudyCreate: {
             /**
@@ -1305,6 +1638,12 @@ export interface components {
              */
             can_view_predicted_best: boolean;
         };
+        /**
+         * ZeroMethod
+         * @description Zero differences in the Wilcoxon signed-rank test: dropped, or ranked then dropped.
+         * @enum {string}
+         */
+        ZeroMethod: "wilcox" | "pratt";
     };
     responses: never;
     parameters: never;
@@ -1313,7 +1652,14 @@ export interface components {
     pathItems: never;
 }
 export type AlgorithmSummary = components['schemas']['AlgorithmSummary'];
+export type AnalysisBlock = components['schemas']['AnalysisBlock'];
+export type AnalysisDesign = components['schemas']['AnalysisDesign'];
+export type AnalysisN = components['schemas']['AnalysisN'];
+export type AnalysisScaleRange = components['schemas']['AnalysisScaleRange'];
+export type AnalysisSettings = components['schemas']['AnalysisSettings'];
+export type AnalysisStudy = components['schemas']['AnalysisStudy'];
 export type BlockInfo = components['schemas']['BlockInfo'];
+export type BlockRankAnalysis = components['schemas']['BlockRankAnalysis'];
 export type BlockRankingIn = components['schemas']['BlockRankingIn'];
 export type BlockRankingOut = components['schemas']['BlockRankingOut'];
 export type BlockRankingTrial = components['schemas']['BlockRankingTrial'];
@@ -1322,6 +1668,7 @@ export type CandidateOut = components['schemas']['CandidateOut'];
 export type ClientEventIn = components['schemas']['ClientEventIn'];
 export type ClientEventKind = components['schemas']['ClientEventKind'];
 export type ClientEventOut = components['schemas']['ClientEventOut'];
+export type Comparison = components['schemas']['Comparison'];
 export type Completion = components['schemas']['Completion'];
 export type CompletionStatus = components['schemas']['CompletionStatus'];
 export type ConditionFill = components['schemas']['ConditionFill'];
@@ -1329,14 +1676,20 @@ export type ConflictBody = components['schemas']['ConflictBody'];
 export type ConsentIn = components['schemas']['ConsentIn'];
 export type ConsentPage = components['schemas']['ConsentPage'];
 export type ConstructScore = components['schemas']['ConstructScore'];
+export type Correction = components['schemas']['Correction'];
+export type CurvePoint = components['schemas']['CurvePoint'];
+export type Curves = components['schemas']['Curves'];
+export type Descriptive = components['schemas']['Descriptive'];
 export type DomainDetail = components['schemas']['DomainDetail'];
 export type DomainPublic = components['schemas']['DomainPublic'];
 export type ErrorBody = components['schemas']['ErrorBody'];
+export type ExcludedParticipant = components['schemas']['ExcludedParticipant'];
 export type FavoriteIn = components['schemas']['FavoriteIn'];
 export type FavoriteOut = components['schemas']['FavoriteOut'];
 export type Health = components['schemas']['Health'];
 export type IterationReward = components['schemas']['IterationReward'];
 export type MeanSE = components['schemas']['MeanSE'];
+export type Omnibus = components['schemas']['Omnibus'];
 export type PageText = components['schemas']['PageText'];
 export type ParticipantProgress = components['schemas']['ParticipantProgress'];
 export type ParticipantPublic = components['schemas']['ParticipantPublic'];
@@ -1352,10 +1705,13 @@ export type QuestionnaireIn = components['schemas']['QuestionnaireIn'];
 export type QuestionnaireItem = components['schemas']['QuestionnaireItem'];
 export type QuestionnaireOut = components['schemas']['QuestionnaireOut'];
 export type RankingIn = components['schemas']['RankingIn'];
+export type Reliability = components['schemas']['Reliability'];
 export type Scale = components['schemas']['Scale'];
+export type ScaleAnalysis = components['schemas']['ScaleAnalysis'];
 export type ScaleLabel = components['schemas']['ScaleLabel'];
 export type SessionDocument = components['schemas']['SessionDocument'];
 export type Step = components['schemas']['Step'];
+export type StudyAnalysis = components['schemas']['StudyAnalysis'];
 export type StudyCreate = components['schemas']['StudyCreate'];
 export type StudyDetail = components['schemas']['StudyDetail'];
 export type StudyInfo = components['schemas']['StudyInfo'];
@@ -1364,6 +1720,7 @@ export type StudySummary = components['schemas']['StudySummary'];
 export type Timeline = components['schemas']['Timeline'];
 export type TimelineEvent = components['schemas']['TimelineEvent'];
 export type TrialInfo = components['schemas']['TrialInfo'];
+export type ZeroMethod = components['schemas']['ZeroMethod'];
 export type $defs = Record<string, never>;
 export interface operations {
     get_session_api_v1_session_get: {
@@ -2858,6 +3215,162 @@ export interface operations {
             };
         };
     };
+    study_analysis_api_v1_studies__study_id__analysis_get: {
+        parameters: {
+            query?: {
+                /** @description analyse simulated participants too (default: the protocol's rule) */
+                include_simulated?: boolean | null;
+                /** @description analyse unfinished participants with their data so far */
+                include_incomplete?: boolean | null;
+                /** @description correction over each family of pairwise tests (default: protocol) */
+                correction?: components["schemas"]["Correction"] | null;
+            };
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["StudyAnalysis"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    study_analysis_zip_api_v1_studies__study_id__analysis_zip_get: {
+        parameters: {
+            query?: {
+                /** @description analyse simulated participants too (default: the protocol's rule) */
+                include_simulated?: boolean | null;
+                /** @description analyse unfinished participants with their data so far */
+                include_incomplete?: boolean | null;
+                /** @description correction over each family of pairwise tests (default: protocol) */
+                correction?: components["schemas"]["Correction"] | null;
+            };
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/zip": unknown;
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
     list_domains_api_v1_domains_get: {
         parameters: {
             query?: never;
@@ -3134,6 +3647,9 @@ type ReadonlyArray<T> = [
 export const pathsApiV1StudiesStudy_idSummaryGetParametersQueryParticipantsValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/summary"]["get"]["parameters"]["query"]["participants"]> = ["all", "real", "simulated"];
 export const pathsApiV1StudiesStudy_idExportTableCsvGetParametersPathTableValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/export/{table}.csv"]["get"]["parameters"]["path"]["table"]> = ["participants", "trials", "queries", "rankings", "plays", "favorites", "predicted_best", "client_events", "questionnaire", "block_rankings"];
 export const clientEventKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ClientEventKind"]> = ["clip_error"];
+export const comparisonP_methodAnyOf0Values: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Comparison"]["p_method"]> = ["exact", "normal"];
 export const completionStatusValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["CompletionStatus"]> = ["completed", "declined"];
+export const correctionValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Correction"]> = ["holm", "bonferroni", "fdr_bh", "none"];
 export const playKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["PlayKind"]> = ["candidate", "favorite", "predicted_best"];
 export const stepValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Step"]> = ["consent", "instructions", "ranking", "questionnaire", "block_ranking", "done"];
+export const zeroMethodValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ZeroMethod"]> = ["wilcox", "pratt"];

@@ -25,6 +25,7 @@ from preflab.api.schemas.researcher import (
     StudySummary,
     Timeline,
 )
+from preflab.enums import Correction
 from preflab.services import analysis, export, studies, summary
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
@@ -155,7 +156,7 @@ def _analysis_options(
         Query(description="analyse unfinished participants with their data so far"),
     ] = None,
     correction: Annotated[
-        Literal["holm", "bonferroni", "fdr_bh", "none"] | None,
+        Correction | None,
         Query(description="correction over each family of pairwise tests (default: protocol)"),
     ] = None,
 ) -> Options:

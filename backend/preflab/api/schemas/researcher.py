@@ -16,6 +16,7 @@ from pydantic import (
 )
 
 from preflab.api.schemas.common import Label, Name
+from preflab.enums import Correction, ZeroMethod
 from preflab.services.export import TABLE_NAMES
 
 # A table of the study export, listed in the OpenAPI document as an enum of the
@@ -227,9 +228,9 @@ class AnalysisSettings(_Out):
     include_simulated: bool
     include_incomplete: bool
     exclude_flags: list[str]
-    correction: Literal["holm", "bonferroni", "fdr_bh", "none"]
+    correction: Correction
     alpha: float
-    zero_method: Literal["wilcox", "pratt"]
+    zero_method: ZeroMethod
     confidence: float
     wilcoxon_exact_max_n: int
 
