@@ -23,6 +23,7 @@ import {
   type StudyCreate,
   type StudyDetail,
   type StudyPublic,
+  type StudyAnalysis,
   type StudySummary,
   type Timeline,
 } from "./generated/openapi";
@@ -86,6 +87,20 @@ function fill(template: string, params: Record<string, string | number>): string
   return template.replace(/\{(\w+)\}/g, (_, name: string) =>
     encodeURIComponent(String(params[name])),
   );
+}
+
+/** Choices of the live analysis; each one left out follows the study's protocol. */
+export type AnalysisOptions = NonNullable<
+  paths["/api/v1/studies/{study_id}/analysis"]["get"]["parameters"]["query"]
+>;
+
+function analysisQuery(options: AnalysisOptions): string {
+  const query = new URLSearchParams();
+  for (const [key, value] of Object.entries(options)) {
+    if (value !== undefined && value !== null) query.set(key, String(value));
+  }
+  const text = query.toString();
+  return text ? `?${text}` : "";
 }
 
 // ---------------------------------------------------------------------- errors
@@ -355,6 +370,25 @@ export class ResearcherApi {
           study_id: studyId,
           table,
         });
+  }
+
+  /** The study's analysis so far (what `preflab analyze` writes to analysis.json). */
+  analysis(studyId: string, options: AnalysisOptions = {}): Promise<StudyAnalysis> {
+    const path = fill("/api/v1/studies/{study_id}/analysis" satisfies PathWith<"get">, {
+      study_id: studyId,
+    });
+    return json(this.fetchFn, path + analysisQuery(options), { headers: this.headers });
+  }
+
+  /** The analysis report (analysis.json, report.md, report.html, figures) as a zip. */
+  async downloadAnalysis(studyId: string, options: AnalysisOptions = {}): Promise<Blob> {
+    const path = fill("/api/v1/studies/{study_id}/analysis.zip" satisfies PathWith<"get">, {
+      study_id: studyId,
+    });
+    const response = await request(this.fetchFn, path + analysisQuery(options), {
+      headers: { ...this.headers, Accept: "*/*" },
+    });
+    return response.blob();
   }
 
   /** Fetch an export with the bearer token (a plain link cannot carry it). */

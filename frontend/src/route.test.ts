@@ -9,7 +9,12 @@ describe("routes", () => {
   });
 
   it("maps admin sub-paths to views and back", () => {
-    for (const path of ["/admin", "/admin/studies/4", "/admin/studies/4/participants/9"]) {
+    for (const path of [
+      "/admin",
+      "/admin/studies/4",
+      "/admin/studies/4/analysis",
+      "/admin/studies/4/participants/9",
+    ]) {
       const route = routeOf(path);
       expect(route.app).toBe("admin");
       if (route.app === "admin") expect(adminPath(route.view)).toBe(path);

@@ -6,6 +6,7 @@ export type Route =
 export type AdminView =
   | { name: "studies" }
   | { name: "study"; study_id: string }
+  | { name: "analysis"; study_id: string }
   | { name: "participant"; study_id: string; participant_id: string };
 
 export function routeOf(pathname: string): Route {
@@ -19,6 +20,9 @@ export function routeOf(pathname: string): Route {
 
 function adminViewOf(parts: string[]): AdminView {
   if (parts[0] === "studies" && parts[1]) {
+    if (parts[2] === "analysis" && parts.length === 3) {
+      return { name: "analysis", study_id: parts[1] };
+    }
     if (parts[2] === "participants" && parts[3]) {
       return { name: "participant", study_id: parts[1], participant_id: parts[3] };
     }
@@ -33,6 +37,8 @@ export function adminPath(view: AdminView): string {
       return "/admin";
     case "study":
       return `/admin/studies/${encodeURIComponent(view.study_id)}`;
+    case "analysis":
+      return `/admin/studies/${encodeURIComponent(view.study_id)}/analysis`;
     case "participant":
       return `/admin/studies/${encodeURIComponent(view.study_id)}/participants/${encodeURIComponent(view.participant_id)}`;
   }

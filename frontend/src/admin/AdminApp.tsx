@@ -1,10 +1,11 @@
 /**
  * The researcher dashboard at /admin: token login, studies, one study's
- * participants, live plots and exports, and a participant's timeline.
+ * participants, live plots and exports, its live analysis, and a participant's timeline.
  */
 import { useCallback, useEffect, useMemo, useState } from "react";
 import { ApiError, ResearcherApi } from "../api";
 import { type AdminView, adminPath, routeOf } from "../route";
+import { AnalysisScreen } from "./AnalysisScreen";
 import type { AdminContext } from "./context";
 import { ParticipantTimeline } from "./ParticipantTimeline";
 import { StudiesScreen } from "./StudiesScreen";
@@ -87,6 +88,7 @@ export function AdminApp() {
       </header>
       {view.name === "studies" && <StudiesScreen ctx={ctx} />}
       {view.name === "study" && <StudyScreen ctx={ctx} studyId={view.study_id} />}
+      {view.name === "analysis" && <AnalysisScreen ctx={ctx} studyId={view.study_id} />}
       {view.name === "participant" && (
         <ParticipantTimeline
           ctx={ctx}

@@ -1,6 +1,7 @@
 /**
  * One study: participants (links, condition order, live progress), adding
- * participants, the live plots, exports and the domain inspectors.
+ * participants, the live plots, exports and the domain inspectors. Its
+ * analysis is the other tab (AnalysisScreen).
  */
 import { useCallback, useEffect, useState } from "react";
 import {
@@ -15,7 +16,9 @@ import { BarChart, type BarGroup, LineChart, hasMean } from "../components/chart
 import { useAnnounce } from "../components/LiveRegion";
 import { type AdminContext, type ApiCall, type RequestError, useApi, usePolling } from "./context";
 import { absoluteUrl, formatAgo, formatConditionOrder, formatProgress, formatTime } from "./format";
+import { saveBlob } from "./download";
 import { QrCode } from "./QrCode";
+import { StudyTabs } from "./StudyTabs";
 
 export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: string }) {
   const loadStudy = useCallback<ApiCall<StudyDetail>>((api) => api.study(studyId), [studyId]);
@@ -62,6 +65,7 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
         › {s.name}
       </nav>
       <h1>{s.name}</h1>
+      <StudyTabs ctx={ctx} studyId={studyId} current="study" />
       <p className="meta">
         Protocol <code>{s.protocol_name}</code> · created {formatTime(s.created_at)}
         {study.updatedAt && <> · updated {study.updatedAt.toLocaleTimeString()}</>}
@@ -442,16 +446,9 @@ function ExportSection({ ctx, studyId }: { ctx: AdminContext; studyId: string })
     const blob = await run((api) => api.download(studyId, table));
     setBusy(null);
     if (!blob) return;
-    const url = URL.createObjectURL(blob);
-    const a = document.createElement("a");
-    a.href = url;
-    a.download = table === "zip" ? `study-${studyId}.zip` : `study-${studyId}-${table}.csv`;
-    document.body.append(a);
-    a.click();
-    a.remove();
-    // Give the browser time to start the download before the blob goes away.
-    window.setTimeout(() => URL.revokeObjectURL(url), 60_000);
-    announce(`Downloading ${a.download}.`);
+    const name = table === "zip" ? `study-${studyId}.zip` : `study-${studyId}-${table}.csv`;
+    saveBlob(blob, name);
+    announce(`Downloading ${name}.`);
   };
 
   return (
