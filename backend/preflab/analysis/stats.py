@@ -78,7 +78,7 @@ def cronbach_alpha(responses: np.ndarray, *, confidence: float = 0.95) -> Alpha:
 
     >>> x = np.array([[1, 2, 2], [2, 3, 3], [3, 3, 4], [4, 5, 4]])
     >>> round(cronbach_alpha(x).alpha, 4)
-    0.9524
+    0.9485
     """
     data = np.asarray(responses, dtype=np.float64)
     if data.ndim != 2:
