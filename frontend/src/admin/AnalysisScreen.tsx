@@ -16,6 +16,7 @@ import {
   formatP,
   measureName,
 } from "./analysisFormat";
+import { Breadcrumbs } from "./Breadcrumbs";
 import { type AdminContext, type ApiCall, useApi, usePolling } from "./context";
 import { saveBlob } from "./download";
 import { StudyTabs } from "./StudyTabs";
@@ -34,18 +35,14 @@ export function AnalysisScreen({ ctx, studyId }: { ctx: AdminContext; studyId: s
 
   return (
     <main className="page wide" data-step="admin-analysis" data-study-id={studyId}>
-      <nav aria-label="Breadcrumb" className="crumbs">
-        <a
-          href="/admin"
-          onClick={(e) => {
-            e.preventDefault();
-            ctx.navigate({ name: "studies" });
-          }}
-        >
-          Studies
-        </a>{" "}
-        › {a?.study.name ?? `Study ${studyId}`} › Analysis
-      </nav>
+      <Breadcrumbs
+        ctx={ctx}
+        trail={[
+          [{ name: "studies" }, "Studies"],
+          [{ name: "study", study_id: studyId }, a?.study.name ?? `Study ${studyId}`],
+        ]}
+        here="Analysis"
+      />
       <h1>{a?.study.name ?? `Study ${studyId}`}: analysis</h1>
       <StudyTabs ctx={ctx} studyId={studyId} current="analysis" />
       {analysis.error && (

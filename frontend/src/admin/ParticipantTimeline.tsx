@@ -1,6 +1,7 @@
 /** One participant's time-ordered events: rankings, plays, favorites, predicted-best views. */
 import { useCallback, useMemo, useState } from "react";
 import type { Timeline, TimelineEvent } from "../api";
+import { Breadcrumbs } from "./Breadcrumbs";
 import { type AdminContext, type ApiCall, usePolling } from "./context";
 import { formatTime } from "./format";
 
@@ -77,28 +78,14 @@ export function ParticipantTimeline({
 
   return (
     <main className="page wide" data-step="admin-timeline">
-      <nav aria-label="Breadcrumb" className="crumbs">
-        <a
-          href="/admin"
-          onClick={(e) => {
-            e.preventDefault();
-            ctx.navigate({ name: "studies" });
-          }}
-        >
-          Studies
-        </a>{" "}
-        ›{" "}
-        <a
-          href={`/admin/studies/${studyId}`}
-          onClick={(e) => {
-            e.preventDefault();
-            ctx.navigate({ name: "study", study_id: studyId });
-          }}
-        >
-          Study {studyId}
-        </a>{" "}
-        › Participant {data?.label ?? participantId}
-      </nav>
+      <Breadcrumbs
+        ctx={ctx}
+        trail={[
+          [{ name: "studies" }, "Studies"],
+          [{ name: "study", study_id: studyId }, `Study ${studyId}`],
+        ]}
+        here={`Participant ${data?.label ?? participantId}`}
+      />
       <h1>Timeline of participant {data?.label ?? participantId}</h1>
       {error && (
         <p className="error" role="alert">

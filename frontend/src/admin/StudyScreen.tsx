@@ -16,6 +16,7 @@ import { BarChart, type BarGroup, LineChart, hasMean } from "../components/chart
 import { useAnnounce } from "../components/LiveRegion";
 import { type AdminContext, type ApiCall, type RequestError, useApi, usePolling } from "./context";
 import { absoluteUrl, formatAgo, formatConditionOrder, formatProgress, formatTime } from "./format";
+import { Breadcrumbs } from "./Breadcrumbs";
 import { saveBlob } from "./download";
 import { QrCode } from "./QrCode";
 import { StudyTabs } from "./StudyTabs";
@@ -52,18 +53,7 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
   const studyDomains = Object.keys(s.domains);
   return (
     <main className="page wide" data-step="admin-study" data-study-id={s.id}>
-      <nav aria-label="Breadcrumb" className="crumbs">
-        <a
-          href="/admin"
-          onClick={(e) => {
-            e.preventDefault();
-            ctx.navigate({ name: "studies" });
-          }}
-        >
-          Studies
-        </a>{" "}
-        › {s.name}
-      </nav>
+      <Breadcrumbs ctx={ctx} trail={[[{ name: "studies" }, "Studies"]]} here={s.name} />
       <h1>{s.name}</h1>
       <StudyTabs ctx={ctx} studyId={studyId} current="study" />
       <p className="meta">
