@@ -23,6 +23,7 @@ from pydantic import (
 
 from preflab.algorithms.options import Option
 from preflab.algorithms.registry import GENERATORS, algorithm_names, protocol_options
+from preflab.enums import Correction, ZeroMethod
 from preflab.protocols.online import (
     Assignment,
     Comprehension,
@@ -259,6 +260,12 @@ class Item(_Model):
             value = {"construct": ATTENTION_CONSTRUCT, **value}
         return value
 
+    reverse: bool = Field(
+        default=False,
+        description="reverse-keyed: agreeing means less of the construct; the analysis "
+        "scores it as scale min + max - answer",
+    )
+
 
 class Questionnaire(_Model):
     title: Text = "About this trial"
@@ -308,6 +315,31 @@ class Completion(_Model):
         return value
 
 
+class Exclusions(_Model):
+    """Who `preflab analyze` leaves out by default (the command line can override each)."""
+
+    simulated: bool = Field(default=True, description="participants made by `preflab pilot`")
+    incomplete: bool = Field(default=True, description="participants who did not reach the end")
+    flags: list[Slug] = Field(
+        default_factory=list,
+        description="data-quality flags that exclude a participant, when the export has them",
+    )
+
+
+class Analysis(_Model):
+    """How `preflab analyze` tests the study (defaults: the paper's tests, Holm-corrected)."""
+
+    alpha: float = Field(default=0.05, gt=0, lt=1, description="significance level")
+    correction: Correction = Field(
+        default=Correction.holm, description="correction over each family of pairwise tests"
+    )
+    zero_method: ZeroMethod = Field(
+        default=ZeroMethod.wilcox,
+        description="zero differences in the Wilcoxon test: dropped, or ranked (Pratt)",
+    )
+    exclude: Exclusions = Exclusions()
+
+
 class Protocol(_Model):
     """One study's design. See ``study_protocols/README.md`` for an annotated example."""
 
@@ -336,6 +368,7 @@ class Protocol(_Model):
     survey: Survey | None = None
     viewing: Viewing = Viewing()
     quality: Quality = Quality()
+    analysis: Analysis = Analysis()
 
     @model_validator(mode="after")
     def _unique_blocks(self) -> Protocol:

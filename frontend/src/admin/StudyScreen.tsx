@@ -1,6 +1,7 @@
 /**
  * One study: participants (links, condition order, live progress), adding
- * participants, the live plots, exports and the domain inspectors.
+ * participants, the live plots, exports and the domain inspectors. Its
+ * analysis is the other tab (AnalysisScreen).
  */
 import { useCallback, useEffect, useState } from "react";
 import {
@@ -15,7 +16,10 @@ import { BarChart, type BarGroup, LineChart, hasMean } from "../components/chart
 import { useAnnounce } from "../components/LiveRegion";
 import { type AdminContext, type ApiCall, type RequestError, useApi, usePolling } from "./context";
 import { absoluteUrl, formatAgo, formatConditionOrder, formatProgress, formatTime } from "./format";
+import { Breadcrumbs } from "./Breadcrumbs";
+import { saveBlob } from "./download";
 import { QrCode } from "./QrCode";
+import { StudyTabs } from "./StudyTabs";
 
 export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: string }) {
   const loadStudy = useCallback<ApiCall<StudyDetail>>((api) => api.study(studyId), [studyId]);
@@ -49,19 +53,9 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
   const studyDomains = Object.keys(s.domains);
   return (
     <main className="page wide" data-step="admin-study" data-study-id={s.id}>
-      <nav aria-label="Breadcrumb" className="crumbs">
-        <a
-          href="/admin"
-          onClick={(e) => {
-            e.preventDefault();
-            ctx.navigate({ name: "studies" });
-          }}
-        >
-          Studies
-        </a>{" "}
-        › {s.name}
-      </nav>
+      <Breadcrumbs ctx={ctx} trail={[[{ name: "studies" }, "Studies"]]} here={s.name} />
       <h1>{s.name}</h1>
+      <StudyTabs ctx={ctx} studyId={studyId} current="study" />
       <p className="meta">
         Protocol <code>{s.protocol_name}</code> · created {formatTime(s.created_at)}
         {study.updatedAt && <> · updated {study.updatedAt.toLocaleTimeString()}</>}
@@ -442,16 +436,9 @@ function ExportSection({ ctx, studyId }: { ctx: AdminContext; studyId: string })
     const blob = await run((api) => api.download(studyId, table));
     setBusy(null);
     if (!blob) return;
-    const url = URL.createObjectURL(blob);
-    const a = document.createElement("a");
-    a.href = url;
-    a.download = table === "zip" ? `study-${studyId}.zip` : `study-${studyId}-${table}.csv`;
-    document.body.append(a);
-    a.click();
-    a.remove();
-    // Give the browser time to start the download before the blob goes away.
-    window.setTimeout(() => URL.revokeObjectURL(url), 60_000);
-    announce(`Downloading ${a.download}.`);
+    const name = table === "zip" ? `study-${studyId}.zip` : `study-${studyId}-${table}.csv`;
+    saveBlob(blob, name);
+    announce(`Downloading ${name}.`);
   };
 
   return (
