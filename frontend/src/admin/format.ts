@@ -27,18 +27,21 @@ export function formatAgo(iso: string | null | undefined, now: Date = new Date()
 }
 
 const STEP_NAMES: Record<Step, string> = {
+  device_check: "device check",
   consent: "consent",
   instructions: "instructions",
+  comprehension: "comprehension check",
   ranking: "ranking",
   questionnaire: "questionnaire",
   block_ranking: "block ranking",
+  survey: "survey",
   done: "done",
 };
 
 export function formatProgress(p: ParticipantPosition | null | undefined): string {
   if (!p || !p.step) return "–";
   const step = (STEP_NAMES as Record<string, string | undefined>)[p.step] ?? p.step;
-  if (p.step === "consent" || p.step === "instructions" || p.step === "done") return step;
+  if (p.block_index === null || p.block_index === undefined) return step;
   const parts: string[] = [];
   if (p.block_index !== null && p.block_index !== undefined)
     parts.push(`block ${p.block_index + 1}`);

@@ -46,6 +46,67 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/v1/session/device-check": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Device Check
+         * @description Report what the browser found; a device that meets the protocol goes on to consent.
+         */
+        post: operations["device_check_api_v1_session_device_check_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/session/comprehension": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Comprehension
+         * @description Answer the comprehension questions (another attempt follows a wrong answer, up to the
+         *     protocol's limit).
+         */
+        post: operations["comprehension_api_v1_session_comprehension_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/session/survey": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Survey
+         * @description Answer the survey (demographics and other questions).
+         */
+        post: operations["survey_api_v1_session_survey_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/v1/session/instructions/done": {
         parameters: {
             query?: never;
@@ -125,6 +186,26 @@ export interface paths {
          * @description Report what the browser saw and the server cannot (a clip that failed to load).
          */
         post: operations["log_client_event_api_v1_session_client_events_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/session/views": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Log View
+         * @description Record a clip player event (play, pause, seek, ended) with the share watched so far.
+         */
+        post: operations["log_view_api_v1_session_views_post"];
         delete?: never;
         options?: never;
         head?: never;
@@ -314,6 +395,47 @@ export interface paths {
          *     already exists returns that participant.
          */
         post: operations["create_participants_api_v1_studies__study_id__participants_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/enrol": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Enrol
+         * @description Enrol a person as the public link would (balance, caps, enrolment status); the same
+         *     external id returns its existing participant (``resumed``).
+         */
+        post: operations["enrol_api_v1_studies__study_id__enrol_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/enrolment": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        /**
+         * Set Enrolment
+         * @description Open, pause or close the study's public link (people already in it continue).
+         */
+        put: operations["set_enrolment_api_v1_studies__study_id__enrolment_put"];
+        post?: never;
         delete?: never;
         options?: never;
         head?: never;
@@ -716,6 +838,15 @@ export interface components {
              */
             clip_url: string | null;
         };
+        /** ChoiceQuestionOut */
+        ChoiceQuestionOut: {
+            /** Id */
+            id: string;
+            /** Text */
+            text: string;
+            /** Options */
+            options: string[];
+        };
         /** ClientEventIn */
         ClientEventIn: {
             /**
@@ -810,7 +941,7 @@ export interface components {
         };
         /** Completion */
         Completion: {
-            status: components["schemas"]["CompletionStatus"];
+            status: components["schemas"]["Outcome"];
             /** Message */
             message: string;
             /** Code */
@@ -818,19 +949,65 @@ export interface components {
             /** Redirect Url */
             redirect_url: string | null;
         };
-        /**
-         * CompletionStatus
-         * @enum {string}
-         */
-        CompletionStatus: "completed" | "declined";
+        /** ComprehensionIn */
+        ComprehensionIn: {
+            /**
+             * Answers
+             * @description question id -> the option chosen
+             */
+            answers: {
+                [key: string]: string;
+            };
+        };
+        /** ComprehensionOut */
+        ComprehensionOut: {
+            /** Title */
+            title: string;
+            /** Prompt */
+            prompt: string;
+            /** @description the instructions, to read again */
+            instructions: components["schemas"]["PageText"];
+            /** Questions */
+            questions: components["schemas"]["ChoiceQuestionOut"][];
+            /**
+             * Attempt
+             * @description the attempt this answer will be (1-based)
+             */
+            attempt: number;
+            /** Max Attempts */
+            max_attempts: number;
+            /**
+             * Wrong
+             * @description questions answered wrongly in the previous attempt
+             */
+            wrong: string[];
+        };
         /** ConditionFill */
         ConditionFill: {
             /** Index */
             index: number | null;
             /** Key */
             key: string;
-            /** Participants */
+            /**
+             * Participants
+             * @description every participant given this condition order
+             */
             participants: number;
+            /**
+             * Completed
+             * @description real participants who completed
+             */
+            completed: number;
+            /**
+             * Active
+             * @description real participants under way (not timed out)
+             */
+            active: number;
+            /**
+             * Dropped
+             * @description real participants who declined, were screened out or timed out
+             */
+            dropped: number;
         };
         /**
          * ConflictBody
@@ -943,6 +1120,75 @@ export interface components {
             /** Max */
             max: number | null;
         };
+        /**
+         * DeviceCheckIn
+         * @description What the browser found; the server decides whether it meets the protocol.
+         */
+        DeviceCheckIn: {
+            /** Viewport Width */
+            viewport_width: number;
+            /** Viewport Height */
+            viewport_height: number;
+            /**
+             * Pointer
+             * @description the input devices the browser reports
+             */
+            pointer: ("mouse" | "touch")[];
+            /**
+             * Can Play
+             * @description canPlayType(clip_type) answered probably or maybe
+             */
+            can_play: boolean;
+            /**
+             * Clip Loaded
+             * @description the test clip loaded and played (null: not asked)
+             */
+            clip_loaded?: boolean | null;
+            /**
+             * User Agent
+             * @default
+             */
+            user_agent?: string;
+            /**
+             * Leave
+             * @description the participant gives up on a failing device
+             * @default false
+             */
+            leave?: boolean;
+        };
+        /** DeviceCheckOut */
+        DeviceCheckOut: {
+            /**
+             * Min Width
+             * @description viewport width needed, CSS px (0: any)
+             */
+            min_width: number;
+            /**
+             * Min Height
+             * @description viewport height needed, CSS px (0: any)
+             */
+            min_height: number;
+            /**
+             * Pointer
+             * @description input devices allowed
+             */
+            pointer: ("mouse" | "touch")[];
+            /**
+             * Test Clip Url
+             * @description a clip the browser must load and play
+             */
+            test_clip_url: string | null;
+            /**
+             * Clip Type
+             * @description the clips' MIME type, for canPlayType
+             */
+            clip_type: string;
+            /**
+             * Problems
+             * @description why the previous check failed (empty at first)
+             */
+            problems: string[];
+        };
         /** DomainDetail */
         DomainDetail: {
             /** Name */
@@ -994,6 +1240,74 @@ export interface components {
             /** Fingerprint */
             fingerprint: string;
         };
+        /** EnrolIn */
+        EnrolIn: {
+            /**
+             * External Id
+             * @description the panel's id of the person; the same id resumes
+             */
+            external_id?: string | null;
+            /**
+             * Parameters
+             * @description entry parameters, as in the link
+             */
+            parameters?: {
+                [key: string]: string;
+            };
+            /**
+             * Simulated
+             * @description a pilot's or load test's person
+             * @default false
+             */
+            simulated?: boolean;
+        };
+        /** Enrolled */
+        Enrolled: {
+            /** Participant Id */
+            participant_id: number;
+            /** Token */
+            token: string;
+            /** Url */
+            url: string;
+            /**
+             * Resumed
+             * @description true when this external id already had a participant
+             */
+            resumed: boolean;
+        };
+        /** Enrolment */
+        Enrolment: {
+            status: components["schemas"]["EnrolmentStatus"];
+            /**
+             * Accepting
+             * @description whether the public link takes new people now
+             */
+            accepting: boolean;
+            /**
+             * Reason
+             * @description why not, when it does not
+             */
+            reason: string | null;
+            /**
+             * Held
+             * @description real participants completed or active
+             */
+            held: number;
+            /** Total Cap */
+            total_cap: number | null;
+            /** Per Condition Cap */
+            per_condition_cap: number | null;
+        };
+        /** EnrolmentIn */
+        EnrolmentIn: {
+            status: components["schemas"]["EnrolmentStatus"];
+        };
+        /**
+         * EnrolmentStatus
+         * @description Whether the public study link takes new participants.
+         * @enum {string}
+         */
+        EnrolmentStatus: "open" | "paused" | "closed";
         /** ErrorBody */
         ErrorBody: {
             /** Detail */
@@ -1094,6 +1408,12 @@ export interface components {
             /** Kendall W */
             kendall_w: number | null;
         };
+        /**
+         * Outcome
+         * @description How a participant's session ended.
+         * @enum {string}
+         */
+        Outcome: "completed" | "declined" | "screened_out" | "timed_out";
         /** PageText */
         PageText: {
             /** Title */
@@ -1160,6 +1480,20 @@ export interface components {
             completed_at: string | null;
             /** Last Seen At */
             last_seen_at: string | null;
+            /** @description researcher link, public link or enrol API */
+            source: components["schemas"]["ParticipantSource"];
+            /**
+             * External Id
+             * @description the panel's id of the person (PROLIFIC_PID)
+             */
+            external_id: string | null;
+            /** @description how the session ended; null while it goes on */
+            outcome: components["schemas"]["Outcome"] | null;
+            /**
+             * Quality Flags
+             * @description data-quality flags (see the data dictionary)
+             */
+            quality_flags: string[];
         };
         /** ParticipantPublic */
         ParticipantPublic: {
@@ -1190,6 +1524,12 @@ export interface components {
              */
             created_at: string;
         };
+        /**
+         * ParticipantSource
+         * @description How a participant came to exist.
+         * @enum {string}
+         */
+        ParticipantSource: "researcher" | "join" | "enrol";
         /** ParticipantsCreate */
         ParticipantsCreate: {
             /** Count */
@@ -1273,6 +1613,11 @@ export interface components {
             id: string;
             /** Candidates */
             candidates: components["schemas"]["CandidateOut"][];
+            /**
+             * Require Full View
+             * @description Submit needs every candidate's clip watched to the end once
+             */
+            require_full_view: boolean;
         };
         /** QuestionnaireIn */
         QuestionnaireIn: {
@@ -1292,6 +1637,11 @@ export interface components {
             text: string;
             /** Construct */
             construct: string;
+            /**
+             * Attention Check
+             * @description an instructed-response item (its text says which answer to give)
+             */
+            attention_check: boolean;
         };
         /** QuestionnaireOut */
         QuestionnaireOut: {
@@ -1394,14 +1744,21 @@ export interface components {
             questionnaire: components["schemas"]["QuestionnaireOut"] | null;
             block_ranking: components["schemas"]["BlockRankingOut"] | null;
             completion: components["schemas"]["Completion"] | null;
+            device_check: components["schemas"]["DeviceCheckOut"] | null;
+            comprehension: components["schemas"]["ComprehensionOut"] | null;
+            survey: components["schemas"]["SurveyOut"] | null;
             progress: components["schemas"]["Progress"];
         };
         /**
          * Step
          * @description Where a participant is in the study, in the order a session passes through them.
+         *
+         *     ``device_check``, ``comprehension`` and ``survey`` appear only when the protocol asks
+         *     for them; a survey comes right after consent (``when: before_trials``) or here, after
+         *     the last trial.
          * @enum {string}
          */
-        Step: "consent" | "instructions" | "ranking" | "questionnaire" | "block_ranking" | "done";
+        Step: "device_check" | "consent" | "instructions" | "comprehension" | "ranking" | "questionnaire" | "block_ranking" | "survey" | "done";
         /** StudyAnalysis */
         StudyAnalysis: {
             /** Schema Version */
@@ -1484,6 +1841,12 @@ export interface components {
             participants: components["schemas"]["ParticipantProgress"][];
             /** Conditions */
             conditions: components["schemas"]["ConditionFill"][];
+            /**
+             * Join Url
+             * @description the public study link to give a panel
+             */
+            join_url: string;
+            enrolment: components["schemas"]["Enrolment"];
         };
         /** StudyInfo */
         StudyInfo: {
@@ -1550,6 +1913,56 @@ export interface components {
             block_rank_coding: string;
             /** Algorithms */
             algorithms: components["schemas"]["AlgorithmSummary"][];
+        };
+        /** SurveyIn */
+        SurveyIn: {
+            /**
+             * Answers
+             * @description item id -> answer (an option, options, a number or text)
+             */
+            answers: {
+                [key: string]: boolean | number | string | string[] | null;
+            };
+            /**
+             * Prefer Not To Say
+             * @description items answered 'Prefer not to say'
+             */
+            prefer_not_to_say?: string[];
+        };
+        /** SurveyItemOut */
+        SurveyItemOut: {
+            /** Id */
+            id: string;
+            /**
+             * Kind
+             * @enum {string}
+             */
+            kind: "single" | "multiple" | "number" | "text";
+            /** Text */
+            text: string;
+            /** Options */
+            options: string[];
+            /** Min */
+            min: number | null;
+            /** Max */
+            max: number | null;
+            /** Integer */
+            integer: boolean;
+            /** Max Length */
+            max_length: number;
+            /** Required */
+            required: boolean;
+            /** Prefer Not To Say */
+            prefer_not_to_say: boolean;
+        };
+        /** SurveyOut */
+        SurveyOut: {
+            /** Title */
+            title: string;
+            /** Prompt */
+            prompt: string;
+            /** Items */
+            items: components["schemas"]["SurveyItemOut"][];
         };
         /** Timeline */
         Timeline: {
@@ -1638,6 +2051,65 @@ export interface components {
              */
             can_view_predicted_best: boolean;
         };
+        /** ViewEventIn */
+        ViewEventIn: {
+            /**
+             * Client Event Id
+             * @description the client's id; a resend is stored once
+             */
+            client_event_id: string;
+            clip_kind: components["schemas"]["PlayKind"];
+            /** Candidate Id */
+            candidate_id?: string | null;
+            /** Trajectory Id */
+            trajectory_id?: number | null;
+            kind: components["schemas"]["ViewEventKind"];
+            /**
+             * Position S
+             * @description playback position at the event
+             */
+            position_s: number;
+            /** Duration S */
+            duration_s?: number | null;
+            /**
+             * Watched Fraction
+             * @description share of the clip played so far
+             */
+            watched_fraction: number;
+            /**
+             * Client Time Ms
+             * @description the page's performance.now() at the event
+             */
+            client_time_ms?: number | null;
+        };
+        /**
+         * ViewEventKind
+         * @description What the clip player reports.
+         * @enum {string}
+         */
+        ViewEventKind: "play" | "pause" | "seek" | "ended";
+        /** ViewEventOut */
+        ViewEventOut: {
+            /** Id */
+            id: number;
+            /** Client Event Id */
+            client_event_id: string;
+            kind: components["schemas"]["ViewEventKind"];
+            clip_kind: components["schemas"]["PlayKind"];
+            /** Candidate Id */
+            candidate_id: string | null;
+            /** Trajectory Id */
+            trajectory_id: number;
+            /** Iteration */
+            iteration: number;
+            /** Watched Fraction */
+            watched_fraction: number;
+            /**
+             * Created At
+             * Format: date-time
+             */
+            created_at: string;
+        };
         /**
          * ZeroMethod
          * @description Zero differences in the Wilcoxon signed-rank test: dropped, or ranked then dropped.
@@ -1665,12 +2137,14 @@ export type BlockRankingOut = components['schemas']['BlockRankingOut'];
 export type BlockRankingTrial = components['schemas']['BlockRankingTrial'];
 export type BlockSummary = components['schemas']['BlockSummary'];
 export type CandidateOut = components['schemas']['CandidateOut'];
+export type ChoiceQuestionOut = components['schemas']['ChoiceQuestionOut'];
 export type ClientEventIn = components['schemas']['ClientEventIn'];
 export type ClientEventKind = components['schemas']['ClientEventKind'];
 export type ClientEventOut = components['schemas']['ClientEventOut'];
 export type Comparison = components['schemas']['Comparison'];
 export type Completion = components['schemas']['Completion'];
-export type CompletionStatus = components['schemas']['CompletionStatus'];
+export type ComprehensionIn = components['schemas']['ComprehensionIn'];
+export type ComprehensionOut = components['schemas']['ComprehensionOut'];
 export type ConditionFill = components['schemas']['ConditionFill'];
 export type ConflictBody = components['schemas']['ConflictBody'];
 export type ConsentIn = components['schemas']['ConsentIn'];
@@ -1680,8 +2154,15 @@ export type Correction = components['schemas']['Correction'];
 export type CurvePoint = components['schemas']['CurvePoint'];
 export type Curves = components['schemas']['Curves'];
 export type Descriptive = components['schemas']['Descriptive'];
+export type DeviceCheckIn = components['schemas']['DeviceCheckIn'];
+export type DeviceCheckOut = components['schemas']['DeviceCheckOut'];
 export type DomainDetail = components['schemas']['DomainDetail'];
 export type DomainPublic = components['schemas']['DomainPublic'];
+export type EnrolIn = components['schemas']['EnrolIn'];
+export type Enrolled = components['schemas']['Enrolled'];
+export type Enrolment = components['schemas']['Enrolment'];
+export type EnrolmentIn = components['schemas']['EnrolmentIn'];
+export type EnrolmentStatus = components['schemas']['EnrolmentStatus'];
 export type ErrorBody = components['schemas']['ErrorBody'];
 export type ExcludedParticipant = components['schemas']['ExcludedParticipant'];
 export type FavoriteIn = components['schemas']['FavoriteIn'];
@@ -1690,9 +2171,11 @@ export type Health = components['schemas']['Health'];
 export type IterationReward = components['schemas']['IterationReward'];
 export type MeanSE = components['schemas']['MeanSE'];
 export type Omnibus = components['schemas']['Omnibus'];
+export type Outcome = components['schemas']['Outcome'];
 export type PageText = components['schemas']['PageText'];
 export type ParticipantProgress = components['schemas']['ParticipantProgress'];
 export type ParticipantPublic = components['schemas']['ParticipantPublic'];
+export type ParticipantSource = components['schemas']['ParticipantSource'];
 export type ParticipantsCreate = components['schemas']['ParticipantsCreate'];
 export type PlayIn = components['schemas']['PlayIn'];
 export type PlayKind = components['schemas']['PlayKind'];
@@ -1717,9 +2200,15 @@ export type StudyDetail = components['schemas']['StudyDetail'];
 export type StudyInfo = components['schemas']['StudyInfo'];
 export type StudyPublic = components['schemas']['StudyPublic'];
 export type StudySummary = components['schemas']['StudySummary'];
+export type SurveyIn = components['schemas']['SurveyIn'];
+export type SurveyItemOut = components['schemas']['SurveyItemOut'];
+export type SurveyOut = components['schemas']['SurveyOut'];
 export type Timeline = components['schemas']['Timeline'];
 export type TimelineEvent = components['schemas']['TimelineEvent'];
 export type TrialInfo = components['schemas']['TrialInfo'];
+export type ViewEventIn = components['schemas']['ViewEventIn'];
+export type ViewEventKind = components['schemas']['ViewEventKind'];
+export type ViewEventOut = components['schemas']['ViewEventOut'];
 export type ZeroMethod = components['schemas']['ZeroMethod'];
 export type $defs = Record<string, never>;
 export interface operations {
@@ -1804,6 +2293,222 @@ export interface operations {
         requestBody: {
             content: {
                 "application/json": components["schemas"]["ConsentIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["SessionDocument"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or unknown participant token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description not possible at this step; the body carries the current session document */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ConflictBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    device_check_api_v1_session_device_check_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description the token from the participant's link (/p/<token>) */
+                "x-participant-token"?: string | null;
+            };
+            path?: never;
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["DeviceCheckIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["SessionDocument"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or unknown participant token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description not possible at this step; the body carries the current session document */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ConflictBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    comprehension_api_v1_session_comprehension_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description the token from the participant's link (/p/<token>) */
+                "x-participant-token"?: string | null;
+            };
+            path?: never;
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["ComprehensionIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["SessionDocument"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or unknown participant token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description not possible at this step; the body carries the current session document */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ConflictBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    survey_api_v1_session_survey_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description the token from the participant's link (/p/<token>) */
+                "x-participant-token"?: string | null;
+            };
+            path?: never;
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["SurveyIn"];
             };
         };
         responses: {
@@ -2098,6 +2803,78 @@ export interface operations {
                 };
                 content: {
                     "application/json": components["schemas"]["ClientEventOut"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or unknown participant token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description not possible at this step; the body carries the current session document */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ConflictBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    log_view_api_v1_session_views_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description the token from the participant's link (/p/<token>) */
+                "x-participant-token"?: string | null;
+            };
+            path?: never;
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["ViewEventIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            201: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ViewEventOut"];
                 };
             };
             /** @description the body is not valid JSON */
@@ -2924,6 +3701,156 @@ export interface operations {
             };
         };
     };
+    enrol_api_v1_studies__study_id__enrol_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["EnrolIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            201: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Enrolled"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    set_enrolment_api_v1_studies__study_id__enrolment_put: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["EnrolmentIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Enrolment"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
     participant_timeline_api_v1_studies__study_id__participants__participant_id__timeline_get: {
         parameters: {
             query?: never;
@@ -3648,8 +4575,14 @@ export const pathsApiV1StudiesStudy_idSummaryGetParametersQueryParticipantsValue
 export const pathsApiV1StudiesStudy_idExportTableCsvGetParametersPathTableValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/export/{table}.csv"]["get"]["parameters"]["path"]["table"]> = ["participants", "trials", "queries", "rankings", "plays", "favorites", "predicted_best", "client_events", "questionnaire", "block_rankings"];
 export const clientEventKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ClientEventKind"]> = ["clip_error"];
 export const comparisonP_methodAnyOf0Values: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Comparison"]["p_method"]> = ["exact", "normal"];
-export const completionStatusValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["CompletionStatus"]> = ["completed", "declined"];
 export const correctionValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Correction"]> = ["holm", "bonferroni", "fdr_bh", "none"];
+export const deviceCheckInPointerValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["DeviceCheckIn"]["pointer"]> = ["mouse", "touch"];
+export const deviceCheckOutPointerValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["DeviceCheckOut"]["pointer"]> = ["mouse", "touch"];
+export const enrolmentStatusValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["EnrolmentStatus"]> = ["open", "paused", "closed"];
+export const outcomeValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Outcome"]> = ["completed", "declined", "screened_out", "timed_out"];
+export const participantSourceValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ParticipantSource"]> = ["researcher", "join", "enrol"];
 export const playKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["PlayKind"]> = ["candidate", "favorite", "predicted_best"];
-export const stepValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Step"]> = ["consent", "instructions", "ranking", "questionnaire", "block_ranking", "done"];
+export const stepValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Step"]> = ["device_check", "consent", "instructions", "comprehension", "ranking", "questionnaire", "block_ranking", "survey", "done"];
+export const surveyItemOutKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["SurveyItemOut"]["kind"]> = ["single", "multiple", "number", "text"];
+export const viewEventKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ViewEventKind"]> = ["play", "pause", "seek", "ended"];
 export const zeroMethodValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ZeroMethod"]> = ["wilcox", "pratt"];

@@ -3,8 +3,8 @@ import { anchorLabels, cleanAnswers, scaleValues, unanswered } from "./likert";
 
 const q = {
   items: [
-    { id: "ba1", text: "x", construct: "BA" },
-    { id: "eou1", text: "y", construct: "EOU" },
+    { id: "ba1", text: "x", construct: "BA", attention_check: false },
+    { id: "eou1", text: "y", construct: "EOU", attention_check: false },
   ],
   scale: {
     min: 0,
