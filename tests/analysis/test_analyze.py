@@ -9,6 +9,8 @@ written out here), without any of PrefLab's analysis code.
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import os
 import subprocess
@@ -312,7 +314,16 @@ def test_data_quality_flags_exclude_when_the_export_has_them(
         files = {Path(n).name: zf.read(n).decode() for n in zf.namelist()}
     people = _tables(study["zip"])["participants"]
     flagged = int(people.loc[people["simulated"], "participant_id"].iloc[1])
+    # Only this flag: the export's own flags (its table and the participants' column) go.
     files["quality_flags.csv"] = f"participant_id,flag\n{flagged},straight_lined\n"
+    rows = list(csv.DictReader(io.StringIO(files["participants.csv"])))
+    for row in rows:
+        row["quality_flags"] = ""
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    files["participants.csv"] = out.getvalue()
     data = StudyExport.from_files(files)
     kept = analyse(data, Options(include_simulated=True))
     assert kept["n"]["analysed"] == N_PILOT

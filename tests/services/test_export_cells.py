@@ -44,6 +44,11 @@ def test_every_table_explains_every_column() -> None:
         "client_events",
         "questionnaire",
         "block_rankings",
+        "views",
+        "device_checks",
+        "comprehension",
+        "survey",
+        "quality_flags",
     ]
     for table in TABLES:
         columns = table.column_names

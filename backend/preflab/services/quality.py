@@ -94,7 +94,9 @@ def flags_by_participant(flags: Iterable[Flag]) -> dict[int, list[str]]:
 
 def _attention(s: Session, protocol: Protocol, trial_ids: list[str]) -> list[Flag]:
     q = protocol.questionnaire
-    expected = {i.id: i.attention_check for i in (q.items if q else []) if i.attention_check}
+    expected = {
+        i.id: i.attention_check for i in (q.items if q else []) if i.attention_check is not None
+    }
     if not expected:
         return []
     answers = s.scalars(

@@ -1,31 +1,12 @@
-"""Exporting a study: CSV tables, a data dictionary, the protocol, as files or one zip.
-
-Every table is derived from the stored events. Cells are written for
-spreadsheets as well as for analysis code: timestamps in ISO 8601 UTC, lists
-as JSON, and any text cell that a spreadsheet would run as a formula (it
-starts with = + - @, a tab or a carriage return) is prefixed with an
-apostrophe. Numbers are written as numbers (a negative number is data, not a
-formula).
-"""
+"""The study's tables: participants, trials, queries, rankings and the trial events."""
 
 from __future__ import annotations
 
-import csv
-import io
-import json
-import zipfile
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
-from datetime import UTC, datetime
-from functools import cached_property
-from operator import attrgetter
-from pathlib import Path
 from typing import Any
 
 from sqlalchemy import select
-from sqlalchemy.orm import Session
 
-from preflab import __version__
 from preflab.db.models import (
     BlockRankingAnswer,
     Candidate,
@@ -37,93 +18,10 @@ from preflab.db.models import (
     Query,
     QuestionnaireAnswer,
     Ranking,
-    Study,
     Trial,
 )
 from preflab.enums import PlayKind, Step, TrialStatus, values
-from preflab.errors import NotFound
-from preflab.protocols import Protocol
-from preflab.services.context import ServerContext
-from preflab.services.lookups import participants_of, study_or_404, trials_of
-
-_FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
-
-
-def neutralise(text: str) -> str:
-    """Keep spreadsheet programs from evaluating a text cell as a formula."""
-    return "'" + text if text.startswith(_FORMULA_START) else text
-
-
-def cell(value: Any) -> Any:
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int | float):
-        return repr(value) if isinstance(value, float) else value
-    if isinstance(value, datetime):
-        return value.astimezone(UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
-    if isinstance(value, list | dict):
-        return neutralise(json.dumps(value, separators=(",", ":")))
-    return neutralise(str(value))
-
-
-@dataclass(frozen=True)
-class Column:
-    """One export column: its name, its meaning (for the data dictionary) and its value."""
-
-    name: str
-    meaning: str
-    value: Callable[[Any, StudyData], Any]  # (the table's record, the study's data) -> cell
-
-
-def attr(name: str, meaning: str) -> Column:
-    """A column holding the record's attribute of the same name."""
-    get = attrgetter(name)
-    return Column(name, meaning, lambda record, data: get(record))
-
-
-@dataclass(frozen=True)
-class Table:
-    """An export table: where its records come from and, once, its columns."""
-
-    name: str
-    description: str
-    records: Callable[[StudyData], Iterable[Any]]
-    columns: tuple[Column, ...]
-
-    @property
-    def column_names(self) -> list[str]:
-        return [c.name for c in self.columns]
-
-
-class StudyData:
-    """What one export reads of a study, each part read once and shared by every table."""
-
-    def __init__(self, s: Session, study: Study, protocol: Protocol) -> None:
-        self.s, self.study, self.protocol = s, study, protocol
-
-    @cached_property
-    def participants(self) -> list[Participant]:
-        return participants_of(self.s, self.study.id)
-
-    @cached_property
-    def labels(self) -> dict[int, str]:
-        return {p.id: p.label for p in self.participants}
-
-    @cached_property
-    def trials(self) -> dict[str, Trial]:
-        """The study's trials by id, by participant then each participant's order."""
-        return {t.id: t for t in trials_of(self.s, self.study.id)}
-
-    @cached_property
-    def trial_order(self) -> dict[str, int]:
-        return {tid: i for i, tid in enumerate(self.trials)}
-
-    def of_trials(self, model: Any) -> list[Any]:
-        """The rows of ``model`` (which has a ``trial_id``) that belong to the study's trials."""
-        return list(self.s.scalars(select(model).where(model.trial_id.in_(list(self.trials)))))
-
+from preflab.services.export.model import Column, StudyData, Table, attr
 
 # ---------------------------------------------------------------- records
 
@@ -212,13 +110,28 @@ def _item_texts(data: StudyData) -> dict[str, str]:
     return {item.id: item.text for item in (q.items if q else [])}
 
 
+def _outcome_code(data: StudyData, outcome: str | None) -> str | None:
+    if outcome is None:
+        return None
+    from preflab.services.session.document import completion
+
+    return completion(data.protocol, outcome).code
+
+
+def _attention(data: StudyData) -> dict[str, int]:
+    q = data.protocol.questionnaire
+    return {
+        i.id: i.attention_check for i in (q.items if q else []) if i.attention_check is not None
+    }
+
+
 # ---------------------------------------------------------------- tables
 
 _ID = "participant_id"
 _PARTICIPANT_ID = attr(_ID, "Participant id.")
 _TRIAL_ID = attr("trial_id", "Trial id.")
 
-TABLES: tuple[Table, ...] = (
+STUDY_TABLES: tuple[Table, ...] = (
     Table(
         "participants",
         "One row per participant.",
@@ -265,6 +178,33 @@ TABLES: tuple[Table, ...] = (
                 lambda p, d: d.protocol.completion.code if p.completed_at else None,
             ),
             attr("last_seen_at", "Time of the participant's latest recorded action (UTC)."),
+            attr(
+                "source",
+                "How the participant came: researcher (a link the researcher made), join "
+                "(the public study link) or enrol (the researcher API's enrol endpoint).",
+            ),
+            attr("external_id", "The panel's id of the person (e.g. PROLIFIC_PID), if any."),
+            attr("entry_params", "The public link's captured query parameters (JSON)."),
+            Column(
+                "outcome",
+                "How the session ended: completed, declined, screened_out or timed_out; "
+                "empty while it goes on. timed_out also for a participant from the public "
+                "link idle past the protocol's activity timeout at export time.",
+                lambda p, d: d.outcome(p),
+            ),
+            attr("outcome_at", "When the outcome was recorded (UTC)."),
+            attr("outcome_reason", "Why, for screened_out and timed_out."),
+            Column(
+                "outcome_code",
+                "The code shown for that outcome (the protocol's), if any.",
+                lambda p, d: _outcome_code(d, d.outcome(p)),
+            ),
+            Column(
+                "quality_flags",
+                "Data-quality flags raised for the participant, ';'-separated (see "
+                "quality_flags.csv).",
+                lambda p, d: ";".join(d.flags_by_participant.get(p.id, [])),
+            ),
         ),
     ),
     Table(
@@ -511,6 +451,20 @@ TABLES: tuple[Table, ...] = (
             ),
             Column("value", "The answer on the protocol's scale.", lambda r, d: r[0].value),
             Column(
+                "attention_check",
+                "For an attention-check item: the value the item asked for; else empty.",
+                lambda r, d: _attention(d).get(r[0].item_id),
+            ),
+            Column(
+                "attention_passed",
+                "For an attention-check item: whether the answer was the one asked for.",
+                lambda r, d: (
+                    r[0].value == _attention(d)[r[0].item_id]
+                    if r[0].item_id in _attention(d)
+                    else None
+                ),
+            ),
+            Column(
                 "scale_min",
                 "Lowest scale value.",
                 lambda r, d: _scale(d).min if _scale(d) else None,
@@ -565,102 +519,3 @@ TABLES: tuple[Table, ...] = (
         ),
     ),
 )
-TABLE_NAMES = tuple(t.name for t in TABLES)
-
-
-def _table(name: str) -> Table:
-    for t in TABLES:
-        if t.name == name:
-            return t
-    raise NotFound(f"no export table {name!r}; tables: {', '.join(TABLE_NAMES)}")
-
-
-def _study_data(s: Session, ctx: ServerContext, study_id: int) -> StudyData:
-    study = study_or_404(s, study_id)
-    return StudyData(s, study, ctx.protocol_of(study))
-
-
-def _csv(table: Table, data: StudyData) -> str:
-    out = io.StringIO()
-    writer = csv.writer(out)
-    writer.writerow(table.column_names)
-    for record in table.records(data):
-        writer.writerow([cell(c.value(record, data)) for c in table.columns])
-    return out.getvalue()
-
-
-def export_table(*, ctx: ServerContext, study_id: int, table: str) -> str:
-    t = _table(table)
-    with ctx.db.read() as s:
-        return _csv(t, _study_data(s, ctx, study_id))
-
-
-def data_dictionary(study: Study, protocol: Protocol) -> str:
-    lines = [
-        f"# Data dictionary: study {study.id} ({study.name})",
-        "",
-        f"Protocol `{study.protocol_name}` (file `{_protocol_file_name(study)}` in this archive), "
-        f"study seed {study.seed}, created {cell(study.created_at)}.",
-        "",
-        "All tables are UTF-8 CSV with a header row. Times are ISO 8601 in UTC. Lists are "
-        "JSON. Text cells that would start with = + - @ (or a tab / carriage return) carry "
-        "a leading apostrophe so that spreadsheets do not run them as formulas. "
-        "`trajectory_id` is the row of the domain's feature matrix "
-        "(`GET /api/v1/domains/{name}`).",
-        "",
-    ]
-    for t in TABLES:
-        lines += [f"## {t.name}.csv", "", t.description, "", "| column | meaning |", "|---|---|"]
-        lines += [f"| `{c.name}` | {c.meaning} |" for c in t.columns]
-        lines.append("")
-    return "\n".join(lines)
-
-
-def _protocol_file_name(study: Study) -> str:
-    src = Path(study.protocol_source).name
-    return src if src.endswith((".yaml", ".yml")) else f"{study.protocol_name}.yaml"
-
-
-def export_files(*, ctx: ServerContext, study_id: int) -> dict[str, str]:
-    """Every file of the export, by name (all tables, the dictionary, protocol, study.json)."""
-    with ctx.db.read() as s:
-        data = _study_data(s, ctx, study_id)
-        study = data.study
-        files = {f"{t.name}.csv": _csv(t, data) for t in TABLES}
-        files["data_dictionary.md"] = data_dictionary(study, data.protocol)
-        files[_protocol_file_name(study)] = study.protocol_yaml
-        files["study.json"] = json.dumps(
-            {
-                "id": study.id,
-                "name": study.name,
-                "protocol_name": study.protocol_name,
-                "protocol_source": study.protocol_source,
-                "seed": study.seed,
-                "created_at": cell(study.created_at),
-                "domains": study.domains,
-                "exported_at": cell(datetime.now(UTC)),
-                "preflab_version": __version__,
-            },
-            indent=2,
-        )
-        return files
-
-
-def export_zip(*, ctx: ServerContext, study_id: int) -> bytes:
-    files = export_files(ctx=ctx, study_id=study_id)
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        for name, text in files.items():
-            zf.writestr(f"study-{study_id}/{name}", text)
-    return buffer.getvalue()
-
-
-def export_to_dir(*, ctx: ServerContext, study_id: int, out: Path) -> list[Path]:
-    files = export_files(ctx=ctx, study_id=study_id)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for name, text in files.items():
-        path = out / name
-        path.write_text(text, encoding="utf-8", newline="")
-        written.append(path)
-    return written
