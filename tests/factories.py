@@ -396,6 +396,41 @@ class Participant:
         self.questionnaires[q["trial_id"]] = answers
         return doc
 
+    def check_device(self, **report: Any) -> dict[str, Any]:
+        """Report a device (a capable desktop unless overridden) to the device screen."""
+        body = {
+            "viewport_width": 1400,
+            "viewport_height": 900,
+            "pointer": ["mouse"],
+            "can_play": True,
+            "clip_loaded": True,
+            "user_agent": "test",
+            **report,
+        }
+        return self._ok(self.post("/api/v1/session/device-check", body))
+
+    def answer_comprehension(self, answers: dict[str, str]) -> dict[str, Any]:
+        return self._ok(self.post("/api/v1/session/comprehension", {"answers": answers}))
+
+    def answer_survey(
+        self, answers: dict[str, Any] | None = None, prefer_not_to_say: list[str] | None = None
+    ) -> dict[str, Any]:
+        """Answer the survey: ``answers`` (and ``prefer_not_to_say``) or else a valid answer
+        to every item (its first option, its lowest number, a short text)."""
+        if answers is None:
+            answers = {}
+            for item in self.doc["survey"]["items"]:
+                if item["kind"] == "single":
+                    answers[item["id"]] = item["options"][0]
+                elif item["kind"] == "multiple":
+                    answers[item["id"]] = item["options"][:1]
+                elif item["kind"] == "number":
+                    answers[item["id"]] = item["min"] if item["min"] is not None else 1
+                else:
+                    answers[item["id"]] = "a short answer"
+        body = {"answers": answers, "prefer_not_to_say": prefer_not_to_say or []}
+        return self._ok(self.post("/api/v1/session/survey", body))
+
     def rank_block(self, reverse: bool = False) -> dict[str, Any]:
         ids = [t["id"] for t in self.doc["block_ranking"]["trials"]]
         ranking = ids[::-1] if reverse else ids
@@ -409,7 +444,13 @@ class Participant:
             self.session()
         while self.doc["step"] != "done":
             step = self.doc["step"]
-            if step == "consent":
+            if step == "device_check":
+                self.check_device()
+            elif step == "comprehension":
+                raise AssertionError("complete() cannot answer a comprehension check")
+            elif step == "survey":
+                self.answer_survey()
+            elif step == "consent":
                 self.consent()
             elif step == "instructions":
                 self.instructions_done()

@@ -78,22 +78,27 @@ def claim_study(s: Session, study_id: int) -> Study:
 def choose_condition(
     protocol: Protocol, places: Places, *, seed: int, participant_number: int
 ) -> ConditionOrder:
-    """The condition order with the fewest completed or active participants (caps honoured)."""
+    """The condition order with the fewest completed or active participants (caps honoured).
+
+    Among orders that hold as many, the one with fewer completed goes first: more of its
+    participants are still under way, and some of them may drop out. Balancing places
+    alone leaves the completions of a study whose people arrive two at a time uneven in
+    about 1 run in 20 (50 arrivals, 30 % abandoning); with this tie-break in none of 5,000
+    simulated runs (benchmarks/balance.py).
+    """
     cap = protocol.assignment.per_condition_cap
     total = protocol.assignment.total_cap
     if total is not None and places.total_held >= total:
         raise StudyFull(f"the study has its {total} participants (completed or active)")
-    if protocol.counterbalancing.method == "random" or cap is None:
+    if protocol.counterbalancing.method == "random":
         return assign_condition(
-            protocol,
-            counts={k: places.held(k) for k in {*places.completed, *places.active}},
-            seed=seed,
-            participant_number=participant_number,
+            protocol, counts={}, seed=seed, participant_number=participant_number
         )
-    open_orders = [o for o in condition_orders(protocol) if places.held(o.key) < cap]
+    orders = condition_orders(protocol)
+    open_orders = [o for o in orders if cap is None or places.held(o.key) < cap]
     if not open_orders:
         raise StudyFull(f"every condition order has its {cap} participants (completed or active)")
-    return min(open_orders, key=lambda o: (places.held(o.key), o.index))
+    return min(open_orders, key=lambda o: (places.held(o.key), places.completed[o.key], o.index))
 
 
 def new_participant(
