@@ -28,6 +28,7 @@ def build_domain(
     out_dir: Path,
     n: int | None = None,
     representation_kind: str = "autoencoder",
+    scaling: str = representation.DEFAULT_SCALING,
     progress: Callable[[int], None] | None = None,
 ) -> BuildResult:
     """Generate, represent and write the domain ``name``; deterministic in ``seed``."""
@@ -67,7 +68,7 @@ def build_domain(
 
     started = time.perf_counter()
     rep = representation.learn(
-        trajectories, dim=robot.latent_dim, kind=representation_kind, seed=seed
+        trajectories, dim=robot.latent_dim, kind=representation_kind, seed=seed, scaling=scaling
     )
     timings["represent_s"] = time.perf_counter() - started
 
@@ -89,6 +90,8 @@ def build_domain(
         "joint_units": robot.joint_units,
         "seed": int(seed),
         "representation": rep.info,
+        # What the study shows for an item: a clip rendered by preflab_robots.clips.
+        "stimulus": {"kind": "video", "renderer": "preflab_robots.clips", "source": "trajectories"},
         **extra,
     }
     built = domain_file.Domain(

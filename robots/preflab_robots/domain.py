@@ -2,9 +2,17 @@
 
 A domain is one ``<name>.npz`` (loaded with ``allow_pickle=False``) holding
 ``features`` (n, d) float64 in the unit ball, ``trajectories`` (n, T, J)
-float64, optional ``parameters`` (n, p) (the generator's sampled parameters,
-named in the metadata) and ``metadata``, a 0-d unicode array holding one JSON
-object (see :data:`REQUIRED_METADATA`). Reading needs numpy only.
+float64 (absent for domains whose items are not motions), optional
+``parameters`` (n, p) (the generator's sampled parameters, named in the
+metadata), optional further per-item arrays (``extras``: e.g. a replayable
+action sequence; any numeric dtype, first axis n) and ``metadata``, a 0-d
+unicode array holding one JSON object (see :data:`REQUIRED_METADATA`).
+Reading needs numpy only.
+
+``metadata["format_version"]`` is written as :data:`FORMAT_VERSION`. Version 1
+files without extras or ``stimulus`` metadata are still version 1: every
+addition so far is optional, so older readers keep working. A file from a
+newer version is refused with an error that says so.
 
 Files are written byte-for-byte deterministically (fixed zip timestamps, no
 build times in the metadata), so the same seed gives the same file.
@@ -16,7 +24,7 @@ import io
 import json
 import os
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +37,10 @@ REQUIRED_METADATA = (
 )  # fmt: skip
 
 
+# Members of the .npz that are not extras.
+CORE_ARRAYS = ("features", "trajectories", "parameters", "metadata")
+
+
 class DomainFileError(ValueError):
     """A domain file is missing, unreadable or breaks the format."""
 
@@ -39,6 +51,7 @@ class Domain:
     trajectories: np.ndarray | None
     metadata: dict[str, Any]
     parameters: np.ndarray | None = None
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -74,8 +87,22 @@ def validate(domain: Domain) -> None:
             raise DomainFileError(f"trajectories must be float64 (n, T, J), got {t.shape}")
         if len(meta["joint_names"]) != t.shape[2]:
             raise DomainFileError("joint_names must name every joint of the trajectories")
-    if not meta["variants"] or len(set(meta["variants"])) != len(meta["variants"]):
-        raise DomainFileError("variants must be a non-empty list of distinct names")
+    variants = meta["variants"]
+    if not isinstance(variants, list) or len(set(variants)) != len(variants):
+        raise DomainFileError("variants must be a list of distinct names")
+    if meta["has_clips"] and not variants:
+        raise DomainFileError("a domain with clips must list its variants")
+    p = domain.parameters
+    if p is not None and (p.ndim != 2 or len(p) != len(f)):
+        raise DomainFileError(f"parameters must be (n, p) with n={len(f)}, got {p.shape}")
+    for key, array in domain.extras.items():
+        if key in CORE_ARRAYS or not key.isidentifier():
+            raise DomainFileError(f"extra array name {key!r} is reserved or not an identifier")
+        if array.ndim < 1 or len(array) != len(f) or array.dtype.kind not in "biuf":
+            raise DomainFileError(
+                f"extra array {key!r} must be numeric with one row per item, "
+                f"got {array.dtype} {array.shape}"
+            )
 
 
 def _array_bytes(array: np.ndarray) -> bytes:
@@ -94,6 +121,7 @@ def write(path: Path, domain: Domain) -> Path:
         arrays["trajectories"] = domain.trajectories
     if domain.parameters is not None:
         arrays["parameters"] = domain.parameters
+    arrays.update(domain.extras)
     meta = {**domain.metadata, "format_version": FORMAT_VERSION}
     arrays["metadata"] = np.array(json.dumps(meta, sort_keys=True, indent=1))
     path = Path(path)
@@ -109,7 +137,7 @@ def write(path: Path, domain: Domain) -> Path:
 
 
 def read(path: Path, *, trajectories: bool = True) -> Domain:
-    """Load and validate a domain file."""
+    """Load and validate a domain file (``trajectories=False`` skips trajectories and extras)."""
     path = Path(path)
     if not path.is_file():
         raise DomainFileError(f"no domain file at {path}")
@@ -121,14 +149,35 @@ def read(path: Path, *, trajectories: bool = True) -> Domain:
                 np.asarray(npz["trajectories"]) if trajectories and "trajectories" in npz else None
             )
             params = np.asarray(npz["parameters"]) if "parameters" in npz else None
+            # Extras can be as large as the trajectories, so they load with them.
+            extras = {
+                key.removesuffix(".npy"): np.asarray(npz[key])
+                for key in (npz.files if trajectories else ())
+                if key not in CORE_ARRAYS
+            }
     except (OSError, ValueError, KeyError, zipfile.BadZipFile) as error:
         raise DomainFileError(f"{path} is not a readable domain file: {error}") from error
-    domain = Domain(features=features, trajectories=traj, metadata=meta, parameters=params)
+    check_format_version(meta, path)
+    domain = Domain(
+        features=features, trajectories=traj, metadata=meta, parameters=params, extras=extras
+    )
     try:
         validate(domain)
     except DomainFileError as error:
         raise DomainFileError(f"{path}: {error}") from error
     return domain
+
+
+def check_format_version(meta: dict[str, Any], path: Path) -> None:
+    """Refuse a file written by a newer format than this reader knows."""
+    version = meta.get("format_version", 1)
+    if not isinstance(version, int) or version < 1:
+        raise DomainFileError(f"{path}: format_version {version!r} is not a positive integer")
+    if version > FORMAT_VERSION:
+        raise DomainFileError(
+            f"{path} uses domain-file format version {version}, but this PrefLab reads "
+            f"versions up to {FORMAT_VERSION}; update PrefLab or rebuild the domain with it"
+        )
 
 
 def path_for(domains_dir: Path, name: str) -> Path:

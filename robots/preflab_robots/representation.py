@@ -9,9 +9,8 @@ alternative. Inputs are the flattened trajectories with each joint
 standardised over the whole dataset (so joints in radians and degrees, near
 and far from their means, weigh alike).
 
-Features are the latent codes centred on their mean and divided by the
-largest norm, so every item lies in the unit ball and the farthest on its
-surface (the belief's prior and the query generators live in that ball).
+Features are the latent codes scaled into the unit ball (the belief's prior
+and the query generators live in that ball) by :func:`scale_into_ball`.
 """
 
 from __future__ import annotations
@@ -23,11 +22,71 @@ import numpy as np
 
 KINDS = ("autoencoder", "pca")
 
+# How codes are put into the unit ball (see scale_into_ball).
+SCALINGS = ("p99-clip", "max")
+DEFAULT_SCALING = "p99-clip"
+ROBUST_PERCENTILE = 99.0
+OUTER_SHELL = 0.95  # "the outer 5 %" of the ball's radius, reported for every domain
+
 
 @dataclass
 class Representation:
-    features: np.ndarray  # (n, dim), max norm 1
+    features: np.ndarray  # (n, dim), in the unit ball
     info: dict[str, Any]  # goes into the domain's metadata["representation"]
+
+
+def scale_into_ball(
+    codes: np.ndarray, *, scaling: str = DEFAULT_SCALING
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """Centre ``codes`` (n, d) and scale them into the unit ball; returns features and a report.
+
+    ``"p99-clip"`` (the default) centres on the per-dimension median and divides
+    by the 99th percentile of the centred norms, so 99 % of the items keep their
+    geometry exactly and the farthest 1 % are moved radially onto the unit
+    sphere (their direction kept, their excess length dropped). ``"max"`` is the
+    earlier rule: centre on the mean and divide by the single largest norm, which
+    lets one outlying item shrink all others toward the centre.
+    """
+    if scaling not in SCALINGS:
+        raise ValueError(f"scaling must be one of {SCALINGS}, not {scaling!r}")
+    codes = np.asarray(codes, dtype=np.float64)
+    if codes.ndim != 2 or len(codes) < 2:
+        raise ValueError(f"codes must be (n >= 2, d), got shape {codes.shape}")
+    if not np.all(np.isfinite(codes)):
+        raise ValueError("codes hold NaN or infinite values")
+    center = np.median(codes, axis=0) if scaling == "p99-clip" else codes.mean(axis=0)
+    norms = np.linalg.norm(codes - center, axis=1)
+    if scaling == "p99-clip":
+        radius = float(np.percentile(norms, ROBUST_PERCENTILE))
+    else:
+        radius = float(norms.max())
+    if radius <= 0:
+        raise ValueError("all items map to one point; the dataset has no variety")
+    features = (codes - center) / radius
+    scaled_norms = norms / radius
+    outside = scaled_norms > 1.0
+    features[outside] /= scaled_norms[outside, None]
+    info: dict[str, Any] = {
+        "method": scaling,
+        "center": [float(c) for c in center],
+        "radius": radius,
+        "n_clipped": int(outside.sum()),
+        "largest_norm_before_clipping": float(scaled_norms.max()),
+        **ball_figures(features),
+    }
+    if scaling == "p99-clip":
+        info["percentile"] = ROBUST_PERCENTILE
+    return features, info
+
+
+def ball_figures(features: np.ndarray) -> dict[str, float]:
+    """How a domain fills the unit ball: median item norm and the share in the outer 5 %."""
+    norms = np.linalg.norm(np.asarray(features, dtype=np.float64), axis=1)
+    return {
+        "median_norm": float(np.median(norms)),
+        "share_in_outer_5pct": float(np.mean(norms >= OUTER_SHELL)),
+        "max_norm": float(norms.max()),
+    }
 
 
 def _standardise(trajectories: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -54,10 +113,13 @@ def learn(
     seed: int = 0,
     hidden: int = 128,
     max_iter: int = 400,
+    scaling: str = DEFAULT_SCALING,
 ) -> Representation:
     """Learn a ``dim``-dimensional representation of ``trajectories`` (n, T, J)."""
     if kind not in KINDS:
         raise ValueError(f"representation must be one of {KINDS}, not {kind!r}")
+    if scaling not in SCALINGS:
+        raise ValueError(f"scaling must be one of {SCALINGS}, not {scaling!r}")
     trajectories = np.asarray(trajectories, dtype=np.float64)
     if trajectories.ndim != 3:
         raise ValueError(f"trajectories must be (n, T, J), got shape {trajectories.shape}")
@@ -117,11 +179,6 @@ def learn(
     info["reconstruction_rmse_per_joint"] = [
         float(v) for v in np.sqrt(np.mean((residual * std) ** 2, axis=(0, 1)))
     ]
-    center = codes.mean(axis=0)
-    radius = float(np.max(np.linalg.norm(codes - center, axis=1)))
-    if radius <= 0:
-        raise ValueError("all trajectories map to one latent point; the dataset has no variety")
-    features = (codes - center) / radius
-    info["scaling"] = {"center": [float(c) for c in center], "radius": radius}
+    features, info["scaling"] = scale_into_ball(codes, scaling=scaling)
     info["normalisation"] = {"mean": [float(v) for v in mean], "std": [float(v) for v in std]}
     return Representation(features=features.astype(np.float64), info=info)

@@ -53,10 +53,15 @@ def test_domain_file_follows_the_contract(
     rep = meta["representation"]
     assert rep["kind"] == "autoencoder" and rep["dim"] == dim
     assert 0 <= rep["reconstruction_error"] < 1
-    # Features fill the unit ball: none outside, the farthest on its surface.
+    # Features fill the unit ball robustly: centred on the median, the 99th-percentile
+    # norm at the surface, the farthest 1 % moved onto it.
     norms = np.linalg.norm(features, axis=1)
     assert norms.max() == pytest.approx(1.0) and np.all(norms <= 1.0 + 1e-12)
-    assert np.allclose(features.mean(axis=0), 0, atol=1e-9)
+    scaling = rep["scaling"]
+    assert scaling["method"] == "p99-clip" and scaling["n_clipped"] == np.sum(norms > 1 - 1e-12)
+    assert 1 <= scaling["n_clipped"] <= max(1, round(0.01 * n))
+    assert np.allclose(np.median(features, axis=0), 0, atol=0.05)
+    assert meta["stimulus"]["kind"] == "video"
 
 
 def test_same_seed_gives_the_same_file(

@@ -19,6 +19,8 @@ from preflab.domains.model import Domain
 from preflab.errors import DomainError
 
 _REQUIRED_METADATA = ("name", "dim", "n_items", "variants", "synthetic", "has_clips")
+# The newest domain-file format this server reads (preflab_robots.domain.FORMAT_VERSION).
+_FORMAT_VERSION = 1
 # Features are scaled into the unit ball; allow for float rounding of the scaling.
 _BALL_TOLERANCE = 1e-6
 
@@ -48,6 +50,12 @@ def read_domain_file(path: Path) -> Domain:
         raise DomainError(f"{path}: metadata is not valid JSON ({exc})") from None
     if not isinstance(metadata, dict):
         raise DomainError(f"{path}: metadata must be a JSON object")
+    version = metadata.get("format_version", 1)
+    if not isinstance(version, int) or version > _FORMAT_VERSION:
+        raise DomainError(
+            f"{path}: domain-file format version {version!r} is newer than this server reads "
+            f"(up to {_FORMAT_VERSION}); update PrefLab or rebuild the domain with it"
+        )
     missing = [key for key in _REQUIRED_METADATA if key not in metadata]
     if missing:
         raise DomainError(f"{path}: metadata lacks {missing}")
