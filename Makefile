@@ -7,11 +7,11 @@
 PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
-APT_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri ffmpeg
+APT_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri ffmpeg espeak-ng
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: help serve simulate test lint typecheck pytest frontend-test setup python-env system-packages frontend robot-domains clean
+.PHONY: help serve simulate test lint typecheck pytest frontend-test setup python-env rq2-env system-packages frontend robot-domains clean
 
 help:
 	@echo "make serve     start the study server (SQLite, demo study) and print its links"
@@ -30,6 +30,16 @@ $(VENV)/.stamp: pyproject.toml
 	@touch $@
 
 python-env: $(VENV)/.stamp
+
+# The RQ2 domain builders' optional extra (torch, Box2D, pyribs, resemblyzer,
+# pylips): make test installs it, make serve does not. torch goes first, from
+# its pinned CPU build, so nothing that depends on it pulls another build.
+$(VENV)/.stamp-rq2: $(VENV)/.stamp
+	$(BIN)/python -m pip install --quiet 'torch==2.13.0'
+	$(BIN)/python -m pip install --quiet -e '.[dev,rq2]'
+	@touch $@
+
+rq2-env: $(VENV)/.stamp-rq2
 
 # apt-get runs only when a package is missing, so repeated runs stay offline.
 system-packages:
@@ -67,7 +77,7 @@ robot-domains: $(ROBOT_DOMAINS)
 serve: setup robot-domains
 	$(BIN)/preflab serve --dev --demo
 
-test: setup
+test: setup rq2-env
 	$(MAKE) --no-print-directory lint typecheck frontend-test pytest
 
 # --- parts of the test command ------------------------------------------

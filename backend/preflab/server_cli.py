@@ -81,7 +81,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     padd.set_defaults(handler=_add_participants)
 
-    domains = subparsers.add_parser("domains", help="list domains, write synthetic ones")
+    domains = subparsers.add_parser("domains", help="list domains, build or write domain files")
     domains_sub = domains.add_subparsers(dest="domains_command", metavar="ACTION", required=True)
     domains_sub.add_parser("list", help="list registered domains").set_defaults(
         handler=_domains_list
@@ -95,6 +95,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     synth.add_argument("--name", help="default: synthetic-d<dim>-n<n>-s<seed>")
     synth.add_argument("--out", type=Path, help="folder (default: the domains folder)")
     synth.set_defaults(handler=_domains_synthetic)
+    from preflab_robots.cli import add_domain_build
+
+    add_domain_build(domains_sub)
 
     db = subparsers.add_parser("db", help="database schema")
     db_sub = db.add_subparsers(dest="db_command", metavar="ACTION", required=True)

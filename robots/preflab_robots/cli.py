@@ -1,4 +1,4 @@
-"""``preflab robots build``, ``preflab clips prerender`` and ``preflab inspect``.
+"""``preflab domains``, ``preflab robots build``, ``preflab clips prerender``, ``preflab inspect``.
 
 Heavy libraries (MuJoCo, scikit-learn, viser) are imported inside the
 handlers, so ``preflab --help`` stays fast.
@@ -15,7 +15,53 @@ DEFAULT_DOMAINS_DIR = Path("var/domains")
 DEFAULT_CLIPS_DIR = Path("var/clips")
 
 
+ROBOT_DOMAIN_NAMES = ("jaco-handover", "blossom-gesture")
+
+
+def add_domain_build(domains_sub: Any) -> None:
+    """Add ``build`` to the ``preflab domains`` group (the group itself is the server's)."""
+    from preflab_robots.representation import DEFAULT_SCALING, SCALINGS
+    from preflab_robots.rq2 import DOMAINS as RQ2_DOMAINS
+
+    dbuild = domains_sub.add_parser(
+        "build", help="generate one domain's items and features and write <name>.npz"
+    )
+    names = (*RQ2_DOMAINS, *ROBOT_DOMAIN_NAMES)
+    dbuild.add_argument("name", choices=names, metavar="NAME", help=f"one of {', '.join(names)}")
+    dbuild.add_argument("--seed", type=int, default=0, help="generator and training seed")
+    dbuild.add_argument(
+        "--n-items",
+        type=int,
+        default=None,
+        help="items in the collection (default: 1000; JACO 1000, Blossom 1500)",
+    )
+    dbuild.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_DOMAINS_DIR,
+        help=f"folder for the domain file (default {DEFAULT_DOMAINS_DIR})",
+    )
+    dbuild.add_argument(
+        "--jobs", type=int, default=1, help="worker processes, where a build can use them"
+    )
+    dbuild.add_argument(
+        "--scaling",
+        choices=SCALINGS,
+        default=DEFAULT_SCALING,
+        help=f"how features are put into the unit ball (default {DEFAULT_SCALING})",
+    )
+    dbuild.add_argument(
+        "--stills",
+        type=Path,
+        default=None,
+        help="also write PNG stills into this folder (robot-face, jaco-handover, blossom-gesture)",
+    )
+    dbuild.set_defaults(handler=_domains_build)
+
+
 def register(subparsers: Any) -> None:
+    from preflab_robots.representation import DEFAULT_SCALING, SCALINGS
+
     robots_parser = subparsers.add_parser(
         "robots", help="build the robot domains (trajectory datasets and representations)"
     )
@@ -40,6 +86,7 @@ def register(subparsers: Any) -> None:
         help=f"folder for the domain files (default {DEFAULT_DOMAINS_DIR})",
     )
     build.add_argument("--representation", choices=("autoencoder", "pca"), default="autoencoder")
+    build.add_argument("--scaling", choices=SCALINGS, default=DEFAULT_SCALING)
     build.add_argument(
         "--stills",
         type=Path,
@@ -110,6 +157,7 @@ def _build(args: argparse.Namespace) -> int:
                 out_dir=args.out,
                 n=args.n,
                 representation_kind=args.representation,
+                scaling=args.scaling,
                 progress=bar.update,
             )
         meta = result.domain.metadata
@@ -126,6 +174,83 @@ def _build(args: argparse.Namespace) -> int:
 
             for path in write_stills(name, result.domain, args.stills):
                 print(f"  still {path}")
+    return 0
+
+
+class _Bars:
+    """A tqdm bar per build stage (``preflab_robots.rq2.base.Progress``)."""
+
+    def __init__(self) -> None:
+        self._bar: Any = None
+
+    def stage(self, name: str, total: int) -> None:
+        from tqdm import tqdm
+
+        self.close()
+        self._bar = tqdm(total=total, desc=name, file=sys.stderr, dynamic_ncols=True)
+
+    def advance(self, n: int = 1) -> None:
+        if self._bar is not None:
+            self._bar.update(n)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
+def _domains_build(args: argparse.Namespace) -> int:
+    from preflab_robots import robots, rq2
+
+    if args.seed < 0:
+        return _error("--seed must be non-negative")
+    if args.jobs < 1:
+        return _error("--jobs must be at least 1")
+    if args.name in ROBOT_DOMAIN_NAMES:
+        if args.n_items is not None and args.n_items < 10:
+            return _error("--n-items must be at least 10")
+        alias = {full: short for short, full in robots.ALIASES.items()}[args.name]
+        robot_args = argparse.Namespace(**vars(args))
+        robot_args.domain, robot_args.n, robot_args.representation = (
+            alias,
+            args.n_items,
+            "autoencoder",
+        )
+        return _build(robot_args)
+    if args.stills is not None and args.name != "robot-face":
+        return _error(f"{args.name} has no still renderer yet (--stills: robot-face, robots)")
+    spec = rq2.get(args.name)
+    if args.n_items is not None and args.n_items < spec.min_n:
+        return _error(f"--n-items must be at least {spec.min_n} for {args.name}")
+    bars = _Bars()
+    try:
+        built = rq2.build(
+            args.name,
+            seed=args.seed,
+            out_dir=args.out,
+            n_items=args.n_items,
+            jobs=args.jobs,
+            scaling=args.scaling,
+            progress=bars,
+        )
+    except rq2.MissingDependency as error:
+        return _error(str(error))
+    finally:
+        bars.close()
+    meta = built.domain.metadata
+    scaling = meta["representation"]["scaling"]
+    timings = ", ".join(f"{k.removesuffix('_s')} {v:.1f} s" for k, v in built.seconds.items())
+    print(
+        f"{args.name}: {meta['n_items']} items, {meta['representation']['kind']} {meta['dim']}-D, "
+        f"{scaling['method']} scaling: median norm {scaling['median_norm']:.2f}, "
+        f"{100 * scaling['share_in_outer_5pct']:.1f} % in the outer 5 % "
+        f"({timings}) -> {built.path}"
+    )
+    if args.stills is not None and args.name == "robot-face":
+        from preflab_robots.rq2.face_stills import write_stills
+
+        for path in write_stills(built.domain, args.stills):
+            print(f"  still {path}")
     return 0
 
 

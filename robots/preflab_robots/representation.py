@@ -89,7 +89,8 @@ def ball_figures(features: np.ndarray) -> dict[str, float]:
     }
 
 
-def _standardise(trajectories: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def standardise(trajectories: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each joint (last axis) standardised over the dataset, flattened per trajectory."""
     mean = trajectories.mean(axis=(0, 1))
     std = trajectories.std(axis=(0, 1))
     std = np.where(std > 1e-12, std, 1.0)
@@ -128,7 +129,7 @@ def learn(
         raise ValueError(f"dim={dim} must be at least 1 and below both n={n} and T*J")
     from threadpoolctl import threadpool_limits
 
-    x, mean, std = _standardise(trajectories)
+    x, mean, std = standardise(trajectories)
     if not np.any(x):
         raise ValueError("all trajectories are identical; the dataset has no variety to learn")
     info: dict[str, Any] = {"kind": kind, "dim": dim, "input": "per-joint standardised, flattened"}
