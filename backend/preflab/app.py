@@ -3,15 +3,20 @@
 from __future__ import annotations
 
 import logging
+import secrets
+import tempfile
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Any
 
 from fastapi import FastAPI
+from pydantic import SecretStr
 
 from preflab import __version__
 from preflab.api.errors import install_error_handlers
 from preflab.api.middleware import BodySizeLimit, SecurityHeaders
-from preflab.api.routes import clips, participant, researcher
+from preflab.api.routes import clips, join, participant, researcher
 from preflab.api.routes.frontend import mount_frontend
 from preflab.api.schemas.participant import ErrorBody
 from preflab.api.schemas.researcher import Health
@@ -95,6 +100,7 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
     app.include_router(participant.router)
     app.include_router(researcher.router)
     app.include_router(clips.router)
+    app.include_router(join.router)
 
     @app.get("/api/v1/health", response_model=Health, tags=["meta"])
     def health() -> dict[str, object]:
@@ -110,6 +116,30 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(SecurityHeaders)
     return app
+
+
+def openapi_document() -> dict[str, Any]:
+    """The server's OpenAPI document, as ``/openapi.json`` serves it, without serving.
+
+    The app is built on a throwaway SQLite database in a temporary folder (no
+    domains, no clips, no front end), because the document depends only on the
+    routes and schemas. The front end's TypeScript types are generated from it.
+    """
+    with tempfile.TemporaryDirectory(prefix="preflab-openapi-") as tmp:
+        work = Path(tmp)
+        settings = Settings(
+            database_url=f"sqlite:///{work / 'preflab.db'}",
+            admin_token=SecretStr(secrets.token_urlsafe(24)),
+            domains_dir=work / "domains",
+            frontend_dist=work / "dist",
+            clips_enabled=False,
+            clip_cache_dir=work / "clips",
+        )
+        app = create_app(settings)
+        try:
+            return app.openapi()
+        finally:
+            app.state.context.db.dispose()
 
 
 def create_app_from_env() -> FastAPI:

@@ -80,6 +80,24 @@ class TooEarlyToFinish(Conflict):
     code = "too_early_to_finish"
 
 
+class NoPredictionYet(Conflict):
+    """The predicted best was asked for before the trial's first ranking."""
+
+    code = "no_prediction_yet"
+
+
+class StudyFull(Conflict):
+    """No place is free: every condition order is at its cap, or the study at its total cap."""
+
+    code = "study_full"
+
+
+class EnrolmentClosed(Conflict):
+    """The study's public link does not take new participants (paused or closed)."""
+
+    code = "enrolment_closed"
+
+
 class ConcurrentUpdate(Conflict):
     """Another request for the same participant kept winning the race."""
 
@@ -99,6 +117,12 @@ class InvalidRanking(InvalidInput):
 
 class InvalidAnswers(InvalidInput):
     code = "invalid_answers"
+
+
+class InvalidExport(InvalidInput):
+    """A study export (folder or zip) that lacks a file or holds one that cannot be read."""
+
+    code = "invalid_export"
 
 
 class ProtocolError(InvalidInput):

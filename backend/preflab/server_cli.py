@@ -7,6 +7,7 @@ Heavy imports (FastAPI, SQLAlchemy, uvicorn) happen inside the handlers so that
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import secrets
@@ -95,9 +96,17 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     synth.add_argument("--name", help="default: synthetic-d<dim>-n<n>-s<seed>")
     synth.add_argument("--out", type=Path, help="folder (default: the domains folder)")
     synth.set_defaults(handler=_domains_synthetic)
-    from preflab_robots.cli import add_domain_build
+    # The builders live with the robots (heavy, optional imports); looked up by name like
+    # the other command modules in preflab.cli.
+    importlib.import_module("preflab_robots.cli").add_domain_build(domains_sub)
 
-    add_domain_build(domains_sub)
+    openapi = subparsers.add_parser(
+        "openapi",
+        help="print the server's OpenAPI document as JSON (built without serving; "
+        "the front end's API types are generated from it)",
+    )
+    openapi.add_argument("--out", type=Path, help="write to this file instead of stdout")
+    openapi.set_defaults(handler=_openapi)
 
     db = subparsers.add_parser("db", help="database schema")
     db_sub = db.add_subparsers(dest="db_command", metavar="ACTION", required=True)
@@ -226,7 +235,7 @@ def _ensure_demo(ctx: Any, base: str) -> None:
     from sqlalchemy import select
 
     from preflab.db.models import Study
-    from preflab.services import studies
+    from preflab.services import participants, studies
 
     with ctx.db.read() as s:
         study_id = s.scalar(
@@ -237,7 +246,7 @@ def _ensure_demo(ctx: Any, base: str) -> None:
         print(f"Created demo study {study_id} (quick-pilot on synthetic-d6)")
     else:
         print(f"Demo study {study_id} (quick-pilot on synthetic-d6)")
-    people = studies.create_participants(
+    people = participants.create_participants(
         ctx=ctx, study_id=study_id, labels=list(DEMO_LABELS), base_url=base
     )
     print("Participant links:")
@@ -249,6 +258,17 @@ def _redacted(url: str) -> str:
     from sqlalchemy.engine import make_url
 
     return make_url(url).render_as_string(hide_password=True)
+
+
+def _openapi(args: argparse.Namespace) -> int:
+    from preflab.app import openapi_document
+
+    text = json.dumps(openapi_document(), indent=2) + "\n"
+    if args.out is None:
+        sys.stdout.write(text)
+    else:
+        args.out.write_text(text)
+    return 0
 
 
 @_guard
@@ -367,11 +387,11 @@ def _study_list(args: argparse.Namespace) -> int:
 
 @_guard
 def _add_participants(args: argparse.Namespace) -> int:
-    from preflab.services import studies
+    from preflab.services import participants
 
     ctx = _context(_settings())
     try:
-        people = studies.create_participants(
+        people = participants.create_participants(
             ctx=ctx,
             study_id=args.study_id,
             count=args.count,

@@ -44,8 +44,13 @@ def test_every_table_explains_every_column() -> None:
         "client_events",
         "questionnaire",
         "block_rankings",
+        "views",
+        "device_checks",
+        "comprehension",
+        "survey",
+        "quality_flags",
     ]
     for table in TABLES:
-        columns = [c for c, _ in table.columns]
+        columns = table.column_names
         assert len(columns) == len(set(columns))
-        assert all(meaning.strip() for _, meaning in table.columns)
+        assert all(c.meaning.strip() for c in table.columns)

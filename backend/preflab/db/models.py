@@ -12,11 +12,13 @@ participants) are integers.
 from __future__ import annotations
 
 from datetime import datetime
+from enum import StrEnum
 from typing import Any, ClassVar
 
 from sqlalchemy import (
     JSON,
     BigInteger,
+    CheckConstraint,
     ForeignKey,
     Index,
     LargeBinary,
@@ -29,6 +31,19 @@ from sqlalchemy import (
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 from preflab.db.types import UTCDateTime, utcnow
+from preflab.enums import (
+    ClientEventKind,
+    EnrolmentStatus,
+    FinishReason,
+    Outcome,
+    ParticipantSource,
+    PlayKind,
+    QueryStatus,
+    Step,
+    TrialStatus,
+    ViewEventKind,
+    values,
+)
 
 # Named constraints, so that Alembic's batch mode (SQLite) can alter them.
 NAMING_CONVENTION = {
@@ -49,6 +64,17 @@ class Base(DeclarativeBase):
     }
 
 
+def one_of(
+    column: str, enum: type[StrEnum], *, name: str, nullable: bool = False
+) -> CheckConstraint:
+    """A check constraint: ``column`` holds one of ``enum``'s values (or NULL if ``nullable``)."""
+    listed = ", ".join(f"'{v}'" for v in values(enum))
+    condition = f"{column} IN ({listed})"
+    if nullable:
+        condition = f"{column} IS NULL OR {condition}"
+    return CheckConstraint(condition, name=name)
+
+
 def _id(prefix: str) -> str:
     import secrets
 
@@ -67,6 +93,13 @@ def new_candidate_id() -> str:
     return _id("c")
 
 
+def new_study_key() -> str:
+    """The unguessable part of a study's public link (/join/<study_key>), 128 random bits."""
+    import secrets
+
+    return secrets.token_urlsafe(16)
+
+
 class AdminToken(Base):
     """A researcher token; only its SHA-256 is stored."""
 
@@ -82,6 +115,7 @@ class AdminToken(Base):
 
 class Study(Base):
     __tablename__ = "studies"
+    __table_args__ = (one_of("enrolment", EnrolmentStatus, name="enrolment"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     name: Mapped[str] = mapped_column(String(200))
@@ -97,6 +131,8 @@ class Study(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     # Bumped by every participant creation: serialises condition assignment.
     version: Mapped[int] = mapped_column(default=0)
+    study_key: Mapped[str] = mapped_column(String(32), unique=True, default=new_study_key)
+    enrolment: Mapped[str] = mapped_column(String(16), default=EnrolmentStatus.open)
 
 
 class Participant(Base):
@@ -104,6 +140,11 @@ class Participant(Base):
     __table_args__ = (
         UniqueConstraint("study_id", "label"),
         UniqueConstraint("study_id", "number"),
+        # One participant per person of a panel and study: a returning id resumes.
+        UniqueConstraint("study_id", "external_id"),
+        one_of("step", Step, name="step"),
+        one_of("source", ParticipantSource, name="source"),
+        one_of("outcome", Outcome, name="outcome", nullable=True),
     )
 
     id: Mapped[int] = mapped_column(primary_key=True)
@@ -123,7 +164,7 @@ class Participant(Base):
     condition_index: Mapped[int | None]
     condition_key: Mapped[str] = mapped_column(Text)
     condition_order: Mapped[dict[str, Any]]
-    step: Mapped[str] = mapped_column(String(20), default="consent")
+    step: Mapped[str] = mapped_column(String(20), default=Step.consent)
     trial_position: Mapped[int] = mapped_column(default=0)  # current trial (0-based overall)
     consented_at: Mapped[datetime | None]
     consent_declined_at: Mapped[datetime | None]
@@ -135,11 +176,25 @@ class Participant(Base):
     # with `UPDATE ... WHERE version = <read>`, so two requests (or two server
     # processes) can never both apply a change computed from the same state.
     version: Mapped[int] = mapped_column(default=0)
+    source: Mapped[str] = mapped_column(
+        String(16), default=ParticipantSource.researcher, server_default="researcher"
+    )
+    # The panel's id of the person (e.g. PROLIFIC_PID) and every captured entry parameter.
+    external_id: Mapped[str | None] = mapped_column(String(128))
+    entry_params: Mapped[dict[str, Any] | None]
+    # How the session ended (None while it goes on); see preflab.enums.Outcome.
+    outcome: Mapped[str | None] = mapped_column(String(16))
+    outcome_at: Mapped[datetime | None]
+    outcome_reason: Mapped[str | None] = mapped_column(String(500))
 
 
 class Trial(Base):
     __tablename__ = "trials"
-    __table_args__ = (UniqueConstraint("participant_id", "position"),)
+    __table_args__ = (
+        UniqueConstraint("participant_id", "position"),
+        one_of("status", TrialStatus, name="status"),
+        one_of("finish_reason", FinishReason, name="finish_reason", nullable=True),
+    )
 
     id: Mapped[str] = mapped_column(String(24), primary_key=True, default=new_trial_id)
     participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
@@ -151,11 +206,11 @@ class Trial(Base):
     variant: Mapped[str] = mapped_column(String(64))
     domain: Mapped[str] = mapped_column(String(64))
     seed: Mapped[int] = mapped_column(BigInteger)
-    status: Mapped[str] = mapped_column(String(16), default="pending")  # pending|active|finished
+    status: Mapped[str] = mapped_column(String(16), default=TrialStatus.pending)
     iterations: Mapped[int] = mapped_column(default=0)  # rankings received
     started_at: Mapped[datetime | None]
     finished_at: Mapped[datetime | None]
-    finish_reason: Mapped[str | None] = mapped_column(String(32))  # participant|max_iterations
+    finish_reason: Mapped[str | None] = mapped_column(String(32))
     favorite_candidate_id: Mapped[str | None] = mapped_column(String(24))
     favorite_trajectory_id: Mapped[int | None]
     belief_mean: Mapped[list[Any] | None]  # posterior mean after the latest ranking
@@ -164,17 +219,26 @@ class Trial(Base):
     # Bumped with every write of the optimizer state (see OptimizerStatePart).
     state_version: Mapped[int] = mapped_column(default=0)
 
+    @property
+    def label(self) -> str:
+        """How the trial is named to participants: by its place in the block, never its
+        algorithm."""
+        return f"Trial {self.trial_index + 1}"
+
 
 class Query(Base):
     __tablename__ = "queries"
-    __table_args__ = (UniqueConstraint("trial_id", "iteration"),)
+    __table_args__ = (
+        UniqueConstraint("trial_id", "iteration"),
+        one_of("status", QueryStatus, name="status"),
+    )
 
     id: Mapped[str] = mapped_column(String(24), primary_key=True, default=new_query_id)
     trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"), index=True)
     iteration: Mapped[int]  # rankings the trial had received when this query was made
     # The generator's query in feature space (k x d) before projection.
     points: Mapped[list[Any]]
-    status: Mapped[str] = mapped_column(String(16), default="pending")  # pending|answered|closed
+    status: Mapped[str] = mapped_column(String(16), default=QueryStatus.pending)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
@@ -216,7 +280,7 @@ class OptimizerStatePart(Base):
     """The latest optimizer state of a trial, one row per top-level part of its state dict.
 
     Only parts whose content changed are rewritten (the belief's particles,
-    for instance, are written once), each compressed; see docs/server.md.
+    for instance, are written once); see docs/server.md.
     """
 
     __tablename__ = "optimizer_state_parts"
@@ -224,19 +288,20 @@ class OptimizerStatePart(Base):
     trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"), primary_key=True)
     name: Mapped[str] = mapped_column(String(64), primary_key=True)  # e.g. belief.particles
     digest: Mapped[str] = mapped_column(String(32))
-    data: Mapped[bytes] = mapped_column(LargeBinary)  # zlib-compressed JSON of the part
+    data: Mapped[bytes] = mapped_column(LargeBinary)  # the part's JSON (see services.optimizer)
     updated_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
 class PlayEvent(Base):
     __tablename__ = "play_events"
+    __table_args__ = (one_of("kind", PlayKind, name="kind"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
     trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"), index=True)
     query_id: Mapped[str | None] = mapped_column(String(24))
     iteration: Mapped[int]
-    kind: Mapped[str] = mapped_column(String(16))  # candidate|favorite|predicted_best
+    kind: Mapped[str] = mapped_column(String(16))
     candidate_id: Mapped[str | None] = mapped_column(String(24))
     trajectory_id: Mapped[int]
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
@@ -247,7 +312,11 @@ class ClientEvent(Base):
     that failed to load), kept with the study data so an analysis can account for it."""
 
     __tablename__ = "client_events"
-    __table_args__ = (UniqueConstraint("participant_id", "client_event_id"),)
+    __table_args__ = (
+        UniqueConstraint("participant_id", "client_event_id"),
+        one_of("step", Step, name="step"),
+        one_of("kind", ClientEventKind, name="kind"),
+    )
 
     id: Mapped[int] = mapped_column(primary_key=True)
     participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
@@ -256,10 +325,80 @@ class ClientEvent(Base):
     trial_id: Mapped[str | None] = mapped_column(ForeignKey("trials.id"))
     query_id: Mapped[str | None] = mapped_column(String(24))
     iteration: Mapped[int | None]
-    kind: Mapped[str] = mapped_column(String(32))  # clip_error
+    kind: Mapped[str] = mapped_column(String(32))
     clip_url: Mapped[str | None] = mapped_column(String(512))
     message: Mapped[str] = mapped_column(String(500))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class ViewEvent(Base):
+    """What the clip player saw: a play, pause, seek or the end of a clip, with how much of
+    the clip had been watched so far (the union of the played intervals)."""
+
+    __tablename__ = "view_events"
+    __table_args__ = (
+        UniqueConstraint("participant_id", "client_event_id"),
+        one_of("kind", ViewEventKind, name="kind"),
+        one_of("clip_kind", PlayKind, name="clip_kind"),
+    )
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    client_event_id: Mapped[str] = mapped_column(String(100))
+    trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"), index=True)
+    query_id: Mapped[str | None] = mapped_column(String(24))
+    iteration: Mapped[int]
+    clip_kind: Mapped[str] = mapped_column(String(16))  # candidate | favorite | predicted_best
+    candidate_id: Mapped[str | None] = mapped_column(String(24))
+    trajectory_id: Mapped[int]
+    kind: Mapped[str] = mapped_column(String(16))
+    position_s: Mapped[float]  # the clip's playback position at the event
+    duration_s: Mapped[float | None]
+    watched_fraction: Mapped[float]  # share of the clip played so far, 0..1
+    client_time_ms: Mapped[float | None]  # the page's monotonic clock (performance.now())
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class DeviceCheckResult(Base):
+    """One run of the device screen: what the browser reported and the server's verdict."""
+
+    __tablename__ = "device_checks"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    passed: Mapped[bool]
+    reasons: Mapped[list[Any]]  # why it failed (sentences), empty when passed
+    report: Mapped[dict[str, Any]]  # viewport, pointer, can_play, clip_loaded, user agent
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class ComprehensionAttempt(Base):
+    __tablename__ = "comprehension_attempts"
+    __table_args__ = (UniqueConstraint("participant_id", "attempt"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    attempt: Mapped[int]  # 1-based
+    answers: Mapped[dict[str, Any]]  # question id -> option chosen
+    wrong: Mapped[list[Any]]  # ids of the questions answered wrongly
+    passed: Mapped[bool]
+    submitted_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class SurveyAnswer(Base):
+    __tablename__ = "survey_answers"
+    __table_args__ = (UniqueConstraint("participant_id", "item_id"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    item_id: Mapped[str] = mapped_column(String(64))
+    kind: Mapped[str] = mapped_column(String(16))  # single | multiple | number | text
+    # The answer as JSON: an option (single), a list of options (multiple), a number, a
+    # text; null when unanswered or when the participant preferred not to say.
+    value: Mapped[Any] = mapped_column(JSON, nullable=True)
+    prefer_not_to_say: Mapped[bool] = mapped_column(default=False)
+    display_position: Mapped[int]
+    submitted_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
 class FavoriteEvent(Base):
@@ -321,6 +460,8 @@ __all__ = [
     "Base",
     "BlockRankingAnswer",
     "Candidate",
+    "ComprehensionAttempt",
+    "DeviceCheckResult",
     "FavoriteEvent",
     "OptimizerStatePart",
     "Participant",
@@ -329,5 +470,7 @@ __all__ = [
     "QuestionnaireAnswer",
     "Ranking",
     "Study",
+    "SurveyAnswer",
     "Trial",
+    "ViewEvent",
 ]

@@ -20,12 +20,11 @@ from preflab.db.models import (
     Query,
     QuestionnaireAnswer,
     Ranking,
-    Study,
     Trial,
 )
 from preflab.errors import InvalidInput, NotFound
 from preflab.services.context import ServerContext
-from preflab.services.session import trial_label
+from preflab.services.lookups import study_or_404
 
 REWARD_DEFINITION = (
     "For each trial with at least one ranking, w = its latest belief mean scaled to unit "
@@ -63,9 +62,7 @@ def study_summary(
     if participants not in ("all", "real", "simulated"):
         raise InvalidInput(f"participants must be all, real or simulated, not {participants!r}")
     with ctx.db.read() as s:
-        study = s.get(Study, study_id)
-        if study is None:
-            raise NotFound(f"no study with id {study_id}")
+        study = study_or_404(s, study_id)
         protocol = ctx.protocol_of(study)
         query = select(Participant).where(Participant.study_id == study_id)
         if participants != "all":
@@ -200,7 +197,7 @@ def participant_timeline(
                     "at": at,
                     "kind": kind,
                     "trial_id": trial.id if trial else None,
-                    "trial_label": trial_label(trial) if trial else None,
+                    "trial_label": trial.label if trial else None,
                     "block_name": trial.block_name if trial else None,
                     "algorithm": trial.algorithm if trial else None,
                     "variant": trial.variant if trial else None,

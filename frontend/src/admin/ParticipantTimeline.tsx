@@ -1,7 +1,8 @@
 /** One participant's time-ordered events: rankings, plays, favorites, predicted-best views. */
 import { useCallback, useMemo, useState } from "react";
-import type { TimelineEvent } from "../api";
-import { type AdminContext, usePolling } from "./AdminApp";
+import type { Timeline, TimelineEvent } from "../api";
+import { Breadcrumbs } from "./Breadcrumbs";
+import { type AdminContext, type ApiCall, usePolling } from "./context";
 import { formatTime } from "./format";
 
 const KIND_NAMES: Record<string, string> = {
@@ -65,11 +66,11 @@ export function ParticipantTimeline({
   studyId: string;
   participantId: string;
 }) {
-  const load = useCallback(
-    () => ctx.api.timeline(studyId, participantId),
-    [ctx.api, studyId, participantId],
+  const load = useCallback<ApiCall<Timeline>>(
+    (api) => api.timeline(studyId, participantId),
+    [studyId, participantId],
   );
-  const { data, error } = usePolling(load, 5_000, ctx.onUnauthorized);
+  const { data, error } = usePolling(ctx, load, 5_000);
   const [filter, setFilter] = useState<string>("all");
   const events: TimelineEvent[] = useMemo(() => data?.events ?? [], [data]);
   const kinds = useMemo(() => [...new Set(events.map((e) => e.kind))].sort(), [events]);
@@ -77,28 +78,14 @@ export function ParticipantTimeline({
 
   return (
     <main className="page wide" data-step="admin-timeline">
-      <nav aria-label="Breadcrumb" className="crumbs">
-        <a
-          href="/admin"
-          onClick={(e) => {
-            e.preventDefault();
-            ctx.navigate({ name: "studies" });
-          }}
-        >
-          Studies
-        </a>{" "}
-        ›{" "}
-        <a
-          href={`/admin/studies/${studyId}`}
-          onClick={(e) => {
-            e.preventDefault();
-            ctx.navigate({ name: "study", study_id: studyId });
-          }}
-        >
-          Study {studyId}
-        </a>{" "}
-        › Participant {data?.label ?? participantId}
-      </nav>
+      <Breadcrumbs
+        ctx={ctx}
+        trail={[
+          [{ name: "studies" }, "Studies"],
+          [{ name: "study", study_id: studyId }, `Study ${studyId}`],
+        ]}
+        here={`Participant ${data?.label ?? participantId}`}
+      />
       <h1>Timeline of participant {data?.label ?? participantId}</h1>
       {error && (
         <p className="error" role="alert">

@@ -7,22 +7,31 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Depends, Path, Query
 from fastapi.responses import Response
 
+from preflab.analysis.analyze import Options
 from preflab.api.deps import BaseUrl, ContextDep, require_researcher
 from preflab.api.schemas.participant import ErrorBody
 from preflab.api.schemas.researcher import (
     DomainDetail,
     DomainPublic,
+    EnrolIn,
+    Enrolled,
+    Enrolment,
+    EnrolmentIn,
+    ExportTable,
     ParticipantProgress,
     ParticipantPublic,
     ParticipantsCreate,
     ProtocolFile,
+    StudyAnalysis,
     StudyCreate,
     StudyDetail,
     StudyPublic,
     StudySummary,
     Timeline,
 )
-from preflab.services import export, studies, summary
+from preflab.enums import Correction
+from preflab.services import analysis, enrolment, export, participants, studies, summary
+from preflab.services.participants import participant_url
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorBody, "description": "missing or invalid researcher token"},
@@ -37,7 +46,7 @@ router = APIRouter(
     responses=_ERRORS,
 )
 
-TableName = Path(description="one of: " + ", ".join(export.TABLE_NAMES))
+TableName = Annotated[ExportTable, Path(description="one of: " + ", ".join(export.TABLE_NAMES))]
 StudyId = Annotated[int, Path(ge=1, le=2**31 - 1, description="the study's id")]
 ParticipantId = Annotated[int, Path(ge=1, le=2**31 - 1, description="the participant's id")]
 
@@ -74,7 +83,7 @@ def create_participants(
 ) -> list[dict[str, Any]]:
     """Create participants (counterbalanced, least-filled condition first); a label that
     already exists returns that participant."""
-    return studies.create_participants(
+    return participants.create_participants(
         ctx=ctx,
         study_id=study_id,
         count=body.count,
@@ -84,10 +93,35 @@ def create_participants(
     )
 
 
+@router.post("/studies/{study_id}/enrol", response_model=Enrolled, status_code=201)
+def enrol(study_id: StudyId, body: EnrolIn, ctx: ContextDep, base: BaseUrl) -> Enrolled:
+    """Enrol a person as the public link would (balance, caps, enrolment status); the same
+    external id returns its existing participant (``resumed``)."""
+    done = enrolment.enrol(
+        ctx=ctx,
+        study_id=study_id,
+        external_id=body.external_id,
+        parameters=body.parameters,
+        simulated=body.simulated,
+    )
+    return Enrolled(
+        participant_id=done.participant_id,
+        token=done.token,
+        url=participant_url(base, done.token),
+        resumed=done.resumed,
+    )
+
+
+@router.put("/studies/{study_id}/enrolment", response_model=Enrolment)
+def set_enrolment(study_id: StudyId, body: EnrolmentIn, ctx: ContextDep) -> dict[str, Any]:
+    """Open, pause or close the study's public link (people already in it continue)."""
+    return enrolment.set_enrolment(ctx=ctx, study_id=study_id, status=body.status)
+
+
 @router.get("/studies/{study_id}/participants", response_model=list[ParticipantProgress])
 def list_participants(study_id: StudyId, ctx: ContextDep, base: BaseUrl) -> list[dict[str, Any]]:
     """The study's participants with their links and progress."""
-    return studies.list_participants(ctx=ctx, study_id=study_id, base_url=base)
+    return participants.list_participants(ctx=ctx, study_id=study_id, base_url=base)
 
 
 @router.get("/studies/{study_id}/participants/{participant_id}/timeline", response_model=Timeline)
@@ -117,7 +151,7 @@ def study_summary(
     response_class=Response,
     responses={200: {"content": {"text/csv": {}}}},
 )
-def export_table(study_id: StudyId, ctx: ContextDep, table: str = TableName) -> Response:
+def export_table(study_id: StudyId, table: TableName, ctx: ContextDep) -> Response:
     """One table of the study's data as CSV (see data_dictionary.md in the zip)."""
     text = export.export_table(ctx=ctx, study_id=study_id, table=table)
     return Response(
@@ -139,6 +173,52 @@ def export_zip(study_id: StudyId, ctx: ContextDep) -> Response:
         data,
         media_type="application/zip",
         headers={"Content-Disposition": f'attachment; filename="study-{study_id}.zip"'},
+    )
+
+
+def _analysis_options(
+    include_simulated: Annotated[
+        bool | None,
+        Query(description="analyse simulated participants too (default: the protocol's rule)"),
+    ] = None,
+    include_incomplete: Annotated[
+        bool | None,
+        Query(description="analyse unfinished participants with their data so far"),
+    ] = None,
+    correction: Annotated[
+        Correction | None,
+        Query(description="correction over each family of pairwise tests (default: protocol)"),
+    ] = None,
+) -> Options:
+    return Options(
+        include_simulated=include_simulated,
+        include_incomplete=include_incomplete,
+        correction=correction,
+    )
+
+
+AnalysisOptions = Annotated[Options, Depends(_analysis_options)]
+
+
+@router.get("/studies/{study_id}/analysis", response_model=StudyAnalysis)
+def study_analysis(study_id: StudyId, ctx: ContextDep, options: AnalysisOptions) -> dict[str, Any]:
+    """The paper's RQ3 analysis of the study's data so far (what `preflab analyze` writes to
+    analysis.json): reliability, Friedman and pairwise Wilcoxon tests with Hedges' g."""
+    return analysis.study_analysis(ctx=ctx, study_id=study_id, options=options)
+
+
+@router.get(
+    "/studies/{study_id}/analysis.zip",
+    response_class=Response,
+    responses={200: {"content": {"application/zip": {}}}},
+)
+def study_analysis_zip(study_id: StudyId, ctx: ContextDep, options: AnalysisOptions) -> Response:
+    """The analysis report as one zip: analysis.json, report.md, report.html, figures."""
+    data = analysis.study_analysis_zip(ctx=ctx, study_id=study_id, options=options)
+    return Response(
+        data,
+        media_type="application/zip",
+        headers={"Content-Disposition": f'attachment; filename="study-{study_id}-analysis.zip"'},
     )
 
 
