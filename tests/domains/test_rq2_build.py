@@ -1,4 +1,7 @@
-"""The four RQ2 domains, built small: the file contract, determinism, scaling, distinct items."""
+"""The four RQ2 domains, built small: the file contract, determinism, scaling, distinct items.
+
+The small builds are made once per session (the same code path as full builds).
+"""
 
 from __future__ import annotations
 
@@ -15,6 +18,19 @@ import pytest
 from preflab.domains import read_domain_file
 from preflab_robots import domain as domain_file
 from preflab_robots import rq2
+
+SMALL_N = {"lunar-lander": 16, "driving": 24, "robot-face": 40, "robot-voice": 16}
+SEED = 3
+
+
+@pytest.fixture(scope="session")
+def rq2_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder with small builds of all four domains (the same code path as full builds)."""
+    folder = tmp_path_factory.mktemp("rq2")
+    for name, n in SMALL_N.items():
+        rq2.build(name, seed=SEED, out_dir=folder, n_items=n, jobs=1)
+    return folder
+
 
 NAMES = ("lunar-lander", "driving", "robot-face", "robot-voice")
 STIMULUS = {
@@ -33,17 +49,15 @@ def _files_digest(folder: Path) -> str:
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_domain_file_follows_the_contract(
-    rq2_dir: Path, rq2_seed: int, rq2_small_n: dict[str, int], name: str
-) -> None:
+def test_domain_file_follows_the_contract(rq2_dir: Path, name: str) -> None:
     path = rq2_dir / f"{name}.npz"
     served = read_domain_file(path)  # exactly as the study server registers it
-    n = rq2_small_n[name]
+    n = SMALL_N[name]
     assert served.name == name and served.dim == 4 and served.n_items == n
     assert not served.has_clips and served.variants == [] and not served.synthetic
     built = domain_file.read(path)
     meta = built.metadata
-    assert meta["seed"] == rq2_seed and meta["format_version"] == domain_file.FORMAT_VERSION
+    assert meta["seed"] == SEED and meta["format_version"] == domain_file.FORMAT_VERSION
     assert meta["stimulus"]["kind"] == STIMULUS[name]
     assert meta["paper_domain"] == rq2.get(name).title
     assert meta["generation"]["version"] == rq2.GENERATOR_VERSION
@@ -61,15 +75,15 @@ def test_domain_file_follows_the_contract(
 
 @pytest.mark.parametrize("name", NAMES)
 def test_same_seed_gives_the_same_bytes_and_another_seed_other_items(
-    rq2_dir: Path, tmp_path: Path, rq2_seed: int, rq2_small_n: dict[str, int], name: str
+    rq2_dir: Path, tmp_path: Path, name: str
 ) -> None:
-    n = rq2_small_n[name]
-    again = rq2.build(name, seed=rq2_seed, out_dir=tmp_path / "again", n_items=n)
+    n = SMALL_N[name]
+    again = rq2.build(name, seed=SEED, out_dir=tmp_path / "again", n_items=n)
     assert again.path.read_bytes() == (rq2_dir / f"{name}.npz").read_bytes()
     if name == "robot-voice":
         files = rq2.sidecar_dir(tmp_path / "again", name)
         assert _files_digest(files) == _files_digest(rq2.sidecar_dir(rq2_dir, name))
-    other = rq2.build(name, seed=rq2_seed + 1, out_dir=tmp_path / "other", n_items=n)
+    other = rq2.build(name, seed=SEED + 1, out_dir=tmp_path / "other", n_items=n)
     assert other.domain.features.tobytes() != again.domain.features.tobytes()
 
 
