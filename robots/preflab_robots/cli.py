@@ -238,6 +238,13 @@ def _domains_build(args: argparse.Namespace) -> int:
     finally:
         bars.close()
     meta = built.domain.metadata
+    asked = args.n_items or spec.default_n
+    if meta["n_items"] < asked:
+        print(
+            f"note: {args.name} holds {meta['n_items']} of the {asked} items asked for "
+            "(see its metadata['generation'])",
+            file=sys.stderr,
+        )
     scaling = meta["representation"]["scaling"]
     timings = ", ".join(f"{k.removesuffix('_s')} {v:.1f} s" for k, v in built.seconds.items())
     print(
