@@ -7,6 +7,7 @@ Heavy imports (FastAPI, SQLAlchemy, uvicorn) happen inside the handlers so that
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import secrets
@@ -81,7 +82,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     padd.set_defaults(handler=_add_participants)
 
-    domains = subparsers.add_parser("domains", help="list domains, write synthetic ones")
+    domains = subparsers.add_parser("domains", help="list domains, build or write domain files")
     domains_sub = domains.add_subparsers(dest="domains_command", metavar="ACTION", required=True)
     domains_sub.add_parser("list", help="list registered domains").set_defaults(
         handler=_domains_list
@@ -95,6 +96,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     synth.add_argument("--name", help="default: synthetic-d<dim>-n<n>-s<seed>")
     synth.add_argument("--out", type=Path, help="folder (default: the domains folder)")
     synth.set_defaults(handler=_domains_synthetic)
+    # The builders live with the robots (heavy, optional imports); looked up by name like
+    # the other command modules in preflab.cli.
+    importlib.import_module("preflab_robots.cli").add_domain_build(domains_sub)
 
     openapi = subparsers.add_parser(
         "openapi",
