@@ -31,6 +31,7 @@ blocks:
     [
         ("dennler2025-handover-gesture.yaml", ["jaco-handover", "blossom-gesture"]),
         ("dennler2025-handover-gesture-synthetic.yaml", ["synthetic-d4", "synthetic-d6"]),
+        ("dennler2025-online.yaml", ["jaco-handover", "blossom-gesture"]),
     ],
 )
 def test_dennler2025_protocol_is_the_papers_study(file: str, domains: list[str]) -> None:
@@ -48,13 +49,31 @@ def test_dennler2025_protocol_is_the_papers_study(file: str, domains: list[str])
     assert p.counterbalancing.method == "balanced_latin_square"
     q = p.questionnaire
     assert q is not None and (q.scale.min, q.scale.max) == (0, 8)
-    constructs = [item.construct_name for item in q.items]
+    constructs = [item.construct_name for item in q.items if item.attention_check is None]
     assert constructs.count("BA") == 4 and constructs.count("EOU") == 4
     texts = {item.text for item in q.items}
     assert "I find the robot easy to teach." in texts
     assert "The robot's behavior has changed over time because of my interaction with it." in texts
     assert p.block_ranking.enabled
     assert p.n_trials == 6
+
+
+def test_the_online_protocol_is_ready_for_prolific() -> None:
+    p = load_protocol_file(PROTOCOLS / "dennler2025-online.yaml").protocol
+    assert p.entry.external_id == "PROLIFIC_PID" and p.entry.require_external_id
+    assert (
+        p.device_check is not None and p.comprehension is not None and p.viewing.require_full_view
+    )
+    assert [i.attention_check for i in p.questionnaire.items if i.attention_check] == [2]
+    assert p.survey is not None and [i.id for i in p.survey.items][:3] == [
+        "age",
+        "gender",
+        "ethnicity",
+    ]
+    for outcome in ("declined", "screened_out", "no_places"):
+        page = getattr(p.outcomes, outcome)
+        assert page.code and "prolific.com" in (page.redirect_url or "")
+    assert p.completion.redirect_url and "{code}" in p.completion.redirect_url
 
 
 def test_quick_pilot_protocol() -> None:

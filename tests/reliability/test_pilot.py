@@ -181,3 +181,65 @@ def test_server_timing_header_is_read_per_phase() -> None:
     }
     # A metric without a (numeric) duration is skipped, not an error.
     assert parse_server_timing("cache, write;dur=x, db;dur=2.25") == {"db": 2.25}
+
+
+ONLINE_PILOT = """name: online-pilot
+title: Online pilot
+consent: {title: Consent, text: Please agree.}
+instructions: {title: Instructions, text: Rank things.}
+optimizer: {k: 3, n_particles: 2000}
+trials: {min_iterations: 1, max_iterations: 2}
+blocks:
+  - {name: b1, title: B1, domain: synthetic-d4, algorithms: [cmaes-ig, cmaes], variants: [v1, v2]}
+questionnaire:
+  scale: {min: 1, max: 7}
+  items:
+    - {id: ba1, construct: BA, text: It adapted.}
+    - {id: att1, attention_check: 6, text: Select 6 for this row.}
+entry: {parameters: [PROLIFIC_PID, STUDY_ID, SESSION_ID], external_id: PROLIFIC_PID}
+assignment: {activity_timeout_minutes: 30}
+device_check: {min_width: 1024, min_height: 600}
+comprehension:
+  max_attempts: 2
+  questions:
+    - {id: q1, text: "Which box is best?", options: [leftmost, rightmost], correct: rightmost}
+survey:
+  items:
+    - {id: age, kind: number, text: Your age, min: 18, max: 99}
+    - {id: gender, kind: single, text: Gender, options: [woman, man, other]}
+outcomes: {completed: {code: OK-1}, screened_out: {code: OUT-1}}
+"""
+
+
+def test_pilot_through_the_public_link_with_dropouts_and_failed_checks(
+    server: str, tmp_path: Path
+) -> None:
+    import httpx
+
+    researcher = Researcher(httpx.Client(base_url=server, timeout=60))
+    study = researcher.create_study(ONLINE_PILOT)
+    out = tmp_path / "summary.json"
+    args = ["--url", server, "--study", str(study["id"]), "--participants", "16"]
+    args += ["--concurrency", "4", "--public-link", "--abandon", "0.25", "--fail-checks", "0.25"]
+    args += ["--seed", "3", "--json", str(out)]
+    done = _pilot(*args)
+    assert done.returncode == 0, done.stdout + done.stderr
+    summary = json.loads(out.read_text())
+    assert summary["entry"] == "public link" and summary["data_check"]["ok"]
+    outcomes = summary["outcomes"]
+    assert sum(outcomes.values()) == 16 == summary["participants"]
+    # Careless people fail the comprehension check twice and are screened out; people who
+    # abandon stay active until their timeout.
+    assert outcomes.get("screened_out", 0) >= 1 and outcomes.get("completed", 0) >= 1
+    assert summary["abandoned"] == outcomes.get("active", 0) >= 1
+    assert "| condition order | completed | active | dropped |" in done.stdout
+    rows = researcher.export_rows(study["id"], "participants")
+    assert {r["external_id"] for r in rows} == {f"pilot-s3-{n:04d}" for n in range(1, 17)}
+    assert all(r["source"] == "enrol" and r["simulated"] == "true" for r in rows)
+    assert researcher.export_rows(study["id"], "views")
+    attention = [
+        r for r in researcher.export_rows(study["id"], "questionnaire") if r["item_id"] == "att1"
+    ]
+    assert {r["attention_passed"] for r in attention} <= {"true", "false"} and attention
+    flags = {f["flag"] for f in researcher.export_rows(study["id"], "quality_flags")}
+    assert "comprehension_failed" in flags

@@ -72,6 +72,25 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         action="store_true",
         help="download every clip before playing it, as a browser does (renders on demand)",
     )
+    p.add_argument(
+        "--public-link",
+        action="store_true",
+        help="arrive as a panel's people do: enrol each person through the public-link path "
+        "(the enrol endpoint, with an external id) when their session starts",
+    )
+    p.add_argument(
+        "--abandon",
+        type=float,
+        default=0.0,
+        help="share of people who stop at a random point of their session (0..1)",
+    )
+    p.add_argument(
+        "--fail-checks",
+        type=float,
+        default=0.0,
+        help="share of careless people: wrong comprehension answers, failed attention "
+        "checks (0..1)",
+    )
     p.add_argument("--json", type=Path, default=None, help="also write the summary as JSON")
     p.set_defaults(handler=run)
 
@@ -101,6 +120,9 @@ def run(args: argparse.Namespace) -> int:
             retry_for=args.retry_for,
             timeout=args.timeout,
             fetch_clips=args.fetch_clips,
+            public_link=args.public_link,
+            abandon=args.abandon,
+            fail_checks=args.fail_checks,
         )
         result = run_pilot(config)
         summary = summarise(result)

@@ -34,6 +34,16 @@ The model (documented in docs/deployment.md, "Piloting a protocol"):
 * **Block ranking.** Trials are ranked by the mean reward percentile of their
   last query (best first), with Plackett-Luce noise on that percentile under
   ``plackett-luce``.
+* **Online studies.** The device screen reports a 1440 × 900 desktop with a
+  mouse that plays the clips. A *careless* person (probability ``fail_checks``)
+  picks a wrong option on every comprehension question (so a protocol with a
+  comprehension check screens them out) and answers attention checks with
+  another value than instructed; everyone else answers both as the protocol
+  wants. Survey items get an answer within their bounds (10 % "prefer not to
+  say" where offered). Every candidate played is also reported as viewed to
+  the end. A person who *abandons* (probability ``abandon``) stops after a
+  uniformly drawn one of their session's state-changing steps and sends
+  nothing more.
 """
 
 from __future__ import annotations
@@ -83,6 +93,7 @@ class Persona:
     rationality: float = 10.0
     finish: FinishPolicy = "satisfied"
     satisfaction: float = 0.98
+    careless: bool = False
     rng: np.random.Generator = field(init=False)
     trials: dict[str, TrialMemory] = field(default_factory=dict)
 
@@ -177,6 +188,61 @@ class Persona:
                 value += self.rng.normal(0.0, (hi - lo) / 8.0)
             answers[str(item["id"])] = int(min(max(round(value), lo), hi))
         return answers
+
+    def attention(
+        self,
+        answers: dict[str, int],
+        items: list[dict[str, Any]],
+        instructed: dict[str, int],
+        scale: dict[str, Any],
+    ) -> dict[str, int]:
+        """Answer attention-check items: as instructed, or (careless) with another value."""
+        lo, hi = int(scale["min"]), int(scale["max"])
+        out = dict(answers)
+        for item in items:
+            wanted = instructed.get(str(item["id"]))
+            if wanted is None:
+                continue
+            if self.careless:
+                others = [v for v in range(lo, hi + 1) if v != wanted]
+                out[str(item["id"])] = int(others[int(self.rng.integers(len(others)))])
+            else:
+                out[str(item["id"])] = wanted
+        return out
+
+    def comprehension(
+        self, questions: list[dict[str, Any]], correct: dict[str, str]
+    ) -> dict[str, str]:
+        """The options chosen: the correct ones, or (careless) a wrong one for each question."""
+        answers = {}
+        for q in questions:
+            right = correct[q["id"]]
+            wrong = [o for o in q["options"] if o != right]
+            answers[q["id"]] = wrong[int(self.rng.integers(len(wrong)))] if self.careless else right
+        return answers
+
+    def survey(self, items: list[dict[str, Any]]) -> tuple[dict[str, Any], list[str]]:
+        """(answers, items preferred not to say) for a survey, each within its bounds."""
+        answers: dict[str, Any] = {}
+        declined = []
+        for item in items:
+            if item["prefer_not_to_say"] and self.rng.random() < 0.1:
+                declined.append(item["id"])
+                continue
+            kind = item["kind"]
+            if kind == "single":
+                answers[item["id"]] = item["options"][int(self.rng.integers(len(item["options"])))]
+            elif kind == "multiple":
+                chosen = [o for o in item["options"] if self.rng.random() < 0.5]
+                answers[item["id"]] = chosen or [item["options"][0]]
+            elif kind == "number":
+                lo = item["min"] if item["min"] is not None else 0.0
+                hi = item["max"] if item["max"] is not None else lo + 100.0
+                value = float(self.rng.uniform(lo, hi))
+                answers[item["id"]] = round(value) if item["integer"] else value
+            else:
+                answers[item["id"]] = "No comment."[: item["max_length"]]
+        return answers, declined
 
     def rank_trials(self, trial_ids: list[str]) -> list[str]:
         """The block's trial ids, most preferred first."""

@@ -66,6 +66,11 @@ class PilotConfig:
     retry_for: float = 0.0
     timeout: float = 120.0
     fetch_clips: bool = False  # download each clip before "watching" it, as a browser does
+    # Arrive as a panel's people do, through the public-link path (the enrol endpoint with
+    # an external id per person), each when their walk starts, instead of pre-made links.
+    public_link: bool = False
+    abandon: float = 0.0  # share of people who stop at a random point of their session
+    fail_checks: float = 0.0  # share of careless people (comprehension, attention checks)
 
     def __post_init__(self) -> None:
         if self.participants < 1:
@@ -78,6 +83,9 @@ class PilotConfig:
             raise PilotError(f"--rationality must be positive, got {self.rationality}")
         if not 0 < self.satisfaction <= 1:
             raise PilotError(f"--satisfaction must be in (0, 1], got {self.satisfaction}")
+        for name in ("abandon", "fail_checks"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise PilotError(f"--{name.replace('_', '-')} must be in [0, 1]")
 
     def label(self, number: int) -> str:
         return f"pilot-s{self.seed}-{number + 1:04d}"
@@ -112,6 +120,8 @@ class ParticipantRecord:
     favorites: int = 0
     predicted_best_views: int = 0
     plays: int = 0
+    abandoned: bool = False  # stopped on purpose (the persona abandons)
+    turned_away: bool = False  # the public link had no place for them
 
     @property
     def done(self) -> bool:
@@ -139,6 +149,32 @@ class PilotResult:
 
 class _ParticipantFailed(Exception):
     pass
+
+
+class _Abandoned(Exception):
+    """The simulated person walks away (on purpose: the persona abandons)."""
+
+
+def _unenrolled(cfg: PilotConfig) -> list[ParticipantRecord]:
+    """The people of a public-link pilot, before each arrives and is enrolled."""
+    return [
+        ParticipantRecord(id=0, label=cfg.label(n), token="", number=n, condition_key="")
+        for n in range(cfg.participants)
+    ]
+
+
+def session_steps(protocol: dict[str, Any]) -> int:
+    """State-changing steps of a session that runs every trial to max_iterations."""
+    n_trials = sum(len(b["algorithms"]) for b in protocol["blocks"])
+    steps = 2  # consent, instructions
+    steps += 1 if protocol.get("device_check") else 0
+    steps += 1 if protocol.get("comprehension") else 0
+    steps += 1 if protocol.get("survey") else 0
+    steps += n_trials * int(protocol["trials"]["max_iterations"])
+    steps += n_trials if protocol.get("questionnaire") else 0
+    if protocol["block_ranking"]["enabled"]:
+        steps += sum(1 for b in protocol["blocks"] if len(b["algorithms"]) >= 2)
+    return steps
 
 
 class PilotRun:
@@ -194,12 +230,17 @@ class PilotRun:
             for name in sorted({b["domain"] for b in study["blocks"]}):
                 d = await self._researcher(http, "GET", f"/api/v1/domains/{name}")
                 domains[name] = np.asarray(d["features"], dtype=np.float64)
-            self.records = await self._participants(http)
+            protocol = (
+                await self._researcher(http, "GET", f"/api/v1/studies/{cfg.study_id}/protocol")
+            )["protocol"]
+            self.records = _unenrolled(cfg) if cfg.public_link else await self._participants(http)
             gate = asyncio.Semaphore(cfg.concurrency)
 
             async def one(rec: ParticipantRecord) -> None:
                 async with gate:
-                    await self._drive(http, rec, domains)
+                    if cfg.public_link and not await self._enrol(http, rec):
+                        return
+                    await self._drive(http, rec, domains, protocol)
 
             await asyncio.gather(*(one(rec) for rec in self.records))
         finally:
@@ -225,6 +266,28 @@ class PilotRun:
             detail = reply.body.get("detail") if isinstance(reply.body, dict) else reply.body
             raise PilotError(f"{method} {path} answered {reply.status}: {detail}")
         return reply.body
+
+    async def _enrol(self, http: Http, rec: ParticipantRecord) -> bool:
+        """Enrol ``rec`` through the public-link path; False when there was no place."""
+        cfg = self.config
+        headers = {"Authorization": f"Bearer {cfg.researcher_token}"}
+        body = {
+            "external_id": rec.label,
+            "parameters": {"STUDY_ID": f"pilot-s{cfg.seed}", "SESSION_ID": f"{rec.label}-1"},
+            "simulated": True,
+        }
+        reply = await http.request(
+            "POST", f"/api/v1/studies/{cfg.study_id}/enrol", headers=headers, json=body
+        )
+        if reply.status == 409 and isinstance(reply.body, dict):
+            rec.turned_away = True
+            return False
+        if reply.status != 201:
+            detail = reply.body.get("detail") if isinstance(reply.body, dict) else reply.body
+            rec.errors.append(f"POST enrol: {reply.status}: {detail}")
+            return False
+        rec.id, rec.token = int(reply.body["participant_id"]), reply.body["token"]
+        return True
 
     async def _participants(self, http: Http) -> list[ParticipantRecord]:
         cfg = self.config
@@ -253,9 +316,14 @@ class PilotRun:
     # ---------------------------------------------------------------- one person
 
     async def _drive(
-        self, http: Http, rec: ParticipantRecord, domains: dict[str, np.ndarray]
+        self,
+        http: Http,
+        rec: ParticipantRecord,
+        domains: dict[str, np.ndarray],
+        protocol: dict[str, Any],
     ) -> None:
         cfg = self.config
+        chance = random.Random(f"{cfg.seed}/{rec.number}/online")
         persona = Persona(
             seed=cfg.seed,
             number=rec.number,
@@ -263,13 +331,19 @@ class PilotRun:
             rationality=cfg.rationality,
             finish=cfg.finish,
             satisfaction=cfg.satisfaction,
+            careless=chance.random() < cfg.fail_checks,
         )
+        stop_after = None
+        if chance.random() < cfg.abandon:
+            stop_after = chance.randrange(max(session_steps(protocol), 1))
         pace = random.Random(f"{cfg.seed}/{rec.number}/pace")
-        person = _Person(self, http, rec, persona, domains, pace)
+        person = _Person(self, http, rec, persona, domains, pace, protocol, stop_after)
         try:
             await person.walk()
         except Stopped:
             pass
+        except _Abandoned:
+            rec.abandoned = True
         except (PilotError, _ParticipantFailed) as exc:
             rec.errors.append(str(exc))
 
@@ -285,8 +359,13 @@ class _Person:
         persona: Persona,
         domains: dict[str, np.ndarray],
         pace: random.Random,
+        protocol: dict[str, Any],
+        stop_after: int | None,
     ) -> None:
         self.cfg = run.config
+        self.protocol = protocol
+        self.stop_after = stop_after
+        self.steps_taken = 0
         self.http = http
         self.rec = rec
         self.persona = persona
@@ -299,7 +378,30 @@ class _Person:
         doc = await self.session_call("GET", SESSION, mutating=False)
         while doc["step"] != "done":
             step = doc["step"]
-            if step == "consent":
+            if step == "device_check":
+                report = {
+                    "viewport_width": 1440,
+                    "viewport_height": 900,
+                    "pointer": ["mouse"],
+                    "can_play": True,
+                    "clip_loaded": True,
+                    "user_agent": "PrefLab pilot",
+                }
+                doc = await self.session_call("POST", f"{SESSION}/device-check", report)
+            elif step == "comprehension":
+                correct = {
+                    q["id"]: q["correct"] for q in self.protocol["comprehension"]["questions"]
+                }
+                chosen = self.persona.comprehension(doc["comprehension"]["questions"], correct)
+                doc = await self.session_call(
+                    "POST", f"{SESSION}/comprehension", {"answers": chosen}
+                )
+            elif step == "survey":
+                survey, declined = self.persona.survey(doc["survey"]["items"])
+                doc = await self.session_call(
+                    "POST", f"{SESSION}/survey", {"answers": survey, "prefer_not_to_say": declined}
+                )
+            elif step == "consent":
                 doc = await self.session_call("POST", f"{SESSION}/consent", {"agree": True})
             elif step == "instructions":
                 doc = await self.session_call("POST", f"{SESSION}/instructions/done")
@@ -309,6 +411,12 @@ class _Person:
                 q = doc["questionnaire"]
                 mem = self.persona.trials.get(q["trial_id"])
                 answers = self.persona.likert(mem, q["items"], q["scale"])
+                instructed = {
+                    i["id"]: i["attention_check"]
+                    for i in self.protocol["questionnaire"]["items"]
+                    if i.get("attention_check") is not None
+                }
+                answers = self.persona.attention(answers, q["items"], instructed, q["scale"])
                 doc = await self.session_call(
                     "POST", f"{SESSION}/questionnaire", {"answers": answers}
                 )
@@ -405,6 +513,17 @@ class _Person:
                 self.fail("GET", clip_url, reply)
         await self.call("POST", f"{SESSION}/plays", body, expect=201)
         self.rec.plays += 1
+        # The player's records of that viewing: it started, and it ran to the end.
+        for kind, fraction in (("play", 0.0), ("ended", 1.0)):
+            view: dict[str, Any] = {
+                "client_event_id": str(uuid.uuid4()),
+                "clip_kind": body["kind"],
+                "kind": kind,
+                "position_s": 0.0,
+                "watched_fraction": fraction,
+                **{k: body[k] for k in ("candidate_id", "trajectory_id") if k in body},
+            }
+            await self.call("POST", f"{SESSION}/views", view, expect=201)
 
     async def think(self) -> None:
         """The person's pause before each action (exponential, mean ``think_ms``)."""
@@ -429,6 +548,9 @@ class _Person:
     ) -> dict[str, Any]:
         """A request answered with the session document; 409s resynchronise to their document."""
         if mutating:
+            if self.stop_after is not None and self.steps_taken >= self.stop_after:
+                raise _Abandoned
+            self.steps_taken += 1
             await self.think()
             self.rec.in_flight = (path, body)
         self.acknowledged = False

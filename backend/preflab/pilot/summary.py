@@ -40,7 +40,7 @@ def _mean_se(values: list[float]) -> dict[str, Any]:
 def summarise(result: PilotResult) -> dict[str, Any]:
     """The summary as a JSON-serialisable dict (printed by :func:`format_summary`)."""
     cfg = result.config
-    people = {p.id: p for p in result.participants}
+    people = {p.id: p for p in result.participants if p.token}  # enrolled (not turned away)
     tables = {
         name: [
             r
@@ -99,10 +99,29 @@ def summarise(result: PilotResult) -> dict[str, Any]:
             }
         )
 
+    outcomes: dict[str, int] = defaultdict(int)
+    balance: dict[str, dict[str, int]] = {
+        c["key"]: {"completed": 0, "active": 0, "dropped": 0}
+        for c in result.study.get("conditions", [])
+    }
+    for r in tables["participants"]:
+        outcome = r.get("outcome") or "active"
+        outcomes[outcome] += 1
+        kind = outcome if outcome in ("completed", "active") else "dropped"
+        balance.setdefault(r["condition_key"], {"completed": 0, "active": 0, "dropped": 0})
+        balance[r["condition_key"]][kind] += 1
+
     return {
         "study_id": cfg.study_id,
         "protocol": result.study.get("protocol_name"),
         "participants": len(result.participants),
+        "entry": "public link" if cfg.public_link else "researcher links",
+        "abandon": cfg.abandon,
+        "fail_checks": cfg.fail_checks,
+        "turned_away": sum(1 for p in result.participants if p.turned_away),
+        "abandoned": sum(1 for p in result.participants if p.abandoned),
+        "outcomes": dict(sorted(outcomes.items())),
+        "balance": [{"condition": k, **v} for k, v in balance.items()],
         "completed": sum(1 for p in result.participants if p.done),
         "exported_as_simulated": sum(
             1 for r in tables["participants"] if r.get("simulated") == "true"
@@ -181,6 +200,16 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"completed {s['completed']} of {s['participants']} in {s['wall_s']:.1f} s; "
         f"{len(s['errors'])} errors" + ("; stopped early" if s["stopped"] else ""),
         "actions: " + ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in s["actions"].items()),
+        f"entry: {s['entry']}; {s['abandon']:.0%} set to abandon, {s['fail_checks']:.0%} "
+        f"careless; {s['abandoned']} abandoned, {s['turned_away']} found no place; outcomes: "
+        + ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in s["outcomes"].items()),
+        "",
+        "| condition order | completed | active | dropped |",
+        "|---|---:|---:|---:|",
+        *(
+            f"| {b['condition']} | {b['completed']} | {b['active']} | {b['dropped']} |"
+            for b in s["balance"]
+        ),
         "",
         "| algorithm | trials | rankings per trial | final alignment | predicted-best percentile |",
         "|---|---:|---:|---:|---:|",

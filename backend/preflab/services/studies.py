@@ -229,3 +229,10 @@ def get_domain(*, ctx: ServerContext, name: str) -> dict[str, Any]:
         "metadata": domain.metadata,
         "features": domain.features.tolist(),
     }
+
+
+def get_validated_protocol(*, ctx: ServerContext, study_id: int) -> dict[str, Any]:
+    """The study's protocol as the server runs it (validated, every default filled in)."""
+    with ctx.db.read() as s:
+        protocol: dict[str, Any] = dict(study_or_404(s, study_id).protocol)
+        return protocol

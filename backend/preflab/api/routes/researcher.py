@@ -25,6 +25,7 @@ from preflab.api.schemas.researcher import (
     StudyAnalysis,
     StudyCreate,
     StudyDetail,
+    StudyProtocol,
     StudyPublic,
     StudySummary,
     Timeline,
@@ -91,6 +92,17 @@ def create_participants(
         simulated=body.simulated,
         base_url=base,
     )
+
+
+@router.get("/studies/{study_id}/protocol", response_model=StudyProtocol)
+def get_protocol(study_id: StudyId, ctx: ContextDep) -> dict[str, Any]:
+    """The protocol the study was created with: its file name, its YAML and as validated."""
+    file_name, yaml_text = studies.get_study_protocol(ctx=ctx, study_id=study_id)
+    return {
+        "file_name": file_name,
+        "yaml": yaml_text,
+        "protocol": studies.get_validated_protocol(ctx=ctx, study_id=study_id),
+    }
 
 
 @router.post("/studies/{study_id}/enrol", response_model=Enrolled, status_code=201)

@@ -150,6 +150,12 @@ class StudyDetail(StudyPublic):
     enrolment: Enrolment
 
 
+class StudyProtocol(_Out):
+    file_name: str
+    yaml: str = Field(description="the protocol file exactly as the study was created from it")
+    protocol: dict[str, Any] = Field(description="the validated protocol, every default filled")
+
+
 class EnrolmentIn(_In):
     status: EnrolmentStatus
 
