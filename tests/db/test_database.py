@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from datetime import UTC, datetime, timedelta, timezone
 from pathlib import Path
 
@@ -84,9 +85,12 @@ def test_migrations_keep_existing_data_and_give_studies_links_and_sessions_outco
                 text(
                     "INSERT INTO studies (id, name, protocol_name, protocol_source, "
                     "protocol_yaml, protocol, seed, domains, created_at, version) VALUES "
-                    "(:id, 's', 'p', 'f', 'y', '{}', 1, '{}', CURRENT_TIMESTAMP, 0)"
+                    "(:id, 's', 'p', 'f', 'y', :protocol, 1, '{}', CURRENT_TIMESTAMP, 0)"
                 ),
-                {"id": study_id},
+                {
+                    "id": study_id,
+                    "protocol": '{"counterbalancing": {"method": "balanced_latin_square"}}',
+                },
             )
         for n, (done, declined) in enumerate([(True, False), (False, True), (False, False)]):
             conn.execute(
@@ -129,6 +133,10 @@ def test_migrations_keep_existing_data_and_give_studies_links_and_sessions_outco
     assert enrolment == {"open"}
     with db.engine.connect() as conn:
         assert conn.execute(text("SELECT count(*) FROM trials")).scalar() == 1
+        stored = [r[0] for r in conn.execute(text("SELECT protocol FROM studies"))]
+    for protocol in stored:  # existing studies keep the design they began with
+        data = json.loads(protocol) if isinstance(protocol, str) else protocol
+        assert data["counterbalancing"] == {"method": "balanced_latin_square", "version": 1}
 
 
 def test_an_outdated_database_is_refused_without_auto_migrate(db: Database) -> None:

@@ -104,17 +104,29 @@ class Block(_Model):
             return [{"name": v} if isinstance(v, str) else v for v in value]
         return value
 
+    pairing: Literal["balanced", "same_variant"] = Field(
+        default="balanced",
+        description="balanced: each trial pairs one algorithm with its own variant (as many "
+        "variants as algorithms), every algorithm meeting every variant equally often; "
+        "same_variant: every trial of the block uses one variant, which is balanced across "
+        "participants",
+    )
+
     @model_validator(mode="after")
     def _pairing(self) -> Block:
         if len(set(self.algorithms)) != len(self.algorithms):
             raise ValueError("algorithms: each algorithm may appear once per block")
         names = [v.name for v in self.variants]
         if len(set(names)) != len(names):
-            raise ValueError("variants: variant names must be distinct")
-        if len(self.variants) != len(self.algorithms):
+            raise ValueError(
+                "variants: variant names must be distinct (for every trial of the block on "
+                "one variant, list it once and set `pairing: same_variant`)"
+            )
+        if self.pairing == "balanced" and len(self.variants) != len(self.algorithms):
             raise ValueError(
                 f"every trial pairs one algorithm with one variant, so the block needs as many "
-                f"variants as algorithms ({len(self.algorithms)}), not {len(self.variants)}"
+                f"variants as algorithms ({len(self.algorithms)}), not {len(self.variants)} "
+                "(or `pairing: same_variant` to run every trial on one variant)"
             )
         return self
 
@@ -206,7 +218,33 @@ class Trials(_Model):
 
 
 class Counterbalancing(_Model):
-    method: Literal["balanced_latin_square", "random"] = "balanced_latin_square"
+    """Which condition orders participants get (see ``protocols.counterbalance``)."""
+
+    method: Literal["balanced_latin_square", "random", "explicit"] = Field(
+        default="balanced_latin_square",
+        description="balanced_latin_square: block order, algorithm order, variant position "
+        "and algorithm-variant pairing balanced independently; random: drawn per participant; "
+        "explicit: the orders listed in `orders`",
+    )
+    orders: list[dict[Slug, list[str]]] | None = Field(
+        default=None,
+        description="explicit orders: each a mapping from block name (in the order done) to "
+        "its trials as 'algorithm:variant', e.g. {physical: [cmaes-ig:marker, cmaes:cup]}",
+    )
+    version: Literal[1, 2] = Field(
+        default=2,
+        description="2: the design above; 1: the design of studies created before it "
+        "(variants shifted with the algorithm order, so a variant could stay tied to a trial "
+        "position), kept for them",
+    )
+
+    @model_validator(mode="after")
+    def _orders(self) -> Counterbalancing:
+        if self.method == "explicit" and not self.orders:
+            raise ValueError("method explicit needs `orders`: the list of condition orders")
+        if self.method != "explicit" and self.orders is not None:
+            raise ValueError(f"`orders` belong to method explicit, not {self.method}")
+        return self
 
 
 class ScaleLabel(_Model):
@@ -375,7 +413,38 @@ class Protocol(_Model):
         names = [b.name for b in self.blocks]
         if len(set(names)) != len(names):
             raise ValueError("blocks: block names must be distinct")
+        for n, order in enumerate(self.counterbalancing.orders or []):
+            problem = self._explicit_order_problem(order)
+            if problem:
+                raise ValueError(f"counterbalancing.orders.{n}: {problem}")
         return self
+
+    def _explicit_order_problem(self, order: dict[str, list[str]]) -> str | None:
+        """What is wrong with one explicit condition order, or None."""
+        if sorted(order) != sorted(b.name for b in self.blocks):
+            return (
+                f"must list every block once, got {list(order)} for blocks "
+                f"{[b.name for b in self.blocks]}"
+            )
+        for name, trials in order.items():
+            block = self.block(name)
+            pairs = [t.split(":", 1) if ":" in t else [t, ""] for t in trials]
+            algorithms = [a for a, _ in pairs]
+            if sorted(algorithms) != sorted(block.algorithms):
+                return (
+                    f"block {name}: the trials must run each of {block.algorithms} once, "
+                    f"got {algorithms}"
+                )
+            variants = [v for _, v in pairs]
+            known = [v.name for v in block.variants]
+            unknown = [v for v in variants if v not in known]
+            if unknown:
+                return f"block {name}: unknown variants {unknown} (the block has {known})"
+            if block.pairing == "balanced" and len(set(variants)) != len(variants):
+                return f"block {name}: each variant once per order (pairing balanced)"
+            if block.pairing == "same_variant" and len(set(variants)) != 1:
+                return f"block {name}: one variant for every trial (pairing same_variant)"
+        return None
 
     @property
     def n_trials(self) -> int:
