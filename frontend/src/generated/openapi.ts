@@ -401,6 +401,26 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/v1/studies/{study_id}/protocol": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * Get Protocol
+         * @description The protocol the study was created with: its file name, its YAML and as validated.
+         */
+        get: operations["get_protocol_api_v1_studies__study_id__protocol_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/v1/studies/{study_id}/enrol": {
         parameters: {
             query?: never;
@@ -1853,6 +1873,23 @@ export interface components {
             /** Title */
             title: string;
         };
+        /** StudyProtocol */
+        StudyProtocol: {
+            /** File Name */
+            file_name: string;
+            /**
+             * Yaml
+             * @description the protocol file exactly as the study was created from it
+             */
+            yaml: string;
+            /**
+             * Protocol
+             * @description the validated protocol, every default filled
+             */
+            protocol: {
+                [key: string]: unknown;
+            };
+        };
         /** StudyPublic */
         StudyPublic: {
             /** Id */
@@ -2198,6 +2235,7 @@ export type StudyAnalysis = components['schemas']['StudyAnalysis'];
 export type StudyCreate = components['schemas']['StudyCreate'];
 export type StudyDetail = components['schemas']['StudyDetail'];
 export type StudyInfo = components['schemas']['StudyInfo'];
+export type StudyProtocol = components['schemas']['StudyProtocol'];
 export type StudyPublic = components['schemas']['StudyPublic'];
 export type StudySummary = components['schemas']['StudySummary'];
 export type SurveyIn = components['schemas']['SurveyIn'];
@@ -3701,6 +3739,77 @@ export interface operations {
             };
         };
     };
+    get_protocol_api_v1_studies__study_id__protocol_get: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["StudyProtocol"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
     enrol_api_v1_studies__study_id__enrol_post: {
         parameters: {
             query?: never;
@@ -4008,8 +4117,8 @@ export interface operations {
             path: {
                 /** @description the study's id */
                 study_id: number;
-                /** @description one of: participants, trials, queries, rankings, plays, favorites, predicted_best, client_events, questionnaire, block_rankings */
-                table: "participants" | "trials" | "queries" | "rankings" | "plays" | "favorites" | "predicted_best" | "client_events" | "questionnaire" | "block_rankings";
+                /** @description one of: participants, trials, queries, rankings, plays, favorites, predicted_best, client_events, questionnaire, block_rankings, views, device_checks, comprehension, survey, quality_flags */
+                table: "participants" | "trials" | "queries" | "rankings" | "plays" | "favorites" | "predicted_best" | "client_events" | "questionnaire" | "block_rankings" | "views" | "device_checks" | "comprehension" | "survey" | "quality_flags";
             };
             cookie?: never;
         };
@@ -4572,7 +4681,7 @@ type ReadonlyArray<T> = [
     unknown[]
 ] ? Readonly<Exclude<T, undefined>> : Readonly<Exclude<T, undefined>[]>;
 export const pathsApiV1StudiesStudy_idSummaryGetParametersQueryParticipantsValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/summary"]["get"]["parameters"]["query"]["participants"]> = ["all", "real", "simulated"];
-export const pathsApiV1StudiesStudy_idExportTableCsvGetParametersPathTableValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/export/{table}.csv"]["get"]["parameters"]["path"]["table"]> = ["participants", "trials", "queries", "rankings", "plays", "favorites", "predicted_best", "client_events", "questionnaire", "block_rankings"];
+export const pathsApiV1StudiesStudy_idExportTableCsvGetParametersPathTableValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/export/{table}.csv"]["get"]["parameters"]["path"]["table"]> = ["participants", "trials", "queries", "rankings", "plays", "favorites", "predicted_best", "client_events", "questionnaire", "block_rankings", "views", "device_checks", "comprehension", "survey", "quality_flags"];
 export const clientEventKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ClientEventKind"]> = ["clip_error"];
 export const comparisonP_methodAnyOf0Values: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Comparison"]["p_method"]> = ["exact", "normal"];
 export const correctionValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Correction"]> = ["holm", "bonferroni", "fdr_bh", "none"];
