@@ -167,6 +167,7 @@ def one_run(
                 think_ms=args.think_ms,
                 seed=args.seed,
                 fetch_clips=args.clips,
+                into_study=True,
             )
             started = time.perf_counter()
             result = PilotRun(config).run()

@@ -17,6 +17,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "preflab.simulation.cli",
     "preflab_robots.cli",
     "preflab.server_cli",
+    "preflab.participant_cli",
     "preflab.pilot.cli",
     "preflab.analysis.cli",
 )

@@ -98,6 +98,12 @@ class EnrolmentClosed(Conflict):
     code = "enrolment_closed"
 
 
+class StudyArchived(Conflict):
+    """The study is archived: read-only."""
+
+    code = "study_archived"
+
+
 class ConcurrentUpdate(Conflict):
     """Another request for the same participant kept winning the race."""
 

@@ -87,6 +87,7 @@ def study(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
                 concurrency=2,
                 noise="plackett-luce",
                 seed=4,
+                into_study=True,
             )
         )
         assert not result.errors

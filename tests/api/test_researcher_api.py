@@ -129,14 +129,17 @@ def test_same_label_returns_the_same_participant(researcher: Researcher) -> None
     assert len(researcher.get(f"/api/v1/studies/{study['id']}/participants").json()) == 5
 
 
-def test_counterbalancing_is_balanced_over_twelve_participants(researcher: Researcher) -> None:
+def test_counterbalancing_is_balanced_over_one_round_of_condition_orders(
+    researcher: Researcher,
+) -> None:
     study = researcher.create_study("dennler2025-handover-gesture-synthetic")
-    people = researcher.add_participants(study["id"], count=12)
+    # The paper's design: block order x algorithm order x variant position, 2 x 6 x 3 = 36.
+    people = researcher.add_participants(study["id"], count=36)
     orders = [p["condition_order"]["blocks"] for p in people]
-    assert len({p["condition_key"] for p in people}) == 12
-    assert sorted(p["condition_index"] for p in people) == list(range(12))
+    assert len({p["condition_key"] for p in people}) == 36
+    assert sorted(p["condition_index"] for p in people) == list(range(36))
     # Block order: half physical first.
-    assert Counter(o[0]["name"] for o in orders) == {"physical": 6, "social": 6}
+    assert Counter(o[0]["name"] for o in orders) == {"physical": 18, "social": 18}
     for block in ("physical", "social"):
         trials = [next(b for b in o if b["name"] == block)["trials"] for o in orders]
         position = Counter((t["algorithm"], j) for ts in trials for j, t in enumerate(ts))
@@ -145,17 +148,17 @@ def test_counterbalancing_is_balanced_over_twelve_participants(researcher: Resea
         carryover = Counter(
             (a["algorithm"], b["algorithm"]) for ts in trials for a, b in itertools.pairwise(ts)
         )
-        assert set(position.values()) == {4} and len(position) == 9
-        assert set(pairing.values()) == {4} and len(pairing) == 9
-        assert set(variant_position.values()) == {4} and len(variant_position) == 9
-        assert set(carryover.values()) == {4} and len(carryover) == 6
-    # The researcher sees the fill, the 13th participant starts the next round.
+        assert set(position.values()) == {12} and len(position) == 9
+        assert set(pairing.values()) == {12} and len(pairing) == 9
+        assert set(variant_position.values()) == {12} and len(variant_position) == 9
+        assert set(carryover.values()) == {12} and len(carryover) == 6
+    # The researcher sees the fill, the 37th participant starts the next round.
     detail = researcher.get(f"/api/v1/studies/{study['id']}").json()
-    assert [c["participants"] for c in detail["conditions"]] == [1] * 12
-    (thirteenth,) = researcher.add_participants(study["id"], count=1)
-    assert thirteenth["condition_index"] == 0
+    assert [c["participants"] for c in detail["conditions"]] == [1] * 36
+    (next_round,) = researcher.add_participants(study["id"], count=1)
+    assert next_round["condition_index"] == 0
     exported = researcher.export_rows(study["id"], "participants")
-    assert Counter(r["condition_key"] for r in exported)[thirteenth["condition_key"]] == 2
+    assert Counter(r["condition_key"] for r in exported)[next_round["condition_key"]] == 2
     assert {r["block_order"] for r in exported} == {"physical;social", "social;physical"}
 
 

@@ -84,6 +84,7 @@ def create_study(url: str, protocol: str) -> dict[str, Any]:
 def pilot_config(url: str, study_id: int, **kwargs: Any) -> Any:
     from preflab.pilot import PilotConfig
 
+    kwargs.setdefault("into_study", True)  # these tests check the study they pilot
     return PilotConfig(url=url, study_id=study_id, researcher_token=ADMIN_TOKEN, **kwargs)
 
 

@@ -53,7 +53,8 @@ def test_pilot_command_runs_a_study_and_the_export_holds_it(server: str, tmp_pat
     study = researcher.create_study("quick-pilot")
     out = tmp_path / "summary.json"
     args = ["--url", server, "--study", str(study["id"]), "--participants", "6"]
-    args += ["--concurrency", "3", "--noise", "plackett-luce", "--seed", "7", "--json", str(out)]
+    args += ["--concurrency", "3", "--noise", "plackett-luce", "--seed", "7", "--into-study"]
+    args += ["--json", str(out)]
     done = _pilot(*args)
     assert done.returncode == 0, done.stdout + done.stderr
     text = done.stdout
@@ -103,6 +104,26 @@ def test_pilot_command_runs_a_study_and_the_export_holds_it(server: str, tmp_pat
     assert "completed 6 of 6" in again.stdout
     assert len(researcher.export_rows(study["id"], "participants")) == 7
     assert len(researcher.export_rows(study["id"], "rankings")) == 3 * n_rankings
+
+
+def test_by_default_the_pilot_runs_in_a_copy_and_leaves_the_study_untouched(
+    server: str, tmp_path: Path
+) -> None:
+    import httpx
+
+    researcher = Researcher(httpx.Client(base_url=server, timeout=60))
+    study = researcher.create_study("quick-pilot", name="The real study")
+    out = tmp_path / "summary.json"
+    done = _pilot("--url", server, "--study", str(study["id"]), "--participants", "2",
+                  "--json", str(out))  # fmt: skip
+    assert done.returncode == 0, done.stdout + done.stderr
+    summary = json.loads(out.read_text())
+    assert summary["copied_from"] == study["id"] and summary["study_id"] != study["id"]
+    assert f"a copy of study {study['id']} (which is untouched)" in done.stdout
+    assert researcher.export_rows(study["id"], "participants") == []
+    copy = researcher.get(f"/api/v1/studies/{summary['study_id']}").json()
+    assert copy["name"] == "The real study (pilot copy)"
+    assert len(researcher.export_rows(copy["id"], "participants")) == 2
 
 
 @pytest.mark.parametrize(
@@ -221,7 +242,7 @@ def test_pilot_through_the_public_link_with_dropouts_and_failed_checks(
     out = tmp_path / "summary.json"
     args = ["--url", server, "--study", str(study["id"]), "--participants", "16"]
     args += ["--concurrency", "4", "--public-link", "--abandon", "0.25", "--fail-checks", "0.25"]
-    args += ["--seed", "3", "--json", str(out)]
+    args += ["--seed", "3", "--into-study", "--json", str(out)]
     done = _pilot(*args)
     assert done.returncode == 0, done.stdout + done.stderr
     summary = json.loads(out.read_text())

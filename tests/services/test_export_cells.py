@@ -49,6 +49,7 @@ def test_every_table_explains_every_column() -> None:
         "comprehension",
         "survey",
         "quality_flags",
+        "withdrawals",
     ]
     for table in TABLES:
         columns = table.column_names

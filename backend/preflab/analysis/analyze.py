@@ -199,6 +199,10 @@ def exclusions(
         reasons = []
         if p.simulated and not settings.include_simulated:
             reasons.append("simulated participant")
+        if p.preview:
+            reasons.append("preview (the researcher trying the study)")
+        if p.exclusion is not None:
+            reasons.append(f"excluded on the dashboard: {p.exclusion}")
         if p.consent == "declined":
             reasons.append("declined consent")
         elif not p.completed:

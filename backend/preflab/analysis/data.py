@@ -34,6 +34,8 @@ class Participant:
     consent: str  # agreed, declined, or "" while undecided
     completed: bool
     flags: frozenset[str] = frozenset()
+    preview: bool = False  # a researcher trying the study (in an export only when asked)
+    exclusion: str | None = None  # the researcher's reason, when excluded on the dashboard
 
 
 @dataclass(frozen=True)
@@ -128,6 +130,10 @@ class StudyExport:
                 consent=r["consent"],
                 completed=r["completed_at"] != "",
                 flags=frozenset(flags.get(int(r["participant_id"]), ())),
+                preview=r.get("preview") == "true",
+                exclusion=(r.get("exclusion_reason") or "(no reason given)")
+                if r.get("excluded") == "true"
+                else None,
             )
             for r in tables["participants"]
         ]

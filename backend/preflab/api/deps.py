@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import Depends, Header, Request
 
 from preflab.errors import Unauthorized
-from preflab.services.auth import verify_researcher
+from preflab.services.auth import researcher_name, verify_researcher
 from preflab.services.context import ServerContext
 
 
@@ -43,6 +43,18 @@ def require_researcher(
         if scheme.lower() == "bearer":
             token = value.strip()
     verify_researcher(db=ctx.db, settings=ctx.settings, token=token)
+
+
+def researcher(
+    ctx: ContextDep,
+    authorization: Annotated[str | None, Header(description="Bearer <researcher token>")] = None,
+) -> str:
+    """The name of the researcher token making this (already verified) request."""
+    _, _, value = (authorization or "").partition(" ")
+    return researcher_name(db=ctx.db, settings=ctx.settings, token=value.strip())
+
+
+ResearcherName = Annotated[str, Depends(researcher)]
 
 
 def base_url(request: Request, ctx: ContextDep) -> str:

@@ -133,6 +133,8 @@ class Study(Base):
     version: Mapped[int] = mapped_column(default=0)
     study_key: Mapped[str] = mapped_column(String(32), unique=True, default=new_study_key)
     enrolment: Mapped[str] = mapped_column(String(16), default=EnrolmentStatus.open)
+    # Archived: listed apart, read-only (no new participants, sessions cannot go on).
+    archived_at: Mapped[datetime | None]
 
 
 class Participant(Base):
@@ -186,6 +188,12 @@ class Participant(Base):
     outcome: Mapped[str | None] = mapped_column(String(16))
     outcome_at: Mapped[datetime | None]
     outcome_reason: Mapped[str | None] = mapped_column(String(500))
+    # A researcher trying the study as a participant: never counted for balance, left out
+    # of exports, plots and analyses unless asked for.
+    preview: Mapped[bool] = mapped_column(default=False, server_default=false())
+    # Excluded from analysis by the researcher (nothing is deleted), with the reason.
+    excluded_at: Mapped[datetime | None]
+    exclusion_reason: Mapped[str | None] = mapped_column(String(500))
 
 
 class Trial(Base):
@@ -290,6 +298,25 @@ class OptimizerStatePart(Base):
     digest: Mapped[str] = mapped_column(String(32))
     data: Mapped[bytes] = mapped_column(LargeBinary)  # the part's JSON (see services.optimizer)
     updated_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class Withdrawal(Base):
+    """A participant whose data were withdrawn (deleted from every table): who, when, by whom.
+
+    Only what identifies the deletion is kept, never the data themselves.
+    """
+
+    __tablename__ = "withdrawals"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id"), index=True)
+    participant_id: Mapped[int]  # the id the participant had (no longer in participants)
+    participant_label: Mapped[str] = mapped_column(String(100))
+    condition_key: Mapped[str] = mapped_column(Text)
+    withdrawn_at: Mapped[datetime] = mapped_column(default=utcnow)
+    withdrawn_by: Mapped[str] = mapped_column(String(100))  # the researcher token's name
+    reason: Mapped[str | None] = mapped_column(String(500))
+    rows_deleted: Mapped[dict[str, Any]]  # table -> rows deleted
 
 
 class PlayEvent(Base):
@@ -473,4 +500,5 @@ __all__ = [
     "SurveyAnswer",
     "Trial",
     "ViewEvent",
+    "Withdrawal",
 ]

@@ -91,6 +91,12 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="share of careless people: wrong comprehension answers, failed attention "
         "checks (0..1)",
     )
+    p.add_argument(
+        "--into-study",
+        action="store_true",
+        help="pilot the study itself (its simulated participants are exported with the real "
+        "ones, flagged); by default a copy of the study is made and piloted",
+    )
     p.add_argument("--json", type=Path, default=None, help="also write the summary as JSON")
     p.set_defaults(handler=run)
 
@@ -123,6 +129,7 @@ def run(args: argparse.Namespace) -> int:
             public_link=args.public_link,
             abandon=args.abandon,
             fail_checks=args.fail_checks,
+            into_study=args.into_study,
         )
         result = run_pilot(config)
         summary = summarise(result)

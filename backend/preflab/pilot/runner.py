@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import csv
+import dataclasses
 import io
 import random
 import threading
@@ -71,6 +72,10 @@ class PilotConfig:
     public_link: bool = False
     abandon: float = 0.0  # share of people who stop at a random point of their session
     fail_checks: float = 0.0  # share of careless people (comprehension, attention checks)
+    # Pilot the study itself (its simulated participants join the real ones'); by default
+    # a copy of the study is made from its protocol and piloted, leaving it untouched.
+    into_study: bool = False
+    copied_from: int | None = None  # set by the run: the study the piloted copy came from
 
     def __post_init__(self) -> None:
         if self.participants < 1:
@@ -225,6 +230,8 @@ class PilotRun:
         )
         started = time.perf_counter()
         try:
+            if not cfg.into_study and cfg.copied_from is None:
+                cfg = self.config = await self._copy_study(http)
             study = await self._researcher(http, "GET", f"/api/v1/studies/{cfg.study_id}")
             domains = {}
             for name in sorted({b["domain"] for b in study["blocks"]}):
@@ -246,7 +253,7 @@ class PilotRun:
         finally:
             await http.close()
         return PilotResult(
-            config=cfg,
+            config=self.config,
             study=study,
             domains=domains,
             participants=self.records,
@@ -266,6 +273,20 @@ class PilotRun:
             detail = reply.body.get("detail") if isinstance(reply.body, dict) else reply.body
             raise PilotError(f"{method} {path} answered {reply.status}: {detail}")
         return reply.body
+
+    async def _copy_study(self, http: Http) -> PilotConfig:
+        """A new study from the piloted study's protocol (its file as stored), to pilot."""
+        cfg = self.config
+        original = await self._researcher(http, "GET", f"/api/v1/studies/{cfg.study_id}")
+        protocol = await self._researcher(http, "GET", f"/api/v1/studies/{cfg.study_id}/protocol")
+        copy = await self._researcher(
+            http,
+            "POST",
+            "/api/v1/studies",
+            {"protocol": protocol["yaml"], "name": f"{original['name']} (pilot copy)"[:200]},
+            expect=201,
+        )
+        return dataclasses.replace(cfg, study_id=int(copy["id"]), copied_from=cfg.study_id)
 
     async def _enrol(self, http: Http, rec: ParticipantRecord) -> bool:
         """Enrol ``rec`` through the public-link path; False when there was no place."""

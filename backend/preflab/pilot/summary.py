@@ -113,6 +113,7 @@ def summarise(result: PilotResult) -> dict[str, Any]:
 
     return {
         "study_id": cfg.study_id,
+        "copied_from": cfg.copied_from,
         "protocol": result.study.get("protocol_name"),
         "participants": len(result.participants),
         "entry": "public link" if cfg.public_link else "researcher links",
@@ -192,8 +193,13 @@ def _fmt(stat: dict[str, Any], digits: int = 2) -> str:
 def format_summary(summary: dict[str, Any]) -> str:
     """The summary as plain text (tables in Markdown, so they paste into notes)."""
     s = summary
+    where = (
+        f"study {s['study_id']}, a copy of study {s['copied_from']} (which is untouched)"
+        if s.get("copied_from")
+        else f"study {s['study_id']}"
+    )
     lines = [
-        f"Pilot of study {s['study_id']} ({s['protocol']}): {s['participants']} simulated "
+        f"Pilot of {where} ({s['protocol']}): {s['participants']} simulated "
         f"participants, {s['concurrency']} at a time, noise {s['noise']}"
         + (f" (rationality {s['rationality']:g})" if s["noise"] == "plackett-luce" else "")
         + f", seed {s['seed']}",

@@ -125,3 +125,13 @@ def find_participant(s: Session, token: str) -> Participant:
     if participant is None or not hmac.compare_digest(participant.token, token):
         raise Unauthorized("unknown participant token; use the link you were given")
     return participant
+
+
+def researcher_name(*, db: Database, settings: Settings, token: str) -> str:
+    """Who a (verified) researcher token belongs to, for records of what they did."""
+    configured = settings.admin_token.get_secret_value() if settings.admin_token else None
+    if configured and hmac.compare_digest(token.encode(), configured.encode()):
+        return "the configured researcher token (PREFLAB_ADMIN_TOKEN)"
+    with db.read() as s:
+        name = s.scalar(select(AdminToken.name).where(AdminToken.token_hash == hash_token(token)))
+    return f"researcher token {name!r}" if name else "an unknown researcher token"

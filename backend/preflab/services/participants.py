@@ -18,7 +18,7 @@ from sqlalchemy.orm import Session
 from preflab.db.models import Participant, Study, Trial
 from preflab.db.types import utcnow
 from preflab.enums import Outcome, ParticipantSource, Step, TrialStatus
-from preflab.errors import Conflict, InvalidInput, NotFound, StudyFull
+from preflab.errors import Conflict, InvalidInput, NotFound, StudyArchived, StudyFull
 from preflab.protocols import ConditionOrder, Protocol, assign_condition, condition_orders
 from preflab.services.activity import Places, count_places, effective_outcome
 from preflab.services.auth import hash_token
@@ -62,8 +62,11 @@ def mark_timed_out(s: Session, study: Study, protocol: Protocol, now: datetime) 
 # ------------------------------------------------------------------ creation
 
 
-def claim_study(s: Session, study_id: int) -> Study:
-    """Lock the study for participant creation (serialises condition assignment)."""
+def claim_study(s: Session, study_id: int, *, adding: bool = True) -> Study:
+    """Lock the study for a change of its participants (serialises condition assignment).
+
+    ``adding``: new participants are to be created, which an archived study refuses.
+    """
     claimed = s.execute(
         update(Study)
         .where(Study.id == study_id)
@@ -72,7 +75,10 @@ def claim_study(s: Session, study_id: int) -> Study:
     )
     if claimed.rowcount != 1:  # type: ignore[attr-defined]
         raise NotFound(f"no study with id {study_id}")
-    return study_or_404(s, study_id)
+    study = study_or_404(s, study_id)
+    if adding and study.archived_at is not None:
+        raise StudyArchived(f"study {study_id} is archived: it takes no new participants")
+    return study
 
 
 def choose_condition(
@@ -110,6 +116,7 @@ def new_participant(
     number: int,
     order: ConditionOrder,
     simulated: bool,
+    preview: bool = False,
     source: ParticipantSource = ParticipantSource.researcher,
     external_id: str | None = None,
     entry_params: Mapping[str, str] | None = None,
@@ -123,6 +130,7 @@ def new_participant(
         token=token,
         token_hash=hash_token(token),
         simulated=simulated,
+        preview=preview,
         condition_index=order.index,
         condition_key=order.key,
         condition_order=order.to_json(),
@@ -165,12 +173,17 @@ def next_number(s: Session, study_id: int) -> int:
     return 0 if highest is None else int(highest) + 1
 
 
-def places_of(s: Session, study: Study, protocol: Protocol, *, simulated: bool) -> Places:
-    """The places of the study's participants of one kind (real or simulated): each kind is
-    balanced on its own, so pilots never shift the balance of real participants."""
+def places_of(
+    s: Session, study: Study, protocol: Protocol, *, simulated: bool, preview: bool = False
+) -> Places:
+    """The places of the study's participants of one kind (real, simulated or preview): each
+    kind is balanced on its own, so pilots and previews never shift the balance of real
+    participants."""
     people = s.scalars(
         select(Participant).where(
-            Participant.study_id == study.id, Participant.simulated == simulated
+            Participant.study_id == study.id,
+            Participant.simulated == simulated,
+            Participant.preview == preview,
         )
     )
     return count_places(people, protocol, utcnow())
@@ -242,6 +255,9 @@ def list_participants_in(
             external_id=p.external_id,
             outcome=effective_outcome(p, protocol, now),
             quality_flags=flags.get(p.id, []),
+            preview=p.preview,
+            excluded_at=p.excluded_at,
+            exclusion_reason=p.exclusion_reason,
         )
         out.append(entry)
     return out
@@ -291,7 +307,9 @@ def create_participants(
             for p in s.scalars(select(Participant).where(Participant.study_id == study_id))
         }
         places = count_places(
-            (p for p in existing.values() if p.simulated == simulated), protocol, now
+            (p for p in existing.values() if p.simulated == simulated and not p.preview),
+            protocol,
+            now,
         )
         number = next_number(s, study_id)
         result = []
@@ -299,6 +317,8 @@ def create_participants(
             if label is None:
                 label = _next_free_label(existing, number)
             elif label in existing:
+                if existing[label].preview:
+                    raise Conflict(f"label {label!r} belongs to a preview participant")
                 if existing[label].simulated != simulated:
                     kind = "a simulated" if existing[label].simulated else "a real"
                     raise Conflict(

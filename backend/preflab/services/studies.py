@@ -122,7 +122,7 @@ def _study_public(ctx: ServerContext, s: Session, study: Study) -> dict[str, Any
     protocol = ctx.protocol_of(study)
     counts = s.execute(
         select(Participant.step, func.count(Participant.id))
-        .where(Participant.study_id == study.id)
+        .where(Participant.study_id == study.id, Participant.preview.is_(False))
         .group_by(Participant.step)
     ).all()
     by_step = {step: int(n) for step, n in counts}
@@ -149,6 +149,7 @@ def _study_public(ctx: ServerContext, s: Session, study: Study) -> dict[str, Any
         "domains": dict(study.domains),
         "n_participants": sum(by_step.values()),
         "participants_by_step": by_step,
+        "archived_at": study.archived_at,
     }
 
 
@@ -229,6 +230,15 @@ def get_domain(*, ctx: ServerContext, name: str) -> dict[str, Any]:
         "metadata": domain.metadata,
         "features": domain.features.tolist(),
     }
+
+
+def archive_study(*, ctx: ServerContext, study_id: int, archived: bool) -> dict[str, Any]:
+    """Archive a study (read-only: no new participants, sessions cannot go on) or restore it."""
+    with ctx.db.write() as s:
+        study = study_or_404(s, study_id)
+        study.archived_at = (study.archived_at or utcnow()) if archived else None
+        s.flush()
+        return _study_public(ctx, s, study)
 
 
 def get_validated_protocol(*, ctx: ServerContext, study_id: int) -> dict[str, Any]:

@@ -65,6 +65,8 @@ def study_summary(
         study = study_or_404(s, study_id)
         protocol = ctx.protocol_of(study)
         query = select(Participant).where(Participant.study_id == study_id)
+        # A researcher's previews are never results.
+        query = query.where(Participant.preview.is_(False))
         if participants != "all":
             query = query.where(Participant.simulated == (participants == "simulated"))
         people = list(s.scalars(query))

@@ -462,6 +462,108 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/v1/studies/{study_id}/archive": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        /**
+         * Archive Study
+         * @description Archive a study (read-only, listed apart) or bring it back.
+         */
+        put: operations["archive_study_api_v1_studies__study_id__archive_put"];
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/preview": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Create Preview
+         * @description A link to try the study as a participant; previews never count for balance and are
+         *     left out of exports, plots and analyses unless asked for.
+         */
+        post: operations["create_preview_api_v1_studies__study_id__preview_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/participants/{participant_id}/exclusion": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        /**
+         * Set Exclusion
+         * @description Exclude a participant from analysis with a reason (their data stay), or take it back.
+         */
+        put: operations["set_exclusion_api_v1_studies__study_id__participants__participant_id__exclusion_put"];
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/participants/{participant_id}/withdraw": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Withdraw
+         * @description Delete every row of the participant from every table (the deletion is recorded).
+         *     ``confirm_label`` must repeat the participant's label.
+         */
+        post: operations["withdraw_api_v1_studies__study_id__participants__participant_id__withdraw_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/withdrawals": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * List Withdrawals
+         * @description The participants whose data were withdrawn: who, when, by whom.
+         */
+        get: operations["list_withdrawals_api_v1_studies__study_id__withdrawals_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/v1/studies/{study_id}/participants/{participant_id}/timeline": {
         parameters: {
             query?: never;
@@ -762,6 +864,11 @@ export interface components {
             seed: number | null;
             /** Exported At */
             exported_at: string | null;
+        };
+        /** ArchiveIn */
+        ArchiveIn: {
+            /** Archived */
+            archived: boolean;
         };
         /** BlockInfo */
         BlockInfo: {
@@ -1344,6 +1451,30 @@ export interface components {
             /** Reasons */
             reasons: string[];
         };
+        /** Exclusion */
+        Exclusion: {
+            /** Id */
+            id: number;
+            /** Label */
+            label: string;
+            /** Excluded At */
+            excluded_at: string | null;
+            /** Exclusion Reason */
+            exclusion_reason: string | null;
+        };
+        /** ExclusionIn */
+        ExclusionIn: {
+            /**
+             * Excluded
+             * @description exclude (true) or take the exclusion back (false)
+             */
+            excluded: boolean;
+            /**
+             * Reason
+             * @description why; required to exclude
+             */
+            reason?: string | null;
+        };
         /** FavoriteIn */
         FavoriteIn: {
             /**
@@ -1514,6 +1645,18 @@ export interface components {
              * @description data-quality flags (see the data dictionary)
              */
             quality_flags: string[];
+            /**
+             * Preview
+             * @description a researcher trying the study (never counted)
+             */
+            preview: boolean;
+            /**
+             * Excluded At
+             * @description when excluded from analysis, if so
+             */
+            excluded_at: string | null;
+            /** Exclusion Reason */
+            exclusion_reason: string | null;
         };
         /** ParticipantPublic */
         ParticipantPublic: {
@@ -1857,6 +2000,11 @@ export interface components {
             participants_by_step: {
                 [key: string]: number;
             };
+            /**
+             * Archived At
+             * @description archived: read-only, listed apart
+             */
+            archived_at: string | null;
             /** Participants */
             participants: components["schemas"]["ParticipantProgress"][];
             /** Conditions */
@@ -1928,6 +2076,11 @@ export interface components {
             participants_by_step: {
                 [key: string]: number;
             };
+            /**
+             * Archived At
+             * @description archived: read-only, listed apart
+             */
+            archived_at: string | null;
         };
         /** StudySummary */
         StudySummary: {
@@ -2147,6 +2300,41 @@ export interface components {
              */
             created_at: string;
         };
+        /** WithdrawIn */
+        WithdrawIn: {
+            /**
+             * Confirm Label
+             * @description the participant's label, typed again: a withdrawal deletes every row
+             */
+            confirm_label: string;
+            /** Reason */
+            reason?: string | null;
+        };
+        /** WithdrawalOut */
+        WithdrawalOut: {
+            /** Participant Id */
+            participant_id: number;
+            /** Participant Label */
+            participant_label: string;
+            /** Condition Key */
+            condition_key: string;
+            /**
+             * Withdrawn At
+             * Format: date-time
+             */
+            withdrawn_at: string;
+            /** Withdrawn By */
+            withdrawn_by: string;
+            /** Reason */
+            reason: string | null;
+            /**
+             * Rows Deleted
+             * @description table -> rows deleted
+             */
+            rows_deleted: {
+                [key: string]: number;
+            };
+        };
         /**
          * ZeroMethod
          * @description Zero differences in the Wilcoxon signed-rank test: dropped, or ranked then dropped.
@@ -2167,6 +2355,7 @@ export type AnalysisN = components['schemas']['AnalysisN'];
 export type AnalysisScaleRange = components['schemas']['AnalysisScaleRange'];
 export type AnalysisSettings = components['schemas']['AnalysisSettings'];
 export type AnalysisStudy = components['schemas']['AnalysisStudy'];
+export type ArchiveIn = components['schemas']['ArchiveIn'];
 export type BlockInfo = components['schemas']['BlockInfo'];
 export type BlockRankAnalysis = components['schemas']['BlockRankAnalysis'];
 export type BlockRankingIn = components['schemas']['BlockRankingIn'];
@@ -2202,6 +2391,8 @@ export type EnrolmentIn = components['schemas']['EnrolmentIn'];
 export type EnrolmentStatus = components['schemas']['EnrolmentStatus'];
 export type ErrorBody = components['schemas']['ErrorBody'];
 export type ExcludedParticipant = components['schemas']['ExcludedParticipant'];
+export type Exclusion = components['schemas']['Exclusion'];
+export type ExclusionIn = components['schemas']['ExclusionIn'];
 export type FavoriteIn = components['schemas']['FavoriteIn'];
 export type FavoriteOut = components['schemas']['FavoriteOut'];
 export type Health = components['schemas']['Health'];
@@ -2247,6 +2438,8 @@ export type TrialInfo = components['schemas']['TrialInfo'];
 export type ViewEventIn = components['schemas']['ViewEventIn'];
 export type ViewEventKind = components['schemas']['ViewEventKind'];
 export type ViewEventOut = components['schemas']['ViewEventOut'];
+export type WithdrawIn = components['schemas']['WithdrawIn'];
+export type WithdrawalOut = components['schemas']['WithdrawalOut'];
 export type ZeroMethod = components['schemas']['ZeroMethod'];
 export type $defs = Record<string, never>;
 export interface operations {
@@ -3960,6 +4153,377 @@ export interface operations {
             };
         };
     };
+    archive_study_api_v1_studies__study_id__archive_put: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["ArchiveIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["StudyPublic"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    create_preview_api_v1_studies__study_id__preview_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            201: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ParticipantPublic"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    set_exclusion_api_v1_studies__study_id__participants__participant_id__exclusion_put: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+                /** @description the participant's id */
+                participant_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["ExclusionIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Exclusion"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    withdraw_api_v1_studies__study_id__participants__participant_id__withdraw_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+                /** @description the participant's id */
+                participant_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["WithdrawIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["WithdrawalOut"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    list_withdrawals_api_v1_studies__study_id__withdrawals_get: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["WithdrawalOut"][];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
     participant_timeline_api_v1_studies__study_id__participants__participant_id__timeline_get: {
         parameters: {
             query?: never;
@@ -4109,7 +4673,10 @@ export interface operations {
     };
     export_table_api_v1_studies__study_id__export__table__csv_get: {
         parameters: {
-            query?: never;
+            query?: {
+                /** @description include the researcher's preview participants (left out by default) */
+                include_preview?: boolean;
+            };
             header?: {
                 /** @description Bearer <researcher token> */
                 authorization?: string | null;
@@ -4117,8 +4684,8 @@ export interface operations {
             path: {
                 /** @description the study's id */
                 study_id: number;
-                /** @description one of: participants, trials, queries, rankings, plays, favorites, predicted_best, client_events, questionnaire, block_rankings, views, device_checks, comprehension, survey, quality_flags */
-                table: "participants" | "trials" | "queries" | "rankings" | "plays" | "favorites" | "predicted_best" | "client_events" | "questionnaire" | "block_rankings" | "views" | "device_checks" | "comprehension" | "survey" | "quality_flags";
+                /** @description one of: participants, trials, queries, rankings, plays, favorites, predicted_best, client_events, questionnaire, block_rankings, views, device_checks, comprehension, survey, quality_flags, withdrawals */
+                table: "participants" | "trials" | "queries" | "rankings" | "plays" | "favorites" | "predicted_best" | "client_events" | "questionnaire" | "block_rankings" | "views" | "device_checks" | "comprehension" | "survey" | "quality_flags" | "withdrawals";
             };
             cookie?: never;
         };
@@ -4182,7 +4749,10 @@ export interface operations {
     };
     export_zip_api_v1_studies__study_id__export_zip_get: {
         parameters: {
-            query?: never;
+            query?: {
+                /** @description include the researcher's preview participants (left out by default) */
+                include_preview?: boolean;
+            };
             header?: {
                 /** @description Bearer <researcher token> */
                 authorization?: string | null;
@@ -4681,7 +5251,7 @@ type ReadonlyArray<T> = [
     unknown[]
 ] ? Readonly<Exclude<T, undefined>> : Readonly<Exclude<T, undefined>[]>;
 export const pathsApiV1StudiesStudy_idSummaryGetParametersQueryParticipantsValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/summary"]["get"]["parameters"]["query"]["participants"]> = ["all", "real", "simulated"];
-export const pathsApiV1StudiesStudy_idExportTableCsvGetParametersPathTableValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/export/{table}.csv"]["get"]["parameters"]["path"]["table"]> = ["participants", "trials", "queries", "rankings", "plays", "favorites", "predicted_best", "client_events", "questionnaire", "block_rankings", "views", "device_checks", "comprehension", "survey", "quality_flags"];
+export const pathsApiV1StudiesStudy_idExportTableCsvGetParametersPathTableValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/export/{table}.csv"]["get"]["parameters"]["path"]["table"]> = ["participants", "trials", "queries", "rankings", "plays", "favorites", "predicted_best", "client_events", "questionnaire", "block_rankings", "views", "device_checks", "comprehension", "survey", "quality_flags", "withdrawals"];
 export const clientEventKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ClientEventKind"]> = ["clip_error"];
 export const comparisonP_methodAnyOf0Values: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Comparison"]["p_method"]> = ["exact", "normal"];
 export const correctionValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Correction"]> = ["holm", "bonferroni", "fdr_bh", "none"];

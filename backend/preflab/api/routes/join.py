@@ -16,7 +16,7 @@ from fastapi import APIRouter, Cookie, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
 from preflab.api.deps import ContextDep
-from preflab.errors import EnrolmentClosed, InvalidInput, NotFound, StudyFull
+from preflab.errors import EnrolmentClosed, InvalidInput, NotFound, StudyArchived, StudyFull
 from preflab.services import enrolment
 
 router = APIRouter(include_in_schema=False)
@@ -47,7 +47,7 @@ def join_study(
         return _page("Study not found", exc.message, status=404)
     except InvalidInput as exc:
         return _page("This link is incomplete", exc.message, status=400)
-    except (EnrolmentClosed, StudyFull) as exc:
+    except (EnrolmentClosed, StudyFull, StudyArchived) as exc:
         page = enrolment.no_places_page(ctx=ctx, study_key=study_key)
         return _page(
             "No places",

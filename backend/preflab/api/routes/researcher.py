@@ -8,15 +8,18 @@ from fastapi import APIRouter, Depends, Path, Query
 from fastapi.responses import Response
 
 from preflab.analysis.analyze import Options
-from preflab.api.deps import BaseUrl, ContextDep, require_researcher
+from preflab.api.deps import BaseUrl, ContextDep, ResearcherName, require_researcher
 from preflab.api.schemas.participant import ErrorBody
 from preflab.api.schemas.researcher import (
+    ArchiveIn,
     DomainDetail,
     DomainPublic,
     EnrolIn,
     Enrolled,
     Enrolment,
     EnrolmentIn,
+    Exclusion,
+    ExclusionIn,
     ExportTable,
     ParticipantProgress,
     ParticipantPublic,
@@ -29,9 +32,19 @@ from preflab.api.schemas.researcher import (
     StudyPublic,
     StudySummary,
     Timeline,
+    WithdrawalOut,
+    WithdrawIn,
 )
 from preflab.enums import Correction
-from preflab.services import analysis, enrolment, export, participants, studies, summary
+from preflab.services import (
+    analysis,
+    enrolment,
+    export,
+    participants,
+    studies,
+    summary,
+    withdrawal,
+)
 from preflab.services.participants import participant_url
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
@@ -50,6 +63,9 @@ router = APIRouter(
 TableName = Annotated[ExportTable, Path(description="one of: " + ", ".join(export.TABLE_NAMES))]
 StudyId = Annotated[int, Path(ge=1, le=2**31 - 1, description="the study's id")]
 ParticipantId = Annotated[int, Path(ge=1, le=2**31 - 1, description="the participant's id")]
+IncludePreview = Annotated[
+    bool, Query(description="include the researcher's preview participants (left out by default)")
+]
 
 
 @router.get("/protocols", response_model=list[ProtocolFile])
@@ -130,6 +146,61 @@ def set_enrolment(study_id: StudyId, body: EnrolmentIn, ctx: ContextDep) -> dict
     return enrolment.set_enrolment(ctx=ctx, study_id=study_id, status=body.status)
 
 
+@router.put("/studies/{study_id}/archive", response_model=StudyPublic)
+def archive_study(study_id: StudyId, body: ArchiveIn, ctx: ContextDep) -> dict[str, Any]:
+    """Archive a study (read-only, listed apart) or bring it back."""
+    return studies.archive_study(ctx=ctx, study_id=study_id, archived=body.archived)
+
+
+@router.post("/studies/{study_id}/preview", response_model=ParticipantPublic, status_code=201)
+def create_preview(study_id: StudyId, ctx: ContextDep, base: BaseUrl) -> dict[str, Any]:
+    """A link to try the study as a participant; previews never count for balance and are
+    left out of exports, plots and analyses unless asked for."""
+    return withdrawal.create_preview(ctx=ctx, study_id=study_id, base_url=base)
+
+
+@router.put("/studies/{study_id}/participants/{participant_id}/exclusion", response_model=Exclusion)
+def set_exclusion(
+    study_id: StudyId, participant_id: ParticipantId, body: ExclusionIn, ctx: ContextDep
+) -> dict[str, Any]:
+    """Exclude a participant from analysis with a reason (their data stay), or take it back."""
+    return withdrawal.exclude_participant(
+        ctx=ctx,
+        study_id=study_id,
+        participant_id=participant_id,
+        reason=body.reason,
+        excluded=body.excluded,
+    )
+
+
+@router.post(
+    "/studies/{study_id}/participants/{participant_id}/withdraw", response_model=WithdrawalOut
+)
+def withdraw(
+    study_id: StudyId,
+    participant_id: ParticipantId,
+    body: WithdrawIn,
+    ctx: ContextDep,
+    who: ResearcherName,
+) -> dict[str, Any]:
+    """Delete every row of the participant from every table (the deletion is recorded).
+    ``confirm_label`` must repeat the participant's label."""
+    return withdrawal.withdraw_participant(
+        ctx=ctx,
+        study_id=study_id,
+        participant_id=participant_id,
+        withdrawn_by=who,
+        reason=body.reason,
+        confirm_label=body.confirm_label,
+    )
+
+
+@router.get("/studies/{study_id}/withdrawals", response_model=list[WithdrawalOut])
+def list_withdrawals(study_id: StudyId, ctx: ContextDep) -> list[dict[str, Any]]:
+    """The participants whose data were withdrawn: who, when, by whom."""
+    return withdrawal.list_withdrawals(ctx=ctx, study_id=study_id)
+
+
 @router.get("/studies/{study_id}/participants", response_model=list[ParticipantProgress])
 def list_participants(study_id: StudyId, ctx: ContextDep, base: BaseUrl) -> list[dict[str, Any]]:
     """The study's participants with their links and progress."""
@@ -163,9 +234,13 @@ def study_summary(
     response_class=Response,
     responses={200: {"content": {"text/csv": {}}}},
 )
-def export_table(study_id: StudyId, table: TableName, ctx: ContextDep) -> Response:
+def export_table(
+    study_id: StudyId, table: TableName, ctx: ContextDep, include_preview: IncludePreview = False
+) -> Response:
     """One table of the study's data as CSV (see data_dictionary.md in the zip)."""
-    text = export.export_table(ctx=ctx, study_id=study_id, table=table)
+    text = export.export_table(
+        ctx=ctx, study_id=study_id, table=table, include_preview=include_preview
+    )
     return Response(
         text,
         media_type="text/csv; charset=utf-8",
@@ -178,9 +253,11 @@ def export_table(study_id: StudyId, table: TableName, ctx: ContextDep) -> Respon
     response_class=Response,
     responses={200: {"content": {"application/zip": {}}}},
 )
-def export_zip(study_id: StudyId, ctx: ContextDep) -> Response:
+def export_zip(
+    study_id: StudyId, ctx: ContextDep, include_preview: IncludePreview = False
+) -> Response:
     """All tables, data_dictionary.md, the protocol file and study.json in one zip."""
-    data = export.export_zip(ctx=ctx, study_id=study_id)
+    data = export.export_zip(ctx=ctx, study_id=study_id, include_preview=include_preview)
     return Response(
         data,
         media_type="application/zip",

@@ -76,6 +76,7 @@ class StudyPublic(_Out):
     domains: dict[str, str] = Field(description="domain name -> fingerprint at creation")
     n_participants: int
     participants_by_step: dict[str, int]
+    archived_at: datetime | None = Field(description="archived: read-only, listed apart")
 
 
 class ParticipantsCreate(_In):
@@ -121,6 +122,9 @@ class ParticipantProgress(ParticipantPublic):
     external_id: str | None = Field(description="the panel's id of the person (PROLIFIC_PID)")
     outcome: Outcome | None = Field(description="how the session ended; null while it goes on")
     quality_flags: list[str] = Field(description="data-quality flags (see the data dictionary)")
+    preview: bool = Field(description="a researcher trying the study (never counted)")
+    excluded_at: datetime | None = Field(description="when excluded from analysis, if so")
+    exclusion_reason: str | None
 
 
 class ConditionFill(_Out):
@@ -416,3 +420,38 @@ class StudyAnalysis(_Out):
     block_rank: BlockRankAnalysis | None
     curves: Curves | None
     notes: list[str]
+
+
+class ExclusionIn(_In):
+    excluded: StrictBool = Field(description="exclude (true) or take the exclusion back (false)")
+    reason: Annotated[StrictStr, StringConstraints(max_length=500)] | None = Field(
+        default=None, description="why; required to exclude"
+    )
+
+
+class Exclusion(_Out):
+    id: int
+    label: str
+    excluded_at: datetime | None
+    exclusion_reason: str | None
+
+
+class WithdrawIn(_In):
+    confirm_label: Annotated[StrictStr, StringConstraints(min_length=1, max_length=100)] = Field(
+        description="the participant's label, typed again: a withdrawal deletes every row"
+    )
+    reason: Annotated[StrictStr, StringConstraints(max_length=500)] | None = None
+
+
+class WithdrawalOut(_Out):
+    participant_id: int
+    participant_label: str
+    condition_key: str
+    withdrawn_at: datetime
+    withdrawn_by: str
+    reason: str | None
+    rows_deleted: dict[str, int] = Field(description="table -> rows deleted")
+
+
+class ArchiveIn(_In):
+    archived: StrictBool

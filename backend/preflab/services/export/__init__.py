@@ -65,9 +65,11 @@ def _table(name: str) -> Table:
     raise NotFound(f"no export table {name!r}; tables: {', '.join(TABLE_NAMES)}")
 
 
-def _study_data(s: Session, ctx: ServerContext, study_id: int) -> StudyData:
+def _study_data(
+    s: Session, ctx: ServerContext, study_id: int, include_preview: bool = False
+) -> StudyData:
     study = study_or_404(s, study_id)
-    return StudyData(ctx, s, study, ctx.protocol_of(study))
+    return StudyData(ctx, s, study, ctx.protocol_of(study), include_preview=include_preview)
 
 
 def _csv(table: Table, data: StudyData) -> str:
@@ -79,10 +81,12 @@ def _csv(table: Table, data: StudyData) -> str:
     return out.getvalue()
 
 
-def export_table(*, ctx: ServerContext, study_id: int, table: str) -> str:
+def export_table(
+    *, ctx: ServerContext, study_id: int, table: str, include_preview: bool = False
+) -> str:
     t = _table(table)
     with ctx.db.read() as s:
-        return _csv(t, _study_data(s, ctx, study_id))
+        return _csv(t, _study_data(s, ctx, study_id, include_preview))
 
 
 def data_dictionary(study: Study, protocol: Protocol) -> str:
@@ -116,10 +120,12 @@ def _protocol_file_name(study: Study) -> str:
     return src if src.endswith((".yaml", ".yml")) else f"{study.protocol_name}.yaml"
 
 
-def export_files(*, ctx: ServerContext, study_id: int) -> dict[str, str]:
+def export_files(
+    *, ctx: ServerContext, study_id: int, include_preview: bool = False
+) -> dict[str, str]:
     """Every file of the export, by name (all tables, the dictionary, protocol, study.json)."""
     with ctx.db.read() as s:
-        data = _study_data(s, ctx, study_id)
+        data = _study_data(s, ctx, study_id, include_preview)
         study = data.study
         files = {f"{t.name}.csv": _csv(t, data) for t in TABLES}
         files["data_dictionary.md"] = data_dictionary(study, data.protocol)
@@ -141,8 +147,8 @@ def export_files(*, ctx: ServerContext, study_id: int) -> dict[str, str]:
         return files
 
 
-def export_zip(*, ctx: ServerContext, study_id: int) -> bytes:
-    files = export_files(ctx=ctx, study_id=study_id)
+def export_zip(*, ctx: ServerContext, study_id: int, include_preview: bool = False) -> bytes:
+    files = export_files(ctx=ctx, study_id=study_id, include_preview=include_preview)
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for name, text in files.items():
@@ -150,8 +156,10 @@ def export_zip(*, ctx: ServerContext, study_id: int) -> bytes:
     return buffer.getvalue()
 
 
-def export_to_dir(*, ctx: ServerContext, study_id: int, out: Path) -> list[Path]:
-    files = export_files(ctx=ctx, study_id=study_id)
+def export_to_dir(
+    *, ctx: ServerContext, study_id: int, out: Path, include_preview: bool = False
+) -> list[Path]:
+    files = export_files(ctx=ctx, study_id=study_id, include_preview=include_preview)
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for name, text in files.items():

@@ -60,8 +60,17 @@ class Table:
 class StudyData:
     """What one export reads of a study, each part read once and shared by every table."""
 
-    def __init__(self, ctx: ServerContext, s: Session, study: Study, protocol: Protocol) -> None:
+    def __init__(
+        self,
+        ctx: ServerContext,
+        s: Session,
+        study: Study,
+        protocol: Protocol,
+        *,
+        include_preview: bool = False,
+    ) -> None:
         self.ctx, self.s, self.study, self.protocol = ctx, s, study, protocol
+        self.include_preview = include_preview  # a researcher's previews are left out unless
         self.exported_at = utcnow()
 
     @cached_property
@@ -94,7 +103,12 @@ class StudyData:
 
     @cached_property
     def participants(self) -> list[Participant]:
-        return participants_of(self.s, self.study.id)
+        people = participants_of(self.s, self.study.id)
+        return people if self.include_preview else [p for p in people if not p.preview]
+
+    @cached_property
+    def participant_ids(self) -> set[int]:
+        return {p.id for p in self.participants}
 
     @cached_property
     def labels(self) -> dict[int, str]:
@@ -103,7 +117,11 @@ class StudyData:
     @cached_property
     def trials(self) -> dict[str, Trial]:
         """The study's trials by id, by participant then each participant's order."""
-        return {t.id: t for t in trials_of(self.s, self.study.id)}
+        return {
+            t.id: t
+            for t in trials_of(self.s, self.study.id)
+            if t.participant_id in self.participant_ids
+        }
 
     @cached_property
     def trial_order(self) -> dict[str, int]:

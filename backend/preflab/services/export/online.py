@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from sqlalchemy import select
+
 from preflab.db.models import (
     ComprehensionAttempt,
     DeviceCheckResult,
     SurveyAnswer,
     ViewEvent,
+    Withdrawal,
 )
 from preflab.enums import PlayKind, ViewEventKind, values
 from preflab.services.export.model import Column, StudyData, Table, attr
@@ -139,6 +142,23 @@ ONLINE_TABLES: tuple[Table, ...] = (
             attr("trial_id", "The trial concerned, if the flag is about one."),
             attr("flag", "The flag: " + ", ".join(FLAGS) + "."),
             attr("detail", "What raised it."),
+        ),
+    ),
+    Table(
+        "withdrawals",
+        "One row per participant whose data were withdrawn: their rows are deleted from "
+        "every other table; this records that it happened.",
+        lambda data: data.s.scalars(
+            select(Withdrawal).where(Withdrawal.study_id == data.study.id).order_by(Withdrawal.id)
+        ),
+        (
+            attr("participant_id", "The id the participant had."),
+            attr("participant_label", "Their label."),
+            attr("condition_key", "Their condition order."),
+            attr("withdrawn_at", "When the data were deleted (UTC)."),
+            attr("withdrawn_by", "The researcher token that withdrew them (its name)."),
+            attr("reason", "The reason given, if any."),
+            attr("rows_deleted", "Rows deleted per table (JSON)."),
         ),
     ),
 )

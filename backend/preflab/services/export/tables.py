@@ -67,12 +67,13 @@ def _event_records(model: Any) -> Callable[[StudyData], list[Any]]:
 def _client_event_records(data: StudyData) -> Iterable[ClientEvent]:
     # By participant, then insertion order; an event need not belong to a trial,
     # so it is found through its participant, in one query for the whole study.
-    return data.s.scalars(
+    events = data.s.scalars(
         select(ClientEvent)
         .join(Participant, ClientEvent.participant_id == Participant.id)
         .where(Participant.study_id == data.study.id)
         .order_by(Participant.number, ClientEvent.id)
     )
+    return [e for e in events if e.participant_id in data.participant_ids]
 
 
 def _questionnaire_records(data: StudyData) -> list[tuple[QuestionnaireAnswer, Trial]]:
@@ -199,6 +200,14 @@ STUDY_TABLES: tuple[Table, ...] = (
                 "The code shown for that outcome (the protocol's), if any.",
                 lambda p, d: _outcome_code(d, d.outcome(p)),
             ),
+            attr("preview", "true for a researcher trying the study (exported only when asked)."),
+            Column(
+                "excluded",
+                "true when the researcher excluded the participant from analysis.",
+                lambda p, d: p.excluded_at is not None,
+            ),
+            attr("excluded_at", "When the participant was excluded (UTC)."),
+            attr("exclusion_reason", "Why the researcher excluded the participant."),
             Column(
                 "quality_flags",
                 "Data-quality flags raised for the participant, ';'-separated (see "

@@ -38,7 +38,7 @@ from preflab.db.models import Candidate, Participant, Query, Ranking, Trial
 from preflab.db.types import utcnow
 from preflab.domains import Domain
 from preflab.enums import FinishReason, Outcome, QueryStatus, Step, TrialStatus
-from preflab.errors import ConcurrentUpdate, PrefLabError, WrongStep
+from preflab.errors import ConcurrentUpdate, PrefLabError, StudyArchived, WrongStep
 from preflab.protocols import Protocol
 from preflab.services.context import ServerContext
 from preflab.services.optimizer import CachedOptimizer, TrialOptimizer, split_parts
@@ -380,6 +380,10 @@ def resume(participant: Participant) -> None:
 
 def require_allowed(ctx: ServerContext, snap: Snapshot, action: Action) -> None:
     """Refuse (409, with the current document) an action the current step does not allow."""
+    if snap.archived and action != Action.log_client_event:
+        raise conflict(
+            ctx, snap, StudyArchived, "this study has been archived: nothing more can be stored"
+        )
     reason = refusal(action, snap.step)
     if reason is not None:
         raise conflict(ctx, snap, WrongStep, reason)

@@ -42,6 +42,7 @@ class Snapshot:
     comprehension_attempts: list[ComprehensionAttempt] = field(default_factory=list)
     # The latest run of the device screen (read at step "device_check" only).
     last_device_check: DeviceCheckResult | None = None
+    archived: bool = False  # the study is archived: nothing may change
 
     @property
     def outcome(self) -> str | None:
@@ -86,6 +87,9 @@ def read_snapshot(s: Session, ctx: ServerContext, *, token: str) -> Snapshot:
     """The participant with this link token and everything its current step shows."""
     participant = find_participant(s, token)
     study = ctx.study(s, participant.study_id)
+    # Read fresh, not from the study cached in the process: archiving happens while
+    # sessions go on, possibly through another server process.
+    archived = s.scalar(select(Study.archived_at).where(Study.id == study.id)) is not None
     trials = list(
         s.scalars(
             select(Trial).where(Trial.participant_id == participant.id).order_by(Trial.position)
@@ -130,4 +134,5 @@ def read_snapshot(s: Session, ctx: ServerContext, *, token: str) -> Snapshot:
         candidates,
         comprehension_attempts=attempts,
         last_device_check=last_check,
+        archived=archived,
     )
