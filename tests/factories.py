@@ -618,7 +618,7 @@ def check_export_matches(
         got_blocks.setdefault(b["block_position"], []).append(b)
     assert len(got_blocks) == len(p.block_rankings)
     for (_, rows), sent_order in zip(sorted(got_blocks.items()), p.block_rankings, strict=True):
-        rows.sort(key=lambda r: int(r["position"]))
+        rows.sort(key=lambda r: int(r["rank"]))
         n = len(sent_order)
         assert [r["trial_id"] for r in rows] == sent_order
         assert [int(r["paper_rank"]) for r in rows] == list(range(n - 1, -1, -1))

@@ -106,6 +106,7 @@ def test_zip_export_holds_every_table_dictionary_and_protocol(client) -> None:
         "data_dictionary.md",
         "quick-pilot.yaml",
         "study.json",
+        "items-synthetic-d6.csv",  # the items of the study's domain
     }
     prefix = f"study-{study['id']}/"
     dictionary = zf.read(prefix + "data_dictionary.md").decode()

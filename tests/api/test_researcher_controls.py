@@ -148,3 +148,34 @@ def test_an_archived_study_is_read_only_but_still_honours_withdrawals(client, re
         headers=researcher.headers,
     )
     assert p.instructions_done()["step"] == "ranking"
+
+
+def test_the_export_times_each_ranking_on_both_clocks(client, researcher) -> None:
+    study = _study(researcher)
+    (person,) = researcher.add_participants(study["id"], count=1)
+    p = start_participant(client, person["token"])
+    p.consent()
+    p.instructions_done()
+    cands = p.doc["query"]["candidates"]
+    p.play(candidate_id=cands[0]["id"], kind="candidate")
+    timing = {
+        "query_shown_ms": 1000.0,
+        "clips_ready_ms": 2500.5,
+        "first_play_ms": 3000.0,
+        "submitted_ms": 9000.0,
+    }
+    body = {
+        "query_id": p.doc["query"]["id"],
+        "ranking": [c["id"] for c in cands],
+        "client_event_id": str(uuid.uuid4()),
+        "elapsed_ms": 8000,
+        "timing": timing,
+    }
+    assert p.post("/api/v1/session/rankings", body).status_code == 200
+    row = researcher.export_rows(study["id"], "rankings")[0]
+    assert float(row["client_query_shown_ms"]) == 1000.0
+    assert float(row["client_clip_wait_ms"]) == 1500.5
+    assert float(row["client_decision_ms"]) == 6499.5
+    assert row["query_created_at"] <= row["first_play_at"] <= row["received_at"]
+    bad = dict(body, client_event_id=str(uuid.uuid4()), timing={"query_shown_ms": -1})
+    assert p.post("/api/v1/session/rankings", bad).status_code == 422

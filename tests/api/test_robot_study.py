@@ -77,3 +77,24 @@ def test_the_papers_study_runs_on_the_robot_domains_with_clips(
 
         p.rank()
         assert p.doc["trial"]["iteration"] == trial["iteration"] + 1
+
+        # The export traces every item shown back to its behaviour.
+        import csv
+        import io
+        import json
+        import zipfile
+
+        r = researcher.get(f"/api/v1/studies/{study['id']}/export.zip")
+        with zipfile.ZipFile(io.BytesIO(r.content)) as zf:
+            name = next(n for n in zf.namelist() if n.endswith(f"items-{trial['domain']}.csv"))
+            items = list(csv.DictReader(io.StringIO(zf.read(name).decode())))
+        shown = {c["trajectory_id"] for c in candidates}
+        by_id = {int(i["trajectory_id"]): i for i in items}
+        for t in shown:
+            row = by_id[t]
+            assert row["shown"] == "true"
+            assert json.loads(row["parameters"])  # the generator's named parameters
+            states = json.loads(row["trajectory"])
+            assert len(states) == 50 and len(states[0]) in (4, 6)  # Blossom motors / JACO joints
+        unshown = next(i for i in items if i["shown"] == "false")
+        assert unshown["trajectory"] == "" and json.loads(unshown["features"])

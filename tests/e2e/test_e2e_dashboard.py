@@ -170,7 +170,7 @@ def test_researcher_creates_a_study_adds_participants_and_exports_what_they_did(
     block_csv = tmp_path / "block_rankings.csv"
     download_info.value.save_as(block_csv)
     block_rows = list(csv.DictReader(io.StringIO(block_csv.read_text("utf-8"))))
-    ordered = sorted(block_rows, key=lambda r: int(r["position"]))
+    ordered = sorted(block_rows, key=lambda r: int(r["rank"]))
     assert [r["trial_id"] for r in ordered] == first.block_rankings[0]
 
     # The first participant's timeline: rankings, plays, the favorite, the predicted best.

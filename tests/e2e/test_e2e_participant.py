@@ -61,7 +61,7 @@ def _check_export(server: Server, study_id: int, participant_id: int, record: Re
         blocks = csv_rows(admin.get(f"/api/v1/studies/{study_id}/export/block_rankings.csv").text)
         mine_blocks = sorted(
             (r for r in blocks if int(r["participant_id"]) == participant_id),
-            key=lambda r: int(r["position"]),
+            key=lambda r: int(r["rank"]),
         )
         assert [r["trial_id"] for r in mine_blocks] == record.block_rankings[0]
 

@@ -276,6 +276,9 @@ class Ranking(Base):
     ranking: Mapped[list[Any]]  # candidate ids, most preferred first
     plays: Mapped[dict[str, Any]]  # candidate id -> times played (as the client counted)
     elapsed_ms: Mapped[int | None] = mapped_column(BigInteger)
+    # The browser's clock (performance.now(), ms) at the moments of this query it saw:
+    # shown, every clip ready, first play, submit (see RankingTiming in the API schemas).
+    client_timing: Mapped[dict[str, Any] | None]
     received_at: Mapped[datetime] = mapped_column(default=utcnow)
     belief_mean: Mapped[list[Any]]  # posterior mean after this ranking
     predicted_best: Mapped[int]

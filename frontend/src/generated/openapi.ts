@@ -1841,9 +1841,38 @@ export interface components {
             };
             /**
              * Elapsed Ms
-             * @description time from showing to submitting
+             * @description time from showing the query to submitting, as the client measured it (it includes waiting for clips, and restarts when the page is reloaded)
              */
             elapsed_ms?: number | null;
+            /** @description the moments of this query on the browser's clock */
+            timing?: components["schemas"]["RankingTiming"] | null;
+        };
+        /**
+         * RankingTiming
+         * @description Moments of this query on the browser's monotonic clock (performance.now(), ms since the
+         *     page loaded): comparable with each other, not with the server's clock or another page.
+         */
+        RankingTiming: {
+            /**
+             * Query Shown Ms
+             * @description the query appeared on the screen
+             */
+            query_shown_ms: number;
+            /**
+             * Clips Ready Ms
+             * @description every candidate's clip could play (null: never, or no clips)
+             */
+            clips_ready_ms?: number | null;
+            /**
+             * First Play Ms
+             * @description the first clip played
+             */
+            first_play_ms?: number | null;
+            /**
+             * Submitted Ms
+             * @description Submit was pressed
+             */
+            submitted_ms: number;
         };
         /** Reliability */
         Reliability: {
@@ -2416,6 +2445,7 @@ export type QuestionnaireIn = components['schemas']['QuestionnaireIn'];
 export type QuestionnaireItem = components['schemas']['QuestionnaireItem'];
 export type QuestionnaireOut = components['schemas']['QuestionnaireOut'];
 export type RankingIn = components['schemas']['RankingIn'];
+export type RankingTiming = components['schemas']['RankingTiming'];
 export type Reliability = components['schemas']['Reliability'];
 export type Scale = components['schemas']['Scale'];
 export type ScaleAnalysis = components['schemas']['ScaleAnalysis'];

@@ -107,6 +107,7 @@ def submit_ranking(
         client_event_id=body.client_event_id,
         plays=body.plays,
         elapsed_ms=body.elapsed_ms,
+        client_timing=body.timing.model_dump() if body.timing is not None else None,
         timings=timings,
     )
     response.headers["Server-Timing"] = ", ".join(

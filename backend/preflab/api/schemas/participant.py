@@ -236,6 +236,21 @@ class ConsentIn(_In):
     agree: StrictBool
 
 
+ClientMs = Annotated[float, Field(ge=0, le=1e11)]
+
+
+class RankingTiming(_In):
+    """Moments of this query on the browser's monotonic clock (performance.now(), ms since the
+    page loaded): comparable with each other, not with the server's clock or another page."""
+
+    query_shown_ms: ClientMs = Field(description="the query appeared on the screen")
+    clips_ready_ms: ClientMs | None = Field(
+        default=None, description="every candidate's clip could play (null: never, or no clips)"
+    )
+    first_play_ms: ClientMs | None = Field(default=None, description="the first clip played")
+    submitted_ms: ClientMs = Field(description="Submit was pressed")
+
+
 class RankingIn(_In):
     query_id: Id
     ranking: list[Id] = Field(max_length=16, description="candidate ids, most preferred first")
@@ -246,7 +261,12 @@ class RankingIn(_In):
         description="candidate id -> times played before submitting",
     )
     elapsed_ms: Milliseconds | None = Field(
-        default=None, description="time from showing to submitting"
+        default=None,
+        description="time from showing the query to submitting, as the client measured it "
+        "(it includes waiting for clips, and restarts when the page is reloaded)",
+    )
+    timing: RankingTiming | None = Field(
+        default=None, description="the moments of this query on the browser's clock"
     )
 
 

@@ -27,6 +27,7 @@ from preflab.db.models import (
 from preflab.errors import NotFound
 from preflab.protocols import Protocol
 from preflab.services.context import ServerContext
+from preflab.services.export import items
 from preflab.services.export.model import StudyData, Table
 from preflab.services.export.online import ONLINE_TABLES
 from preflab.services.export.tables import STUDY_TABLES
@@ -81,6 +82,16 @@ def _csv(table: Table, data: StudyData) -> str:
     return out.getvalue()
 
 
+def _items_csv(data: StudyData, domain_name: str, shown: set[int]) -> str:
+    out = io.StringIO()
+    writer = csv.writer(out)
+    names = [c for c, _ in items.COLUMNS]
+    writer.writerow(names)
+    for row in items.items_rows(data, domain_name, shown):
+        writer.writerow([cell(row[c]) for c in names])
+    return out.getvalue()
+
+
 def export_table(
     *, ctx: ServerContext, study_id: int, table: str, include_preview: bool = False
 ) -> str:
@@ -100,13 +111,31 @@ def data_dictionary(study: Study, protocol: Protocol) -> str:
         "JSON. Text cells that would start with = + - @ (or a tab / carriage return) carry "
         "a leading apostrophe so that spreadsheets do not run them as formulas. "
         "`trajectory_id` is the row of the domain's feature matrix "
-        "(`GET /api/v1/domains/{name}`).",
+        "(`GET /api/v1/domains/{name}`; `items-<domain>.csv` below).",
+        "",
+        "## Conventions",
+        "",
+        "One meaning per word, in every table, the API and the participant's screens:",
+        "",
+        "- **rank**: 1 = most preferred ... n = least preferred (`rankings.rank`, "
+        "`block_rankings.rank`). `paper_rank` is the paper's coding of the block ranking: "
+        "0 = least preferred ... n-1 = most preferred. On the ranking screen the slots run "
+        "from least liked (left) to most liked (right), as in the paper's interface.",
+        "- **position** (`position`, `display_position`, `block_position`, `trial_index`): a "
+        "0-based place in an order (the session's trials, the candidates as displayed).",
+        "- **iteration**: 0-based; the number of rankings the trial had received when "
+        "something happened (the first query is iteration 0). Screens count queries from 1 "
+        '("Query 1" is iteration 0).',
+        "- **Clocks**: `*_at` columns are the server's clock, in UTC. `client_*_ms` columns "
+        "are the participant's browser clock (`performance.now()`, milliseconds since that "
+        "page loaded): comparable within a row, not with the server's clock.",
         "",
     ]
     for t in TABLES:
         lines += [f"## {t.name}.csv", "", t.description, "", "| column | meaning |", "|---|---|"]
         lines += [f"| `{c.name}` | {c.meaning} |" for c in t.columns]
         lines.append("")
+    lines += items.dictionary_section()
     lines += ["## Data-quality flags", "", "| flag | raised when |", "|---|---|"]
     lines += [
         f"| `{name}` | {meaning[0].upper()}{meaning[1:]}. |" for name, meaning in FLAGS.items()
@@ -128,6 +157,8 @@ def export_files(
         data = _study_data(s, ctx, study_id, include_preview)
         study = data.study
         files = {f"{t.name}.csv": _csv(t, data) for t in TABLES}
+        for domain_name, shown in sorted(items.shown_items(data).items()):
+            files[f"items-{domain_name}.csv"] = _items_csv(data, domain_name, shown)
         files["data_dictionary.md"] = data_dictionary(study, data.protocol)
         files[_protocol_file_name(study)] = study.protocol_yaml
         files["study.json"] = json.dumps(

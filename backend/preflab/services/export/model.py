@@ -8,19 +8,17 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from datetime import datetime
 from functools import cached_property
 from operator import attrgetter
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from preflab.db.models import (
-    Participant,
-    Study,
-    Trial,
-)
+from preflab.db.models import Participant, PlayEvent, Query, Study, Trial
 from preflab.db.types import utcnow
+from preflab.enums import PlayKind
 from preflab.protocols import Protocol
 from preflab.services.activity import effective_outcome
 from preflab.services.context import ServerContext
@@ -122,6 +120,24 @@ class StudyData:
             for t in trials_of(self.s, self.study.id)
             if t.participant_id in self.participant_ids
         }
+
+    @cached_property
+    def query_created(self) -> dict[str, datetime]:
+        """Query id -> when the server made (and first sent) it."""
+        rows = self.s.execute(
+            select(Query.id, Query.created_at).where(Query.trial_id.in_(list(self.trials)))
+        )
+        return {qid: at for qid, at in rows}
+
+    @cached_property
+    def first_play(self) -> dict[str, datetime]:
+        """Query id -> when the server logged the first play of one of its candidates."""
+        rows = self.s.execute(
+            select(PlayEvent.query_id, func.min(PlayEvent.created_at))
+            .where(PlayEvent.trial_id.in_(list(self.trials)), PlayEvent.kind == PlayKind.candidate)
+            .group_by(PlayEvent.query_id)
+        )
+        return {qid: at for qid, at in rows if qid is not None}
 
     @cached_property
     def trial_order(self) -> dict[str, int]:

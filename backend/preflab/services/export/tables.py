@@ -126,6 +126,16 @@ def _attention(data: StudyData) -> dict[str, int]:
     }
 
 
+def _timing(r: Ranking, key: str) -> float | None:
+    value = (r.client_timing or {}).get(key)
+    return None if value is None else float(value)
+
+
+def _span(r: Ranking, start: str, end: str) -> float | None:
+    a, b = _timing(r, start), _timing(r, end)
+    return None if a is None or b is None else round(b - a, 3)
+
+
 # ---------------------------------------------------------------- tables
 
 _ID = "participant_id"
@@ -334,8 +344,52 @@ STUDY_TABLES: tuple[Table, ...] = (
             ),
             Column(
                 "elapsed_ms",
-                "Time from showing the query to submitting, as the client measured it.",
+                "Time from showing the query to submitting, as the client measured it: it "
+                "includes waiting for clips, and restarts when the page is reloaded (see the "
+                "client_* columns for the parts).",
                 lambda r, d: r[0].elapsed_ms,
+            ),
+            Column(
+                "query_created_at",
+                "Server clock: when the server made the query and first sent it (UTC).",
+                lambda r, d: d.query_created.get(r[0].query_id),
+            ),
+            Column(
+                "first_play_at",
+                "Server clock: when the first play of one of the query's candidates was logged.",
+                lambda r, d: d.first_play.get(r[0].query_id),
+            ),
+            Column(
+                "client_query_shown_ms",
+                "Browser clock (performance.now(), ms since that page loaded; comparable only "
+                "with the other client_* columns of the row): the query appeared.",
+                lambda r, d: _timing(r[0], "query_shown_ms"),
+            ),
+            Column(
+                "client_clips_ready_ms",
+                "Browser clock: every candidate's clip could play.",
+                lambda r, d: _timing(r[0], "clips_ready_ms"),
+            ),
+            Column(
+                "client_first_play_ms",
+                "Browser clock: the first clip played.",
+                lambda r, d: _timing(r[0], "first_play_ms"),
+            ),
+            Column(
+                "client_submitted_ms",
+                "Browser clock: Submit was pressed.",
+                lambda r, d: _timing(r[0], "submitted_ms"),
+            ),
+            Column(
+                "client_clip_wait_ms",
+                "client_clips_ready_ms - client_query_shown_ms: waiting for clips.",
+                lambda r, d: _span(r[0], "query_shown_ms", "clips_ready_ms"),
+            ),
+            Column(
+                "client_decision_ms",
+                "client_submitted_ms - client_clips_ready_ms: watching and ranking, once the "
+                "clips could play.",
+                lambda r, d: _span(r[0], "clips_ready_ms", "submitted_ms"),
             ),
             Column("candidate_id", "Candidate id.", lambda r, d: r[2].id),
             Column("trajectory_id", "The candidate's item.", lambda r, d: r[2].trajectory_id),
@@ -511,7 +565,7 @@ STUDY_TABLES: tuple[Table, ...] = (
             Column("algorithm", "The trial's algorithm.", lambda r, d: r[1].algorithm),
             Column("variant", "The trial's variant.", lambda r, d: r[1].variant),
             Column(
-                "position",
+                "rank",
                 "1 = most preferred ... n = least preferred, as submitted.",
                 lambda r, d: r[0].position + 1,
             ),

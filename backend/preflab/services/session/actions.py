@@ -93,6 +93,7 @@ def submit_ranking(
     client_event_id: str,
     plays: Mapping[str, int] | None = None,
     elapsed_ms: int | None = None,
+    client_timing: Mapping[str, float | None] | None = None,
     timings: dict[str, float] | None = None,
 ) -> SessionDocument:
     ranking = list(ranking)
@@ -150,6 +151,7 @@ def submit_ranking(
             ranking=ranking,
             plays=plays,
             elapsed_ms=elapsed_ms,
+            client_timing=dict(client_timing) if client_timing is not None else None,
             client_event_id=client_event_id,
             cached=cached,
             stored=None if cached is not None else load_state_parts(s, trial.id),

@@ -120,6 +120,7 @@ class RankingStep:
     ranking: list[str]
     plays: dict[str, int]
     elapsed_ms: int | None
+    client_timing: dict[str, Any] | None
     client_event_id: str
     cached: CachedOptimizer | None
     stored: dict[str, bytes] | None  # the stored state parts, when not cached
@@ -172,6 +173,7 @@ class RankingStep:
             "ranking": self.ranking,
             "plays": {c.id: int(self.plays.get(c.id, 0)) for c in self.candidates},
             "elapsed_ms": self.elapsed_ms,
+            "client_timing": self.client_timing,
             "received_at": now,
             "belief_mean": self.mean,
             "predicted_best": self.best,
