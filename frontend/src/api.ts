@@ -26,6 +26,8 @@ import {
   type StudyAnalysis,
   type StudySummary,
   type Timeline,
+  type ViewEventIn,
+  type ViewEventOut,
 } from "./generated/openapi";
 
 // Every shape on the wire comes from the server's OpenAPI document
@@ -272,6 +274,11 @@ export class ParticipantApi {
 
   logClientEvent(event: ClientEventIn): Promise<ClientEventOut> {
     return this.post("/api/v1/session/client-events", event);
+  }
+
+  /** A viewing record of the clip player; its `client_event_id` makes a resend harmless. */
+  logView(event: ViewEventIn): Promise<ViewEventOut> {
+    return this.post("/api/v1/session/views", event);
   }
 
   setFavorite(candidateId: string | null): Promise<SessionDocument> {

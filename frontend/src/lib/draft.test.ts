@@ -48,6 +48,13 @@ describe("drafts", () => {
     expect(loadDraft(store, "tok", "query:q1")).toEqual(draft);
   });
 
+  it("keeps what was watched, so a reload does not ask to watch the clips again", () => {
+    const store = new MemoryStore();
+    const viewing = { watched: { "candidate:c1": [[0, 5]] as [number, number][] }, ended: ["c1"] };
+    saveDraft(store, "tok", "query:q1", { ...draft, viewing });
+    expect(loadDraft(store, "tok", "query:q1")?.viewing).toEqual(viewing);
+  });
+
   it("keeps drafts apart per participant and per screen", () => {
     const store = new MemoryStore();
     saveDraft(store, "tok", "query:q1", draft);

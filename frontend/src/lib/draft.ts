@@ -9,6 +9,7 @@
  * for a query the server no longer shows is simply never read again, and
  * `prune` removes it.
  */
+import { type ViewingState, parseViewing } from "./viewing";
 
 export interface PendingSubmit {
   client_event_id: string;
@@ -23,6 +24,8 @@ export interface Draft {
   /** Time on this screen before the current page load, in ms. */
   elapsed_ms: number;
   pending_submit: PendingSubmit | null;
+  /** What has been watched of the query's clips (drafts from before it have none). */
+  viewing?: ViewingState;
 }
 
 export interface KeyValueStore {
@@ -97,6 +100,7 @@ export function loadDraft(store: KeyValueStore, token: string, screenId: string)
     plays: d.plays,
     elapsed_ms: Math.max(0, d.elapsed_ms),
     pending_submit: parsePending(d.pending_submit),
+    ...(d.viewing !== undefined ? { viewing: parseViewing(d.viewing) } : {}),
   };
 }
 
@@ -144,7 +148,8 @@ export function uuid4(
   return `${hex.slice(0, 8)}-${hex.slice(8, 12)}-${hex.slice(12, 16)}-${hex.slice(16, 20)}-${hex.slice(20)}`;
 }
 
-/** Answers of a form screen (questionnaire), kept like the ranking draft. */
+/** Answers of a form screen (questionnaire, survey, comprehension), kept like the ranking draft;
+ * the screen checks what it reads back against what it shows. */
 export function loadAnswers(store: KeyValueStore, token: string, screenId: string): unknown {
   try {
     const raw = store.getItem(draftKey(token, screenId));
@@ -158,7 +163,7 @@ export function saveAnswers(
   store: KeyValueStore,
   token: string,
   screenId: string,
-  answers: Record<string, number>,
+  answers: unknown,
 ): void {
   try {
     store.setItem(draftKey(token, screenId), JSON.stringify(answers));

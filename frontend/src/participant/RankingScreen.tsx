@@ -4,15 +4,31 @@
  * Predicted Best, Submit / Reset / Finish this trial.
  *
  * Produces one ranking per query: `{query_id, ranking (most preferred first),
- * client_event_id, plays, elapsed_ms}`. Plays, favorite changes and
- * predicted-best views are sent as they happen through the outbox.
+ * client_event_id, plays, elapsed_ms}`. Plays, favorite changes,
+ * predicted-best views and the viewer's viewing records (play, pause, seek,
+ * ended with the watched fraction) are sent as they happen through the
+ * outbox. When the query has `require_full_view`, Submit waits until every
+ * candidate's clip has played to its end once.
  */
 import { useCallback, useEffect, useMemo, useRef, useState, useSyncExternalStore } from "react";
-import type { CandidateOut, FavoriteOut, PlayEvent, RankingIn, SessionDocument } from "../api";
+import type {
+  CandidateOut,
+  FavoriteOut,
+  PlayEvent,
+  RankingIn,
+  SessionDocument,
+  ViewEventIn,
+} from "../api";
 import { DragBoard, DropZone } from "../components/dnd";
 import { useAnnounce } from "../components/LiveRegion";
 import { type BoardItem, RankBoardView, applyDrop } from "../components/RankBoardView";
-import { Viewer, type ViewerItem, syntheticName } from "../components/Viewer";
+import {
+  Viewer,
+  type ViewerControl,
+  type ViewerItem,
+  type ViewReport,
+  syntheticName,
+} from "../components/Viewer";
 import { describeProgress, progressFraction } from "../lib/clips";
 import { type Draft, type PendingSubmit, loadDraft, prune, saveDraft, uuid4 } from "../lib/draft";
 import {
@@ -23,6 +39,15 @@ import {
   reset,
   restore,
 } from "../lib/rankBoard";
+import {
+  type ViewingState,
+  addPlayed,
+  emptyViewing,
+  markEnded,
+  submitHint,
+  unwatchedCandidates,
+  viewKey,
+} from "../lib/viewing";
 import {
   type ParticipantContext,
   describeError,
@@ -80,6 +105,14 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
   const elapsedBefore = useRef(initial?.elapsed_ms ?? 0);
   const shownAt = useRef(performance.now());
   const playSerial = useRef(0);
+  const viewerControl = useRef<ViewerControl>(null);
+  // The viewing records so far; a ref as well, since several player events can come between
+  // two renders and each needs the union before it.
+  const viewingNow = useRef<ViewingState>(initial?.viewing ?? emptyViewing());
+  const [viewing, setViewing] = useState<ViewingState>(viewingNow.current);
+  // Off while a submit is under way: a record sent behind the ranking would land on the next
+  // query (the viewer is stopped, and its last record sent, before the ranking goes).
+  const recording = useRef(true);
 
   const elapsed = useCallback(
     () => Math.round(elapsedBefore.current + performance.now() - shownAt.current),
@@ -108,8 +141,9 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
       plays,
       elapsed_ms: elapsedMs,
       pending_submit: pendingSubmit,
+      viewing,
     }),
-    [board, plays, elapsed],
+    [board, plays, elapsed, viewing],
   );
 
   // Keep the draft current, and save the time spent when the page goes away.
@@ -125,6 +159,9 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
   const isReady = (c: CandidateOut): boolean =>
     c.clip_url === null || ctx.clips.isLoaded(c.clip_url);
   const allReady = query.candidates.every(isReady);
+  const unwatched = query.require_full_view
+    ? unwatchedCandidates(query.candidates, viewing.ended)
+    : [];
 
   const items = new Map<string, BoardItem>(
     query.candidates.map((c) => {
@@ -148,7 +185,13 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
               ★
             </span>
           ) : undefined,
-          detail: <CandidateStatus candidate={c} ctx={ctx} />,
+          detail: (
+            <CandidateStatus
+              candidate={c}
+              ctx={ctx}
+              watched={query.require_full_view ? !unwatched.includes(c.id) : null}
+            />
+          ),
           footer:
             state?.status === "error" && c.clip_url ? (
               <button
@@ -167,6 +210,48 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
       ];
     }),
   );
+
+  /** Record what the player did, and send it (in order, resent through outages). */
+  const recordView = useCallback(
+    (r: ViewReport): void => {
+      if (!recording.current) return;
+      const { item } = r;
+      const key =
+        item.kind === "candidate" && item.candidate_id !== null
+          ? viewKey("candidate", item.candidate_id)
+          : viewKey(item.kind, item.trajectory_id);
+      const added = addPlayed(viewingNow.current, key, r.played, r.duration_s);
+      let next = added.state;
+      if (r.kind === "ended" && item.kind === "candidate" && item.candidate_id !== null) {
+        next = markEnded(next, item.candidate_id);
+      }
+      viewingNow.current = next;
+      setViewing(next);
+      const round = (x: number): number => Math.round(x * 1000) / 1000;
+      const event: ViewEventIn = {
+        client_event_id: uuid4(),
+        clip_kind: item.kind,
+        ...(item.kind === "candidate" && item.candidate_id !== null
+          ? { candidate_id: item.candidate_id }
+          : { trajectory_id: item.trajectory_id }),
+        kind: r.kind,
+        position_s: round(Math.min(Math.max(r.position_s, 0), 86_400)),
+        duration_s: r.duration_s === null ? null : round(r.duration_s),
+        watched_fraction: round(added.fraction),
+        client_time_ms: round(Math.max(0, r.client_time_ms)),
+      };
+      ctx.outbox.push(`a viewing record (${r.kind} of ${item.title})`, () =>
+        ctx.api.logView(event),
+      );
+    },
+    [ctx],
+  );
+
+  /** Stop the player and send its last record; nothing more is recorded while sending. */
+  const stopRecording = useCallback((): void => {
+    viewerControl.current?.stop();
+    recording.current = false;
+  }, []);
 
   /**
    * Show an item in the viewer (from the start, even if it is there already),
@@ -192,7 +277,13 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
     const state = clipOf(c);
     setPlays((p) => ({ ...p, [candidateId]: (p[candidateId] ?? 0) + 1 }));
     play(
-      { kind: "candidate", title: label, trajectory_id: c.trajectory_id, clip_url: c.clip_url },
+      {
+        kind: "candidate",
+        title: label,
+        candidate_id: c.id,
+        trajectory_id: c.trajectory_id,
+        clip_url: c.clip_url,
+      },
       { candidate_id: candidateId, kind: "candidate" },
       `the play of ${label}`,
       c.clip_url === null
@@ -209,6 +300,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
       {
         kind: "favorite",
         title: "Your favorite",
+        candidate_id: null,
         trajectory_id: favorite.trajectory_id,
         clip_url: favorite.clip_url,
       },
@@ -230,6 +322,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
         {
           kind: "predicted_best",
           title: "Predicted best",
+          candidate_id: null,
           trajectory_id: best.trajectory_id,
           clip_url: best.clip_url,
         },
@@ -295,6 +388,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
           elapsed_ms: elapsed(),
         };
       }
+      stopRecording();
       setPending(body);
       setBusy("submit");
       setError(null);
@@ -314,6 +408,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
         );
         ctx.setDoc(next);
       } catch (e) {
+        recording.current = true;
         setBusy(null);
         setPending(null);
         reportSubmitError(
@@ -324,7 +419,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
         );
       }
     },
-    [announce, board, ctx, draftOf, elapsed, plays, query.id, screenId],
+    [announce, board, ctx, draftOf, elapsed, plays, query.id, screenId, stopRecording],
   );
 
   // A submit pressed before a reload (or a closed tab) and never acknowledged is resent as it was.
@@ -336,6 +431,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
   }, [initial, submit]);
 
   const finishTrial = async (): Promise<void> => {
+    stopRecording();
     setBusy("finish");
     setError(null);
     try {
@@ -345,6 +441,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
       announce("Trial finished.");
       ctx.setDoc(next);
     } catch (e) {
+      recording.current = true;
       setBusy(null);
       const current = sessionFromConflict(e);
       if (current && current.step !== "ranking") {
@@ -362,14 +459,14 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
   };
 
   const complete = isComplete(board);
-  const canSubmit = complete && allReady && busy === null;
-  const submitHint = !complete
-    ? `Fill every position to submit (${filledCount(board)} of ${board.slots.length} filled).`
-    : !allReady
-      ? "Waiting for every clip to load."
-      : busy === "submit"
-        ? "Sending…"
-        : "Ready to submit.";
+  const canSubmit = complete && allReady && unwatched.length === 0 && busy === null;
+  const hint = submitHint({
+    filled: filledCount(board),
+    slots: board.slots.length,
+    allReady,
+    unwatched: unwatched.map((id) => labels.get(id) ?? id),
+    sending: busy === "submit",
+  });
   const favoriteMatch = favorite
     ? query.candidates.findIndex((c) => c.trajectory_id === favorite.trajectory_id)
     : -1;
@@ -439,6 +536,8 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
             clip={viewerClip}
             loading={viewerLoading}
             onRetry={(url) => ctx.clips.retry(url)}
+            onView={recordView}
+            control={viewerControl}
           />
           <aside className="side" aria-label="Favorite and predicted best">
             <DropZone
@@ -526,8 +625,8 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
         >
           Reset
         </button>
-        <span className="submit-hint" id={`${helpId}-submit`}>
-          {submitHint}
+        <span className="submit-hint" id={`${helpId}-submit`} data-testid="submit-hint">
+          {hint}
         </span>
         <button
           type="button"
@@ -554,13 +653,33 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
   );
 }
 
-function CandidateStatus({ candidate, ctx }: { candidate: CandidateOut; ctx: ParticipantContext }) {
+function CandidateStatus({
+  candidate,
+  ctx,
+  watched,
+}: {
+  candidate: CandidateOut;
+  ctx: ParticipantContext;
+  /** Whether the clip has played to its end (null: the protocol does not ask). */
+  watched: boolean | null;
+}) {
   if (candidate.clip_url === null) {
     return <span className="box-detail">{syntheticName(candidate.trajectory_id)}</span>;
   }
   const state = ctx.clips.get(candidate.clip_url);
   if (state?.status === "loaded") {
-    return <span className="box-detail ready">Clip ready</span>;
+    if (watched === true) {
+      return (
+        <span className="box-detail ready" data-testid="clip-watched">
+          ✓ Watched to the end
+        </span>
+      );
+    }
+    return (
+      <span className="box-detail ready">
+        Clip ready{watched === false && " · watch it to the end"}
+      </span>
+    );
   }
   if (state?.status === "error") {
     return <span className="box-detail failed">Clip failed to load: {state.message}</span>;
