@@ -61,15 +61,16 @@ def check_device(
         passed = not problems
 
         def mutate(s: Session, snap: Snapshot, now: datetime) -> None:
-            s.add(
-                DeviceCheckResult(
-                    participant_id=snap.participant.id,
-                    passed=passed,
-                    reasons=problems,
-                    report=dict(report),
-                    created_at=now,
-                )
+            row = DeviceCheckResult(
+                participant_id=snap.participant.id,
+                passed=passed,
+                reasons=problems,
+                report=dict(report),
+                created_at=now,
             )
+            s.add(row)
+            # The answer is built from the snapshot: it must show this run's reasons.
+            snap.last_device_check = row
 
         if not passed and not leave:
             return Plan(mutate=mutate)  # stays at the device check, showing the reasons
@@ -104,16 +105,17 @@ def answer_comprehension(
         attempt = len(snap.comprehension_attempts) + 1
 
         def mutate(s: Session, snap: Snapshot, now: datetime) -> None:
-            s.add(
-                ComprehensionAttempt(
-                    participant_id=snap.participant.id,
-                    attempt=attempt,
-                    answers={q: answers[q] for q in ids},
-                    wrong=wrong,
-                    passed=not wrong,
-                    submitted_at=now,
-                )
+            row = ComprehensionAttempt(
+                participant_id=snap.participant.id,
+                attempt=attempt,
+                answers={q: answers[q] for q in ids},
+                wrong=wrong,
+                passed=not wrong,
+                submitted_at=now,
             )
+            s.add(row)
+            # The answer is built from the snapshot: the next attempt must see this one.
+            snap.comprehension_attempts.append(row)
 
         transition = flow.after_comprehension(snap.protocol, passed=not wrong, attempt=attempt)
         return plan_transition(ctx, snap, transition, mutate)
