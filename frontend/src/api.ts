@@ -10,6 +10,7 @@ import {
   pathsApiV1StudiesStudy_idExportTableCsvGetParametersPathTableValues as exportTableValues,
   type ClientEventIn,
   type ClientEventOut,
+  type DeviceCheckIn,
   type DomainPublic,
   type ParticipantPublic,
   type ParticipantsCreate,
@@ -25,6 +26,7 @@ import {
   type StudyPublic,
   type StudyAnalysis,
   type StudySummary,
+  type SurveyIn,
   type Timeline,
   type ViewEventIn,
   type ViewEventOut,
@@ -279,6 +281,19 @@ export class ParticipantApi {
   /** A viewing record of the clip player; its `client_event_id` makes a resend harmless. */
   logView(event: ViewEventIn): Promise<ViewEventOut> {
     return this.post("/api/v1/session/views", event);
+  }
+
+  /** What the device screen found; the server decides (and says why not). */
+  checkDevice(report: DeviceCheckIn): Promise<SessionDocument> {
+    return this.post("/api/v1/session/device-check", report);
+  }
+
+  answerComprehension(answers: Record<string, string>): Promise<SessionDocument> {
+    return this.post("/api/v1/session/comprehension", { answers });
+  }
+
+  answerSurvey(body: SurveyIn): Promise<SessionDocument> {
+    return this.post("/api/v1/session/survey", body);
   }
 
   setFavorite(candidateId: string | null): Promise<SessionDocument> {

@@ -3,26 +3,8 @@ import { useEffect, useState } from "react";
 import type { SessionDocument } from "../api";
 import { useAnnounce } from "../components/LiveRegion";
 import { TextBlock } from "../components/TextBlock";
-import { type ParticipantContext, describeError, sessionFromConflict } from "./context";
-
-function useAction(ctx: ParticipantContext) {
-  const [busy, setBusy] = useState(false);
-  const [error, setError] = useState<string | null>(null);
-  const run = async (attempt: () => Promise<SessionDocument>): Promise<void> => {
-    setBusy(true);
-    setError(null);
-    try {
-      ctx.setDoc(await ctx.send(attempt));
-    } catch (e) {
-      const current = sessionFromConflict(e);
-      if (current) ctx.setDoc(current);
-      else setError(describeError(e));
-    } finally {
-      setBusy(false);
-    }
-  };
-  return { busy, error, run };
-}
+import type { ParticipantContext } from "./context";
+import { useAction } from "./useAction";
 
 export function ConsentScreen({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantContext }) {
   const { busy, error, run } = useAction(ctx);
@@ -145,20 +127,47 @@ export function InstructionsScreen({
 /** Long enough to read and copy the code before the study platform takes over. */
 const REDIRECT_SECONDS = 10;
 
+type OutcomeName = NonNullable<SessionDocument["completion"]>["status"];
+
+/** What each way of ending is called on the end page; the message itself is the protocol's. */
+const OUTCOME_PAGES: Record<OutcomeName, { title: string; code: string; ended: string }> = {
+  completed: {
+    title: "The study is complete",
+    code: "Your completion code",
+    ended: "The study is complete.",
+  },
+  declined: {
+    title: "Thank you for your time",
+    code: "Your code",
+    ended: "You chose not to take part.",
+  },
+  screened_out: {
+    title: "Thank you for your interest",
+    code: "Your code",
+    ended: "This study cannot go on in this session.",
+  },
+  timed_out: {
+    title: "This session has ended",
+    code: "Your code",
+    ended: "This session has ended.",
+  },
+};
+
 export function DoneScreen({ doc }: { doc: SessionDocument }) {
   const announce = useAnnounce();
   const completion = doc.completion;
-  const declined = completion?.status === "declined";
+  const outcome: OutcomeName = completion?.status ?? "completed";
+  const page = OUTCOME_PAGES[outcome] ?? OUTCOME_PAGES.completed;
   const redirect = completion?.redirect_url ?? null;
   const [seconds, setSeconds] = useState(redirect ? REDIRECT_SECONDS : 0);
   const [copied, setCopied] = useState(false);
 
   useEffect(() => {
     if (!redirect) return;
-    announce(`The study is complete. You will be taken back in ${REDIRECT_SECONDS} seconds.`);
+    announce(`${page.ended} You will be taken back in ${REDIRECT_SECONDS} seconds.`);
     const timer = window.setInterval(() => setSeconds((s) => Math.max(0, s - 1)), 1000);
     return () => window.clearInterval(timer);
-  }, [redirect, announce]);
+  }, [redirect, announce, page.ended]);
 
   useEffect(() => {
     if (redirect && seconds === 0) window.location.assign(redirect);
@@ -169,26 +178,28 @@ export function DoneScreen({ doc }: { doc: SessionDocument }) {
     try {
       await navigator.clipboard.writeText(completion.code);
       setCopied(true);
-      announce("Completion code copied.");
+      announce("Code copied.");
     } catch {
       announce("Copying is not allowed here; please select the code and copy it by hand.");
     }
   };
 
   return (
-    <main className="page narrow" data-step="done">
-      <h1>{declined ? "Thank you for your time" : "The study is complete"}</h1>
-      <div className="prose">
+    <main className="page narrow" data-step="done" data-outcome={outcome}>
+      <h1>{page.title}</h1>
+      <div className="prose" data-testid="outcome-message">
         <TextBlock
           text={
             completion?.message ||
-            (declined ? "" : "All your answers have been received. Thank you for taking part.")
+            (outcome === "completed"
+              ? "All your answers have been received. Thank you for taking part."
+              : "")
           }
         />
       </div>
       {completion?.code && (
         <section className="completion" aria-labelledby="code-title">
-          <h2 id="code-title">Your completion code</h2>
+          <h2 id="code-title">{page.code}</h2>
           <p className="code" data-testid="completion-code">
             {completion.code}
           </p>

@@ -12,9 +12,12 @@ import { uuid4 } from "../lib/draft";
 import { Outbox, retryUntilAnswered } from "../lib/retry";
 import { type ParticipantContext, describeError } from "./context";
 import { BlockRankingScreen } from "./BlockRankingScreen";
+import { ComprehensionScreen } from "./ComprehensionScreen";
+import { DeviceCheckScreen } from "./DeviceCheckScreen";
 import { ConsentScreen, DoneScreen, InstructionsScreen } from "./PageScreens";
 import { QuestionnaireScreen } from "./QuestionnaireScreen";
 import { RankingScreen } from "./RankingScreen";
+import { SurveyScreen } from "./SurveyScreen";
 
 function screenKey(doc: SessionDocument): string {
   switch (doc.step) {
@@ -125,6 +128,7 @@ export function ParticipantApp({ token }: { token: string }) {
     const keep = [
       ...(doc.query?.candidates.map((c) => c.clip_url) ?? []),
       doc.favorite?.clip_url ?? null,
+      doc.device_check?.test_clip_url ?? null,
     ];
     if (doc.step !== "ranking") clips.release(keep);
   }, [doc, clips]);
@@ -168,10 +172,16 @@ export function ParticipantApp({ token }: { token: string }) {
 
 function Screen({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantContext }) {
   switch (doc.step) {
+    case "device_check":
+      return <DeviceCheckScreen doc={doc} ctx={ctx} />;
     case "consent":
       return <ConsentScreen doc={doc} ctx={ctx} />;
     case "instructions":
       return <InstructionsScreen doc={doc} ctx={ctx} />;
+    case "comprehension":
+      return <ComprehensionScreen doc={doc} ctx={ctx} />;
+    case "survey":
+      return <SurveyScreen doc={doc} ctx={ctx} />;
     case "ranking":
       return <RankingScreen doc={doc} ctx={ctx} />;
     case "questionnaire":

@@ -495,7 +495,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
           Query {position} of at most {trial.max_iterations}
           {trial.can_finish
             ? " · you may finish this trial whenever you are satisfied"
-            : ` · you can finish this trial after ${trial.min_iterations} rankings (${trial.min_iterations - trial.iteration} to go)`}
+            : ` · you can finish this trial after ${trial.min_iterations} ranking${trial.min_iterations === 1 ? "" : "s"} (${trial.min_iterations - trial.iteration} to go)`}
         </p>
       </header>
       {doc.progress && doc.progress.n_trials > 1 && (
@@ -675,10 +675,10 @@ function CandidateStatus({
         </span>
       );
     }
-    return (
-      <span className="box-detail ready">
-        Clip ready{watched === false && " · watch it to the end"}
-      </span>
+    return watched === false ? (
+      <span className="box-detail">Clip ready · not yet watched to the end</span>
+    ) : (
+      <span className="box-detail ready">Clip ready</span>
     );
   }
   if (state?.status === "error") {
