@@ -122,6 +122,17 @@ describe("ParticipantApi", () => {
 });
 
 describe("ResearcherApi", () => {
+  it("opens, pauses and closes enrolment with PUT", async () => {
+    const answer = { status: "paused", accepting: false, reason: "enrolment is paused" };
+    const { calls, fetchFn } = recorder(() => json(answer));
+    const api = new ResearcherApi("rt", fetchFn);
+    expect(await api.setEnrolment("7", "paused")).toEqual(answer);
+    const call = calls[0] as Call;
+    expect(call.url).toBe("/api/v1/studies/7/enrolment");
+    expect(call.init?.method).toBe("PUT");
+    expect(JSON.parse(String(call.init?.body))).toEqual({ status: "paused" });
+  });
+
   it("sends the bearer token and builds export paths", async () => {
     const { calls, fetchFn } = recorder(() => new Response("a,b\n1,2\n", { status: 200 }));
     const api = new ResearcherApi("secret", fetchFn);

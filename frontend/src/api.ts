@@ -12,6 +12,8 @@ import {
   type ClientEventOut,
   type DeviceCheckIn,
   type DomainPublic,
+  type Enrolment,
+  type EnrolmentStatus,
   type ParticipantPublic,
   type ParticipantsCreate,
   type paths,
@@ -52,7 +54,7 @@ export type ExportTable = (typeof EXPORT_TABLES)[number];
 
 // ------------------------------------------------------------ typed operations
 
-type Method = "get" | "post";
+type Method = "get" | "post" | "put";
 
 /** The paths of the schema that have a `method` operation. */
 export type PathWith<M extends Method> = {
@@ -182,7 +184,7 @@ export function parseProblems(body: unknown): { message: string; problems: Field
 export type Fetch = (input: string, init?: RequestInit) => Promise<Response>;
 
 interface RequestOptions {
-  method?: "GET" | "POST" | "DELETE";
+  method?: "GET" | "POST" | "PUT" | "DELETE";
   body?: unknown;
   headers: Record<string, string>;
   signal?: AbortSignal;
@@ -348,6 +350,18 @@ export class ResearcherApi {
     });
   }
 
+  private put<P extends PathWith<"put">>(
+    path: P,
+    params: PathParams<P, "put">,
+    ...body: BodyArgs<P, "put">
+  ): Promise<Answer<P, "put">> {
+    return json(this.fetchFn, fill(path, params), {
+      method: "PUT",
+      body: body[0],
+      headers: this.headers,
+    });
+  }
+
   studies(): Promise<StudyPublic[]> {
     return this.get("/api/v1/studies", {});
   }
@@ -362,6 +376,11 @@ export class ResearcherApi {
 
   addParticipants(studyId: string, body: ParticipantsCreate): Promise<ParticipantPublic[]> {
     return this.post("/api/v1/studies/{study_id}/participants", { study_id: studyId }, body);
+  }
+
+  /** Open, pause or close the public study link. */
+  setEnrolment(studyId: string, status: EnrolmentStatus): Promise<Enrolment> {
+    return this.put("/api/v1/studies/{study_id}/enrolment", { study_id: studyId }, { status });
   }
 
   protocols(): Promise<ProtocolFile[]> {

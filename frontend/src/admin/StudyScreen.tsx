@@ -15,9 +15,18 @@ import {
 import { BarChart, type BarGroup, LineChart, hasMean } from "../components/charts";
 import { useAnnounce } from "../components/LiveRegion";
 import { type AdminContext, type ApiCall, type RequestError, useApi, usePolling } from "./context";
-import { absoluteUrl, formatAgo, formatConditionOrder, formatProgress, formatTime } from "./format";
+import {
+  absoluteUrl,
+  formatAgo,
+  formatConditionOrder,
+  formatOutcome,
+  formatProgress,
+  formatSource,
+  formatTime,
+} from "./format";
 import { Breadcrumbs } from "./Breadcrumbs";
 import { saveBlob } from "./download";
+import { OnlineSection } from "./OnlineSection";
 import { QrCode } from "./QrCode";
 import { StudyTabs } from "./StudyTabs";
 
@@ -65,6 +74,8 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
           Live updates failed: {study.error}
         </p>
       )}
+
+      <OnlineSection ctx={ctx} study={s} onChanged={study.reload} />
 
       <ParticipantsSection
         ctx={ctx}
@@ -222,7 +233,10 @@ function ParticipantsSection({
                 <th scope="col">Label</th>
                 <th scope="col">Link</th>
                 <th scope="col">Condition order</th>
+                <th scope="col">Source</th>
                 <th scope="col">Progress</th>
+                <th scope="col">Outcome</th>
+                <th scope="col">Quality flags</th>
                 <th scope="col">Last activity</th>
                 <th scope="col">Timeline</th>
               </tr>
@@ -274,12 +288,34 @@ function ParticipantsSection({
                         </div>
                       ))}
                     </td>
+                    <td data-testid="participant-source">
+                      {formatSource(p.source)}
+                      {p.external_id && (
+                        <div className="hint" data-testid="participant-external-id">
+                          <code>{p.external_id}</code>
+                        </div>
+                      )}
+                    </td>
                     <td data-testid="participant-progress">
                       {formatProgress(p)}
                       {p.n_trials > 0 && (
                         <div className="hint">
                           {p.trials_completed} of {p.n_trials} trials done
                         </div>
+                      )}
+                    </td>
+                    <td data-testid="participant-outcome" data-outcome={p.outcome ?? ""}>
+                      {formatOutcome(p.outcome)}
+                    </td>
+                    <td data-testid="participant-flags">
+                      {p.quality_flags.length === 0 ? (
+                        <span className="hint">none</span>
+                      ) : (
+                        p.quality_flags.map((f) => (
+                          <span key={f} className="flag">
+                            {f}
+                          </span>
+                        ))
                       )}
                     </td>
                     <td title={formatTime(p.last_seen_at)}>{formatAgo(p.last_seen_at)}</td>

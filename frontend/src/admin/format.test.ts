@@ -1,5 +1,13 @@
 import { describe, expect, it } from "vitest";
-import { absoluteUrl, formatAgo, formatConditionOrder, formatProgress } from "./format";
+import {
+  absoluteUrl,
+  formatAgo,
+  formatConditionKey,
+  formatConditionOrder,
+  formatOutcome,
+  formatProgress,
+  formatSource,
+} from "./format";
 
 describe("dashboard formatting", () => {
   it("describes progress by block, trial, iteration and step (1-based for people)", () => {
@@ -46,5 +54,18 @@ describe("dashboard formatting", () => {
   it("makes participant links absolute", () => {
     expect(absoluteUrl("/p/tok", "http://lab:8000")).toBe("http://lab:8000/p/tok");
     expect(absoluteUrl("http://x/p/tok", "http://lab:8000")).toBe("http://x/p/tok");
+  });
+
+  it("reads a condition key one block per line, and shows an unknown one as it is", () => {
+    expect(
+      formatConditionKey("physical[cmaes-ig:marker,cmaes:cup]|social[infogain:happy]"),
+    ).toEqual(["physical: cmaes-ig × marker, cmaes × cup", "social: infogain × happy"]);
+    expect(formatConditionKey("random")).toEqual(["random"]);
+  });
+
+  it("names sources and outcomes for people", () => {
+    expect(formatSource("join")).toBe("public link");
+    expect(formatOutcome("screened_out")).toBe("screened out");
+    expect(formatOutcome(null)).toBe("under way");
   });
 });

@@ -89,3 +89,44 @@ export function absoluteUrl(url: string, origin: string): string {
     return url;
   }
 }
+
+/**
+ * A condition key (`physical[cmaes-ig:marker,cmaes:cup]|social[...]`) as one line per block,
+ * like `formatConditionOrder`; a key of another shape is shown as it is.
+ */
+export function formatConditionKey(key: string): string[] {
+  const blocks = key.split("|");
+  const lines = blocks.map((b) => {
+    const m = /^([^[\]]+)\[([^[\]]*)\]$/.exec(b);
+    if (!m) return null;
+    const trials = (m[2] as string)
+      .split(",")
+      .filter(Boolean)
+      .map((t) => t.replace(":", " × "));
+    return `${m[1]}: ${trials.join(", ")}`;
+  });
+  return lines.every((l): l is string => l !== null) ? lines : [key];
+}
+
+const SOURCE_NAMES: Record<ParticipantProgress["source"], string> = {
+  researcher: "researcher's link",
+  join: "public link",
+  enrol: "enrol API",
+};
+
+/** How the participant arrived. */
+export function formatSource(source: ParticipantProgress["source"]): string {
+  return SOURCE_NAMES[source] ?? source;
+}
+
+const OUTCOME_NAMES: Record<NonNullable<ParticipantProgress["outcome"]>, string> = {
+  completed: "completed",
+  declined: "declined consent",
+  screened_out: "screened out",
+  timed_out: "timed out",
+};
+
+/** How the session ended, or that it goes on. */
+export function formatOutcome(outcome: ParticipantProgress["outcome"]): string {
+  return outcome === null ? "under way" : (OUTCOME_NAMES[outcome] ?? outcome);
+}
