@@ -61,16 +61,15 @@ def check_device(
         passed = not problems
 
         def mutate(s: Session, snap: Snapshot, now: datetime) -> None:
-            row = DeviceCheckResult(
+            result = DeviceCheckResult(
                 participant_id=snap.participant.id,
                 passed=passed,
                 reasons=problems,
                 report=dict(report),
                 created_at=now,
             )
-            s.add(row)
-            # The answer is built from the snapshot: it must show this run's reasons.
-            snap.last_device_check = row
+            s.add(result)
+            snap.last_device_check = result  # the answer's document shows this run
 
         if not passed and not leave:
             return Plan(mutate=mutate)  # stays at the device check, showing the reasons
@@ -114,8 +113,7 @@ def answer_comprehension(
                 submitted_at=now,
             )
             s.add(row)
-            # The answer is built from the snapshot: the next attempt must see this one.
-            snap.comprehension_attempts.append(row)
+            snap.comprehension_attempts.append(row)  # the answer's document counts it
 
         transition = flow.after_comprehension(snap.protocol, passed=not wrong, attempt=attempt)
         return plan_transition(ctx, snap, transition, mutate)
