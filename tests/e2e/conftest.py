@@ -7,26 +7,14 @@ so tests never see each other's participants.
 
 from __future__ import annotations
 
-import os
-import shutil
-import socket
 import subprocess
-import sys
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import httpx
 import pytest
-from e2e_env import ADMIN_TOKEN, ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, FRONTEND, REPO, Server
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+from e2e_env import CHROMIUM, CHROMIUM_ARGS, FRONTEND, Server, serve
 
 
 def _frontend_is_stale(dist_index: Path) -> bool:
@@ -51,53 +39,8 @@ def frontend_dist() -> Path:
 
 @pytest.fixture(scope="session")
 def server(tmp_path_factory: pytest.TempPathFactory, frontend_dist: Path) -> Iterator[Server]:
-    root = tmp_path_factory.mktemp("e2e-server")
-    port = _free_port()
-    log = root / "server.log"
-    env = {
-        **os.environ,
-        "PREFLAB_DATABASE_URL": f"sqlite:///{root / 'e2e.db'}",
-        "PREFLAB_ADMIN_TOKEN": ADMIN_TOKEN,
-        "PREFLAB_DOMAINS_DIR": str(root / "domains"),
-        "PREFLAB_CLIP_CACHE_DIR": str(root / "clips"),
-        "PREFLAB_FRONTEND_DIST": str(frontend_dist),
-        "PREFLAB_PROTOCOLS_DIR": str(REPO / "study_protocols"),
-    }
-    (root / "domains").mkdir()
-    preflab = Path(sys.executable).with_name("preflab")
-    with log.open("wb") as out:
-        process = subprocess.Popen(
-            [str(preflab), "serve", "--dev", "--host", "127.0.0.1", "--port", str(port)],
-            cwd=REPO,
-            env=env,
-            stdout=out,
-            stderr=subprocess.STDOUT,
-        )
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 60
-    while True:
-        if process.poll() is not None:
-            pytest.fail(f"the server exited with {process.returncode}:\n{log.read_text()}")
-        try:
-            if httpx.get(f"{url}/openapi.json", timeout=2).status_code == 200:
-                break
-        except httpx.HTTPError:
-            pass
-        if time.monotonic() > deadline:
-            process.kill()
-            pytest.fail(f"the server did not answer within 60 s:\n{log.read_text()}")
-        time.sleep(0.2)
-    try:
-        yield Server(url=url, process=process, log=log)
-    finally:
-        process.terminate()
-        try:
-            process.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
-        ARTIFACTS.mkdir(parents=True, exist_ok=True)
-        shutil.copy(log, ARTIFACTS / "server.log")
+    with serve(tmp_path_factory.mktemp("e2e-server"), frontend_dist=frontend_dist) as running:
+        yield running
 
 
 @pytest.fixture(scope="session")
