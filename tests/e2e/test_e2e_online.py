@@ -410,13 +410,15 @@ outcomes:
   screened_out:
     message: Sorry, this study is not for this device or session.
     code: {SCREENED_OUT_CODE}
+    redirect_url: "SERVER_URL/returned?code={{code}}"
   no_places: {{message: The study is full., code: NOPLACES}}
 """
 
 
 def _study_with(server: Server, protocol: str) -> dict[str, Any]:
     with server.admin() as admin:
-        r = admin.post("/api/v1/studies", json={"protocol": protocol})
+        text = protocol.replace("SERVER_URL", server.url)
+        r = admin.post("/api/v1/studies", json={"protocol": text})
         assert r.status_code == 201, r.text
         return dict(admin.get(f"/api/v1/studies/{r.json()['id']}").json())
 
@@ -445,6 +447,11 @@ def test_a_device_that_cannot_meet_the_protocol_leaves_with_the_screened_out_cod
         detail = admin.get(f"/api/v1/studies/{study['id']}").json()
     (p,) = detail["participants"]
     assert (p["external_id"], p["outcome"]) == ("mouse-only", "screened_out")
+    # Then back to the panel with the code, after the countdown (or at once by the link).
+    link = page.get_by_test_id("completion-redirect")
+    assert link.get_attribute("href") == f"{server.url}/returned?code={SCREENED_OUT_CODE}"
+    expect(page.locator("main")).to_contain_text("You will be taken back in")
+    page.wait_for_url(f"**/returned?code={SCREENED_OUT_CODE}", timeout=20_000)
 
 
 def test_a_wrong_last_comprehension_answer_screens_out_by_keyboard(
