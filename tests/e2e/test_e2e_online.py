@@ -454,6 +454,24 @@ def test_a_device_that_cannot_meet_the_protocol_leaves_with_the_screened_out_cod
     page.wait_for_url(f"**/returned?code={SCREENED_OUT_CODE}", timeout=20_000)
 
 
+def test_a_phone_passes_a_device_check_that_allows_touch(server: Server, browser: Browser) -> None:
+    protocol = SCREENING.replace("pointer: [touch]", "pointer: [touch], min_width: 360")
+    study = _study_with(server, protocol)
+    phone = browser.new_context(
+        viewport={"width": 390, "height": 844}, has_touch=True, is_mobile=True
+    )
+    page = phone.new_page()
+    page.goto(f"{study['join_url']}?PROLIFIC_PID=phone&STUDY_ID=s&SESSION_ID=1")
+    wait_step(page, "consent")
+    phone.close()
+    with server.admin() as admin:
+        r = admin.get(f"/api/v1/studies/{study['id']}/export/device_checks.csv")
+    (check,) = list(csv.DictReader(io.StringIO(r.text)))
+    assert check["passed"] == "true"
+    assert json.loads(check["pointer"]) == ["touch"]
+    assert (check["viewport_width"], check["clip_loaded"]) == ("390", "true")
+
+
 def test_a_wrong_last_comprehension_answer_screens_out_by_keyboard(
     server: Server, page: Page
 ) -> None:
