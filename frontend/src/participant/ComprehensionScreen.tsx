@@ -15,7 +15,8 @@ import { useAnnounce } from "../components/LiveRegion";
 import { TextBlock } from "../components/TextBlock";
 import { questionNumbers, restoreChoices } from "../lib/comprehension";
 import { loadAnswers, prune, saveAnswers } from "../lib/draft";
-import { type ParticipantContext, reportSubmitError } from "./context";
+import type { ParticipantContext } from "./context";
+import { useSubmitAnswers } from "./useAction";
 
 const SCREEN_ID = "comprehension";
 
@@ -31,8 +32,7 @@ export function ComprehensionScreen({
   const [answers, setAnswers] = useState<Record<string, string>>(() =>
     c ? restoreChoices(c, loadAnswers(ctx.storage, ctx.token, SCREEN_ID)) : {},
   );
-  const [busy, setBusy] = useState(false);
-  const [error, setError] = useState<string | null>(null);
+  const { busy, error, submit: submitAnswers } = useSubmitAnswers(ctx, announce);
   const [showMissing, setShowMissing] = useState(false);
   const summary = useRef<HTMLDivElement>(null);
   const seenAttempt = useRef(c?.attempt ?? 1);
@@ -82,25 +82,17 @@ export function ComprehensionScreen({
       );
       return;
     }
-    setBusy(true);
-    setError(null);
-    try {
-      const next = await ctx.send(() => ctx.api.answerComprehension(answers));
-      if (next.step === "comprehension") {
+    await submitAnswers(
+      () => ctx.api.answerComprehension(answers),
+      (next) => {
+        if (next.step !== "comprehension") return ["Answers received.", "polite"];
         const n = next.comprehension?.wrong.length ?? 0;
-        announce(
+        return [
           `${n} answer${n === 1 ? " was" : "s were"} not right. Please try again.`,
           "assertive",
-        );
-      } else {
-        prune(ctx.storage, ctx.token, null);
-      }
-      setBusy(false);
-      ctx.setDoc(next);
-    } catch (e) {
-      setBusy(false);
-      reportSubmitError(e, "answers", { setDoc: ctx.setDoc, setError, announce });
-    }
+        ];
+      },
+    );
   };
 
   return (

@@ -12,6 +12,7 @@
  */
 import { useCallback, useEffect, useRef, useState } from "react";
 import type { DeviceCheckIn, SessionDocument } from "../api";
+import { Confirm } from "../components/Confirm";
 import { useAnnounce } from "../components/LiveRegion";
 import type { ClipStore } from "../lib/clips";
 import { POINTER_NAMES, browserEnv, deviceReport, requirementsMet } from "../lib/device";
@@ -264,27 +265,20 @@ export function DeviceCheckScreen({ doc, ctx }: { doc: SessionDocument; ctx: Par
       {phase === "done" && (problems.length > 0 || error) && (
         <>
           {confirmLeave ? (
-            <div className="confirm" role="group" aria-labelledby="leave-q">
-              <p id="leave-q">
-                <strong>Leave the study?</strong> It ends here for you; the next page shows the code
-                to return, if the study has one.
-              </p>
-              <div className="actions">
-                <button type="button" className="secondary" onClick={() => setConfirmLeave(false)}>
-                  Back
-                </button>
-                <button
-                  type="button"
-                  data-testid="device-leave-confirm"
-                  disabled={busy || !report}
-                  onClick={() =>
-                    report && void run(() => ctx.api.checkDevice({ ...report, leave: true }))
-                  }
-                >
-                  Yes, leave the study
-                </button>
-              </div>
-            </div>
+            <Confirm
+              id="leave-q"
+              question="Leave the study?"
+              backLabel="Back"
+              onBack={() => setConfirmLeave(false)}
+              confirmLabel="Yes, leave the study"
+              confirmTestId="device-leave-confirm"
+              disabled={busy || !report}
+              onConfirm={() =>
+                report && void run(() => ctx.api.checkDevice({ ...report, leave: true }))
+              }
+            >
+              It ends here for you; the next page shows the code to return, if the study has one.
+            </Confirm>
           ) : (
             <div className="actions">
               <button

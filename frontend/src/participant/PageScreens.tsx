@@ -1,6 +1,7 @@
 /** The text pages of a session: consent, instructions, and the completion screen. */
 import { useEffect, useState } from "react";
 import type { SessionDocument } from "../api";
+import { Confirm } from "../components/Confirm";
 import { useAnnounce } from "../components/LiveRegion";
 import { TextBlock } from "../components/TextBlock";
 import type { ParticipantContext } from "./context";
@@ -23,24 +24,18 @@ export function ConsentScreen({ doc, ctx }: { doc: SessionDocument; ctx: Partici
         </p>
       )}
       {confirmDecline ? (
-        <div className="confirm" role="group" aria-labelledby="decline-q">
-          <p id="decline-q">
-            <strong>Not take part?</strong> The study ends here and this link cannot be used again.
-          </p>
-          <div className="actions">
-            <button type="button" className="secondary" onClick={() => setConfirmDecline(false)}>
-              Back to the consent form
-            </button>
-            <button
-              type="button"
-              data-testid="consent-decline-confirm"
-              disabled={busy}
-              onClick={() => void run(() => ctx.api.consent(false))}
-            >
-              Yes, I do not want to take part
-            </button>
-          </div>
-        </div>
+        <Confirm
+          id="decline-q"
+          question="Not take part?"
+          backLabel="Back to the consent form"
+          onBack={() => setConfirmDecline(false)}
+          confirmLabel="Yes, I do not want to take part"
+          confirmTestId="consent-decline-confirm"
+          disabled={busy}
+          onConfirm={() => void run(() => ctx.api.consent(false))}
+        >
+          The study ends here and this link cannot be used again.
+        </Confirm>
       ) : (
         <div className="actions">
           <button

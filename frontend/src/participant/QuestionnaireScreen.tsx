@@ -7,7 +7,8 @@ import type { SessionDocument } from "../api";
 import { useAnnounce } from "../components/LiveRegion";
 import { loadAnswers, prune, saveAnswers } from "../lib/draft";
 import { anchorLabels, cleanAnswers, scaleValues, unanswered } from "../lib/likert";
-import { type ParticipantContext, reportSubmitError } from "./context";
+import type { ParticipantContext } from "./context";
+import { useSubmitAnswers } from "./useAction";
 
 export function QuestionnaireScreen({
   doc,
@@ -22,8 +23,7 @@ export function QuestionnaireScreen({
   const [answers, setAnswers] = useState<Record<string, number>>(() =>
     q ? cleanAnswers(q, loadAnswers(ctx.storage, ctx.token, screenId)) : {},
   );
-  const [busy, setBusy] = useState(false);
-  const [error, setError] = useState<string | null>(null);
+  const { busy, error, submit: submitAnswers } = useSubmitAnswers(ctx, announce);
   const [showMissing, setShowMissing] = useState(false);
   const shownAt = useRef(performance.now());
 
@@ -60,18 +60,7 @@ export function QuestionnaireScreen({
       announce(`${missing.length} statements still need an answer.`, "assertive");
       return;
     }
-    setBusy(true);
-    setError(null);
-    try {
-      await ctx.outbox.idle();
-      const next = await ctx.send(() => ctx.api.submitQuestionnaire(answers));
-      prune(ctx.storage, ctx.token, null);
-      announce("Answers received.");
-      ctx.setDoc(next);
-    } catch (e) {
-      setBusy(false);
-      reportSubmitError(e, "answers", { setDoc: ctx.setDoc, setError, announce });
-    }
+    await submitAnswers(() => ctx.api.submitQuestionnaire(answers));
   };
 
   return (

@@ -17,7 +17,8 @@ import {
   surveyBody,
   surveyProblems,
 } from "../lib/survey";
-import { type ParticipantContext, reportSubmitError } from "./context";
+import type { ParticipantContext } from "./context";
+import { useSubmitAnswers } from "./useAction";
 
 const SCREEN_ID = "survey";
 
@@ -27,8 +28,7 @@ export function SurveyScreen({ doc, ctx }: { doc: SessionDocument; ctx: Particip
   const [draft, setDraft] = useState<SurveyDraft>(() =>
     cleanSurvey(survey?.items ?? [], loadAnswers(ctx.storage, ctx.token, SCREEN_ID)),
   );
-  const [busy, setBusy] = useState(false);
-  const [error, setError] = useState<string | null>(null);
+  const { busy, error, submit: submitAnswers } = useSubmitAnswers(ctx, announce);
   const [showProblems, setShowProblems] = useState(false);
 
   useEffect(() => {
@@ -74,17 +74,7 @@ export function SurveyScreen({ doc, ctx }: { doc: SessionDocument; ctx: Particip
       );
       return;
     }
-    setBusy(true);
-    setError(null);
-    try {
-      const next = await ctx.send(() => ctx.api.answerSurvey(surveyBody(survey.items, draft)));
-      prune(ctx.storage, ctx.token, null);
-      announce("Answers received.");
-      ctx.setDoc(next);
-    } catch (e) {
-      setBusy(false);
-      reportSubmitError(e, "answers", { setDoc: ctx.setDoc, setError, announce });
-    }
+    await submitAnswers(() => ctx.api.answerSurvey(surveyBody(survey.items, draft)));
   };
 
   return (
