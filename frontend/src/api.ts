@@ -10,7 +10,10 @@ import {
   pathsApiV1StudiesStudy_idExportTableCsvGetParametersPathTableValues as exportTableValues,
   type ClientEventIn,
   type ClientEventOut,
+  type DeviceCheckIn,
   type DomainPublic,
+  type Enrolment,
+  type EnrolmentStatus,
   type ParticipantPublic,
   type ParticipantsCreate,
   type paths,
@@ -25,7 +28,10 @@ import {
   type StudyPublic,
   type StudyAnalysis,
   type StudySummary,
+  type SurveyIn,
   type Timeline,
+  type ViewEventIn,
+  type ViewEventOut,
 } from "./generated/openapi";
 
 // Every shape on the wire comes from the server's OpenAPI document
@@ -48,7 +54,7 @@ export type ExportTable = (typeof EXPORT_TABLES)[number];
 
 // ------------------------------------------------------------ typed operations
 
-type Method = "get" | "post";
+type Method = "get" | "post" | "put";
 
 /** The paths of the schema that have a `method` operation. */
 export type PathWith<M extends Method> = {
@@ -178,7 +184,7 @@ export function parseProblems(body: unknown): { message: string; problems: Field
 export type Fetch = (input: string, init?: RequestInit) => Promise<Response>;
 
 interface RequestOptions {
-  method?: "GET" | "POST" | "DELETE";
+  method?: "GET" | "POST" | "PUT" | "DELETE";
   body?: unknown;
   headers: Record<string, string>;
   signal?: AbortSignal;
@@ -274,6 +280,24 @@ export class ParticipantApi {
     return this.post("/api/v1/session/client-events", event);
   }
 
+  /** A viewing record of the clip player; its `client_event_id` makes a resend harmless. */
+  logView(event: ViewEventIn): Promise<ViewEventOut> {
+    return this.post("/api/v1/session/views", event);
+  }
+
+  /** What the device screen found; the server decides (and says why not). */
+  checkDevice(report: DeviceCheckIn): Promise<SessionDocument> {
+    return this.post("/api/v1/session/device-check", report);
+  }
+
+  answerComprehension(answers: Record<string, string>): Promise<SessionDocument> {
+    return this.post("/api/v1/session/comprehension", { answers });
+  }
+
+  answerSurvey(body: SurveyIn): Promise<SessionDocument> {
+    return this.post("/api/v1/session/survey", body);
+  }
+
   setFavorite(candidateId: string | null): Promise<SessionDocument> {
     return this.post("/api/v1/session/favorite", { candidate_id: candidateId });
   }
@@ -326,6 +350,18 @@ export class ResearcherApi {
     });
   }
 
+  private put<P extends PathWith<"put">>(
+    path: P,
+    params: PathParams<P, "put">,
+    ...body: BodyArgs<P, "put">
+  ): Promise<Answer<P, "put">> {
+    return json(this.fetchFn, fill(path, params), {
+      method: "PUT",
+      body: body[0],
+      headers: this.headers,
+    });
+  }
+
   studies(): Promise<StudyPublic[]> {
     return this.get("/api/v1/studies", {});
   }
@@ -340,6 +376,11 @@ export class ResearcherApi {
 
   addParticipants(studyId: string, body: ParticipantsCreate): Promise<ParticipantPublic[]> {
     return this.post("/api/v1/studies/{study_id}/participants", { study_id: studyId }, body);
+  }
+
+  /** Open, pause or close the public study link. */
+  setEnrolment(studyId: string, status: EnrolmentStatus): Promise<Enrolment> {
+    return this.put("/api/v1/studies/{study_id}/enrolment", { study_id: studyId }, { status });
   }
 
   protocols(): Promise<ProtocolFile[]> {
