@@ -431,3 +431,35 @@ def test_the_data_dictionary_documents_every_new_table(researcher) -> None:
     assert {"external_id", "entry_params", "outcome", "outcome_code", "quality_flags"} <= set(
         header
     )
+
+
+def test_a_late_event_for_a_query_that_moved_on_is_refused(client, researcher) -> None:
+    study = _study(researcher, online_protocol().replace("max_iterations: 1", "max_iterations: 3"))
+    p = _participant(client, _join(client, study, PROLIFIC_PID="late-events"))
+    p.check_device()
+    p.consent()
+    p.instructions_done()
+    p.answer_comprehension(RIGHT)
+    old = p.doc["query"]
+    p.rank()
+    assert p.doc["query"]["id"] != old["id"]
+    play = p.post(
+        "/api/v1/session/plays",
+        {"kind": "candidate", "candidate_id": old["candidates"][0]["id"], "query_id": old["id"]},
+    )
+    assert play.status_code == 409 and play.json()["code"] == "stale_query"
+    view = p.post(
+        "/api/v1/session/views",
+        {
+            "client_event_id": str(uuid.uuid4()),
+            "query_id": old["id"],
+            "clip_kind": "candidate",
+            "candidate_id": old["candidates"][0]["id"],
+            "kind": "ended",
+            "position_s": 5.0,
+            "watched_fraction": 1.0,
+        },
+    )
+    assert view.status_code == 409 and view.json()["query"]["id"] == p.doc["query"]["id"]
+    assert researcher.export_rows(study["id"], "views") == []
+    assert researcher.export_rows(study["id"], "plays") == []

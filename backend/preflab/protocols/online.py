@@ -223,6 +223,13 @@ class Viewing(_Model):
         description="Submit stays disabled until every candidate of the query has been "
         "watched to the end once (the favorite and the predicted best do not count)",
     )
+    min_watched_fraction: float = Field(
+        default=0.9,
+        ge=0.0,
+        le=1.0,
+        description="watched to the end means: the clip ended with at least this share of it "
+        "played (skipping to the end does not count); also the quality flag's rule",
+    )
 
 
 class Quality(_Model):

@@ -38,7 +38,8 @@ FLAGS: dict[str, str] = {
     "comprehension_failed": "a comprehension attempt had a wrong answer (a later one may "
     "have passed)",
     "unwatched": "a ranking was submitted before every candidate's clip had been watched to "
-    "the end (without viewing records: before every clip had been played)",
+    "the end, i.e. ended with at least viewing.min_watched_fraction of it played (without "
+    "viewing records: before every clip had been played)",
     "fast_ranking": "a ranking arrived sooner after its query was shown than the protocol's "
     "quality.min_ranking_seconds",
     "straight_lined": "every item of a trial's questionnaire (3 items or more, attention "
@@ -150,6 +151,7 @@ def _rankings(
             and event.clip_kind == PlayKind.candidate
             and event.query_id
             and event.candidate_id
+            and event.watched_fraction >= protocol.viewing.min_watched_fraction
         ):
             ended[event.query_id].add(event.candidate_id)
     flags = []

@@ -1716,6 +1716,11 @@ export interface components {
             candidate_id?: string | null;
             /** Trajectory Id */
             trajectory_id?: number | null;
+            /**
+             * Query Id
+             * @description the query on the screen when it happened; an event for a query that is no longer pending is refused (409 with the current document)
+             */
+            query_id?: string | null;
         };
         /**
          * PlayKind
@@ -1781,6 +1786,11 @@ export interface components {
              * @description Submit needs every candidate's clip watched to the end once
              */
             require_full_view: boolean;
+            /**
+             * Min Watched Fraction
+             * @description watched to the end: ended with at least this share of the clip played
+             */
+            min_watched_fraction: number;
         };
         /** QuestionnaireIn */
         QuestionnaireIn: {
@@ -2277,6 +2287,11 @@ export interface components {
              * @description the client's id; a resend is stored once
              */
             client_event_id: string;
+            /**
+             * Query Id
+             * @description the query on the screen when it happened; an event for a query that is no longer pending is refused (409 with the current document)
+             */
+            query_id?: string | null;
             clip_kind: components["schemas"]["PlayKind"];
             /** Candidate Id */
             candidate_id?: string | null;

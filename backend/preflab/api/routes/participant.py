@@ -125,6 +125,7 @@ def log_play(body: PlayIn, ctx: ContextDep, token: ParticipantToken) -> PlayOut:
         kind=body.kind,
         candidate_id=body.candidate_id,
         trajectory_id=body.trajectory_id,
+        query_id=body.query_id,
     )
 
 

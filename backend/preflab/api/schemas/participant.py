@@ -87,6 +87,9 @@ class QueryOut(_Out):
     require_full_view: bool = Field(
         description="Submit needs every candidate's clip watched to the end once"
     )
+    min_watched_fraction: float = Field(
+        description="watched to the end: ended with at least this share of the clip played"
+    )
 
 
 class FavoriteOut(_Out):
@@ -270,10 +273,17 @@ class RankingIn(_In):
     )
 
 
+QUERY_ID_DESCRIPTION = (
+    "the query on the screen when it happened; an event for a query that is no longer "
+    "pending is refused (409 with the current document)"
+)
+
+
 class PlayIn(_In):
     kind: PlayKind
     candidate_id: Id | None = None
     trajectory_id: TrajectoryId | None = None
+    query_id: Id | None = Field(default=None, description=QUERY_ID_DESCRIPTION)
 
 
 class PlayOut(_Out):
@@ -370,6 +380,7 @@ class SurveyIn(_In):
 
 class ViewEventIn(_In):
     client_event_id: EventId = Field(description="the client's id; a resend is stored once")
+    query_id: Id | None = Field(default=None, description=QUERY_ID_DESCRIPTION)
     clip_kind: PlayKind
     candidate_id: Id | None = None
     trajectory_id: TrajectoryId | None = None

@@ -211,6 +211,7 @@ def _add_query(ctx: ServerContext, snap: Snapshot, trial: Trial, doc: SessionDoc
     doc.query = QueryOut(
         id=snap.query.id,
         require_full_view=snap.protocol.viewing.require_full_view,
+        min_watched_fraction=snap.protocol.viewing.min_watched_fraction,
         candidates=[
             CandidateOut(
                 id=c.id,

@@ -26,7 +26,7 @@ from preflab.db.models import (
 )
 from preflab.db.types import utcnow
 from preflab.enums import ClientEventKind, PlayKind, ViewEventKind, values
-from preflab.errors import Conflict, InvalidInput, NoPredictionYet
+from preflab.errors import Conflict, InvalidInput, NoPredictionYet, StaleQuery
 from preflab.services.context import ServerContext
 from preflab.services.session.document import predicted_best_available
 from preflab.services.session.engine import conflict, require_allowed, resume
@@ -62,6 +62,20 @@ def record_event(
             snap.participant.last_seen_at = now
             resume(snap.participant)
         return answer
+
+
+def require_pending(ctx: ServerContext, snap: Snapshot, query_id: str | None) -> None:
+    """An event that names its query must name the pending one (a late event from another
+    tab, or from before a submit, would otherwise be stored against the next query)."""
+    if query_id is not None and (snap.query is None or snap.query.id != query_id):
+        pending = snap.query.id if snap.query is not None else None
+        raise conflict(
+            ctx,
+            snap,
+            StaleQuery,
+            f"query {query_id!r} is not the pending query (that is {pending!r}); the event "
+            "was not stored",
+        )
 
 
 def view_predicted_best(*, ctx: ServerContext, token: str) -> PredictedBestOut:
@@ -104,6 +118,7 @@ def log_play(
     kind: str,
     candidate_id: str | None = None,
     trajectory_id: int | None = None,
+    query_id: str | None = None,
 ) -> PlayOut:
     """Log that the participant played a clip (a candidate, the favorite or the predicted best)."""
     if kind not in values(PlayKind):
@@ -113,6 +128,7 @@ def log_play(
 
     def write(s: Session, snap: Snapshot, now: datetime) -> tuple[PlayOut, bool]:
         trial = snap.current_trial()
+        require_pending(ctx, snap, query_id)
         assert snap.query is not None
         played_candidate, played = _played_item(s, snap, kind, candidate_id, trajectory_id)
         event = PlayEvent(
@@ -256,6 +272,7 @@ def log_view(
     trajectory_id: int | None = None,
     duration_s: float | None = None,
     client_time_ms: float | None = None,
+    query_id: str | None = None,
 ) -> ViewEventOut:
     """Record what the clip player saw (play, pause, seek, ended) and how much was watched.
 
@@ -280,6 +297,7 @@ def log_view(
         stored = event is None
         if event is None:
             trial = snap.current_trial()
+            require_pending(ctx, snap, query_id)
             assert snap.query is not None
             played_candidate, played = _played_item(s, snap, clip_kind, candidate_id, trajectory_id)
             event = ViewEvent(
