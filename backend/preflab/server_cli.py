@@ -77,8 +77,14 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     padd.add_argument("--labels", nargs="+")
     padd.add_argument(
         "--base-url",
-        default="http://127.0.0.1:8000",
-        help="where the server is reached (for the links)",
+        default=None,
+        help="where participants reach the server, for their links (default: "
+        "PREFLAB_PUBLIC_URL; one of the two is needed)",
+    )
+    padd.add_argument(
+        "--tsv",
+        action="store_true",
+        help="print label, link and condition order tab-separated, without a header (scripts)",
     )
     padd.set_defaults(handler=_add_participants)
 
@@ -375,11 +381,29 @@ def _study_list(args: argparse.Namespace) -> int:
 
     ctx = _context(_settings())
     try:
-        for st in studies.list_studies(ctx=ctx):
-            print(
-                f"{st['id']:>4}  {st['name']:<40} {st['protocol_name']:<32} "
-                f"participants={st['n_participants']}"
+        rows = [
+            (
+                str(st["id"]),
+                st["name"],
+                st["protocol_name"],
+                str(st["n_participants"]),
+                "archived" if st.get("archived_at") else "",
             )
+            for st in studies.list_studies(ctx=ctx)
+        ]
+        if not rows:
+            print("no studies yet: create one with `preflab study create PROTOCOL`")
+            return 0
+        header = ("id", "name", "protocol", "participants", "")
+        widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+        for row in [header, *rows]:
+            cells = [
+                row[0].rjust(widths[0]),
+                *(row[i].ljust(widths[i]) for i in (1, 2)),
+                row[3].rjust(widths[3]),
+                row[4],
+            ]
+            print("  ".join(cells).rstrip())
     finally:
         ctx.db.dispose()
     return 0
@@ -389,19 +413,34 @@ def _study_list(args: argparse.Namespace) -> int:
 def _add_participants(args: argparse.Namespace) -> int:
     from preflab.services import participants
 
-    ctx = _context(_settings())
+    settings = _settings()
+    base_url = args.base_url or settings.public_url
+    if not base_url:
+        return _fail(
+            "the participants' links need the address they reach the server at: pass "
+            "--base-url https://study.example.org (or set PREFLAB_PUBLIC_URL)"
+        )
+    if args.count is None and not args.labels:
+        return _fail("say how many participants (--count N) or give their --labels")
+    ctx = _context(settings)
     try:
         people = participants.create_participants(
             ctx=ctx,
             study_id=args.study_id,
             count=args.count,
             labels=args.labels,
-            base_url=args.base_url,
+            base_url=base_url,
         )
     finally:
         ctx.db.dispose()
+    if args.tsv:
+        for p in people:
+            print(f"{p['label']}\t{p['url']}\t{p['condition_key']}")
+        return 0
+    width = max((len(p["label"]) for p in people), default=5)
+    print(f"{'label':<{width}}  link  (condition order)")
     for p in people:
-        print(f"{p['label']}\t{p['url']}\t{p['condition_key']}")
+        print(f"{p['label']:<{width}}  {p['url']}  ({p['condition_key']})")
     return 0
 
 

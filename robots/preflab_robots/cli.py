@@ -71,7 +71,15 @@ def register(subparsers: Any) -> None:
     build = robots_sub.add_parser(
         "build", help="generate trajectories, learn features and write <domain>.npz files"
     )
-    build.add_argument("--domain", choices=("jaco", "blossom", "all"), default="all")
+    # The domains by the names every other command uses; jaco and blossom still work.
+    domain_names = ("jaco-handover", "blossom-gesture")
+    build.add_argument(
+        "--domain",
+        choices=(*domain_names, "all", "jaco", "blossom"),
+        default="all",
+        metavar="DOMAIN",
+        help=f"{', '.join(domain_names)} or all (default)",
+    )
     build.add_argument("--seed", type=int, default=0, help="generator and training seed")
     build.add_argument(
         "--n",
@@ -146,7 +154,9 @@ def _build(args: argparse.Namespace) -> int:
         return _error("--seed must be non-negative")
     if args.n is not None and args.n < 10:
         return _error("--n must be at least 10")
-    names = robots.names() if args.domain == "all" else (robots.ALIASES[args.domain],)
+    names = (
+        robots.names() if args.domain == "all" else (robots.ALIASES.get(args.domain, args.domain),)
+    )
     for name in names:
         robot = robots.get(name)
         total = args.n or robot.default_n

@@ -119,9 +119,22 @@ def test_researcher_commands_create_export_verify(tmp_path: Path) -> None:
 
     created = run(["study", "create", "quick-pilot", "--name", "CLI study"], tmp_path)
     assert created.returncode == 0 and "created study 1" in created.stdout
-    added = run(["study", "add-participants", "1", "--labels", "a", "b"], tmp_path)
+    # The links need the address participants reach the server at: never a guess.
+    guessed = run(["study", "add-participants", "1", "--labels", "a"], tmp_path)
+    assert guessed.returncode == 2 and "--base-url" in guessed.stderr
+    table = run(
+        ["study", "add-participants", "1", "--labels", "x", "--base-url", "https://lab.example"],
+        tmp_path,
+    )
+    assert table.returncode == 0 and table.stdout.splitlines()[0].startswith("label")
+    assert "https://lab.example/p/" in table.stdout
+    base = ["--base-url", "http://127.0.0.1:8000", "--tsv"]
+    added = run(["study", "add-participants", "1", "--labels", "a", "b", *base], tmp_path)
     assert added.returncode == 0
     assert [line.split("\t")[0] for line in added.stdout.splitlines()] == ["a", "b"]
+    listed_studies = run(["study", "list"], tmp_path).stdout.splitlines()
+    assert listed_studies[0].split() == ["id", "name", "protocol", "participants"]
+    assert listed_studies[1].split()[0] == "1" and "CLI study" in listed_studies[1]
 
     # Run participant "a" through the pilot in-process on the same database.
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
