@@ -71,6 +71,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     screate.add_argument("--name")
     screate.set_defaults(handler=_study_create)
     study_sub.add_parser("list", help="list studies").set_defaults(handler=_study_list)
+    svalidate = study_sub.add_parser(
+        "validate", help="check a protocol file: every problem, or how its design balances"
+    )
+    svalidate.add_argument("protocol", help="file name in the protocols folder or a path")
+    svalidate.set_defaults(handler=_study_validate)
     padd = study_sub.add_parser("add-participants", help="create participants, print links")
     padd.add_argument("study_id", type=int)
     padd.add_argument("--count", type=int)
@@ -406,6 +411,33 @@ def _study_list(args: argparse.Namespace) -> int:
             print("  ".join(cells).rstrip())
     finally:
         ctx.db.dispose()
+    return 0
+
+
+@_guard
+def _study_validate(args: argparse.Namespace) -> int:
+    from preflab.services import studies
+
+    spec = args.protocol
+    path = Path(spec)
+    text = path.read_text(encoding="utf-8") if path.is_file() else spec
+    ctx = _context(_settings())
+    try:
+        result = studies.validate_protocol(ctx=ctx, protocol=text)
+    finally:
+        ctx.db.dispose()
+    source = str(path) if path.is_file() else result["source"]
+    if not result["ok"]:
+        n = len(result["problems"])
+        print(f"{source}: {n} problem{'s' if n != 1 else ''}:", file=sys.stderr)
+        for pr in result["problems"]:
+            where = f"line {pr['line']}: " if pr.get("line") else ""
+            field = f"{pr['field']}: " if pr.get("field") else ""
+            print(f"  {where}{field}{pr['message']}", file=sys.stderr)
+        return 1
+    print(f"{source}: valid")
+    for line in result["design"]:
+        print(f"  {line}")
     return 0
 
 

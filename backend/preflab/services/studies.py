@@ -18,6 +18,7 @@ from preflab.protocols import (
     load_protocol_file,
     resolve_protocol,
 )
+from preflab.protocols.counterbalance import describe_design
 from preflab.services.context import ServerContext
 from preflab.services.enrolment import enrolment_state, join_path
 from preflab.services.lookups import study_or_404
@@ -89,6 +90,26 @@ def _check_domains(ctx: ServerContext, loaded: LoadedProtocol) -> dict[str, str]
             problems=[{"field": f, "line": None, "message": m} for f, m in problems],
         )
     return fingerprints
+
+
+def validate_protocol(*, ctx: ServerContext, protocol: str) -> dict[str, Any]:
+    """Every problem of a protocol (file name or YAML text), or how its design balances."""
+    base = {"protocols_dir": str(ctx.settings.protocols_dir)}
+    try:
+        loaded = resolve_protocol(protocol, protocols_dir=ctx.settings.protocols_dir)
+        _check_domains(ctx, loaded)
+    except ProtocolError as exc:
+        return {**base, "ok": False, "source": exc.source, "problems": exc.problems,
+                "design": [], "warnings": []}  # fmt: skip
+    summary = describe_design(loaded.protocol)
+    return {
+        **base,
+        "ok": True,
+        "source": loaded.source,
+        "problems": [],
+        "design": summary.lines(),
+        "warnings": list(summary.warnings),
+    }
 
 
 # -------------------------------------------------------------------- studies

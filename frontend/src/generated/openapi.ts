@@ -332,6 +332,27 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/v1/protocols/validate": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Validate Protocol
+         * @description Check a protocol as creating a study would, without creating it: every problem with
+         *     its line, or the design's balance.
+         */
+        post: operations["validate_protocol_api_v1_protocols_validate_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/v1/studies": {
         parameters: {
             query?: never;
@@ -1775,6 +1796,64 @@ export interface components {
              */
             error: string | null;
         };
+        /** ProtocolIn */
+        ProtocolIn: {
+            /**
+             * Protocol
+             * @description a protocol file name in the protocols folder or YAML text
+             */
+            protocol: string;
+        };
+        /** ProtocolProblem */
+        ProtocolProblem: {
+            /**
+             * Field
+             * @description dotted path of the field, e.g. blocks.0.domain ('' = file)
+             */
+            field: string;
+            /**
+             * Line
+             * @description 1-based line in the file
+             */
+            line: number | null;
+            /**
+             * Column
+             * @description 1-based column in the file
+             */
+            column?: number | null;
+            /** Message */
+            message: string;
+        };
+        /** ProtocolValidation */
+        ProtocolValidation: {
+            /**
+             * Ok
+             * @description the protocol can be used to create a study
+             */
+            ok: boolean;
+            /**
+             * Source
+             * @description the file name, or <inline> for pasted text
+             */
+            source: string;
+            /** Problems */
+            problems: components["schemas"]["ProtocolProblem"][];
+            /**
+             * Design
+             * @description how many condition orders, what is balanced
+             */
+            design: string[];
+            /**
+             * Warnings
+             * @description where a factor is tied to a trial position
+             */
+            warnings: string[];
+            /**
+             * Protocols Dir
+             * @description the server's protocols folder
+             */
+            protocols_dir: string;
+        };
         /** QueryOut */
         QueryOut: {
             /** Id */
@@ -2455,6 +2534,9 @@ export type PlayOut = components['schemas']['PlayOut'];
 export type PredictedBestOut = components['schemas']['PredictedBestOut'];
 export type Progress = components['schemas']['Progress'];
 export type ProtocolFile = components['schemas']['ProtocolFile'];
+export type ProtocolIn = components['schemas']['ProtocolIn'];
+export type ProtocolProblem = components['schemas']['ProtocolProblem'];
+export type ProtocolValidation = components['schemas']['ProtocolValidation'];
 export type QueryOut = components['schemas']['QueryOut'];
 export type QuestionnaireIn = components['schemas']['QuestionnaireIn'];
 export type QuestionnaireItem = components['schemas']['QuestionnaireItem'];
@@ -3571,6 +3653,78 @@ export interface operations {
                 };
                 content: {
                     "application/json": components["schemas"]["ProtocolFile"][];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    validate_protocol_api_v1_protocols_validate_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path?: never;
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["ProtocolIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ProtocolValidation"];
                 };
             };
             /** @description the body is not valid JSON */

@@ -25,6 +25,8 @@ from preflab.api.schemas.researcher import (
     ParticipantPublic,
     ParticipantsCreate,
     ProtocolFile,
+    ProtocolIn,
+    ProtocolValidation,
     StudyAnalysis,
     StudyCreate,
     StudyDetail,
@@ -72,6 +74,13 @@ IncludePreview = Annotated[
 def list_protocols(ctx: ContextDep) -> list[dict[str, Any]]:
     """Protocol files in the protocols folder, each with its validation result."""
     return studies.list_protocols(ctx=ctx)
+
+
+@router.post("/protocols/validate", response_model=ProtocolValidation)
+def validate_protocol(body: ProtocolIn, ctx: ContextDep) -> dict[str, Any]:
+    """Check a protocol as creating a study would, without creating it: every problem with
+    its line, or the design's balance."""
+    return studies.validate_protocol(ctx=ctx, protocol=body.protocol)
 
 
 @router.post("/studies", response_model=StudyPublic, status_code=201)

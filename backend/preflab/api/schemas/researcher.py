@@ -43,6 +43,30 @@ class ProtocolFile(_Out):
     error: str | None = Field(description="why the file cannot be used now, else null")
 
 
+class ProtocolIn(_In):
+    protocol: StrictStr = Field(
+        min_length=1,
+        max_length=512 * 1024,
+        description="a protocol file name in the protocols folder or YAML text",
+    )
+
+
+class ProtocolProblem(_Out):
+    field: str = Field(description="dotted path of the field, e.g. blocks.0.domain ('' = file)")
+    line: int | None = Field(description="1-based line in the file")
+    column: int | None = Field(default=None, description="1-based column in the file")
+    message: str
+
+
+class ProtocolValidation(_Out):
+    ok: bool = Field(description="the protocol can be used to create a study")
+    source: str = Field(description="the file name, or <inline> for pasted text")
+    problems: list[ProtocolProblem]
+    design: list[str] = Field(description="how many condition orders, what is balanced")
+    warnings: list[str] = Field(description="where a factor is tied to a trial position")
+    protocols_dir: str = Field(description="the server's protocols folder")
+
+
 class StudyCreate(_In):
     protocol: StrictStr = Field(
         min_length=1,
