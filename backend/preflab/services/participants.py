@@ -88,9 +88,9 @@ def choose_condition(
 
     Among orders that hold as many, the one with fewer completed goes first: more of its
     participants are still under way, and some of them may drop out. Balancing places
-    alone leaves the completions of a study whose people arrive two at a time uneven in
-    about 1 run in 20 (50 arrivals, 30 % abandoning); with this tie-break in none of 5,000
-    simulated runs (benchmarks/balance.py).
+    alone leaves the completions of a study whose people arrive two at a time uneven
+    (spread above 1) in 3 % of simulated runs (50 arrivals, 30 % abandoning, the paper's
+    block of three); with this tie-break in none of 5,000 (benchmarks/results/balance.md).
     """
     cap = protocol.assignment.per_condition_cap
     total = protocol.assignment.total_cap
