@@ -149,3 +149,23 @@ def test_security_headers(client) -> None:
     assert admin.headers["x-frame-options"] == "DENY"
     assert api.headers["cache-control"] == "no-store"
     assert api.headers["content-security-policy"] == "default-src 'none'; frame-ancestors 'none'"
+
+
+def test_a_server_error_is_json_and_carries_the_security_headers(tmp_path: Path) -> None:
+    from fastapi.testclient import TestClient
+
+    from preflab.app import create_app
+
+    app = create_app(make_settings(f"sqlite:///{tmp_path / 'e.db'}", tmp_path))
+
+    def broken() -> None:
+        raise RuntimeError("a bug, with a secret detail")
+
+    app.add_api_route("/api/v1/broken-for-test", broken)
+    with TestClient(app, raise_server_exceptions=False) as c:
+        r = c.get("/api/v1/broken-for-test")
+    assert r.status_code == 500
+    assert r.json() == {"detail": "internal server error", "code": "internal_error"}
+    assert r.headers["x-content-type-options"] == "nosniff"
+    assert r.headers["content-security-policy"].startswith("default-src 'none'")
+    assert r.headers["cache-control"] == "no-store"

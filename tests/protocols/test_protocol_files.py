@@ -147,7 +147,7 @@ def test_invalid_protocols_name_the_field(tmp_path: Path, edit, field, fragment)
     with pytest.raises(ProtocolError) as info:
         load_protocol_file(path)
     message = info.value.message
-    assert message.startswith(f"{path}: invalid protocol")
+    assert message.startswith(f"{path.name}: invalid protocol")
     assert any(pr["field"] == field for pr in info.value.problems), info.value.problems
     assert fragment in message, message
 

@@ -35,10 +35,24 @@ SIGMA = Option(
     "sigma",
     "float",
     0.5,
-    "initial CMA-ES step size (the paper's simulation used 0.5, its study code 1.0-1.3)",
+    "initial CMA-ES step size, above 0 and at most 100 (the paper's simulation used 0.5, "
+    "its study code 1.0-1.3)",
     gt=0.0,
+    le=100.0,
 )
-N_SAMPLES = Option("n_samples", "int", 200, "CMA-ES-IG draws per query, clustered into k", ge=2)
+N_SAMPLES = Option(
+    "n_samples",
+    "int",
+    200,
+    "CMA-ES-IG draws per query, clustered into k (2 to 10,000)",
+    ge=2,
+    le=10_000,
+)
 BOUNDS = Option(
-    "bounds", "interval", (-1.0, 1.0), "the box of the representation space searched (low, high)"
+    "bounds",
+    "interval",
+    (-1.0, 1.0),
+    "the box of the representation space searched (low, high), each end within -1000..1000",
+    ge=-1000.0,
+    le=1000.0,
 )

@@ -1,4 +1,5 @@
-"""ASGI middleware: a request-body size limit and security headers on every answer."""
+"""ASGI middleware: a request-body size limit, security headers on every answer, and a
+JSON 500 for unexpected errors."""
 
 from __future__ import annotations
 
@@ -130,3 +131,47 @@ class SecurityHeaders:
             await send(message)
 
         await self.app(scope, receive, with_headers)
+
+
+class InternalErrors:
+    """Answer an unexpected exception with a JSON 500 inside the middleware stack.
+
+    Starlette's own 500 is made by its outermost middleware, outside every
+    middleware added here, so it would carry none of the security headers.
+    This answers first (when nothing has been sent yet), then re-raises so
+    the exception is still logged with its traceback; its text never reaches
+    the client.
+    """
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        started = False
+
+        async def tracked(message: Message) -> None:
+            nonlocal started
+            if message["type"] == "http.response.start":
+                started = True
+            await send(message)
+
+        try:
+            await self.app(scope, receive, tracked)
+        except Exception:
+            if not started:
+                body = json.dumps({"detail": "internal server error", "code": "internal_error"})
+                await send(
+                    {
+                        "type": "http.response.start",
+                        "status": 500,
+                        "headers": [
+                            (b"content-type", b"application/json"),
+                            (b"content-length", str(len(body)).encode()),
+                        ],
+                    }
+                )
+                await send({"type": "http.response.body", "body": body.encode()})
+            raise

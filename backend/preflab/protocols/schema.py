@@ -51,8 +51,19 @@ Slug = Annotated[
 Text = Annotated[str, Field(min_length=1)]
 
 
+# Ceilings that keep one ranking's optimizer step near a second of one core:
+# measured on the 2-core machine (synthetic-d8, one ranking then the next
+# query), 10,000 particles take 0.14-0.42 s by algorithm, 50,000 about 1 s,
+# 200,000 4-5 s; n_samples = 10,000 adds up to 1 s to CMA-ES-IG. Every ranking
+# of a study pays it, in a server thread, so larger values are refused.
+MAX_PARTICLES = 50_000
+MAX_ITERATIONS = 200
+
+
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # Every number must be finite: a protocol with `.inf` or `.nan` would be
+    # accepted and then fail for every participant at the first trial.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Page(_Model):
@@ -111,9 +122,13 @@ class Block(_Model):
 
 
 def _option_field(option: Option) -> Any:
-    """The pydantic field of one generator option, from its declaration."""
+    """The pydantic field of one generator option, from its declaration.
+
+    An interval's range applies to both of its ends.
+    """
     if option.kind == "interval":
-        return (tuple[float, float], Field(default=option.default, description=option.description))
+        end = Annotated[float, Field(gt=option.gt, ge=option.ge, le=option.le)]
+        return (tuple[end, end], Field(default=option.default, description=option.description))
     annotation = float if option.kind == "float" else int
     field = Field(
         default=option.default,
@@ -148,8 +163,12 @@ class Optimizer(_OptimizerBase):
     """
 
     k: int = Field(default=3, ge=2, le=8, description="candidates per query")
-    n_particles: int = Field(default=10_000, ge=100, le=200_000)
-    rationality: float = Field(default=10.0, gt=0, description="Plackett-Luce rationality (beta)")
+    n_particles: int = Field(
+        default=10_000, ge=100, le=MAX_PARTICLES, description="particles of the belief"
+    )
+    rationality: float = Field(
+        default=10.0, gt=0, le=1000, description="Plackett-Luce rationality (beta)"
+    )
     # The belief resamples (with Metropolis-Hastings moves) when its effective
     # sample size drops below ess_threshold * n_particles; 0 never resamples,
     # which is the plain importance weighting of the paper's code. Unset: the
@@ -179,8 +198,12 @@ class Optimizer(_OptimizerBase):
 
 
 class Trials(_Model):
-    min_iterations: int = Field(default=6, ge=1, description="rankings before 'finish' is allowed")
-    max_iterations: int = Field(default=10, ge=1, description="rankings after which the trial ends")
+    min_iterations: int = Field(
+        default=6, ge=1, le=MAX_ITERATIONS, description="rankings before 'finish' is allowed"
+    )
+    max_iterations: int = Field(
+        default=10, ge=1, le=MAX_ITERATIONS, description="rankings after which the trial ends"
+    )
 
     @model_validator(mode="after")
     def _order(self) -> Trials:
@@ -196,14 +219,17 @@ class Counterbalancing(_Model):
     method: Literal["balanced_latin_square", "random"] = "balanced_latin_square"
 
 
+ScaleValue = Annotated[int, Field(ge=-1000, le=1000)]
+
+
 class ScaleLabel(_Model):
-    value: int
+    value: ScaleValue
     label: Text
 
 
 class Scale(_Model):
-    min: int
-    max: int
+    min: ScaleValue
+    max: ScaleValue
     labels: list[ScaleLabel] = Field(default_factory=list)
 
     @field_validator("labels", mode="before")
@@ -279,7 +305,10 @@ class Protocol(_Model):
     title: Text = Field(description="shown to participants")
     description: str = ""
     seed: int | None = Field(
-        default=None, ge=0, description="study seed (default: drawn at creation)"
+        default=None,
+        ge=0,
+        lt=2**63,
+        description="study seed, 0 to 2^63 - 1 (default: drawn at creation)",
     )
     consent: Consent
     instructions: Page

@@ -6,6 +6,7 @@ import secrets
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
@@ -24,7 +25,7 @@ from preflab.protocols import (
 from preflab.services.auth import hash_token
 from preflab.services.context import ServerContext
 from preflab.services.lookups import participants_of, study_or_404, trials_of
-from preflab.services.optimizer import trial_seed
+from preflab.services.optimizer import TrialOptimizer, trial_seed
 
 MAX_PARTICIPANTS_PER_REQUEST = 1000
 
@@ -94,14 +95,66 @@ def _check_domains(ctx: ServerContext, loaded: LoadedProtocol) -> dict[str, str]
     return fingerprints
 
 
+def _dry_run(ctx: ServerContext, loaded: LoadedProtocol, seed: int) -> None:
+    """Run one short simulated trial of every (block, algorithm) before a study is accepted.
+
+    The schema bounds every number, but only running the optimizer proves that
+    its settings work together on the block's domain: without this, a protocol
+    the optimizer cannot run would be accepted and then fail for every
+    participant at their first trial. Each trial is a first query, a ranking of
+    it, and the next query; every belief mean and query must be finite.
+    """
+    protocol = loaded.protocol
+    problems: list[tuple[str, str]] = []
+    for b, block in enumerate(protocol.blocks):
+        domain = ctx.domains.get(block.domain)
+        for a, algorithm in enumerate(block.algorithms):
+            where = f"blocks.{b}.algorithms.{a}"
+            try:
+                opt = TrialOptimizer.fresh(
+                    algorithm=algorithm,
+                    dim=domain.dim,
+                    settings=protocol.optimizer,
+                    seed=trial_seed(study_seed=seed, participant_number=b, position=a),
+                )
+                for _ in range(2):
+                    points, items = opt.ask(domain.features)
+                    if not np.isfinite(points).all():
+                        raise ValueError("the generator proposed a query that is not finite")
+                    shown = domain.features[items]
+                    opt.tell(shown, list(range(len(items))))
+                    mean, _ = opt.estimate(domain.features)
+                    if not np.isfinite(mean).all():
+                        raise ValueError("the belief mean is not finite after a ranking")
+            except Exception as exc:
+                detail = str(exc).splitlines()[0][:200] if str(exc) else ""
+                problems.append(
+                    (
+                        where,
+                        f"dry run of block {block.name!r} with algorithm {algorithm!r} failed: "
+                        f"{type(exc).__name__}{': ' + detail if detail else ''}",
+                    )
+                )
+    if problems:
+        lines = "\n".join(f"  {field}: {msg}" for field, msg in problems)
+        raise ProtocolError(
+            f"{loaded.source}: the optimizer cannot run this protocol:\n{lines}",
+            source=loaded.source,
+            problems=[{"field": f, "line": None, "message": m} for f, m in problems],
+        )
+
+
 # -------------------------------------------------------------------- studies
 
 
 def create_study(*, ctx: ServerContext, protocol: str, name: str | None = None) -> dict[str, Any]:
-    """Validate the protocol (file name or YAML text) against the domains, then store the study."""
+    """Validate the protocol (file name or YAML text) against the domains, dry-run it, then
+    store the study."""
     loaded = resolve_protocol(protocol, protocols_dir=ctx.settings.protocols_dir)
     fingerprints = _check_domains(ctx, loaded)
     p = loaded.protocol
+    seed = p.seed if p.seed is not None else secrets.randbelow(2**31)
+    _dry_run(ctx, loaded, seed)
     study_name = (name or p.title).strip()
     if not study_name or len(study_name) > 200:
         raise InvalidInput("name must have 1 to 200 characters")
@@ -112,7 +165,7 @@ def create_study(*, ctx: ServerContext, protocol: str, name: str | None = None) 
             protocol_source=loaded.source,
             protocol_yaml=loaded.text,
             protocol=p.model_dump(mode="json", by_alias=True),
-            seed=p.seed if p.seed is not None else secrets.randbelow(2**31),
+            seed=seed,
             domains=fingerprints,
             created_at=utcnow(),
         )
