@@ -42,8 +42,9 @@ services:
       PREFLAB_CLIP_CACHE_DIR: /data/clips
       PREFLAB_CLIPS_ENABLED: ${PREFLAB_CLIPS_ENABLED:-true}
       PREFLAB_CLIP_JOBS: ${PREFLAB_CLIP_JOBS:-1}
-      # uvicorn believes X-Forwarded-* only from these addresses (the proxy).
-      FORWARDED_ALLOW_IPS: ${FORWARDED_ALLOW_IPS:-*}
+      # X-Forwarded-* is believed only from these addresses: the host's reverse
+      # proxy reaches the container from the Docker bridge's gateway.
+      PREFLAB_TRUSTED_PROXIES: ${PREFLAB_TRUSTED_PROXIES:-172.16.0.0/12}
     command:
       - sh
       - -c

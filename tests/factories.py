@@ -135,14 +135,20 @@ def free_port() -> int:
 
 @contextmanager
 def serve_in_thread(settings: Any, **app_kwargs: Any) -> Iterator[str]:
-    """The app served by uvicorn on a free port in this process; yields its base URL."""
+    """The app served on a free port in this process, configured as ``preflab serve``
+    configures uvicorn (the same limits and log filter); yields its base URL."""
     import uvicorn
 
     from preflab.app import create_app
+    from preflab.http_server import server_config
 
     port = free_port()
-    config = uvicorn.Config(
-        create_app(settings, **app_kwargs), host="127.0.0.1", port=port, log_level="warning"
+    config = server_config(
+        create_app(settings, **app_kwargs),
+        settings,
+        host="127.0.0.1",
+        port=port,
+        log_level="warning",
     )
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, daemon=True)

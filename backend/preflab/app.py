@@ -15,7 +15,12 @@ from pydantic import SecretStr
 
 from preflab import __version__
 from preflab.api.errors import install_error_handlers
-from preflab.api.middleware import BodySizeLimit, InternalErrors, SecurityHeaders
+from preflab.api.middleware import (
+    BodySizeLimit,
+    InternalErrors,
+    RequestLimits,
+    SecurityHeaders,
+)
 from preflab.api.routes import clips, participant, researcher
 from preflab.api.routes.frontend import mount_frontend
 from preflab.api.schemas.participant import ErrorBody
@@ -114,6 +119,11 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
     mount_frontend(app, settings.frontend_dist)
     app.add_middleware(InternalErrors)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(
+        RequestLimits,
+        max_headers=settings.max_header_count,
+        max_target_bytes=settings.max_target_bytes,
+    )
     app.add_middleware(SecurityHeaders)
     return app
 

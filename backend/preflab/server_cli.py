@@ -162,8 +162,7 @@ def _guard(fn: Any) -> Any:
 
 @_guard
 def _serve(args: argparse.Namespace) -> int:
-    import uvicorn
-
+    from preflab import http_server
     from preflab.errors import ConfigurationError
     from preflab.services.auth import check_admin_token, count_active_tokens
     from preflab.settings import DEFAULT_DATABASE_URL
@@ -199,17 +198,16 @@ def _serve(args: argparse.Namespace) -> int:
         sys.stdout.flush()
     finally:
         ctx.db.dispose()
-    uvicorn.run(
+    config = http_server.server_config(
         "preflab.app:create_app_from_env",
+        settings,
         factory=True,
         host=args.host,
         port=args.port,
         workers=args.workers,
         log_level=args.log_level,
-        # Longer than a client's think time between requests, so a kept-alive
-        # connection is not closed just as the participant's next request reuses it.
-        timeout_keep_alive=75,
     )
+    http_server.run(config)
     return 0
 
 

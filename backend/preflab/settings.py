@@ -62,6 +62,37 @@ class Settings(BaseSettings):
     submit_retries: int = Field(
         default=8, ge=1, description="Attempts for a participant write that races another process"
     )
+    # Limits of the HTTP server (preflab.http_server): a study on the open
+    # internet meets clients that send huge or never-ending requests.
+    max_header_bytes: int = Field(
+        default=16 * 1024,
+        ge=1024,
+        description="Longest request head (request line and headers) in bytes (431 above it)",
+    )
+    max_header_count: int = Field(
+        default=100, ge=10, description="Most headers in one request (431 above it)"
+    )
+    max_target_bytes: int = Field(
+        default=8 * 1024, ge=256, description="Longest request target, path and query (414)"
+    )
+    header_timeout_s: float = Field(
+        default=10.0, gt=0, description="Seconds a client has to send a request head (408)"
+    )
+    body_timeout_s: float = Field(
+        default=30.0, gt=0, description="Seconds a client has to send a request body (408)"
+    )
+    keep_alive_s: float = Field(
+        default=75.0, gt=0, description="Seconds an idle kept-alive connection stays open"
+    )
+    max_connections: int = Field(
+        default=1000, ge=1, description="Open connections per server process (503 beyond)"
+    )
+    trusted_proxies: str = Field(
+        default="127.0.0.1,::1",
+        description="Comma-separated addresses (or CIDR ranges) of reverse proxies whose "
+        "X-Forwarded-For and X-Forwarded-Proto are believed; empty: none",
+    )
+    access_log: bool = Field(default=True, description="Log every request (tokens redacted)")
 
     @field_validator("public_url")
     @classmethod

@@ -1,5 +1,5 @@
-"""ASGI middleware: a request-body size limit, security headers on every answer, and a
-JSON 500 for unexpected errors."""
+"""ASGI middleware: limits on headers, target and body, security headers on every answer,
+and a JSON 500 for unexpected errors."""
 
 from __future__ import annotations
 
@@ -19,6 +19,57 @@ ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 # about 8 kB; protocol files are capped at 512 kB), small enough that nobody can
 # make the server buffer arbitrary amounts.
 MAX_BODY_BYTES = 1024 * 1024
+
+
+def _json_answer(status: int, detail: str, code: str) -> tuple[Message, Message]:
+    """The two ASGI messages of a JSON error answer that closes the connection."""
+    body = json.dumps({"detail": detail, "code": code}).encode()
+    start: Message = {
+        "type": "http.response.start",
+        "status": status,
+        "headers": [
+            (b"content-type", b"application/json"),
+            (b"content-length", str(len(body)).encode()),
+            (b"connection", b"close"),
+        ],
+    }
+    return start, {"type": "http.response.body", "body": body}
+
+
+class RequestLimits:
+    """Refuse requests with more than ``max_headers`` headers (431) or a longer target (414).
+
+    The HTTP server already bounds the head's total size (see
+    :mod:`preflab.http_server`); these limits keep a request within that size
+    from being thousands of tiny headers or one huge query string.
+    """
+
+    def __init__(self, app: ASGIApp, *, max_headers: int, max_target_bytes: int) -> None:
+        self.app = app
+        self.max_headers = max_headers
+        self.max_target_bytes = max_target_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http":
+            refusal = None
+            if len(scope.get("headers", [])) > self.max_headers:
+                refusal = _json_answer(
+                    431, f"the request has more than {self.max_headers} headers", "headers_too_many"
+                )
+            elif (
+                len(scope.get("raw_path", b"")) + len(scope.get("query_string", b""))
+                > self.max_target_bytes
+            ):
+                refusal = _json_answer(
+                    414,
+                    f"the request target (path and query) exceeds {self.max_target_bytes} bytes",
+                    "uri_too_long",
+                )
+            if refusal is not None:
+                for message in refusal:
+                    await send(message)
+                return
+        await self.app(scope, receive, send)
 
 
 def _too_large(limit: int) -> str:
@@ -43,21 +94,10 @@ class BodySizeLimit:
                 except ValueError:
                     declared = 0
                 if declared > self.max_bytes:
-                    body = json.dumps(
-                        {"detail": _too_large(self.max_bytes), "code": "payload_too_large"}
-                    ).encode()
-                    await send(
-                        {
-                            "type": "http.response.start",
-                            "status": 413,
-                            "headers": [
-                                (b"content-type", b"application/json"),
-                                (b"content-length", str(len(body)).encode()),
-                                (b"connection", b"close"),
-                            ],
-                        }
-                    )
-                    await send({"type": "http.response.body", "body": body})
+                    for message in _json_answer(
+                        413, _too_large(self.max_bytes), "payload_too_large"
+                    ):
+                        await send(message)
                     return
         received = 0
 

@@ -44,6 +44,7 @@ class LocalServer:
         domains_dir: Path | None = None,
         clips: bool = False,
         env: dict[str, str] | None = None,
+        log_level: str = "warning",
     ) -> None:
         self.database_url = database_url
         self.workdir = Path(workdir)
@@ -54,6 +55,7 @@ class LocalServer:
         self.domains_dir = domains_dir or self.workdir / "domains"
         self.clips = clips
         self.extra_env = dict(env or {})
+        self.log_level = log_level
         self.log_path = self.workdir / f"server-{self.port}.log"
         self.process: subprocess.Popen[bytes] | None = None
         self._log: IO[bytes] | None = None
@@ -98,7 +100,7 @@ class LocalServer:
             "--workers",
             str(self.workers),
             "--log-level",
-            "warning",
+            self.log_level,
         ]
         self.process = subprocess.Popen(
             cmd,
