@@ -57,6 +57,30 @@ class Unauthorized(PrefLabError):
     code = "unauthorized"
 
 
+class ClipLinkInvalid(PrefLabError):
+    """A clip asked for without a valid link signature (or researcher token)."""
+
+    status_code = 403
+    code = "clip_link_invalid"
+
+
+class ClipLinkExpired(ClipLinkInvalid):
+    """A clip link whose signature is valid but whose time is up: fetch the session again."""
+
+    code = "clip_link_expired"
+
+
+class TooManyFailures(PrefLabError):
+    """Too many failed authentications from one address: wait ``retry_after`` seconds."""
+
+    status_code = 429
+    code = "too_many_failures"
+
+    def __init__(self, message: str, *, retry_after: int) -> None:
+        super().__init__(message, extra={"retry_after": retry_after})
+        self.retry_after = retry_after
+
+
 class Conflict(PrefLabError):
     """The request is well formed but does not fit the current state."""
 

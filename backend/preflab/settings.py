@@ -50,6 +50,12 @@ class Settings(BaseSettings):
         gt=0,
         description="Seconds a clip request waits for its render before a 503 with Retry-After",
     )
+    clip_link_ttl_s: float = Field(
+        default=3600.0,
+        ge=60,
+        description="Seconds a clip link of a session document stays valid at least "
+        "(at most 1.5 times as long)",
+    )
     public_url: str | None = Field(
         default=None, description="Base URL put in participant links (default: the request's own)"
     )

@@ -13,6 +13,11 @@ clips are rendered in the background, usually before the participant clicks.
   served a stale clip, and identical clips are rendered once.
 - Concurrent requests for the same clip share one render (in-process, a
   table of in-flight futures; across processes, an exclusive lock file).
+- Renders wait in a priority queue and at most ``jobs`` run at a time, so a
+  clip someone is waiting for (priority 0) goes ahead of a query's prefetch
+  (1), which goes ahead of background work (2); within a priority, first
+  come first served. Asking again for a queued clip at a higher priority
+  moves it up.
 - An id that is not in the domain raises :class:`KeyError` (the server's
   404); ids are never used as file-system paths.
 """
@@ -20,6 +25,8 @@ clips are rendered in the background, usually before the participant clicks.
 from __future__ import annotations
 
 import hashlib
+import heapq
+import itertools
 import json
 import re
 import threading
@@ -36,6 +43,8 @@ from preflab_robots import domain as domain_file
 from preflab_robots.render import RenderSettings
 
 _ID = re.compile(r"^[0-9]{1,9}$")
+# Priorities of a render: lower goes first.
+WAITING, LIVE, BACKGROUND = 0, 1, 2
 _NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
 
 
@@ -47,6 +56,18 @@ class ClipStats:
     renders_submitted: int = 0
     renders_finished: int = 0
     renders_failed: int = 0
+
+
+@dataclass
+class _Render:
+    """A render asked for: queued (``started`` false) or running in the pool."""
+
+    domain: str
+    variant: str
+    trajectory: np.ndarray
+    priority: int
+    future: Future[dict[str, float]]
+    started: bool = False
 
 
 @dataclass(frozen=True)
@@ -81,7 +102,10 @@ class ClipService:
         self.settings = settings or RenderSettings()
         self.stats = ClipStats()
         self._lock = threading.Lock()
-        self._inflight: dict[Path, Future[dict[str, float]]] = {}
+        self._inflight: dict[Path, _Render] = {}
+        self._queue: list[tuple[int, int, Path]] = []  # heap of (priority, order, path)
+        self._order = itertools.count()
+        self._running = 0
         self._domains: dict[str, _Loaded] = {}
         self._pool: ProcessPoolExecutor | None = None
         self._closed = False
@@ -158,35 +182,72 @@ class ClipService:
             )
         return self._pool
 
-    def _submit(self, domain: str, variant: str, path: Path, trajectory: np.ndarray) -> Future[Any]:
-        """The in-flight render of ``path``, started if needed. Call with the lock held."""
-        future = self._inflight.get(path)
-        if future is not None:
-            return future
-        try:
-            future = self._executor().submit(
-                _render_job, domain, variant, trajectory, self.settings.as_dict(), str(path)
-            )
-        except BrokenProcessPool:
-            # A worker died (e.g. the GL driver crashed); start a fresh pool once.
-            self._pool = None
-            future = self._executor().submit(
-                _render_job, domain, variant, trajectory, self.settings.as_dict(), str(path)
-            )
+    def _submit(
+        self, domain: str, variant: str, path: Path, trajectory: np.ndarray, priority: int
+    ) -> Future[dict[str, float]]:
+        """The render of ``path``, queued if needed. Call with the lock held."""
+        render = self._inflight.get(path)
+        if render is not None:
+            if not render.started and priority < render.priority:
+                render.priority = priority
+                heapq.heappush(self._queue, (priority, next(self._order), path))
+            return render.future
+        self._executor()  # refuses work once closed
+        render = _Render(domain, variant, trajectory, priority, Future())
+        self._inflight[path] = render
         self.stats.renders_submitted += 1
-        self._inflight[path] = future
-        future.add_done_callback(lambda f, p=path: self._finished(p, f))
-        return future
+        heapq.heappush(self._queue, (priority, next(self._order), path))
+        self._start_next()
+        return render.future
 
-    def _finished(self, path: Path, future: Future[Any]) -> None:
+    def _start_next(self) -> None:
+        """Hand queued renders to the pool, best priority first, up to ``jobs`` at once.
+        Call with the lock held."""
+        while self._running < self.jobs and self._queue:
+            priority, _, path = heapq.heappop(self._queue)
+            render = self._inflight.get(path)
+            if render is None or render.started or render.priority != priority:
+                continue  # an entry left behind when the render moved up
+            args = (
+                _render_job,
+                render.domain,
+                render.variant,
+                render.trajectory,
+                self.settings.as_dict(),
+                str(path),
+            )
+            try:
+                job = self._executor().submit(*args)
+            except BrokenProcessPool:
+                # A worker died (e.g. the GL driver crashed); start a fresh pool once.
+                self._pool = None
+                job = self._executor().submit(*args)
+            render.started = True
+            self._running += 1
+            job.add_done_callback(lambda f, p=path: self._finished(p, f))
+
+    def _finished(self, path: Path, job: Future[Any]) -> None:
         with self._lock:
-            self._inflight.pop(path, None)
-            if future.cancelled() or future.exception() is not None:
+            self._running -= 1
+            render = self._inflight.pop(path, None)
+            failed = job.cancelled() or job.exception() is not None
+            if failed:
                 self.stats.renders_failed += 1
-                if isinstance(future.exception(), BrokenProcessPool):
+                if isinstance(job.exception(), BrokenProcessPool):
                     self._pool = None
             else:
                 self.stats.renders_finished += 1
+            if not self._closed:
+                self._start_next()
+        if render is None or render.future.done():
+            return
+        # Outside the lock: waiting callers' callbacks run here.
+        if job.cancelled():
+            render.future.cancel()
+        elif job.exception() is not None:
+            render.future.set_exception(job.exception())  # type: ignore[arg-type]
+        else:
+            render.future.set_result(job.result())
 
     def clip_path(self, domain: str, variant: str, trajectory_id: int | str) -> Path:
         """The clip's file, rendering it first if it is not cached (blocks until it exists).
@@ -199,9 +260,9 @@ class ClipService:
         return path
 
     def render_clip(
-        self, domain: str, variant: str, trajectory_id: int | str
+        self, domain: str, variant: str, trajectory_id: int | str, *, priority: int = WAITING
     ) -> tuple[Path, Future[dict[str, float]] | None]:
-        """The clip's file and, when it is not cached yet, its render (started if needed).
+        """The clip's file and, when it is not cached yet, its render (queued if needed).
 
         Returns at once; the file exists when the render has finished. Raises
         :class:`KeyError` for an unknown domain, variant or trajectory id.
@@ -215,10 +276,12 @@ class ClipService:
             if path.is_file():  # finished while we waited for the lock
                 self.stats.cache_hits += 1
                 return path, None
-            return path, self._submit(domain, variant, path, trajectory)
+            return path, self._submit(domain, variant, path, trajectory, priority)
 
-    def prefetch(self, domain: str, variant: str, trajectory_ids: Any) -> None:
-        """Queue the clips for rendering in the background and return at once.
+    def prefetch(
+        self, domain: str, variant: str, trajectory_ids: Any, *, priority: int = LIVE
+    ) -> None:
+        """Queue the clips for rendering and return at once.
 
         Every id is checked first, so a bad one (KeyError) queues nothing.
         """
@@ -226,13 +289,18 @@ class ClipService:
         with self._lock:
             for path, trajectory in jobs:
                 if not path.is_file():
-                    self._submit(domain, variant, path, trajectory)
+                    self._submit(domain, variant, path, trajectory, priority)
 
     def close(self) -> None:
         """Stop the worker processes (queued renders are dropped, running ones finish)."""
         with self._lock:
             self._closed = True
             pool, self._pool = self._pool, None
+            queued = [path for path, render in self._inflight.items() if not render.started]
+            dropped = [self._inflight.pop(path).future for path in queued]
+            self._queue.clear()
+        for future in dropped:
+            future.cancel()
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
 

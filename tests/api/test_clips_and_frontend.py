@@ -34,6 +34,7 @@ class FileClips:
         self.n_items = n_items
         self.variants = variants
         self.prefetched: list[tuple[str, str, list[int]]] = []
+        self.rendered: list[tuple[int, int]] = []  # (trajectory id, priority) asked to render
         self.closed = False
 
     def clip_path(self, domain: str, variant: str, trajectory_id: int) -> Path:
@@ -47,10 +48,12 @@ class FileClips:
             path.write_bytes(rng.integers(0, 256, CLIP_BYTES, dtype=np.uint8).tobytes())
         return path
 
-    def render_clip(self, domain: str, variant: str, trajectory_id: int):
+    def render_clip(self, domain: str, variant: str, trajectory_id: int, *, priority: int):
+        self.rendered.append((trajectory_id, priority))
         return self.clip_path(domain, variant, trajectory_id), None
 
-    def prefetch(self, domain: str, variant: str, trajectory_ids) -> None:
+    def prefetch(self, domain: str, variant: str, trajectory_ids, *, priority: int) -> None:
+        assert priority == 1  # a query just shown: ahead of anything but awaited clips
         self.prefetched.append((domain, variant, list(trajectory_ids)))
 
     def close(self) -> None:
@@ -115,7 +118,7 @@ def test_clip_urls_and_prefetch_follow_the_queries(clips_client) -> None:
     p.instructions_done()
     variant = p.doc["trial"]["variant"]
     for c in p.doc["query"]["candidates"]:
-        assert c["clip_url"] == f"/clips/toy-clips/{variant}/{c['trajectory_id']}.mp4"
+        assert c["clip_url"].startswith(f"/clips/toy-clips/{variant}/{c['trajectory_id']}.mp4?p=")
     shown = [c["trajectory_id"] for c in p.doc["query"]["candidates"]]
     assert provider.prefetched == [("toy-clips", variant, shown)]
     p.favorite(0)
@@ -125,7 +128,7 @@ def test_clip_urls_and_prefetch_follow_the_queries(clips_client) -> None:
     assert provider.prefetched[-1] == ("toy-clips", variant, shown)
     assert len(provider.prefetched) == 2
     best = p.view_predicted_best()
-    assert best["clip_url"] == f"/clips/toy-clips/{variant}/{best['trajectory_id']}.mp4"
+    assert best["clip_url"].startswith(f"/clips/toy-clips/{variant}/{best['trajectory_id']}.mp4?")
 
 
 class SlowClips(FileClips):
@@ -136,7 +139,7 @@ class SlowClips(FileClips):
         self.renders: dict[int, Future] = {}
         self.lock = threading.Lock()
 
-    def render_clip(self, domain: str, variant: str, trajectory_id: int):
+    def render_clip(self, domain: str, variant: str, trajectory_id: int, *, priority: int):
         path = self.folder / f"{domain}-{variant}-{trajectory_id}.mp4"
         with self.lock:
             future = self.renders.setdefault(trajectory_id, Future())
@@ -162,12 +165,15 @@ def test_clips_still_rendering_wait_off_thread_then_answer_503_retry_after(
         study = researcher.create_study(TOY_PROTOCOL)
         (created,) = researcher.add_participants(study["id"], count=1)
         headers = {"X-Participant-Token": created["token"]}
+        auth = researcher.headers
 
         async def flood() -> tuple[list[httpx.Response], httpx.Response]:
             limits = httpx.Limits(max_connections=100)
             async with httpx.AsyncClient(base_url=base, timeout=30, limits=limits) as client:
                 waiting = [
-                    asyncio.create_task(client.get(f"/clips/toy-clips/red/{i % 30}.mp4"))
+                    asyncio.create_task(
+                        client.get(f"/clips/toy-clips/red/{i % 30}.mp4", headers=auth)
+                    )
                     for i in range(60)
                 ]
                 await asyncio.sleep(0.5)  # every clip request is now waiting
@@ -185,7 +191,9 @@ def test_clips_still_rendering_wait_off_thread_then_answer_503_retry_after(
         # A render that finishes while a request waits: that request gets the clip.
         async def finish_while_waiting() -> httpx.Response:
             async with httpx.AsyncClient(base_url=base, timeout=30) as client:
-                request = asyncio.create_task(client.get("/clips/toy-clips/red/7.mp4"))
+                request = asyncio.create_task(
+                    client.get("/clips/toy-clips/red/7.mp4", headers=auth)
+                )
                 await asyncio.sleep(0.3)
                 provider.finish(7)
                 return await request
@@ -196,31 +204,34 @@ def test_clips_still_rendering_wait_off_thread_then_answer_503_retry_after(
 
         # A render that fails: 500 naming the clip, not a hang.
         provider.renders[13].set_exception(RuntimeError("GL context lost"))
-        failed = httpx.get(f"{base}/clips/toy-clips/red/13.mp4", timeout=10)
+        failed = httpx.get(f"{base}/clips/toy-clips/red/13.mp4", headers=auth, timeout=10)
         assert failed.status_code == 500 and failed.json()["code"] == "clip_failed"
         assert "toy-clips/red/13" in failed.json()["detail"]
 
 
-def test_clips_are_served_with_ranges_and_a_long_cache_life(clips_client) -> None:
+def test_clips_are_served_with_ranges_and_a_private_cache_life(clips_client) -> None:
     client, provider = clips_client
-    whole = client.get("/clips/toy-clips/red/5.mp4")
+    auth = Researcher(client).headers
+    whole = client.get("/clips/toy-clips/red/5.mp4", headers=auth)
     assert whole.status_code == 200
     data = provider.clip_path("toy-clips", "red", 5).read_bytes()
     assert whole.content == data and whole.headers["content-type"] == "video/mp4"
     assert whole.headers["accept-ranges"] == "bytes"
-    assert "max-age=31536000" in whole.headers["cache-control"]
+    assert whole.headers["cache-control"].startswith("private, max-age=")
     for header, start, end in [
         ("bytes=100-199", 100, 199),
         ("bytes=9990-", 9990, 9999),
         ("bytes=-50", 9950, 9999),
         ("bytes=0-0", 0, 0),
     ]:
-        part = client.get("/clips/toy-clips/red/5.mp4", headers={"Range": header})
+        part = client.get("/clips/toy-clips/red/5.mp4", headers={**auth, "Range": header})
         assert part.status_code == 206, header
         assert part.headers["content-range"] == f"bytes {start}-{end}/{CLIP_BYTES}"
         assert part.content == data[start : end + 1]
     assert (
-        client.get("/clips/toy-clips/red/5.mp4", headers={"Range": "bytes=20000-"}).status_code
+        client.get(
+            "/clips/toy-clips/red/5.mp4", headers={**auth, "Range": "bytes=20000-"}
+        ).status_code
         == 416
     )
 
@@ -236,11 +247,14 @@ def test_clips_are_served_with_ranges_and_a_long_cache_life(clips_client) -> Non
         "/clips/toy-clips/red/abc.mp4",
     ],
 )
-def test_unknown_clips_are_404(clips_client, path: str) -> None:
+def test_unknown_clips_are_404_to_a_researcher(clips_client, path: str) -> None:
     client, _ = clips_client
-    assert client.get(path).status_code in (404, 422)
+    auth = Researcher(client).headers
+    assert client.get(path, headers=auth).status_code in (404, 422)
     if not path.endswith("abc.mp4"):
-        assert client.get(path).status_code == 404
+        answer = client.get(path, headers=auth)
+        assert answer.status_code == 404
+        assert "synthetic-d4" not in answer.text  # no list of the server's domains
 
 
 def test_without_a_clip_service_clip_urls_are_null(tmp_path: Path, sqlite_database_url) -> None:
@@ -256,7 +270,8 @@ def test_without_a_clip_service_clip_urls_are_null(tmp_path: Path, sqlite_databa
         assert {c["clip_url"] for c in p.doc["query"]["candidates"]} == {None}
         p.rank()
         assert p.view_predicted_best()["clip_url"] is None
-        assert client.get("/clips/toy-clips/red/1.mp4").status_code == 404
+        auth = researcher.headers
+        assert client.get("/clips/toy-clips/red/1.mp4", headers=auth).status_code == 404
         assert client.get("/api/v1/health").json()["clips"] is False
 
 
@@ -353,3 +368,117 @@ def test_pages_serve_the_built_front_end(tmp_path: Path, sqlite_database_url) ->
         # API routes are not shadowed by the pages.
         assert client.get("/api/v1/health").status_code == 200
         assert client.get("/openapi.json").status_code == 200
+
+
+# ------------------------------------------------------- who may have a clip
+
+
+def _participant_at_ranking(client) -> tuple[Researcher, object, int]:
+    researcher = Researcher(client)
+    study = researcher.create_study(TOY_PROTOCOL)
+    (created,) = researcher.add_participants(study["id"], count=1)
+    p = start_participant(client, created["token"])
+    p.consent()
+    p.instructions_done()
+    return researcher, p, study["id"]
+
+
+def test_anonymous_clip_requests_are_refused_alike_and_start_no_render(clips_client) -> None:
+    client, provider = clips_client
+    _, p, _ = _participant_at_ranking(client)
+    (shown, *_) = [c for c in p.doc["query"]["candidates"] if c["trajectory_id"] != 39]
+    signed = client.get(shown["clip_url"])
+    assert signed.status_code == 200  # rendered now
+    provider.rendered.clear()
+    path = shown["clip_url"].partition("?")[0]
+    answers = [
+        client.get(url)
+        for url in [
+            path,  # a clip that is rendered
+            "/clips/toy-clips/red/17.mp4",  # one that is not (yet)
+            "/clips/toy-clips/red/39.mp4",  # one the provider cannot render
+            "/clips/nowhere/red/1.mp4",  # no such domain
+            "/clips/synthetic-d4/red/1.mp4",  # a domain without clips
+            f"{path}?p=x&exp=1&sig=y",  # a made-up signature
+        ]
+    ]
+    assert {a.status_code for a in answers} == {403}
+    assert len({a.text for a in answers}) == 1, [a.text for a in answers]
+    assert answers[0].json()["code"] == "clip_link_invalid"
+    assert "toy-clips" not in answers[0].text and "synthetic" not in answers[0].text
+    assert provider.rendered == []  # nothing anonymous started a render
+
+
+def test_a_signed_link_serves_its_clip_only_and_only_for_its_time(clips_client) -> None:
+    from urllib.parse import parse_qs, urlsplit
+
+    from preflab.services.clips import signed_clip_url
+
+    client, provider = clips_client
+    researcher, p, study_id = _participant_at_ranking(client)
+    (other,) = researcher.add_participants(study_id, count=1)
+    first, second = [c for c in p.doc["query"]["candidates"] if c["trajectory_id"] != 39][:2]
+    answer = client.get(first["clip_url"])
+    assert answer.status_code == 200
+    assert provider.rendered[-1] == (first["trajectory_id"], 0)  # awaited: first in the queue
+    assert "last-modified" not in answer.headers  # says nothing about when it was rendered
+    assert answer.headers["etag"].strip('"') and answer.headers["cache-control"].startswith(
+        "private"
+    )
+    url = urlsplit(first["clip_url"])
+    query = {k: v[0] for k, v in parse_qs(url.query).items()}
+    other_path = second["clip_url"].partition("?")[0]
+    refused = [
+        f"{other_path}?{url.query}",  # the signature of another clip
+        f"{url.path}?p={query['p']}&exp={int(query['exp']) + 1}&sig={query['sig']}",
+        f"{url.path}?p={query['p']}&exp={query['exp']}&sig={query['sig'][::-1]}",
+    ]
+    theirs = urlsplit(
+        signed_clip_url("toy-clips", "red", 0, token=other["token"], now=0, ttl_s=3600)
+    )
+    their_key = parse_qs(theirs.query)["p"][0]
+    refused.append(f"{url.path}?p={their_key}&exp={query['exp']}&sig={query['sig']}")
+    for link in refused:
+        assert client.get(link).status_code == 403, link
+    variant = p.doc["trial"]["variant"]
+    expired = signed_clip_url(
+        "toy-clips", variant, first["trajectory_id"], token=p.token, now=1_000_000, ttl_s=3600
+    )
+    answer = client.get(expired)
+    assert answer.status_code == 403 and answer.json()["code"] == "clip_link_expired"
+
+
+def test_links_are_stable_within_their_window_and_work_for_favorites_and_predicted_best(
+    clips_client,
+) -> None:
+    client, provider = clips_client
+    _, p, _ = _participant_at_ranking(client)
+    urls = [c["clip_url"] for c in p.doc["query"]["candidates"]]
+    assert [c["clip_url"] for c in p.session()["query"]["candidates"]] == urls
+    p.favorite(1)
+    assert p.doc["favorite"]["clip_url"] == urls[1]
+    p.rank()
+    best = p.view_predicted_best()
+    renderable = best["trajectory_id"] != 39  # the toy provider refuses 39
+    assert client.get(best["clip_url"]).status_code == (200 if renderable else 404)
+    assert provider.rendered[-1] == (best["trajectory_id"], 0)
+
+
+def test_a_researcher_may_have_any_clip_behind_participants(clips_client) -> None:
+    client, provider = clips_client
+    auth = Researcher(client).headers
+    assert client.get("/clips/toy-clips/blue/8.mp4", headers=auth).status_code == 200
+    assert provider.rendered[-1] == (8, 2)  # after every clip a participant waits for
+    wrong = {"Authorization": "Bearer not-a-researcher-token"}
+    assert client.get("/clips/toy-clips/blue/8.mp4", headers=wrong).status_code == 401
+
+
+def test_a_clip_failure_report_stores_the_clip_without_its_signature(clips_client) -> None:
+    client, _ = clips_client
+    researcher, p, study_id = _participant_at_ranking(client)
+    link = p.doc["query"]["candidates"][0]["clip_url"]
+    body = {"client_event_id": "e1", "kind": "clip_error", "message": "HTTP 500", "clip_url": link}
+    assert p.post("/api/v1/session/client-events", body).status_code == 201
+    assert p.post("/api/v1/session/client-events", body).status_code == 201  # a resend
+    (row,) = researcher.export_rows(study_id, "client_events")
+    assert row["clip_url"] == link.partition("?")[0]

@@ -54,7 +54,10 @@ def test_the_papers_study_runs_on_the_robot_domains_with_clips(
         assert len(candidates) == 3
         for c in candidates:
             assert c["clip_url"] is not None
-            match = re.fullmatch(r"/clips/([\w-]+)/(\w+)/(\d+)\.mp4", c["clip_url"])
+            match = re.fullmatch(
+                r"/clips/([\w-]+)/(\w+)/(\d+)\.mp4\?p=[\w-]{43}&exp=\d+&sig=[\w-]{22}",
+                c["clip_url"],
+            )
             assert match is not None, c["clip_url"]
             assert match.group(1) == trial["domain"]
             assert match.group(2) == trial["variant"]

@@ -80,14 +80,14 @@ class ClipDesk:
     def _rewrite(route: Route) -> None:
         try:
             response = route.fetch()
+            if "application/json" not in response.headers.get("content-type", ""):
+                route.fulfill(response=response)
+                return
+            route.fulfill(response=response, json=_with_clips(response.json()))
         except PlaywrightError:
             # The page is closing at teardown while it reports the clips aborted
             # above (POST /api/v1/session/client-events): nothing left to rewrite.
             return
-        if "application/json" not in response.headers.get("content-type", ""):
-            route.fulfill(response=response)
-            return
-        route.fulfill(response=response, json=_with_clips(response.json()))
 
     def take(self, trajectory_id: int) -> Route:
         name = f"{trajectory_id}.mp4"

@@ -30,6 +30,7 @@ from typing import Any
 
 import pytest
 from factories import (
+    ADMIN_TOKEN,
     PROTOCOLS_DIR,
     Researcher,
     app_client,
@@ -275,12 +276,14 @@ def test_researcher_endpoints_do_not_reveal_whether_a_study_exists(client: Any) 
 # ----------------------------------------------------------------- traversal
 
 
-def _raw_get(base: str, path: str) -> tuple[int, bytes]:
+def _raw_get(base: str, path: str, headers: dict[str, str] | None = None) -> tuple[int, bytes]:
     """Send the path exactly as written (no client-side normalisation of .. or %2e)."""
     host, port = base.removeprefix("http://").split(":")
     conn = http.client.HTTPConnection(host, int(port), timeout=30)
     try:
         conn.putrequest("GET", path, skip_accept_encoding=True)
+        for name, value in (headers or {}).items():
+            conn.putheader(name, value)
         conn.endheaders()
         response = conn.getresponse()
         return response.status, response.read()
@@ -325,10 +328,12 @@ class _CacheClips:
         self.asked.append((domain, variant, trajectory_id))
         return self.folder / f"{domain}-{variant}-{int(trajectory_id)}.mp4"
 
-    def render_clip(self, domain: str, variant: str, trajectory_id: int) -> tuple[Path, None]:
+    def render_clip(
+        self, domain: str, variant: str, trajectory_id: int, *, priority: int
+    ) -> tuple[Path, None]:
         return self.clip_path(domain, variant, trajectory_id), None
 
-    def prefetch(self, domain: str, variant: str, trajectory_ids: Any) -> None:
+    def prefetch(self, domain: str, variant: str, trajectory_ids: Any, *, priority: int) -> None:
         pass
 
     def close(self) -> None:
@@ -360,12 +365,17 @@ def test_paths_cannot_escape_the_asset_page_and_clip_folders(
     )
     with serve_in_thread(settings, clip_provider=clips) as base:
         assert _raw_get(base, "/assets/app.js") == (200, b"console.log(1)")
-        assert _raw_get(base, "/clips/blossom-gesture/happy/1.mp4")[0] == 200
+        researcher = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
+        assert _raw_get(base, "/clips/blossom-gesture/happy/1.mp4", researcher)[0] == 200
         for path in TRAVERSALS:
-            status, body = _raw_get(base, path)
-            assert secret not in body, path
-            # Refused, or (under /p/ and /admin/) the single-page app's own index page.
-            assert status in (400, 404, 422) or (status, body) == (200, index), (path, status)
+            for headers in ({}, researcher):
+                status, body = _raw_get(base, path, headers)
+                assert secret not in body, path
+                # Refused, or (under /p/ and /admin/) the single-page app's own index page.
+                assert status in (400, 403, 404, 422) or (status, body) == (200, index), (
+                    path,
+                    status,
+                )
     # The clip service was only ever asked for real (domain, variant, id) triples.
     assert set(clips.asked) == {("blossom-gesture", "happy", 1)}
 

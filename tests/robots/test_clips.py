@@ -176,3 +176,32 @@ def test_prerender_command_fills_the_cache(domains_dir: Path, tmp_path: Path) ->
         [*command, "--ids", "0-99"], capture_output=True, text=True, timeout=60
     )
     assert bad_ids.returncode == 2 and "outside 0..39" in bad_ids.stderr
+
+
+def test_a_clip_someone_waits_for_renders_before_queued_background_work(
+    domains_dir: Path, tmp_path: Path
+) -> None:
+    # One render process, six background renders queued, then a clip a participant
+    # waits for: it is rendered next, right after the one already running.
+    finished: list[int] = []
+    with ClipService(cache_dir=tmp_path / "clips", domains_dir=domains_dir, jobs=1) as s:
+        for i in range(10, 16):
+            _, f = s.render_clip("blossom-gesture", "happy", i, priority=2)
+            assert f is not None
+            f.add_done_callback(lambda _, i=i: finished.append(i))
+        s.prefetch("blossom-gesture", "happy", [20, 21], priority=1)
+        _, urgent = s.render_clip("blossom-gesture", "happy", 3, priority=0)
+        assert urgent is not None
+        urgent.add_done_callback(lambda _: finished.append(3))
+        urgent.result(timeout=120)
+        # A background render asked for again at a higher priority moves up too.
+        _, again = s.render_clip("blossom-gesture", "happy", 15, priority=0)
+        assert again is not None
+        again.result(timeout=120)
+        assert finished.index(3) <= 1, finished
+        assert finished.index(15) <= 2, finished
+        deadline = time.monotonic() + 120
+        while len(finished) < 7 and time.monotonic() < deadline:
+            time.sleep(0.1)
+    assert sorted(finished) == [3, 10, 11, 12, 13, 14, 15]
+    assert s.stats.renders_submitted == 9 and s.stats.renders_failed == 0

@@ -33,16 +33,20 @@ def participant_token(
 ParticipantToken = Annotated[str, Depends(participant_token)]
 
 
+def bearer_token(authorization: str | None) -> str | None:
+    """The token of an ``Authorization: Bearer <token>`` header, or None."""
+    if authorization:
+        scheme, _, value = authorization.partition(" ")
+        if scheme.lower() == "bearer":
+            return value.strip() or None
+    return None
+
+
 def require_researcher(
     ctx: ContextDep,
     authorization: Annotated[str | None, Header(description="Bearer <researcher token>")] = None,
 ) -> None:
-    token = None
-    if authorization:
-        scheme, _, value = authorization.partition(" ")
-        if scheme.lower() == "bearer":
-            token = value.strip()
-    verify_researcher(db=ctx.db, settings=ctx.settings, token=token)
+    verify_researcher(db=ctx.db, settings=ctx.settings, token=bearer_token(authorization))
 
 
 def base_url(request: Request, ctx: ContextDep) -> str:

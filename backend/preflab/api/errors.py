@@ -9,7 +9,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from preflab.errors import ClipNotReady, PrefLabError, Unauthorized
+from preflab.errors import ClipNotReady, PrefLabError, TooManyFailures, Unauthorized
 
 _HTTP_CODES = {
     400: "bad_request",
@@ -32,7 +32,7 @@ def install_error_handlers(app: FastAPI) -> None:
         headers = None
         if isinstance(exc, Unauthorized):
             headers = {"WWW-Authenticate": "Bearer"}
-        elif isinstance(exc, ClipNotReady):
+        elif isinstance(exc, ClipNotReady | TooManyFailures):
             headers = {"Retry-After": str(exc.retry_after)}
         return JSONResponse(exc.body(), status_code=exc.status_code, headers=headers)
 

@@ -1,20 +1,52 @@
-"""Robot clips: the small interface the server needs from a clip renderer.
+"""Robot clips: the interface the server needs from a clip renderer, and signed clip links.
 
 The real provider is ``preflab_robots.clips.ClipService``, which renders clips
 in a pool of worker processes (MuJoCo runs there, never in the server
-process). The server only calls the three methods of :class:`ClipProvider`,
-so tests can substitute a provider that serves prepared files.
+process). The server only calls the methods of :class:`ClipProvider`, so
+tests can substitute a provider that serves prepared files.
+
+A clip is served only through a link the server signed for one participant
+when it showed them the clip (a candidate, their favorite, the predicted
+best), or to a researcher. Rendering costs a second of CPU per clip, so
+without this anyone could queue renders of any of the thousands of clips,
+and tell from the answer time which ones had already been shown to someone.
+The link carries the participant's key (the SHA-256 of their token, which
+the database indexes), an expiry time and an HMAC of clip and expiry keyed
+with the participant's token::
+
+    /clips/<domain>/<variant>/<id>.mp4?p=<key>&exp=<unix time>&sig=<hmac>
+
+Expiry times are rounded up to the next ``ttl / 2``, so the same clip keeps
+the same link (and the browser's copy) for up to half the lifetime.
 """
 
 from __future__ import annotations
 
+import base64
+import binascii
+import hashlib
+import hmac
 import logging
+import math
 from collections.abc import Sequence
 from concurrent.futures import Future
+from enum import IntEnum
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
+from urllib.parse import urlencode
+
+if TYPE_CHECKING:
+    from preflab.services.context import ServerContext
 
 log = logging.getLogger(__name__)
+
+
+class RenderPriority(IntEnum):
+    """Which render goes first (lower first); the clip service keeps one queue."""
+
+    waiting = 0  # a participant's browser is waiting for this clip now
+    live = 1  # a clip of a query just shown (prefetch)
+    background = 2  # a researcher's request
 
 
 class ClipProvider(Protocol):
@@ -23,24 +55,66 @@ class ClipProvider(Protocol):
         ...
 
     def render_clip(
-        self, domain: str, variant: str, trajectory_id: int
+        self, domain: str, variant: str, trajectory_id: int, *, priority: int
     ) -> tuple[Path, Future[Any] | None]:
-        """The clip's path and, while it is not rendered yet, its render (started if needed).
+        """The clip's path and, while it is not rendered yet, its render (queued if needed).
 
         Never waits for the render, so the server can wait for it without
         holding a worker thread. KeyError for unknown ids.
         """
         ...
 
-    def prefetch(self, domain: str, variant: str, trajectory_ids: Sequence[int]) -> None:
-        """Queue rendering in the background and return at once."""
+    def prefetch(
+        self, domain: str, variant: str, trajectory_ids: Sequence[int], *, priority: int
+    ) -> None:
+        """Queue rendering and return at once."""
         ...
 
     def close(self) -> None: ...
 
 
-def clip_url(domain: str, variant: str, trajectory_id: int) -> str:
+def clip_path(domain: str, variant: str, trajectory_id: int) -> str:
+    """The clip's path on the server, without a signature."""
     return f"/clips/{domain}/{variant}/{trajectory_id}.mp4"
+
+
+def participant_key(token: str) -> str:
+    """How a clip link names its participant: the SHA-256 of the token, base64url."""
+    digest = hashlib.sha256(token.encode("utf-8")).digest()
+    return base64.urlsafe_b64encode(digest).rstrip(b"=").decode()
+
+
+def token_hash_of_key(key: str) -> str | None:
+    """The token hash (hex, as stored) a participant key stands for, or None if malformed."""
+    if len(key) != 43:
+        return None
+    try:
+        digest = base64.urlsafe_b64decode(key + "=")
+    except (binascii.Error, ValueError):
+        return None
+    return digest.hex() if len(digest) == 32 else None
+
+
+def _signature(token: str, path: str, expires: int) -> str:
+    mac = hmac.new(token.encode("utf-8"), f"{path}\n{expires}".encode(), hashlib.sha256)
+    return base64.urlsafe_b64encode(mac.digest()[:16]).rstrip(b"=").decode()
+
+
+def signed_clip_url(
+    domain: str, variant: str, trajectory_id: int, *, token: str, now: float, ttl_s: float
+) -> str:
+    """The link that lets the participant with ``token`` fetch this clip for ``ttl_s`` or more."""
+    path = clip_path(domain, variant, trajectory_id)
+    step = max(ttl_s / 2, 1.0)
+    expires = int(math.ceil((now + ttl_s) / step) * step)
+    query = urlencode(
+        {"p": participant_key(token), "exp": expires, "sig": _signature(token, path, expires)}
+    )
+    return f"{path}?{query}"
+
+
+def signature_matches(*, token: str, path: str, expires: int, signature: str) -> bool:
+    return hmac.compare_digest(_signature(token, path, expires), signature)
 
 
 def load_clip_service(*, cache_dir: Path, domains_dir: Path, jobs: int) -> ClipProvider | None:
@@ -52,3 +126,52 @@ def load_clip_service(*, cache_dir: Path, domains_dir: Path, jobs: int) -> ClipP
         return None
     service: ClipProvider = ClipService(cache_dir=cache_dir, domains_dir=domains_dir, jobs=jobs)
     return service
+
+
+INVALID_LINK = (
+    "clips are served only through the links of a session document (or with a researcher "
+    "token); this link is missing its signature or it is not valid"
+)
+
+
+def authorize_clip(
+    *,
+    ctx: ServerContext,
+    path: str,
+    key: str | None,
+    expires: int | None,
+    signature: str | None,
+    researcher_token: str | None,
+    now: float,
+) -> RenderPriority:
+    """Who may have this clip, as the priority its render gets; else ClipLinkInvalid.
+
+    Nothing about the clip (whether it exists, whether it is rendered) is
+    looked at before this, so an unauthorised request learns nothing and
+    starts nothing. Every invalid link gets the same answer.
+    """
+    from sqlalchemy import select
+
+    from preflab.db.models import Participant
+    from preflab.errors import ClipLinkExpired, ClipLinkInvalid
+    from preflab.services.auth import verify_researcher
+
+    if key is None and researcher_token is not None:
+        verify_researcher(db=ctx.db, settings=ctx.settings, token=researcher_token)
+        return RenderPriority.background
+    if key is None or expires is None or signature is None:
+        raise ClipLinkInvalid(INVALID_LINK)
+    token_hash = token_hash_of_key(key)
+    token = None
+    if token_hash is not None:
+        with ctx.db.read() as s:
+            token = s.scalar(select(Participant.token).where(Participant.token_hash == token_hash))
+    if token is None or not signature_matches(
+        token=token, path=path, expires=expires, signature=signature
+    ):
+        raise ClipLinkInvalid(INVALID_LINK)
+    if expires < now:
+        raise ClipLinkExpired(
+            "this clip link has expired; the session document (reload the page) has a new one"
+        )
+    return RenderPriority.waiting

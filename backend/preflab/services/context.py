@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -16,7 +17,7 @@ from preflab.db.models import Study
 from preflab.domains import Domain, DomainRegistry
 from preflab.errors import DomainChanged
 from preflab.protocols import Protocol
-from preflab.services.clips import ClipProvider, clip_url
+from preflab.services.clips import ClipProvider, RenderPriority, signed_clip_url
 from preflab.services.lookups import study_or_404
 from preflab.services.optimizer import OptimizerCache
 from preflab.settings import Settings
@@ -91,15 +92,26 @@ class ServerContext:
             )
         return domain
 
-    def clip_url(self, domain: Domain, variant: str, trajectory_id: int) -> str | None:
+    def clip_url(
+        self, domain: Domain, variant: str, trajectory_id: int, *, token: str
+    ) -> str | None:
+        """The clip's link for the participant with ``token`` (signed: see services.clips)."""
         if self.clips is None or not domain.has_clips:
             return None
-        return clip_url(domain.name, variant, trajectory_id)
+        return signed_clip_url(
+            domain.name,
+            variant,
+            trajectory_id,
+            token=token,
+            now=time.time(),
+            ttl_s=self.settings.clip_link_ttl_s,
+        )
 
     def prefetch(self, domain: Domain, variant: str, trajectory_ids: list[int]) -> None:
+        """Queue the clips of a query just shown, ahead of anything but clips someone awaits."""
         if self.clips is None or not domain.has_clips:
             return
         try:
-            self.clips.prefetch(domain.name, variant, trajectory_ids)
+            self.clips.prefetch(domain.name, variant, trajectory_ids, priority=RenderPriority.live)
         except Exception:  # a failed prefetch only means the clip renders on request
             log.exception("clip prefetch failed for %s/%s %s", domain.name, variant, trajectory_ids)

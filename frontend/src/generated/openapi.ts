@@ -452,10 +452,12 @@ export interface paths {
          * Get Clip
          * @description The rendered clip of one trajectory (rendered on first request).
          *
-         *     A clip not rendered yet is waited for up to ``clip_wait_s`` seconds
-         *     without holding one of the server's worker threads (a study's clips
-         *     may queue behind many others, and every blocked thread would be one
-         *     fewer for rankings); after that the answer is 503 with Retry-After.
+         *     Renders a clip a participant waits for ahead of prefetches, and those
+         *     ahead of researchers' requests. A clip not rendered yet is waited for up
+         *     to ``clip_wait_s`` seconds without holding one of the server's worker
+         *     threads (a study's clips may queue behind many others, and every blocked
+         *     thread would be one fewer for rankings); after that the answer is 503
+         *     with Retry-After.
          */
         get: operations["get_clip_clips__domain___variant___trajectory_id__mp4_get"];
         put?: never;
@@ -2998,8 +3000,18 @@ export interface operations {
     };
     get_clip_clips__domain___variant___trajectory_id__mp4_get: {
         parameters: {
-            query?: never;
-            header?: never;
+            query?: {
+                /** @description the participant's key */
+                p?: string | null;
+                /** @description expiry, Unix time */
+                exp?: number | null;
+                /** @description the link's signature */
+                sig?: string | null;
+            };
+            header?: {
+                /** @description Bearer <researcher token>, instead of a signed link */
+                authorization?: string | null;
+            };
             path: {
                 domain: string;
                 variant: string;
@@ -3033,6 +3045,13 @@ export interface operations {
                 content: {
                     "application/json": components["schemas"]["ErrorBody"];
                 };
+            };
+            /** @description no valid link signature (or researcher token), or it expired */
+            403: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
             };
             /** @description no such clip */
             404: {

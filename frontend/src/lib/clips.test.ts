@@ -67,6 +67,21 @@ describe("ClipStore", () => {
     expect(errors).toEqual(["/clips/missing.mp4: the clip was not found (HTTP 404)"]);
   });
 
+  it("reports an expired link so that the session document can be fetched again", async () => {
+    const expired: string[] = [];
+    const store = new ClipStore({
+      fetchFn: async () => new Response("{}", { status: 403 }),
+      onLinkExpired: (url) => expired.push(url),
+    });
+    store.preload(["/clips/old.mp4?p=k&exp=1&sig=s"]);
+    await settle(store, ["/clips/old.mp4?p=k&exp=1&sig=s"]);
+    expect(expired).toEqual(["/clips/old.mp4?p=k&exp=1&sig=s"]);
+    expect(store.get("/clips/old.mp4?p=k&exp=1&sig=s")).toEqual({
+      status: "error",
+      message: "the clip link has expired (HTTP 403)",
+    });
+  });
+
   it("treats a dropped connection and an empty body as failures", async () => {
     const { store } = makeStore(async (url) => {
       if (url.includes("drop")) throw new TypeError("Failed to fetch");

@@ -22,6 +22,11 @@ export interface ClipStoreOptions {
   concurrency?: number;
   onError?: (clipUrl: string, message: string) => void;
   /**
+   * A clip link the server no longer accepts (HTTP 403: links are signed and expire); the
+   * session document has fresh ones, so the app fetches it again.
+   */
+  onLinkExpired?: (clipUrl: string) => void;
+  /**
    * How long to keep asking for a clip the server is still rendering (HTTP 503
    * with Retry-After) before showing it as failed, in milliseconds.
    */
@@ -185,6 +190,10 @@ export class ClipStore {
         response = await this.fetchFn(url, { signal: controller.signal });
       }
       if (response.status === 503) throw new Error("the clip is still being prepared (HTTP 503)");
+      if (response.status === 403) {
+        this.options.onLinkExpired?.(url);
+        throw new Error("the clip link has expired (HTTP 403)");
+      }
       if (!response.ok) {
         throw new Error(
           response.status === 404 ? "the clip was not found (HTTP 404)" : `HTTP ${response.status}`,

@@ -59,9 +59,12 @@ export function ParticipantApp({ token }: { token: string }) {
       }),
     [hooks],
   );
+  // The clip store outlives renders; it asks for a fresh document through this ref.
+  const refreshRef = useRef<() => void>(() => undefined);
   const clips = useMemo(
     () =>
       new ClipStore({
+        onLinkExpired: () => refreshRef.current(),
         onError: (clipUrl, message) => {
           console.error(`PrefLab: clip ${clipUrl} failed to load: ${message}`);
           // Into the study's data too (client_events), so an analysis can see which
@@ -97,6 +100,7 @@ export function ParticipantApp({ token }: { token: string }) {
   }, [api, send]);
 
   useEffect(() => {
+    refreshRef.current = () => void refresh();
     void refresh();
   }, [refresh]);
 

@@ -1,21 +1,27 @@
-"""Robot clips: ``GET /clips/{domain}/{variant}/{trajectory_id}.mp4``.
+"""Robot clips: ``GET /clips/{domain}/{variant}/{trajectory_id}.mp4?p=...&exp=...&sig=...``.
 
-Served with HTTP range requests (browsers seek in videos with them) and a long
-cache lifetime: a clip is a pure function of domain, variant and trajectory.
+Only through a link the session document (or the predicted-best answer) gave
+the participant, or with a researcher token (see ``services.clips``). Served
+with HTTP range requests (browsers seek in videos with them) and a private
+cache lifetime as long as the link's; nothing in the answer says when the
+clip was rendered.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import os
+import time
 from typing import Annotated
 
-from fastapi import APIRouter, Path
+from fastapi import APIRouter, Header, Path, Query
 from fastapi.responses import FileResponse
 from starlette.concurrency import run_in_threadpool
 
-from preflab.api.deps import ContextDep
+from preflab.api.deps import ContextDep, bearer_token
 from preflab.errors import ClipFailed, ClipNotReady, NotFound
+from preflab.services.clips import authorize_clip, clip_path
 
 log = logging.getLogger(__name__)
 
@@ -24,7 +30,8 @@ RETRY_AFTER_S = 2
 
 router = APIRouter(tags=["clips"])
 
-CACHE_CONTROL = "public, max-age=31536000, immutable"
+# Private: a shared cache must not hand one participant's link to someone else.
+CACHE_CONTROL = "private, max-age=3600, immutable"
 
 
 @router.get(
@@ -33,6 +40,7 @@ CACHE_CONTROL = "public, max-age=31536000, immutable"
     responses={
         200: {"content": {"video/mp4": {}}},
         206: {"description": "partial content"},
+        403: {"description": "no valid link signature (or researcher token), or it expired"},
         404: {"description": "no such clip"},
         500: {"description": "rendering the clip failed"},
         503: {"description": "the clip is still rendering; ask again after Retry-After seconds"},
@@ -43,16 +51,36 @@ async def get_clip(
     variant: Annotated[str, Path(max_length=64)],
     trajectory_id: Annotated[int, Path(ge=0, le=2**31 - 1)],
     ctx: ContextDep,
+    p: Annotated[str | None, Query(max_length=64, description="the participant's key")] = None,
+    exp: Annotated[int | None, Query(ge=0, le=2**40, description="expiry, Unix time")] = None,
+    sig: Annotated[str | None, Query(max_length=64, description="the link's signature")] = None,
+    authorization: Annotated[
+        str | None, Header(description="Bearer <researcher token>, instead of a signed link")
+    ] = None,
 ) -> FileResponse:
     """The rendered clip of one trajectory (rendered on first request).
 
-    A clip not rendered yet is waited for up to ``clip_wait_s`` seconds
-    without holding one of the server's worker threads (a study's clips
-    may queue behind many others, and every blocked thread would be one
-    fewer for rankings); after that the answer is 503 with Retry-After.
+    Renders a clip a participant waits for ahead of prefetches, and those
+    ahead of researchers' requests. A clip not rendered yet is waited for up
+    to ``clip_wait_s`` seconds without holding one of the server's worker
+    threads (a study's clips may queue behind many others, and every blocked
+    thread would be one fewer for rankings); after that the answer is 503
+    with Retry-After.
     """
+    priority = await run_in_threadpool(
+        authorize_clip,
+        ctx=ctx,
+        path=clip_path(domain, variant, trajectory_id),
+        key=p,
+        expires=exp,
+        signature=sig,
+        researcher_token=bearer_token(authorization),
+        now=time.time(),
+    )
     if ctx.clips is None:
         raise NotFound("this server has no clip service (robot clips are disabled)")
+    if domain not in ctx.domains.names():
+        raise NotFound(f"no domain {domain!r}")
     d = ctx.domains.get(domain)
     if not d.has_clips:
         raise NotFound(f"domain {domain!r} has no clips")
@@ -63,7 +91,7 @@ async def get_clip(
     name = f"{domain}/{variant}/{trajectory_id}"
     try:
         path, pending = await run_in_threadpool(
-            ctx.clips.render_clip, domain, variant, trajectory_id
+            ctx.clips.render_clip, domain, variant, trajectory_id, priority=priority
         )
     except KeyError as exc:
         raise NotFound(f"no clip for {name}: {exc}") from None
@@ -86,4 +114,13 @@ async def get_clip(
                 f"rendering clip {name} failed ({type(exc).__name__}); ask again to retry"
             ) from None
     # FileResponse answers Range requests itself (206 + Content-Range, 416 if unsatisfiable).
-    return FileResponse(path, media_type="video/mp4", headers={"Cache-Control": CACHE_CONTROL})
+    stat = await run_in_threadpool(os.stat, path)
+    response = FileResponse(
+        path, media_type="video/mp4", headers={"Cache-Control": CACHE_CONTROL}, stat_result=stat
+    )
+    # Its Last-Modified (and the ETag built from it) would say when the clip was
+    # first rendered, i.e. when someone was first shown it; the file's name is
+    # its content hash, a validator that says nothing else.
+    del response.headers["last-modified"]
+    response.headers["etag"] = f'"{path.stem[:32]}"'
+    return response

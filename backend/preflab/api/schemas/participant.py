@@ -18,9 +18,13 @@ from preflab.api.schemas.common import (
 )
 from preflab.enums import ClientEventKind, CompletionStatus, PlayKind, Step
 
-# A clip path as the session document gives it (/clips/...), never a full URL.
+# A clip link as the session document gives it (/clips/...?p=...&exp=...&sig=...), never a
+# full URL; stored without its query (the signature is a short-lived secret).
 ClipUrl = Annotated[
-    StrictStr, StringConstraints(min_length=1, max_length=512, pattern=r"^/clips/[A-Za-z0-9._/-]+$")
+    StrictStr,
+    StringConstraints(
+        min_length=1, max_length=512, pattern=r"^/clips/[A-Za-z0-9._/-]+(\?[A-Za-z0-9._~=&%-]*)?$"
+    ),
 ]
 
 

@@ -137,7 +137,9 @@ def _add_query(ctx: ServerContext, snap: Snapshot, trial: Trial, doc: SessionDoc
             CandidateOut(
                 id=c.id,
                 trajectory_id=c.trajectory_id,
-                clip_url=ctx.clip_url(domain, trial.variant, c.trajectory_id),
+                clip_url=ctx.clip_url(
+                    domain, trial.variant, c.trajectory_id, token=snap.participant.token
+                ),
             )
             for c in snap.candidates
         ],
@@ -146,7 +148,9 @@ def _add_query(ctx: ServerContext, snap: Snapshot, trial: Trial, doc: SessionDoc
         doc.favorite = FavoriteOut(
             candidate_id=trial.favorite_candidate_id,
             trajectory_id=trial.favorite_trajectory_id,
-            clip_url=ctx.clip_url(domain, trial.variant, trial.favorite_trajectory_id),
+            clip_url=ctx.clip_url(
+                domain, trial.variant, trial.favorite_trajectory_id, token=snap.participant.token
+            ),
         )
 
 

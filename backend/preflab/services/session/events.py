@@ -77,7 +77,9 @@ def view_predicted_best(*, ctx: ServerContext, token: str) -> PredictedBestOut:
         )
         answer = PredictedBestOut(
             trajectory_id=trial.predicted_best,
-            clip_url=ctx.clip_url(domain, trial.variant, trial.predicted_best),
+            clip_url=ctx.clip_url(
+                domain, trial.variant, trial.predicted_best, token=snap.participant.token
+            ),
         )
         return answer, True
 
@@ -191,6 +193,8 @@ def log_client_event(
     """
     if kind not in values(ClientEventKind):
         raise InvalidInput(f"kind must be one of {list(values(ClientEventKind))}, got {kind!r}")
+    if clip_url is not None:
+        clip_url = clip_url.partition("?")[0]  # the clip, not its link's signature
 
     def write(s: Session, snap: Snapshot, now: datetime) -> tuple[ClientEventOut, bool]:
         event = s.scalar(
