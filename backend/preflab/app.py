@@ -22,6 +22,7 @@ from preflab.api.middleware import (
     SecurityHeaders,
 )
 from preflab.api.routes import clips, participant, researcher
+from preflab.api.routes.docs import mount_api_docs
 from preflab.api.routes.frontend import mount_frontend
 from preflab.api.schemas.participant import ErrorBody
 from preflab.api.schemas.researcher import Health
@@ -92,6 +93,10 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
         version=__version__,
         description=DESCRIPTION,
         lifespan=lifespan,
+        # Served by mount_api_docs, when the settings allow (see api/routes/docs.py).
+        docs_url=None,
+        redoc_url=None,
+        openapi_url=None,
         # Answers any operation can give (a body that is not JSON, too large, or
         # not matching the operation's schema), all in the one error shape.
         responses={
@@ -116,7 +121,8 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
             "clips": context.clips is not None,
         }
 
-    mount_frontend(app, settings.frontend_dist)
+    mount_api_docs(app, mode=settings.api_docs_mode, dist=settings.frontend_dist)
+    mount_frontend(app, settings.frontend_dist, dev=settings.dev)
     app.add_middleware(InternalErrors)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(

@@ -59,6 +59,14 @@ class CompletionStatus(StrEnum):
     declined = "declined"
 
 
+class ApiDocs(StrEnum):
+    """Who may read the API schema and its docs page (setting ``PREFLAB_API_DOCS``)."""
+
+    off = "off"  # neither is served
+    researcher = "researcher"  # the schema needs the researcher token
+    open = "open"  # anyone (the default in development mode)
+
+
 def values(enum: type[StrEnum]) -> tuple[str, ...]:
     """The string values of ``enum``, in declaration order."""
     return tuple(member.value for member in enum)

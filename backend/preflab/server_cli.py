@@ -163,6 +163,7 @@ def _guard(fn: Any) -> Any:
 @_guard
 def _serve(args: argparse.Namespace) -> int:
     from preflab import http_server
+    from preflab.enums import ApiDocs
     from preflab.errors import ConfigurationError
     from preflab.services.auth import check_admin_token, count_active_tokens
     from preflab.settings import DEFAULT_DATABASE_URL
@@ -194,7 +195,8 @@ def _serve(args: argparse.Namespace) -> int:
         elif args.demo and settings.admin_token is not None:
             print(f"Researcher token: {settings.admin_token.get_secret_value()}")
         print(f"Dashboard: {base}/admin")
-        print(f"API docs:  {base}/docs")
+        if settings.api_docs_mode != ApiDocs.off:
+            print(f"API docs:  {base}/docs")
         sys.stdout.flush()
     finally:
         ctx.db.dispose()

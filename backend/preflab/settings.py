@@ -14,6 +14,8 @@ from pathlib import Path
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from preflab.enums import ApiDocs
+
 DEFAULT_DATABASE_URL = "sqlite:///var/preflab.db"
 
 
@@ -99,11 +101,22 @@ class Settings(BaseSettings):
         "X-Forwarded-For and X-Forwarded-Proto are believed; empty: none",
     )
     access_log: bool = Field(default=True, description="Log every request (tokens redacted)")
+    api_docs: ApiDocs | None = Field(
+        default=None,
+        description="Who may read /openapi.json and /docs: off, researcher (with the researcher "
+        "token) or open; default: open in development mode, else off",
+    )
 
     @field_validator("public_url")
     @classmethod
     def _strip_slash(cls, value: str | None) -> str | None:
         return value.rstrip("/") if value else value
+
+    @property
+    def api_docs_mode(self) -> ApiDocs:
+        if self.api_docs is not None:
+            return self.api_docs
+        return ApiDocs.open if self.dev else ApiDocs.off
 
     @property
     def is_sqlite(self) -> bool:

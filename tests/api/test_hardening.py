@@ -169,3 +169,80 @@ def test_a_server_error_is_json_and_carries_the_security_headers(tmp_path: Path)
     assert r.headers["x-content-type-options"] == "nosniff"
     assert r.headers["content-security-policy"].startswith("default-src 'none'")
     assert r.headers["cache-control"] == "no-store"
+
+
+# ------------------------------------------------------- API docs and files
+
+
+def _dist(tmp_path: Path) -> Path:
+    dist = tmp_path / "dist"
+    (dist / "assets").mkdir(parents=True)
+    (dist / "api-docs").mkdir()
+    (dist / "index.html").write_text("<!doctype html>")
+    (dist / "assets" / "app.js").write_text("console.log(1)")
+    (dist / "assets" / "app.js.map").write_text('{"sources": ["src/secret-source.ts"]}')
+    for name in ("swagger-ui-bundle.js", "init.js"):
+        (dist / "api-docs" / name).write_text("/* js */")
+    (dist / "api-docs" / "swagger-ui.css").write_text("/* css */")
+    return dist
+
+
+def test_outside_dev_the_api_schema_and_docs_are_off(tmp_path: Path) -> None:
+    settings = make_settings(
+        f"sqlite:///{tmp_path / 'd.db'}", tmp_path, frontend_dist=_dist(tmp_path)
+    )
+    with app_client(settings) as c:
+        for path in ("/docs", "/redoc", "/openapi.json", "/docs/swagger-ui-bundle.js"):
+            assert c.get(path).status_code == 404, path
+            assert c.get(path, headers=Researcher(c).headers).status_code == 404, path
+
+
+def test_the_api_docs_can_be_put_behind_the_researcher_token(tmp_path: Path) -> None:
+    dist = _dist(tmp_path)
+    settings = make_settings(
+        f"sqlite:///{tmp_path / 'd.db'}", tmp_path, frontend_dist=dist, api_docs="researcher"
+    )
+    with app_client(settings) as c:
+        assert c.get("/openapi.json").status_code == 401
+        assert c.get("/openapi.json", headers={"Authorization": "Bearer wrong"}).status_code == 401
+        schema = c.get("/openapi.json", headers=Researcher(c).headers)
+        assert schema.status_code == 200 and "/api/v1/session" in schema.json()["paths"]
+        page = c.get("/docs")
+        assert page.status_code == 200 and 'data-schema="researcher"' in page.text
+        # Everything from this origin, nothing inline, under the app's policy.
+        assert "http" not in page.text and "<script>" not in page.text
+        assert "script-src 'self'" in page.headers["content-security-policy"]
+        assert "frame-ancestors 'none'" in page.headers["content-security-policy"]
+        bundle = c.get("/docs/swagger-ui-bundle.js")
+        assert bundle.status_code == 200 and bundle.headers["content-type"].startswith(
+            "text/javascript"
+        )
+        assert c.get("/docs/index.html").status_code == 404
+        assert c.get("/redoc").status_code == 404
+
+
+def test_in_dev_mode_the_api_docs_are_open(tmp_path: Path) -> None:
+    settings = make_settings(
+        f"sqlite:///{tmp_path / 'd.db'}", tmp_path, frontend_dist=_dist(tmp_path), dev=True
+    )
+    with app_client(settings) as c:
+        assert c.get("/openapi.json").status_code == 200
+        assert 'data-schema="open"' in c.get("/docs").text
+
+
+def test_root_files_are_never_symbolic_links_and_source_maps_stay_in_dev(tmp_path: Path) -> None:
+    dist = _dist(tmp_path)
+    secret = tmp_path / "secret.txt"
+    secret.write_text("root:x:0:0")
+    (dist / "favicon.ico").symlink_to(secret)
+    (dist / "robots.txt").write_text("User-agent: *")
+    settings = make_settings(f"sqlite:///{tmp_path / 'd.db'}", tmp_path, frontend_dist=dist)
+    with app_client(settings) as c:
+        linked = c.get("/favicon.ico")
+        assert linked.status_code == 404 and "root:x" not in linked.text
+        assert c.get("/robots.txt").text == "User-agent: *"
+        assert c.get("/assets/app.js").status_code == 200
+        assert c.get("/assets/app.js.map").status_code == 404
+    dev = make_settings(f"sqlite:///{tmp_path / 'e.db'}", tmp_path, frontend_dist=dist, dev=True)
+    with app_client(dev) as c:
+        assert c.get("/assets/app.js.map").status_code == 200

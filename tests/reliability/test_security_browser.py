@@ -113,3 +113,30 @@ def test_only_the_dashboard_may_frame_participant_pages(
         page.wait_for_timeout(1000)
         assert frame.locator("#root").count() == 0, target
         assert frame.get_by_test_id("consent-agree").count() == 0
+
+
+def test_api_docs_run_under_the_apps_csp_with_the_researcher_token(
+    page: Any, tmp_path: Path
+) -> None:
+    if not (DIST / "api-docs" / "swagger-ui-bundle.js").is_file():
+        pytest.fail("frontend/dist has no api-docs: run `make frontend`")
+    settings = make_settings(
+        sqlite_url(tmp_path / "docs.db"), tmp_path, frontend_dist=DIST, api_docs="researcher"
+    )
+    outside: list[str] = []
+    with serve_in_thread(settings) as base:
+        page.on(
+            "request",
+            lambda r: None if r.url.startswith(base) else outside.append(r.url),
+        )
+        page.add_init_script(RECORD_VIOLATIONS)
+        page.goto(f"{base}/docs")
+        page.get_by_label("Researcher token").fill("not-the-token")
+        page.get_by_role("button", name="Show the API").click()
+        page.get_by_text("That researcher token is not valid.").wait_for()
+        page.get_by_label("Researcher token").fill(ADMIN_TOKEN)
+        page.get_by_role("button", name="Show the API").click()
+        page.locator(".opblock").first.wait_for(timeout=30_000)
+        assert page.locator(".opblock").count() > 10
+        assert page.evaluate("window.__csp") == []
+    assert outside == []

@@ -128,7 +128,7 @@ _API_POLICY = "default-src 'none'; frame-ancestors 'none'"
 
 def _headers_for(path: str) -> list[tuple[bytes, bytes]]:
     common = [(b"x-content-type-options", b"nosniff"), (b"referrer-policy", b"no-referrer")]
-    if path.startswith("/api/"):
+    if path.startswith("/api/") or path == "/openapi.json":
         return [
             *common,
             (b"content-security-policy", _API_POLICY.encode()),
@@ -142,7 +142,7 @@ def _headers_for(path: str) -> list[tuple[bytes, bytes]]:
             (b"content-security-policy", _PAGE_POLICY.format(ancestors="'self'").encode()),
             (b"x-frame-options", b"SAMEORIGIN"),
         ]
-    if path in ("/", "/admin") or path.startswith("/admin/"):
+    if path in ("/", "/admin", "/docs") or path.startswith(("/admin/", "/docs/")):
         return [
             *common,
             (b"content-security-policy", _PAGE_POLICY.format(ancestors="'none'").encode()),

@@ -21,12 +21,14 @@ NOT_BUILT = """<!doctype html>
 <code>index.html</code>. Build it with <code>make serve</code> (which builds the front end
 before starting the server) or <code>cd frontend &amp;&amp; npm ci &amp;&amp; npm run build</code>,
 then reload this page.</p>
-<p>The API is available meanwhile: see <a href="/docs">/docs</a>.</p>
+<p>The API is available meanwhile (<code>preflab openapi</code> prints its schema).</p>
 </body></html>
 """
 
 
-def mount_frontend(app: FastAPI, dist: Path) -> None:
+def mount_frontend(app: FastAPI, dist: Path, *, dev: bool = False) -> None:
+    """The pages and assets of ``dist``. Source maps (``*.map``) are served only in dev mode:
+    they hold the whole source of the front end, which participants have no use for."""
     router = APIRouter(include_in_schema=False)
 
     def index() -> Response:
@@ -58,18 +60,29 @@ def mount_frontend(app: FastAPI, dist: Path) -> None:
 
     @router.get("/{name}")
     def root_file(name: str) -> Response:
-        # Files Vite copies from public/ to the root of dist (favicon, robots.txt).
+        # Files Vite copies from public/ to the root of dist (favicon, robots.txt): regular
+        # files only, never a symbolic link (which could point anywhere on the server).
         path = dist / name
-        if name == "index.html" or name.startswith(".") or not path.is_file():
+        if (
+            name == "index.html"
+            or name.startswith(".")
+            or (name.endswith(".map") and not dev)
+            or path.is_symlink()
+            or not path.is_file()
+        ):
             return HTMLResponse("Not Found", status_code=404)
         return FileResponse(path)
 
     app.include_router(router)
-    app.mount("/assets", _Assets(directory=dist / "assets", check_dir=False), name="assets")
+    assets = _Assets(directory=dist / "assets", check_dir=False)
+    assets.serve_source_maps = dev
+    app.mount("/assets", assets, name="assets")
 
 
 class _Assets(StaticFiles):
     """Static assets with content hashes in their names: cacheable for a year."""
+
+    serve_source_maps = False
 
     async def check_config(self) -> None:
         # Without a build there is nothing to serve: answer 404, not a server error.
@@ -78,6 +91,8 @@ class _Assets(StaticFiles):
         await super().check_config()
 
     async def get_response(self, path: str, scope):  # type: ignore[no-untyped-def]
+        if path.endswith(".map") and not self.serve_source_maps:
+            return HTMLResponse("Not Found", status_code=404)
         response = await super().get_response(path, scope)
         if response.status_code == 200:
             response.headers["Cache-Control"] = "public, max-age=31536000, immutable"
