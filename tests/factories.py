@@ -110,6 +110,11 @@ def make_settings(database_url: str, workdir: Path, **overrides: Any) -> Any:
         "frontend_dist": workdir / "dist",
         "clips_enabled": False,
         "clip_cache_dir": workdir / "clips",
+        # Tests send many failed authentications on purpose, from one address; the
+        # limit itself is tested with its own settings (tests/api/test_hardening.py).
+        "auth_failure_limit": 1_000_000,
+        # TestClient's requests name the host "testserver".
+        "allowed_hosts": "testserver,127.0.0.1,localhost",
     }
     values.update(overrides)
     return Settings(**values)

@@ -16,6 +16,7 @@ from pydantic import SecretStr
 from preflab import __version__
 from preflab.api.errors import install_error_handlers
 from preflab.api.middleware import (
+    AuthFailures,
     BodySizeLimit,
     InternalErrors,
     RequestLimits,
@@ -29,7 +30,7 @@ from preflab.api.schemas.researcher import Health
 from preflab.db.engine import Database
 from preflab.db.migrate import ensure_schema
 from preflab.domains import DomainRegistry
-from preflab.services.auth import check_admin_token, count_active_tokens
+from preflab.services.auth import FailureLimiter, check_admin_token, count_active_tokens
 from preflab.services.clips import ClipProvider, load_clip_service
 from preflab.services.context import ServerContext
 from preflab.services.optimizer import OptimizerCache
@@ -125,6 +126,12 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
     mount_frontend(app, settings.frontend_dist, dev=settings.dev)
     app.add_middleware(InternalErrors)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(
+        AuthFailures,
+        limiter=FailureLimiter(
+            limit=settings.auth_failure_limit, window_s=settings.auth_failure_window_s
+        ),
+    )
     app.add_middleware(
         RequestLimits,
         max_headers=settings.max_header_count,

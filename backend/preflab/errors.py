@@ -110,6 +110,19 @@ class NoPredictionYet(Conflict):
     code = "no_prediction_yet"
 
 
+class EventLimit(Conflict):
+    """A participant has sent as many events of one kind as the server stores."""
+
+    code = "event_limit"
+
+
+class UntrustedHost(PrefLabError):
+    """Links would be built from a Host header the server has not been told to trust."""
+
+    status_code = 400
+    code = "untrusted_host"
+
+
 class ConcurrentUpdate(Conflict):
     """Another request for the same participant kept winning the race."""
 

@@ -59,7 +59,14 @@ class Settings(BaseSettings):
         "(at most 1.5 times as long)",
     )
     public_url: str | None = Field(
-        default=None, description="Base URL put in participant links (default: the request's own)"
+        default=None,
+        description="Base URL put in participant links (default: the request's own origin, "
+        "if its host is in allowed_hosts or in development mode)",
+    )
+    allowed_hosts: str = Field(
+        default="127.0.0.1,localhost,::1",
+        description="Comma-separated host names whose Host header may start participant links "
+        "when public_url is not set (outside development mode)",
     )
     optimizer_cache_size: int = Field(
         default=64, ge=0, description="Live optimizer states kept in memory per process (0 = none)"
@@ -101,6 +108,21 @@ class Settings(BaseSettings):
         "X-Forwarded-For and X-Forwarded-Proto are believed; empty: none",
     )
     access_log: bool = Field(default=True, description="Log every request (tokens redacted)")
+    auth_failure_limit: int = Field(
+        default=20,
+        ge=1,
+        description="Failed authentications (401, 403) from one address within the window "
+        "after which its requests get 429",
+    )
+    auth_failure_window_s: float = Field(
+        default=300.0, gt=0, description="Seconds over which failed authentications count"
+    )
+    max_plays_per_participant: int = Field(
+        default=5000, ge=1, description="Clip plays stored per participant (409 beyond)"
+    )
+    max_client_events_per_participant: int = Field(
+        default=200, ge=1, description="Browser reports stored per participant (409 beyond)"
+    )
     api_docs: ApiDocs | None = Field(
         default=None,
         description="Who may read /openapi.json and /docs: off, researcher (with the researcher "
@@ -111,6 +133,10 @@ class Settings(BaseSettings):
     @classmethod
     def _strip_slash(cls, value: str | None) -> str | None:
         return value.rstrip("/") if value else value
+
+    @property
+    def allowed_host_names(self) -> set[str]:
+        return {h.strip().lower() for h in self.allowed_hosts.split(",") if h.strip()}
 
     @property
     def api_docs_mode(self) -> ApiDocs:

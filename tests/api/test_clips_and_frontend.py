@@ -367,7 +367,7 @@ def test_pages_serve_the_built_front_end(tmp_path: Path, sqlite_database_url) ->
         assert client.get("/.env").status_code == 404
         # API routes are not shadowed by the pages.
         assert client.get("/api/v1/health").status_code == 200
-        assert client.get("/openapi.json").status_code == 200
+        assert client.get("/api/v1/studies").status_code == 401
 
 
 # ------------------------------------------------------- who may have a clip

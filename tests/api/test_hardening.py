@@ -246,3 +246,185 @@ def test_root_files_are_never_symbolic_links_and_source_maps_stay_in_dev(tmp_pat
     dev = make_settings(f"sqlite:///{tmp_path / 'e.db'}", tmp_path, frontend_dist=dist, dev=True)
     with app_client(dev) as c:
         assert c.get("/assets/app.js.map").status_code == 200
+
+
+# ------------------------------------------------- hosts, proxies, failures
+
+
+def test_links_come_only_from_the_public_url_or_a_trusted_host(tmp_path: Path) -> None:
+    settings = make_settings(
+        f"sqlite:///{tmp_path / 'h.db'}", tmp_path, allowed_hosts="127.0.0.1,localhost"
+    )
+    with app_client(settings) as c:
+        researcher = Researcher(c)
+        study = researcher.create_study(protocol_yaml())
+        path = f"/api/v1/studies/{study['id']}/participants"
+        evil = {**researcher.headers, "Host": "evil.example"}
+        local = {**researcher.headers, "Host": "127.0.0.1:8000"}
+        refused = c.post(path, json={"count": 1}, headers=evil)
+        assert refused.status_code == 400 and refused.json()["code"] == "untrusted_host"
+        assert "PREFLAB_PUBLIC_URL" in refused.json()["detail"]
+        assert c.get(path, headers=local).json() == []
+        (p,) = c.post(path, json={"count": 1}, headers=local).json()
+        assert p["url"].startswith("http://127.0.0.1:8000/p/")
+    public = make_settings(
+        f"sqlite:///{tmp_path / 'h.db'}", tmp_path, public_url="https://study.example.org/"
+    )
+    with app_client(public) as c:
+        listed = c.get(
+            f"/api/v1/studies/{study['id']}/participants",
+            headers={**Researcher(c).headers, "Host": "evil.example"},
+        )
+        assert [q["url"] for q in listed.json()] == [f"https://study.example.org/p/{p['token']}"]
+
+
+@pytest.mark.parametrize("trusted", ["", "127.0.0.1"])
+def test_forwarded_headers_count_only_from_trusted_proxies(tmp_path: Path, trusted: str) -> None:
+    import httpx
+    from factories import ADMIN_TOKEN, serve_in_thread
+
+    settings = make_settings(
+        f"sqlite:///{tmp_path / 'f.db'}",
+        tmp_path,
+        trusted_proxies=trusted,
+        auth_failure_limit=3,
+        auth_failure_window_s=60,
+    )
+    with serve_in_thread(settings) as base:
+        auth = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
+        study = httpx.post(
+            f"{base}/api/v1/studies", json={"protocol": protocol_yaml()}, headers=auth
+        ).json()
+        (p,) = httpx.post(
+            f"{base}/api/v1/studies/{study['id']}/participants",
+            json={"count": 1},
+            headers={**auth, "X-Forwarded-Proto": "https"},
+        ).json()
+        assert p["url"].startswith("https://" if trusted else "http://")
+        # Three failures from "one client", then that client is refused; another is not.
+        one = {"X-Forwarded-For": "203.0.113.7"}
+        other = {"X-Forwarded-For": "198.51.100.2"}
+        for _ in range(3):
+            bad = {**one, "Authorization": "Bearer wrong-token-guess"}
+            assert httpx.get(f"{base}/api/v1/studies", headers=bad).status_code == 401
+        assert httpx.get(f"{base}/api/v1/studies", headers={**one, **auth}).status_code == 429
+        after = httpx.get(f"{base}/api/v1/studies", headers={**other, **auth}).status_code
+        # Behind a trusted proxy the other client is someone else; without one, every
+        # request comes from 127.0.0.1 and X-Forwarded-For cannot dodge the limit.
+        assert after == (200 if trusted else 429)
+
+
+def test_repeated_failed_authentications_from_one_address_get_429(tmp_path: Path) -> None:
+    settings = make_settings(
+        f"sqlite:///{tmp_path / 'r.db'}", tmp_path, auth_failure_limit=5, auth_failure_window_s=60
+    )
+    with app_client(settings) as c:
+        researcher = Researcher(c)
+        for i in range(3):
+            assert (
+                c.get("/api/v1/studies", headers={"Authorization": f"Bearer x{i}"}).status_code
+                == 401
+            )
+        for i in range(2):
+            assert (
+                c.get("/api/v1/session", headers={"X-Participant-Token": f"t{i}"}).status_code
+                == 401
+            )
+        assert c.get("/api/v1/health").status_code == 200
+        refused = researcher.get("/api/v1/studies")  # even with the right token
+        assert refused.status_code == 429 and refused.json()["code"] == "too_many_failures"
+        assert 1 <= int(refused.headers["retry-after"]) <= 60
+        assert refused.headers["x-content-type-options"] == "nosniff"
+        assert c.get("/api/v1/health").status_code == 200
+
+
+@pytest.mark.parametrize(
+    "token", ["aaaaaaaaaaaaaaaa", "abababababababab", "abcdefghijklmnopq", "1234567890123456"]
+)
+def test_a_low_variety_researcher_token_is_refused_outside_dev(tmp_path: Path, token: str) -> None:
+    from preflab.app import create_app
+
+    settings = make_settings(f"sqlite:///{tmp_path / 'x.db'}", tmp_path, admin_token=token)
+    with pytest.raises(ConfigurationError, match="PREFLAB_ADMIN_TOKEN"):
+        create_app(settings)
+
+
+def test_a_generated_researcher_token_is_accepted(tmp_path: Path) -> None:
+    import secrets
+
+    from preflab.services.auth import weak_token_reason
+
+    for _ in range(200):
+        assert weak_token_reason(secrets.token_urlsafe(16)) is None
+        assert weak_token_reason(secrets.token_urlsafe(32)) is None
+        assert weak_token_reason(secrets.token_hex(16)) is None
+
+
+@pytest.mark.parametrize("label", ["Ann\u202egpj.exe", "P\u200b001", "\ufeffP002", "a\u2066b"])
+def test_labels_with_invisible_or_direction_changing_characters_are_422(client, label: str) -> None:
+    researcher = Researcher(client)
+    study = researcher.create_study(protocol_yaml())
+    r = researcher.post(f"/api/v1/studies/{study['id']}/participants", json={"labels": [label]})
+    assert r.status_code == 422 and "labels.0" in r.json()["detail"], r.text
+    assert "U+" in r.json()["detail"]
+    assert researcher.get(f"/api/v1/studies/{study['id']}/participants").json() == []
+    r = researcher.post("/api/v1/studies", json={"protocol": protocol_yaml(), "name": label})
+    assert r.status_code == 422 and "name" in r.json()["detail"]
+
+
+def test_the_study_name_is_plain_text_in_the_data_dictionary(client) -> None:
+    import io
+    import zipfile
+
+    researcher = Researcher(client)
+    name = "Pilot](https://evil.example) <img src=x onerror=alert(1)> # *bold*"
+    study = researcher.create_study(protocol_yaml(), name=name)
+    data = researcher.get(f"/api/v1/studies/{study['id']}/export.zip").content
+    archive = zipfile.ZipFile(io.BytesIO(data))
+    dictionary = archive.read(f"study-{study['id']}/data_dictionary.md").decode()
+    heading = dictionary.splitlines()[0]
+    import re
+
+    for markup in (r"\]\(", r"<img", r"\*bold", r"# \*"):
+        assert not re.search(r"(?<!\\)" + markup, heading), (markup, heading)
+    assert heading.replace("\\", "").endswith(f"({name})")
+
+
+def test_plays_and_browser_reports_are_capped_and_reports_end_with_the_study(
+    tmp_path: Path,
+) -> None:
+    settings = make_settings(
+        f"sqlite:///{tmp_path / 'c.db'}",
+        tmp_path,
+        max_plays_per_participant=3,
+        max_client_events_per_participant=2,
+    )
+    with app_client(settings) as c:
+        researcher = Researcher(c)
+        study = researcher.create_study(protocol_yaml())
+        (created,) = researcher.add_participants(study["id"], count=1)
+        p = start_participant(c, created["token"])
+        p.consent()
+        doc = p.instructions_done()
+        cid = doc["query"]["candidates"][0]["id"]
+        for _ in range(3):
+            p.play(candidate_id=cid, kind="candidate")
+        r = p.post("/api/v1/session/plays", {"candidate_id": cid, "kind": "candidate"})
+        assert r.status_code == 409 and r.json()["code"] == "event_limit"
+
+        def report(i: int) -> int:
+            body = {"client_event_id": f"e{i}", "kind": "clip_error", "message": "HTTP 500"}
+            return int(p.post("/api/v1/session/client-events", body).status_code)
+
+        assert [report(0), report(1), report(2)] == [201, 201, 409]
+        assert len(researcher.export_rows(study["id"], "plays")) == 3
+        assert len(researcher.export_rows(study["id"], "client_events")) == 2
+
+        (second,) = researcher.add_participants(study["id"], count=1)
+        q = start_participant(c, second["token"])
+        q.consent(agree=False)
+        assert q.doc["step"] == "done"
+        body = {"client_event_id": "late", "kind": "clip_error", "message": "late"}
+        late = q.post("/api/v1/session/client-events", body)
+        assert late.status_code == 409 and late.json()["code"] == "wrong_step"
+        assert len(researcher.export_rows(study["id"], "client_events")) == 2

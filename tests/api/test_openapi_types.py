@@ -48,7 +48,8 @@ def test_the_command_prints_the_document_the_server_serves(
     out = tmp_path / "openapi.json"
     args = build_parser().parse_args(["openapi", "--out", str(out)])
     assert args.handler(args) == 0
-    with app_client(make_settings(sqlite_database_url, tmp_path)) as client:
+    settings = make_settings(sqlite_database_url, tmp_path, api_docs="open")
+    with app_client(settings) as client:
         served = client.get("/openapi.json").json()
     assert json.loads(out.read_text()) == served == document
 

@@ -36,7 +36,7 @@ def researcher(client) -> Researcher:
 def _researcher_routes(client) -> list[tuple[str, str]]:
     """Every researcher operation, from the OpenAPI document (so new ones are covered too)."""
     routes = []
-    for path, operations in client.get("/openapi.json").json()["paths"].items():
+    for path, operations in client.app.openapi()["paths"].items():
         for method, op in operations.items():
             if "researcher" not in op.get("tags", []):
                 continue
@@ -343,7 +343,7 @@ def test_timeline_lists_what_the_participant_did_in_order(researcher: Researcher
 
 def test_health_and_openapi_document_the_fixed_participant_api(client) -> None:
     assert client.get("/api/v1/health").json()["status"] == "ok"
-    spec = client.get("/openapi.json").json()
+    spec = client.app.openapi()
     paths = spec["paths"]
     for path in [
         "/api/v1/session",

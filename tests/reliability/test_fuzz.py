@@ -70,7 +70,7 @@ def test_no_operation_answers_5xx_or_breaks_its_schema(database_url: str, tmp_pa
         response_schema_conformance,
         refused,  # a request that breaks the schema must get a 4xx
     ]
-    with serve_in_thread(make_settings(database_url, tmp_path)) as base:
+    with serve_in_thread(make_settings(database_url, tmp_path, api_docs="open")) as base:
         token = _participant_mid_trial(base)
         headers = {"Authorization": f"Bearer {ADMIN_TOKEN}", "X-Participant-Token": token}
         schema = schemathesis.openapi.from_url(f"{base}/openapi.json")

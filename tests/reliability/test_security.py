@@ -133,7 +133,7 @@ def test_researcher_tokens_are_stored_only_as_hashes(tmp_path: Path) -> None:
 
 def _participant_routes(client: Any) -> set[tuple[str, str]]:
     routes = set()
-    for path, operations in client.get("/openapi.json").json()["paths"].items():
+    for path, operations in client.app.openapi()["paths"].items():
         if path == SESSION or path.startswith(SESSION + "/"):
             routes |= {(method.upper(), path) for method in operations}
     return routes
@@ -250,7 +250,7 @@ def test_researcher_endpoints_do_not_reveal_whether_a_study_exists(client: Any) 
     researcher = Researcher(client)
     study = researcher.create_study(protocol_yaml())
     (person,) = researcher.add_participants(study["id"], count=1)
-    paths = client.get("/openapi.json").json()["paths"]
+    paths = client.app.openapi()["paths"]
     checked = 0
     for path, operations in paths.items():
         for method, op in operations.items():
@@ -388,15 +388,16 @@ def test_every_exported_text_cell_is_neutralised(client: Any) -> None:
     study = researcher.create_study(protocol_yaml(min_iterations=1, max_iterations=2))
     dangerous = ["=1+1", "+SUM(A1)", "-2+3", "@cmd", '=HYPERLINK("x")', "-"]
     people = researcher.add_participants(study["id"], labels=dangerous)
-    for person in people[:2]:
+    for n, person in enumerate(people[:2]):
         p = start_participant(client, person["token"])
+        if n == 1:
+            # A client event's text comes from the browser: it is neutralised too.
+            reported = p.post(
+                "/api/v1/session/client-events",
+                {"client_event_id": "=evt", "kind": "clip_error", "message": '=HYPERLINK("x")'},
+            )
+            assert reported.status_code == 201, reported.text
         p.complete()
-    # A client event's text comes from the browser: it is neutralised too.
-    reported = p.post(
-        "/api/v1/session/client-events",
-        {"client_event_id": "=evt", "kind": "clip_error", "message": '=HYPERLINK("x")'},
-    )
-    assert reported.status_code == 201, reported.text
     for table in TABLE_NAMES:
         text = researcher.get(f"/api/v1/studies/{study['id']}/export/{table}.csv").text
         for row in csv.reader(io.StringIO(text)):

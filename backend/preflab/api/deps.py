@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import Depends, Header, Request
 
-from preflab.errors import Unauthorized
+from preflab.errors import Unauthorized, UntrustedHost
 from preflab.services.auth import verify_researcher
 from preflab.services.context import ServerContext
 
@@ -50,8 +50,23 @@ def require_researcher(
 
 
 def base_url(request: Request, ctx: ContextDep) -> str:
-    """Where participant links point: the configured public URL or this request's own origin."""
-    return ctx.settings.public_url or str(request.base_url).rstrip("/")
+    """Where participant links point: the configured public URL, or this request's own origin
+    when its host is trusted (or in development mode).
+
+    The Host header is the client's to choose: links built from any Host would let a
+    request make the dashboard hand out participant links to another site.
+    """
+    settings = ctx.settings
+    if settings.public_url:
+        return settings.public_url
+    host = (request.url.hostname or "").lower()
+    if not settings.dev and host not in settings.allowed_host_names:
+        raise UntrustedHost(
+            f"participant links would start with the host {host!r} of this request, which is "
+            "not a trusted host: set PREFLAB_PUBLIC_URL to the address participants use (or add "
+            "the host to PREFLAB_ALLOWED_HOSTS)"
+        )
+    return str(request.base_url).rstrip("/")
 
 
 BaseUrl = Annotated[str, Depends(base_url)]

@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import itertools
 import secrets
+import threading
+from collections import OrderedDict, deque
 from typing import Any
 
 from sqlalchemy import func, select
@@ -57,6 +60,9 @@ def revoke_admin_token(*, db: Database, token_id: int) -> None:
 
 
 MIN_TOKEN_LENGTH = 16
+# A random token of 16 characters has about 14 different ones (64 symbols) or
+# 10 (hex, where fewer than 6 has a chance of 1 in 20,000); fewer was typed.
+MIN_DISTINCT_CHARACTERS = 6
 # Values that appear in examples and templates; a study must not be guarded by one.
 _DEFAULTS = {"admin", "secret", "password", "token", "default", "preflab", "test", "example"}
 
@@ -66,9 +72,63 @@ def weak_token_reason(token: str) -> str | None:
     normalised = "".join(ch for ch in token.lower() if ch.isalnum())
     if "changeme" in normalised or normalised in _DEFAULTS:
         return "a default placeholder value"
-    if len(token.strip()) < MIN_TOKEN_LENGTH:
+    stripped = token.strip()
+    if len(stripped) < MIN_TOKEN_LENGTH:
         return f"shorter than {MIN_TOKEN_LENGTH} characters"
+    distinct = len(set(stripped))
+    if distinct < MIN_DISTINCT_CHARACTERS:
+        return f"made of only {distinct} different characters"
+    steps = [ord(b) - ord(a) for a, b in itertools.pairwise(stripped)]
+    if sum(1 for d in steps if d in (-1, 0, 1)) >= 0.7 * len(steps):
+        return "mostly a run of neighbouring characters (like 'abcd...' or '1234...')"
     return None
+
+
+class FailureLimiter:
+    """Counts failed authentications per client address over a sliding window.
+
+    After ``limit`` failures within ``window_s`` seconds an address is refused
+    (429) until its oldest counted failure leaves the window: a guessing client
+    gets ``limit`` guesses per window, where it could otherwise try hundreds a
+    second. Per process, in memory; at most ``max_addresses`` are tracked (the
+    least recently failing are forgotten first).
+    """
+
+    def __init__(self, *, limit: int, window_s: float, max_addresses: int = 10_000) -> None:
+        self.limit = limit
+        self.window_s = window_s
+        self.max_addresses = max_addresses
+        self._failures: OrderedDict[str, deque[float]] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def _recent(self, address: str, now: float) -> deque[float] | None:
+        times = self._failures.get(address)
+        if times is None:
+            return None
+        while times and times[0] <= now - self.window_s:
+            times.popleft()
+        if not times:
+            del self._failures[address]
+            return None
+        return times
+
+    def retry_after(self, address: str, *, now: float) -> float:
+        """Seconds until ``address`` may try again (0: it may now)."""
+        with self._lock:
+            times = self._recent(address, now)
+            if times is None or len(times) < self.limit:
+                return 0.0
+            return times[-self.limit] + self.window_s - now
+
+    def failed(self, address: str, *, now: float) -> None:
+        with self._lock:
+            times = self._recent(address, now)
+            if times is None:
+                times = self._failures[address] = deque(maxlen=self.limit)
+            self._failures.move_to_end(address)
+            times.append(now)
+            while len(self._failures) > self.max_addresses:
+                self._failures.popitem(last=False)
 
 
 def check_admin_token(settings: Settings, *, stored_tokens: int) -> None:

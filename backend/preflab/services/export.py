@@ -594,9 +594,16 @@ def export_table(*, ctx: ServerContext, study_id: int, table: str) -> str:
         return _csv(t, _study_data(s, ctx, study_id))
 
 
+def _markdown_text(text: str) -> str:
+    """``text`` as literal Markdown: every character with a meaning in Markdown (or HTML)
+    escaped, and line breaks made spaces, so a study's name cannot add markup or links."""
+    flat = " ".join(text.split())
+    return "".join(f"\\{ch}" if ch in "\\`*_{}[]()<>#+-.!|~&" else ch for ch in flat)
+
+
 def data_dictionary(study: Study, protocol: Protocol) -> str:
     lines = [
-        f"# Data dictionary: study {study.id} ({study.name})",
+        f"# Data dictionary: study {study.id} ({_markdown_text(study.name)})",
         "",
         f"Protocol `{study.protocol_name}` (file `{_protocol_file_name(study)}` in this archive), "
         f"study seed {study.seed}, created {cell(study.created_at)}.",

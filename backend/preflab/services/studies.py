@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import secrets
+import unicodedata
 from collections.abc import Sequence
 from typing import Any
 
@@ -153,11 +154,14 @@ def create_study(*, ctx: ServerContext, protocol: str, name: str | None = None) 
     loaded = resolve_protocol(protocol, protocols_dir=ctx.settings.protocols_dir)
     fingerprints = _check_domains(ctx, loaded)
     p = loaded.protocol
-    seed = p.seed if p.seed is not None else secrets.randbelow(2**31)
-    _dry_run(ctx, loaded, seed)
     study_name = (name or p.title).strip()
     if not study_name or len(study_name) > 200:
         raise InvalidInput("name must have 1 to 200 characters")
+    problem = hidden_characters(study_name)
+    if problem:
+        raise InvalidInput(f"name: {problem}")
+    seed = p.seed if p.seed is not None else secrets.randbelow(2**31)
+    _dry_run(ctx, loaded, seed)
     with ctx.db.write() as s:
         study = Study(
             name=study_name,
@@ -394,6 +398,10 @@ def _wanted_labels(count: int | None, labels: Sequence[str] | None) -> list[str 
     bad = [label for label in cleaned if not isinstance(label, str) or not 1 <= len(label) <= 100]
     if bad:
         raise InvalidInput(f"labels must be strings of 1 to 100 characters; bad: {bad}")
+    for i, label in enumerate(cleaned):
+        problem = hidden_characters(label)
+        if problem:
+            raise InvalidInput(f"labels.{i}: {problem}")
     if len(cleaned) > MAX_PARTICIPANTS_PER_REQUEST:
         raise InvalidInput(f"at most {MAX_PARTICIPANTS_PER_REQUEST} labels per request")
     dupes = sorted({label for label in cleaned if cleaned.count(label) > 1})
@@ -402,6 +410,22 @@ def _wanted_labels(count: int | None, labels: Sequence[str] | None) -> list[str 
     if count is not None and count != len(cleaned):
         raise InvalidInput(f"count ({count}) differs from the number of labels ({len(cleaned)})")
     return list(cleaned)
+
+
+def hidden_characters(text: str) -> str | None:
+    """What is wrong with ``text`` as a name shown to people, or None.
+
+    Control characters, and format characters (Unicode category Cf): bidi overrides
+    such as U+202E, which make a label display reversed, and zero-width ones,
+    which make two different labels look the same on the dashboard and in exports.
+    """
+    for ch in text:
+        category = unicodedata.category(ch)
+        if category in ("Cc", "Cf"):
+            kind = "a control" if category == "Cc" else "an invisible or direction-changing"
+            name = unicodedata.name(ch, "unnamed")
+            return f"contains {kind} character (U+{ord(ch):04X} {name})"
+    return None
 
 
 def _next_free_label(existing: dict[str, Participant], number: int) -> str:

@@ -7,14 +7,14 @@ from collections.abc import Callable
 from datetime import datetime
 from typing import TypeVar
 
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from preflab.api.schemas.participant import ClientEventOut, PlayOut, PredictedBestOut
 from preflab.db.models import Candidate, ClientEvent, PlayEvent, PredictedBestView, Query
 from preflab.db.types import utcnow
-from preflab.enums import ClientEventKind, PlayKind, values
-from preflab.errors import Conflict, InvalidInput, NoPredictionYet
+from preflab.enums import ClientEventKind, PlayKind, Step, values
+from preflab.errors import Conflict, EventLimit, InvalidInput, NoPredictionYet, WrongStep
 from preflab.services.context import ServerContext
 from preflab.services.session.document import predicted_best_available
 from preflab.services.session.engine import conflict, require_allowed
@@ -49,6 +49,23 @@ def record_event(
         if stored:
             snap.participant.last_seen_at = now
         return answer
+
+
+def _within_limit(
+    ctx: ServerContext, s: Session, snap: Snapshot, row: type[PlayEvent | ClientEvent], limit: int
+) -> None:
+    """Refuse (409) an event beyond the number stored per participant.
+
+    A real participant stays far below the limits (a study of 6 trials of 10
+    queries with every clip played 5 times is 900 plays); without them one
+    client could fill the database with rows.
+    """
+    stored = s.scalar(select(func.count(row.id)).where(row.participant_id == snap.participant.id))
+    if (stored or 0) >= limit:
+        what = "clip plays" if row is PlayEvent else "browser reports"
+        raise conflict(
+            ctx, snap, EventLimit, f"the study stores at most {limit} {what} per participant"
+        )
 
 
 def view_predicted_best(*, ctx: ServerContext, token: str) -> PredictedBestOut:
@@ -104,6 +121,7 @@ def log_play(
         trial = snap.current_trial()
         assert snap.query is not None
         played_candidate, played = _played_item(s, snap, kind, candidate_id, trajectory_id)
+        _within_limit(ctx, s, snap, PlayEvent, ctx.settings.max_plays_per_participant)
         event = PlayEvent(
             participant_id=snap.participant.id,
             trial_id=trial.id,
@@ -188,8 +206,8 @@ def log_client_event(
 ) -> ClientEventOut:
     """Store what the participant's browser reports (e.g. a clip that would not load).
 
-    Accepted at any step, with where the session was at the time; a resend
-    with the same ``client_event_id`` is stored once and answered the same.
+    Accepted at any step until the end, with where the session was at the time;
+    a resend with the same ``client_event_id`` is stored once and answered the same.
     """
     if kind not in values(ClientEventKind):
         raise InvalidInput(f"kind must be one of {list(values(ClientEventKind))}, got {kind!r}")
@@ -214,6 +232,15 @@ def log_client_event(
                     "event; send a new id for a new event",
                 )
         else:
+            if snap.step == Step.done:
+                raise conflict(
+                    ctx,
+                    snap,
+                    WrongStep,
+                    "the study is over for this participant: browser reports are not stored "
+                    "after the end",
+                )
+            _within_limit(ctx, s, snap, ClientEvent, ctx.settings.max_client_events_per_participant)
             trial = snap.trial
             event = ClientEvent(
                 participant_id=snap.participant.id,

@@ -54,7 +54,8 @@ RULES: dict[Action, Rule] = {
     Action.finish_trial: Rule(Step.ranking, "finishing a trial"),
     Action.answer_questionnaire: Rule(Step.questionnaire, "questionnaire answers"),
     Action.rank_block: Rule(Step.block_ranking, "a block ranking"),
-    # Reports of what the browser saw may arrive at any step (even after the end).
+    # Reports of what the browser saw may arrive at any step; events.log_client_event
+    # stores none once the session is done.
     Action.log_client_event: Rule(None, "a client event"),
 }
 
