@@ -1,13 +1,13 @@
 # PrefLab's entry points. Every target that runs code first brings the
 # environment up to date itself (virtual environment, Python packages, the
-# Debian packages for headless rendering and browser tests, the front end's
-# node modules and build), so a fresh Debian machine needs nothing but
-# Python 3.11, Node 20, npm and apt.
+# Debian packages for headless rendering, browser tests and the reverse-proxy
+# test, the front end's node modules and build), so a fresh Debian machine
+# needs nothing but Python 3.11, Node 20, npm and apt.
 
 PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
-APT_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri ffmpeg
+APT_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri ffmpeg nginx-light
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 

@@ -194,6 +194,12 @@ def _serve(args: argparse.Namespace) -> int:
             print(f"Researcher token (dev): {dev_token}")
         elif args.demo and settings.admin_token is not None:
             print(f"Researcher token: {settings.admin_token.get_secret_value()}")
+        if not settings.dev and not settings.public_url and args.host not in ("127.0.0.1", "::1"):
+            print(
+                "note: PREFLAB_PUBLIC_URL is not set, so participant links are made only for "
+                f"requests to {settings.allowed_hosts} (PREFLAB_ALLOWED_HOSTS); set it to the "
+                "address participants use"
+            )
         print(f"Dashboard: {base}/admin")
         if settings.api_docs_mode != ApiDocs.off:
             print(f"API docs:  {base}/docs")
