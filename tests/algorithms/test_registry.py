@@ -85,6 +85,9 @@ def test_a_generator_added_through_the_registry_runs_a_study(
     with app_client(make_settings(sqlite_database_url, tmp_path)) as client:
         researcher = Researcher(client)
         study = researcher.create_study(_protocol(["test-spread", "cmaes"]))
+        # Creating the study ran its dry run: two rankings of a simulated trial.
+        assert len(spread_registered.told) == 2
+        spread_registered.told.clear()
         (created,) = researcher.add_participants(study["id"], count=1)
         p = start_participant(client, created["token"])
         p.complete()
