@@ -135,6 +135,7 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
     app.add_middleware(
         RequestLimits,
         max_headers=settings.max_header_count,
+        max_header_bytes=settings.max_header_bytes,
         max_target_bytes=settings.max_target_bytes,
     )
     app.add_middleware(SecurityHeaders)

@@ -6,16 +6,17 @@ a 20 MB header was read whole, four unterminated 100 MB headers grew the
 server by 260 MB, and 300 connections with half-sent heads stayed open for
 minutes. :class:`GuardedH11Protocol` is uvicorn's h11 protocol with
 
-- the head (request line and headers) limited to ``max_header_bytes``, answered
-  431 beyond it (h11 refuses to buffer more, so memory stays bounded);
+- at most ``max_header_bytes`` of a head (request line and headers) still
+  arriving buffered, answered 431 beyond it, so memory stays bounded (a whole
+  head that arrived in one read is measured once parsed, by RequestLimits);
 - a deadline for the whole head, from its first byte (``header_timeout_s``,
   408) and for the whole body, from the end of the head (``body_timeout_s``,
   408): a client trickling one byte at a time gains nothing;
 - at most ``max_connections`` open connections per server process (503 and
   closed at once beyond it).
 
-The number of headers and the length of the request target are checked by
-:class:`preflab.api.middleware.RequestLimits`, once the head is parsed.
+The size of a parsed head, the number of its headers and the length of its
+target are checked by :class:`preflab.api.middleware.RequestLimits`.
 :func:`server_config` is what ``preflab serve`` and the tests run.
 """
 

@@ -104,7 +104,8 @@ def test_a_huge_header_is_refused_before_it_is_read(server: Callable[..., LocalS
     answer = read_answer(sock)
     sock.close()
     assert sent < 20 * 1024 * 1024, "the server read a 20 MB header to its end"
-    assert status_of(answer) == 431, answer[:200]
+    # The 431 may be lost to the reset of a connection closed with unread data.
+    assert answer == b"" or status_of(answer) == 431, answer[:200]
 
 
 def test_unterminated_headers_do_not_grow_the_servers_memory(
@@ -133,10 +134,15 @@ def test_unterminated_headers_do_not_grow_the_servers_memory(
     assert grown < 32 * 1024, f"the server's memory grew by {grown / 1024:.0f} MiB"
 
 
-def test_too_many_headers_and_too_long_a_target_are_refused(
+def test_too_large_a_head_too_many_headers_and_too_long_a_target_are_refused(
     server: Callable[..., LocalServer],
 ) -> None:
     s = server()
+    sock = connect(s)  # a head of 20 KiB, sent whole: read, then refused
+    sock.sendall(f"GET /api/v1/health HTTP/1.1\r\nHost: x\r\nX-Big: {'c' * 20000}\r\n\r\n".encode())
+    answer = read_answer(sock)
+    assert status_of(answer) == 431 and b"head exceeds 16384 bytes" in answer, answer[:300]
+    sock.close()
     many = "".join(f"X-H{i}: v\r\n" for i in range(200))
     sock = connect(s)
     sock.sendall(f"GET /api/v1/health HTTP/1.1\r\nHost: x\r\n{many}\r\n".encode())

@@ -41,24 +41,36 @@ def _json_answer(status: int, detail: str, code: str) -> tuple[Message, Message]
 
 
 class RequestLimits:
-    """Refuse requests with more than ``max_headers`` headers (431) or a longer target (414).
+    """Refuse requests with more than ``max_headers`` headers or ``max_header_bytes`` of them
+    (431), or a longer target (414).
 
-    The HTTP server already bounds the head's total size (see
-    :mod:`preflab.http_server`); these limits keep a request within that size
-    from being thousands of tiny headers or one huge query string.
+    The HTTP server bounds what it buffers of a head still arriving (see
+    :mod:`preflab.http_server`), but a whole head that arrives in one read is
+    parsed at once; its size is checked here, and so are the number of its
+    headers and the length of its target.
     """
 
-    def __init__(self, app: ASGIApp, *, max_headers: int, max_target_bytes: int) -> None:
+    def __init__(
+        self, app: ASGIApp, *, max_headers: int, max_header_bytes: int, max_target_bytes: int
+    ) -> None:
         self.app = app
         self.max_headers = max_headers
+        self.max_header_bytes = max_header_bytes
         self.max_target_bytes = max_target_bytes
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] == "http":
             refusal = None
-            if len(scope.get("headers", [])) > self.max_headers:
+            headers = scope.get("headers", [])
+            if len(headers) > self.max_headers:
                 refusal = _json_answer(
                     431, f"the request has more than {self.max_headers} headers", "headers_too_many"
+                )
+            elif sum(len(k) + len(v) + 4 for k, v in headers) > self.max_header_bytes:
+                refusal = _json_answer(
+                    431,
+                    f"the request head exceeds {self.max_header_bytes} bytes",
+                    "headers_too_large",
                 )
             elif (
                 len(scope.get("raw_path", b"")) + len(scope.get("query_string", b""))
