@@ -22,7 +22,7 @@ from preflab.api.middleware import (
     RequestLimits,
     SecurityHeaders,
 )
-from preflab.api.routes import clips, participant, researcher
+from preflab.api.routes import clips, join, participant, researcher
 from preflab.api.routes.docs import mount_api_docs
 from preflab.api.routes.frontend import mount_frontend
 from preflab.api.schemas.participant import ErrorBody
@@ -111,6 +111,7 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
     app.include_router(participant.router)
     app.include_router(researcher.router)
     app.include_router(clips.router)
+    app.include_router(join.router)
 
     @app.get("/api/v1/health", response_model=Health, tags=["meta"])
     def health() -> dict[str, object]:

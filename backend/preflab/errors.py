@@ -123,6 +123,24 @@ class UntrustedHost(PrefLabError):
     code = "untrusted_host"
 
 
+class StudyFull(Conflict):
+    """No place is free: every condition order is at its cap, or the study at its total cap."""
+
+    code = "study_full"
+
+
+class EnrolmentClosed(Conflict):
+    """The study's public link does not take new participants (paused or closed)."""
+
+    code = "enrolment_closed"
+
+
+class StudyArchived(Conflict):
+    """The study is archived: read-only."""
+
+    code = "study_archived"
+
+
 class ConcurrentUpdate(Conflict):
     """Another request for the same participant kept winning the race."""
 
@@ -142,6 +160,12 @@ class InvalidRanking(InvalidInput):
 
 class InvalidAnswers(InvalidInput):
     code = "invalid_answers"
+
+
+class InvalidExport(InvalidInput):
+    """A study export (folder or zip) that lacks a file or holds one that cannot be read."""
+
+    code = "invalid_export"
 
 
 class ProtocolError(InvalidInput):

@@ -7,6 +7,7 @@ Heavy imports (FastAPI, SQLAlchemy, uvicorn) happen inside the handlers so that
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import secrets
@@ -70,18 +71,29 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     screate.add_argument("--name")
     screate.set_defaults(handler=_study_create)
     study_sub.add_parser("list", help="list studies").set_defaults(handler=_study_list)
+    svalidate = study_sub.add_parser(
+        "validate", help="check a protocol file: every problem, or how its design balances"
+    )
+    svalidate.add_argument("protocol", help="file name in the protocols folder or a path")
+    svalidate.set_defaults(handler=_study_validate)
     padd = study_sub.add_parser("add-participants", help="create participants, print links")
     padd.add_argument("study_id", type=int)
     padd.add_argument("--count", type=int)
     padd.add_argument("--labels", nargs="+")
     padd.add_argument(
         "--base-url",
-        default="http://127.0.0.1:8000",
-        help="where the server is reached (for the links)",
+        default=None,
+        help="where participants reach the server, for their links (default: "
+        "PREFLAB_PUBLIC_URL; one of the two is needed)",
+    )
+    padd.add_argument(
+        "--tsv",
+        action="store_true",
+        help="print label, link and condition order tab-separated, without a header (scripts)",
     )
     padd.set_defaults(handler=_add_participants)
 
-    domains = subparsers.add_parser("domains", help="list domains, write synthetic ones")
+    domains = subparsers.add_parser("domains", help="list domains, build or write domain files")
     domains_sub = domains.add_subparsers(dest="domains_command", metavar="ACTION", required=True)
     domains_sub.add_parser("list", help="list registered domains").set_defaults(
         handler=_domains_list
@@ -95,6 +107,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     synth.add_argument("--name", help="default: synthetic-d<dim>-n<n>-s<seed>")
     synth.add_argument("--out", type=Path, help="folder (default: the domains folder)")
     synth.set_defaults(handler=_domains_synthetic)
+    # The builders live with the robots (heavy, optional imports); looked up by name like
+    # the other command modules in preflab.cli.
+    importlib.import_module("preflab_robots.cli").add_domain_build(domains_sub)
 
     openapi = subparsers.add_parser(
         "openapi",
@@ -237,7 +252,7 @@ def _ensure_demo(ctx: Any, base: str) -> None:
     from sqlalchemy import select
 
     from preflab.db.models import Study
-    from preflab.services import studies
+    from preflab.services import participants, studies
 
     with ctx.db.read() as s:
         study_id = s.scalar(
@@ -248,7 +263,7 @@ def _ensure_demo(ctx: Any, base: str) -> None:
         print(f"Created demo study {study_id} (quick-pilot on synthetic-d6)")
     else:
         print(f"Demo study {study_id} (quick-pilot on synthetic-d6)")
-    people = studies.create_participants(
+    people = participants.create_participants(
         ctx=ctx, study_id=study_id, labels=list(DEMO_LABELS), base_url=base
     )
     print("Participant links:")
@@ -377,33 +392,93 @@ def _study_list(args: argparse.Namespace) -> int:
 
     ctx = _context(_settings())
     try:
-        for st in studies.list_studies(ctx=ctx):
-            print(
-                f"{st['id']:>4}  {st['name']:<40} {st['protocol_name']:<32} "
-                f"participants={st['n_participants']}"
+        rows = [
+            (
+                str(st["id"]),
+                st["name"],
+                st["protocol_name"],
+                str(st["n_participants"]),
+                "archived" if st.get("archived_at") else "",
             )
+            for st in studies.list_studies(ctx=ctx)
+        ]
+        if not rows:
+            print("no studies yet: create one with `preflab study create PROTOCOL`")
+            return 0
+        header = ("id", "name", "protocol", "participants", "")
+        widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+        for row in [header, *rows]:
+            cells = [
+                row[0].rjust(widths[0]),
+                *(row[i].ljust(widths[i]) for i in (1, 2)),
+                row[3].rjust(widths[3]),
+                row[4],
+            ]
+            print("  ".join(cells).rstrip())
     finally:
         ctx.db.dispose()
     return 0
 
 
 @_guard
-def _add_participants(args: argparse.Namespace) -> int:
+def _study_validate(args: argparse.Namespace) -> int:
     from preflab.services import studies
 
+    spec = args.protocol
+    path = Path(spec)
+    text = path.read_text(encoding="utf-8") if path.is_file() else spec
     ctx = _context(_settings())
     try:
-        people = studies.create_participants(
+        result = studies.validate_protocol(ctx=ctx, protocol=text)
+    finally:
+        ctx.db.dispose()
+    source = str(path) if path.is_file() else result["source"]
+    if not result["ok"]:
+        n = len(result["problems"])
+        print(f"{source}: {n} problem{'s' if n != 1 else ''}:", file=sys.stderr)
+        for pr in result["problems"]:
+            where = f"line {pr['line']}: " if pr.get("line") else ""
+            field = f"{pr['field']}: " if pr.get("field") else ""
+            print(f"  {where}{field}{pr['message']}", file=sys.stderr)
+        return 1
+    print(f"{source}: valid")
+    for line in result["design"]:
+        print(f"  {line}")
+    return 0
+
+
+@_guard
+def _add_participants(args: argparse.Namespace) -> int:
+    from preflab.services import participants
+
+    settings = _settings()
+    base_url = args.base_url or settings.public_url
+    if not base_url:
+        return _fail(
+            "the participants' links need the address they reach the server at: pass "
+            "--base-url https://study.example.org (or set PREFLAB_PUBLIC_URL)"
+        )
+    if args.count is None and not args.labels:
+        return _fail("say how many participants (--count N) or give their --labels")
+    ctx = _context(settings)
+    try:
+        people = participants.create_participants(
             ctx=ctx,
             study_id=args.study_id,
             count=args.count,
             labels=args.labels,
-            base_url=args.base_url,
+            base_url=base_url,
         )
     finally:
         ctx.db.dispose()
+    if args.tsv:
+        for p in people:
+            print(f"{p['label']}\t{p['url']}\t{p['condition_key']}")
+        return 0
+    width = max((len(p["label"]) for p in people), default=5)
+    print(f"{'label':<{width}}  link  (condition order)")
     for p in people:
-        print(f"{p['label']}\t{p['url']}\t{p['condition_key']}")
+        print(f"{p['label']:<{width}}  {p['url']}  ({p['condition_key']})")
     return 0
 
 

@@ -123,6 +123,12 @@ class Settings(BaseSettings):
     max_client_events_per_participant: int = Field(
         default=200, ge=1, description="Browser reports stored per participant (409 beyond)"
     )
+    max_view_events_per_participant: int = Field(
+        default=20_000,
+        ge=1,
+        description="Clip player events (play, pause, seek, ended) stored per participant "
+        "(409 beyond)",
+    )
     api_docs: ApiDocs | None = Field(
         default=None,
         description="Who may read /openapi.json and /docs: off, researcher (with the researcher "

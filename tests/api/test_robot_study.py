@@ -9,6 +9,7 @@ clips are rendered by the robots' clip service and served with ranges.
 from __future__ import annotations
 
 import re
+import time
 from pathlib import Path
 
 import pytest
@@ -63,7 +64,15 @@ def test_the_papers_study_runs_on_the_robot_domains_with_clips(
             assert match.group(2) == trial["variant"]
             assert int(match.group(3)) == c["trajectory_id"]
 
-        clip = client.get(candidates[0]["clip_url"], headers={"Range": "bytes=0-1023"})
+        # A clip still rendering answers 503 with Retry-After (as a busy machine may have
+        # it); the participant's browser asks again, and so does this test.
+        deadline = time.monotonic() + 180
+        while True:
+            clip = client.get(candidates[0]["clip_url"], headers={"Range": "bytes=0-1023"})
+            if clip.status_code != 503 or time.monotonic() > deadline:
+                break
+            assert "retry-after" in clip.headers
+            time.sleep(min(float(clip.headers["retry-after"]), 5.0))
         assert clip.status_code == 206
         assert clip.headers["content-type"] == "video/mp4"
         assert len(clip.content) == 1024
@@ -71,3 +80,24 @@ def test_the_papers_study_runs_on_the_robot_domains_with_clips(
 
         p.rank()
         assert p.doc["trial"]["iteration"] == trial["iteration"] + 1
+
+        # The export traces every item shown back to its behaviour.
+        import csv
+        import io
+        import json
+        import zipfile
+
+        r = researcher.get(f"/api/v1/studies/{study['id']}/export.zip")
+        with zipfile.ZipFile(io.BytesIO(r.content)) as zf:
+            name = next(n for n in zf.namelist() if n.endswith(f"items-{trial['domain']}.csv"))
+            items = list(csv.DictReader(io.StringIO(zf.read(name).decode())))
+        shown = {c["trajectory_id"] for c in candidates}
+        by_id = {int(i["trajectory_id"]): i for i in items}
+        for t in shown:
+            row = by_id[t]
+            assert row["shown"] == "true"
+            assert json.loads(row["parameters"])  # the generator's named parameters
+            states = json.loads(row["trajectory"])
+            assert len(states) == 50 and len(states[0]) in (4, 6)  # Blossom motors / JACO joints
+        unshown = next(i for i in items if i["shown"] == "false")
+        assert unshown["trajectory"] == "" and json.loads(unshown["features"])

@@ -86,7 +86,8 @@ class ClipDesk:
             route.fulfill(response=response, json=_with_clips(response.json()))
         except PlaywrightError:
             # The page is closing at teardown while it reports the clips aborted
-            # above (POST /api/v1/session/client-events): nothing left to rewrite.
+            # above (POST /api/v1/session/client-events): the response is gone at
+            # any point of this, and there is nothing left to rewrite.
             return
 
     def take(self, trajectory_id: int) -> Route:

@@ -23,6 +23,17 @@ from pydantic import (
 
 from preflab.algorithms.options import Option
 from preflab.algorithms.registry import GENERATORS, algorithm_names, protocol_options
+from preflab.enums import Correction, ZeroMethod
+from preflab.protocols.online import (
+    Assignment,
+    Comprehension,
+    DeviceCheck,
+    Entry,
+    Outcomes,
+    Quality,
+    Survey,
+    Viewing,
+)
 
 
 def _registered_algorithm(name: str) -> str:
@@ -49,6 +60,8 @@ Slug = Annotated[
     ),
 ]
 Text = Annotated[str, Field(min_length=1)]
+# The construct of attention-check items: no scale of the study's.
+ATTENTION_CONSTRUCT = "attention_check"
 
 
 # Ceilings that keep one ranking's optimizer step near a second of one core:
@@ -102,17 +115,29 @@ class Block(_Model):
             return [{"name": v} if isinstance(v, str) else v for v in value]
         return value
 
+    pairing: Literal["balanced", "same_variant"] = Field(
+        default="balanced",
+        description="balanced: each trial pairs one algorithm with its own variant (as many "
+        "variants as algorithms), every algorithm meeting every variant equally often; "
+        "same_variant: every trial of the block uses one variant, which is balanced across "
+        "participants",
+    )
+
     @model_validator(mode="after")
     def _pairing(self) -> Block:
         if len(set(self.algorithms)) != len(self.algorithms):
             raise ValueError("algorithms: each algorithm may appear once per block")
         names = [v.name for v in self.variants]
         if len(set(names)) != len(names):
-            raise ValueError("variants: variant names must be distinct")
-        if len(self.variants) != len(self.algorithms):
+            raise ValueError(
+                "variants: variant names must be distinct (for every trial of the block on "
+                "one variant, list it once and set `pairing: same_variant`)"
+            )
+        if self.pairing == "balanced" and len(self.variants) != len(self.algorithms):
             raise ValueError(
                 f"every trial pairs one algorithm with one variant, so the block needs as many "
-                f"variants as algorithms ({len(self.algorithms)}), not {len(self.variants)}"
+                f"variants as algorithms ({len(self.algorithms)}), not {len(self.variants)} "
+                "(or `pairing: same_variant` to run every trial on one variant)"
             )
         return self
 
@@ -216,7 +241,33 @@ class Trials(_Model):
 
 
 class Counterbalancing(_Model):
-    method: Literal["balanced_latin_square", "random"] = "balanced_latin_square"
+    """Which condition orders participants get (see ``protocols.counterbalance``)."""
+
+    method: Literal["balanced_latin_square", "random", "explicit"] = Field(
+        default="balanced_latin_square",
+        description="balanced_latin_square: block order, algorithm order, variant position "
+        "and algorithm-variant pairing balanced independently; random: drawn per participant; "
+        "explicit: the orders listed in `orders`",
+    )
+    orders: list[dict[Slug, list[str]]] | None = Field(
+        default=None,
+        description="explicit orders: each a mapping from block name (in the order done) to "
+        "its trials as 'algorithm:variant', e.g. {physical: [cmaes-ig:marker, cmaes:cup]}",
+    )
+    version: Literal[1, 2] = Field(
+        default=2,
+        description="2: the design above; 1: the design of studies created before it "
+        "(variants shifted with the algorithm order, so a variant could stay tied to a trial "
+        "position), kept for them",
+    )
+
+    @model_validator(mode="after")
+    def _orders(self) -> Counterbalancing:
+        if self.method == "explicit" and not self.orders:
+            raise ValueError("method explicit needs `orders`: the list of condition orders")
+        if self.method != "explicit" and self.orders is not None:
+            raise ValueError(f"`orders` belong to method explicit, not {self.method}")
+        return self
 
 
 ScaleValue = Annotated[int, Field(ge=-1000, le=1000)]
@@ -259,6 +310,25 @@ class Item(_Model):
     # because pydantic models already have a `construct` method.
     construct_name: Text = Field(alias="construct")
     text: Text
+    attention_check: int | None = Field(
+        default=None,
+        description="an instructed-response item (e.g. 'select 2 for this row'): the value "
+        "asked for; its answers are recorded as passed or failed and kept out of the scales",
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _attention_construct(cls, value: Any) -> Any:
+        # An attention check measures no construct of its own; one need not be named.
+        if isinstance(value, dict) and value.get("attention_check") is not None:
+            value = {"construct": ATTENTION_CONSTRUCT, **value}
+        return value
+
+    reverse: bool = Field(
+        default=False,
+        description="reverse-keyed: agreeing means less of the construct; the analysis "
+        "scores it as scale min + max - answer",
+    )
 
 
 class Questionnaire(_Model):
@@ -274,6 +344,17 @@ class Questionnaire(_Model):
         dupes = sorted({i for i in ids if ids.count(i) > 1})
         if dupes:
             raise ValueError(f"items: duplicate item ids {dupes}")
+        outside = [
+            item.id
+            for item in self.items
+            if item.attention_check is not None
+            and not self.scale.min <= item.attention_check <= self.scale.max
+        ]
+        if outside:
+            raise ValueError(
+                f"items {outside}: attention_check must be a value of the scale "
+                f"{self.scale.min}..{self.scale.max}"
+            )
         return self
 
 
@@ -298,6 +379,31 @@ class Completion(_Model):
         return value
 
 
+class Exclusions(_Model):
+    """Who `preflab analyze` leaves out by default (the command line can override each)."""
+
+    simulated: bool = Field(default=True, description="participants made by `preflab pilot`")
+    incomplete: bool = Field(default=True, description="participants who did not reach the end")
+    flags: list[Slug] = Field(
+        default_factory=list,
+        description="data-quality flags that exclude a participant, when the export has them",
+    )
+
+
+class Analysis(_Model):
+    """How `preflab analyze` tests the study (defaults: the paper's tests, Holm-corrected)."""
+
+    alpha: float = Field(default=0.05, gt=0, lt=1, description="significance level")
+    correction: Correction = Field(
+        default=Correction.holm, description="correction over each family of pairwise tests"
+    )
+    zero_method: ZeroMethod = Field(
+        default=ZeroMethod.wilcox,
+        description="zero differences in the Wilcoxon test: dropped, or ranked (Pratt)",
+    )
+    exclude: Exclusions = Exclusions()
+
+
 class Protocol(_Model):
     """One study's design. See ``study_protocols/README.md`` for an annotated example."""
 
@@ -319,13 +425,55 @@ class Protocol(_Model):
     questionnaire: Questionnaire | None = None
     block_ranking: BlockRanking = BlockRanking()
     completion: Completion = Completion()
+    # Online studies (see protocols/online.py): how people arrive and are balanced, how a
+    # session can end, and the checks a protocol may ask for.
+    entry: Entry = Entry()
+    assignment: Assignment = Assignment()
+    outcomes: Outcomes = Outcomes()
+    device_check: DeviceCheck | None = None
+    comprehension: Comprehension | None = None
+    survey: Survey | None = None
+    viewing: Viewing = Viewing()
+    quality: Quality = Quality()
+    analysis: Analysis = Analysis()
 
     @model_validator(mode="after")
     def _unique_blocks(self) -> Protocol:
         names = [b.name for b in self.blocks]
         if len(set(names)) != len(names):
             raise ValueError("blocks: block names must be distinct")
+        for n, order in enumerate(self.counterbalancing.orders or []):
+            problem = self._explicit_order_problem(order)
+            if problem:
+                raise ValueError(f"counterbalancing.orders.{n}: {problem}")
         return self
+
+    def _explicit_order_problem(self, order: dict[str, list[str]]) -> str | None:
+        """What is wrong with one explicit condition order, or None."""
+        if sorted(order) != sorted(b.name for b in self.blocks):
+            return (
+                f"must list every block once, got {list(order)} for blocks "
+                f"{[b.name for b in self.blocks]}"
+            )
+        for name, trials in order.items():
+            block = self.block(name)
+            pairs = [t.split(":", 1) if ":" in t else [t, ""] for t in trials]
+            algorithms = [a for a, _ in pairs]
+            if sorted(algorithms) != sorted(block.algorithms):
+                return (
+                    f"block {name}: the trials must run each of {block.algorithms} once, "
+                    f"got {algorithms}"
+                )
+            variants = [v for _, v in pairs]
+            known = [v.name for v in block.variants]
+            unknown = [v for v in variants if v not in known]
+            if unknown:
+                return f"block {name}: unknown variants {unknown} (the block has {known})"
+            if block.pairing == "balanced" and len(set(variants)) != len(variants):
+                return f"block {name}: each variant once per order (pairing balanced)"
+            if block.pairing == "same_variant" and len(set(variants)) != 1:
+                return f"block {name}: one variant for every trial (pairing same_variant)"
+        return None
 
     @property
     def n_trials(self) -> int:

@@ -1,6 +1,7 @@
 /**
  * One study: participants (links, condition order, live progress), adding
- * participants, the live plots, exports and the domain inspectors.
+ * participants, the live plots, exports and the domain inspectors. Its
+ * analysis is the other tab (AnalysisScreen).
  */
 import { useCallback, useEffect, useState } from "react";
 import {
@@ -14,8 +15,20 @@ import {
 import { BarChart, type BarGroup, LineChart, hasMean } from "../components/charts";
 import { useAnnounce } from "../components/LiveRegion";
 import { type AdminContext, type ApiCall, type RequestError, useApi, usePolling } from "./context";
-import { absoluteUrl, formatAgo, formatConditionOrder, formatProgress, formatTime } from "./format";
+import {
+  absoluteUrl,
+  formatAgo,
+  formatConditionOrder,
+  formatOutcome,
+  formatProgress,
+  formatSource,
+  formatTime,
+} from "./format";
+import { Breadcrumbs } from "./Breadcrumbs";
+import { saveBlob } from "./download";
+import { OnlineSection } from "./OnlineSection";
 import { QrCode } from "./QrCode";
+import { StudyTabs } from "./StudyTabs";
 
 export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: string }) {
   const loadStudy = useCallback<ApiCall<StudyDetail>>((api) => api.study(studyId), [studyId]);
@@ -49,19 +62,9 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
   const studyDomains = Object.keys(s.domains);
   return (
     <main className="page wide" data-step="admin-study" data-study-id={s.id}>
-      <nav aria-label="Breadcrumb" className="crumbs">
-        <a
-          href="/admin"
-          onClick={(e) => {
-            e.preventDefault();
-            ctx.navigate({ name: "studies" });
-          }}
-        >
-          Studies
-        </a>{" "}
-        › {s.name}
-      </nav>
+      <Breadcrumbs ctx={ctx} trail={[[{ name: "studies" }, "Studies"]]} here={s.name} />
       <h1>{s.name}</h1>
+      <StudyTabs ctx={ctx} studyId={studyId} current="study" />
       <p className="meta">
         Protocol <code>{s.protocol_name}</code> · created {formatTime(s.created_at)}
         {study.updatedAt && <> · updated {study.updatedAt.toLocaleTimeString()}</>}
@@ -71,6 +74,8 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
           Live updates failed: {study.error}
         </p>
       )}
+
+      <OnlineSection ctx={ctx} study={s} onChanged={study.reload} />
 
       <ParticipantsSection
         ctx={ctx}
@@ -228,7 +233,10 @@ function ParticipantsSection({
                 <th scope="col">Label</th>
                 <th scope="col">Link</th>
                 <th scope="col">Condition order</th>
+                <th scope="col">Source</th>
                 <th scope="col">Progress</th>
+                <th scope="col">Outcome</th>
+                <th scope="col">Quality flags</th>
                 <th scope="col">Last activity</th>
                 <th scope="col">Timeline</th>
               </tr>
@@ -280,12 +288,34 @@ function ParticipantsSection({
                         </div>
                       ))}
                     </td>
+                    <td data-testid="participant-source">
+                      {formatSource(p.source)}
+                      {p.external_id && (
+                        <div className="hint" data-testid="participant-external-id">
+                          <code>{p.external_id}</code>
+                        </div>
+                      )}
+                    </td>
                     <td data-testid="participant-progress">
                       {formatProgress(p)}
                       {p.n_trials > 0 && (
                         <div className="hint">
                           {p.trials_completed} of {p.n_trials} trials done
                         </div>
+                      )}
+                    </td>
+                    <td data-testid="participant-outcome" data-outcome={p.outcome ?? ""}>
+                      {formatOutcome(p.outcome)}
+                    </td>
+                    <td data-testid="participant-flags">
+                      {p.quality_flags.length === 0 ? (
+                        <span className="hint">none</span>
+                      ) : (
+                        p.quality_flags.map((f) => (
+                          <span key={f} className="flag">
+                            {f}
+                          </span>
+                        ))
                       )}
                     </td>
                     <td title={formatTime(p.last_seen_at)}>{formatAgo(p.last_seen_at)}</td>
@@ -442,16 +472,9 @@ function ExportSection({ ctx, studyId }: { ctx: AdminContext; studyId: string })
     const blob = await run((api) => api.download(studyId, table));
     setBusy(null);
     if (!blob) return;
-    const url = URL.createObjectURL(blob);
-    const a = document.createElement("a");
-    a.href = url;
-    a.download = table === "zip" ? `study-${studyId}.zip` : `study-${studyId}-${table}.csv`;
-    document.body.append(a);
-    a.click();
-    a.remove();
-    // Give the browser time to start the download before the blob goes away.
-    window.setTimeout(() => URL.revokeObjectURL(url), 60_000);
-    announce(`Downloading ${a.download}.`);
+    const name = table === "zip" ? `study-${studyId}.zip` : `study-${studyId}-${table}.csv`;
+    saveBlob(blob, name);
+    announce(`Downloading ${name}.`);
   };
 
   return (

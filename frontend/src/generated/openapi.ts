@@ -46,6 +46,67 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/v1/session/device-check": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Device Check
+         * @description Report what the browser found; a device that meets the protocol goes on to consent.
+         */
+        post: operations["device_check_api_v1_session_device_check_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/session/comprehension": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Comprehension
+         * @description Answer the comprehension questions (another attempt follows a wrong answer, up to the
+         *     protocol's limit).
+         */
+        post: operations["comprehension_api_v1_session_comprehension_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/session/survey": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Survey
+         * @description Answer the survey (demographics and other questions).
+         */
+        post: operations["survey_api_v1_session_survey_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/v1/session/instructions/done": {
         parameters: {
             query?: never;
@@ -125,6 +186,26 @@ export interface paths {
          * @description Report what the browser saw and the server cannot (a clip that failed to load).
          */
         post: operations["log_client_event_api_v1_session_client_events_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/session/views": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Log View
+         * @description Record a clip player event (play, pause, seek, ended) with the share watched so far.
+         */
+        post: operations["log_view_api_v1_session_views_post"];
         delete?: never;
         options?: never;
         head?: never;
@@ -251,6 +332,27 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/v1/protocols/validate": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Validate Protocol
+         * @description Check a protocol as creating a study would, without creating it: every problem with
+         *     its line, or the design's balance.
+         */
+        post: operations["validate_protocol_api_v1_protocols_validate_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/v1/studies": {
         parameters: {
             query?: never;
@@ -314,6 +416,169 @@ export interface paths {
          *     already exists returns that participant.
          */
         post: operations["create_participants_api_v1_studies__study_id__participants_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/protocol": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * Get Protocol
+         * @description The protocol the study was created with: its file name, its YAML and as validated.
+         */
+        get: operations["get_protocol_api_v1_studies__study_id__protocol_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/enrol": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Enrol
+         * @description Enrol a person as the public link would (balance, caps, enrolment status); the same
+         *     external id returns its existing participant (``resumed``).
+         */
+        post: operations["enrol_api_v1_studies__study_id__enrol_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/enrolment": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        /**
+         * Set Enrolment
+         * @description Open, pause or close the study's public link (people already in it continue).
+         */
+        put: operations["set_enrolment_api_v1_studies__study_id__enrolment_put"];
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/archive": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        /**
+         * Archive Study
+         * @description Archive a study (read-only, listed apart) or bring it back.
+         */
+        put: operations["archive_study_api_v1_studies__study_id__archive_put"];
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/preview": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Create Preview
+         * @description A link to try the study as a participant; previews never count for balance and are
+         *     left out of exports, plots and analyses unless asked for.
+         */
+        post: operations["create_preview_api_v1_studies__study_id__preview_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/participants/{participant_id}/exclusion": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        /**
+         * Set Exclusion
+         * @description Exclude a participant from analysis with a reason (their data stay), or take it back.
+         */
+        put: operations["set_exclusion_api_v1_studies__study_id__participants__participant_id__exclusion_put"];
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/participants/{participant_id}/withdraw": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Withdraw
+         * @description Delete every row of the participant from every table (the deletion is recorded).
+         *     ``confirm_label`` must repeat the participant's label.
+         */
+        post: operations["withdraw_api_v1_studies__study_id__participants__participant_id__withdraw_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/withdrawals": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * List Withdrawals
+         * @description The participants whose data were withdrawn: who, when, by whom.
+         */
+        get: operations["list_withdrawals_api_v1_studies__study_id__withdrawals_get"];
+        put?: never;
+        post?: never;
         delete?: never;
         options?: never;
         head?: never;
@@ -393,6 +658,47 @@ export interface paths {
          * @description All tables, data_dictionary.md, the protocol file and study.json in one zip.
          */
         get: operations["export_zip_api_v1_studies__study_id__export_zip_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/analysis": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * Study Analysis
+         * @description The paper's RQ3 analysis of the study's data so far (what `preflab analyze` writes to
+         *     analysis.json): reliability, Friedman and pairwise Wilcoxon tests with Hedges' g.
+         */
+        get: operations["study_analysis_api_v1_studies__study_id__analysis_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/studies/{study_id}/analysis.zip": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * Study Analysis Zip
+         * @description The analysis report as one zip: analysis.json, report.md, report.html, figures.
+         */
+        get: operations["study_analysis_zip_api_v1_studies__study_id__analysis_zip_get"];
         put?: never;
         post?: never;
         delete?: never;
@@ -506,6 +812,87 @@ export interface components {
             likert: components["schemas"]["ConstructScore"][];
             block_rank: components["schemas"]["MeanSE"];
         };
+        /** AnalysisBlock */
+        AnalysisBlock: {
+            /** Name */
+            name: string;
+            /** Algorithms */
+            algorithms: string[];
+        };
+        /** AnalysisDesign */
+        AnalysisDesign: {
+            /** Algorithms */
+            algorithms: string[];
+            /** Blocks */
+            blocks: components["schemas"]["AnalysisBlock"][];
+            /**
+             * Units
+             * @description 'pooled', then each block when there are several
+             */
+            units: string[];
+            scale: components["schemas"]["AnalysisScaleRange"] | null;
+        };
+        /** AnalysisN */
+        AnalysisN: {
+            /** Enrolled */
+            enrolled: number;
+            /** Consented */
+            consented: number;
+            /** Declined */
+            declined: number;
+            /** Completed */
+            completed: number;
+            /** In Progress */
+            in_progress: number;
+            /** Simulated */
+            simulated: number;
+            /** Analysed */
+            analysed: number;
+            /** Excluded */
+            excluded: components["schemas"]["ExcludedParticipant"][];
+        };
+        /** AnalysisScaleRange */
+        AnalysisScaleRange: {
+            /** Min */
+            min: number;
+            /** Max */
+            max: number;
+        };
+        /** AnalysisSettings */
+        AnalysisSettings: {
+            /** Include Simulated */
+            include_simulated: boolean;
+            /** Include Incomplete */
+            include_incomplete: boolean;
+            /** Exclude Flags */
+            exclude_flags: string[];
+            correction: components["schemas"]["Correction"];
+            /** Alpha */
+            alpha: number;
+            zero_method: components["schemas"]["ZeroMethod"];
+            /** Confidence */
+            confidence: number;
+            /** Wilcoxon Exact Max N */
+            wilcoxon_exact_max_n: number;
+        };
+        /** AnalysisStudy */
+        AnalysisStudy: {
+            /** Id */
+            id: number | null;
+            /** Name */
+            name: string | null;
+            /** Protocol Name */
+            protocol_name: string;
+            /** Seed */
+            seed: number | null;
+            /** Exported At */
+            exported_at: string | null;
+        };
+        /** ArchiveIn */
+        ArchiveIn: {
+            /** Archived */
+            archived: boolean;
+        };
         /** BlockInfo */
         BlockInfo: {
             /**
@@ -526,6 +913,25 @@ export interface components {
              * @description trials in this block
              */
             n_trials: number;
+        };
+        /** BlockRankAnalysis */
+        BlockRankAnalysis: {
+            /** Coding */
+            coding: string;
+            /** Means */
+            means: {
+                [key: string]: number | null;
+            };
+            /** Per Block Means */
+            per_block_means: {
+                [key: string]: {
+                    [key: string]: number | null;
+                };
+            };
+            /** Omnibus */
+            omnibus: components["schemas"]["Omnibus"][];
+            /** Comparisons */
+            comparisons: components["schemas"]["Comparison"][];
         };
         /** BlockRankingIn */
         BlockRankingIn: {
@@ -582,6 +988,15 @@ export interface components {
              */
             clip_url: string | null;
         };
+        /** ChoiceQuestionOut */
+        ChoiceQuestionOut: {
+            /** Id */
+            id: string;
+            /** Text */
+            text: string;
+            /** Options */
+            options: string[];
+        };
         /** ClientEventIn */
         ClientEventIn: {
             /**
@@ -626,9 +1041,57 @@ export interface components {
              */
             created_at: string;
         };
+        /** Comparison */
+        Comparison: {
+            /** Measure */
+            measure: string;
+            /**
+             * Block
+             * @description a block name or 'pooled'
+             */
+            block: string;
+            /** A */
+            a: string;
+            /** B */
+            b: string;
+            /** N */
+            n: number;
+            /** N Zero */
+            n_zero: number;
+            /**
+             * W
+             * @description min(W+, W-)
+             */
+            W: number | null;
+            /** W Plus */
+            W_plus: number | null;
+            /**
+             * P
+             * @description two-sided, uncorrected
+             */
+            p: number | null;
+            /** P Method */
+            p_method: ("exact" | "normal") | null;
+            /** P Adjusted */
+            p_adjusted: number | null;
+            /** Significant */
+            significant: boolean | null;
+            /** Hedges G */
+            hedges_g: number | null;
+            /** Cohens Dz */
+            cohens_dz: number | null;
+            /** Mean A */
+            mean_a: number | null;
+            /** Mean B */
+            mean_b: number | null;
+            /** Sd A */
+            sd_a: number | null;
+            /** Sd B */
+            sd_b: number | null;
+        };
         /** Completion */
         Completion: {
-            status: components["schemas"]["CompletionStatus"];
+            status: components["schemas"]["Outcome"];
             /** Message */
             message: string;
             /** Code */
@@ -636,19 +1099,65 @@ export interface components {
             /** Redirect Url */
             redirect_url: string | null;
         };
-        /**
-         * CompletionStatus
-         * @enum {string}
-         */
-        CompletionStatus: "completed" | "declined";
+        /** ComprehensionIn */
+        ComprehensionIn: {
+            /**
+             * Answers
+             * @description question id -> the option chosen
+             */
+            answers: {
+                [key: string]: string;
+            };
+        };
+        /** ComprehensionOut */
+        ComprehensionOut: {
+            /** Title */
+            title: string;
+            /** Prompt */
+            prompt: string;
+            /** @description the instructions, to read again */
+            instructions: components["schemas"]["PageText"];
+            /** Questions */
+            questions: components["schemas"]["ChoiceQuestionOut"][];
+            /**
+             * Attempt
+             * @description the attempt this answer will be (1-based)
+             */
+            attempt: number;
+            /** Max Attempts */
+            max_attempts: number;
+            /**
+             * Wrong
+             * @description questions answered wrongly in the previous attempt
+             */
+            wrong: string[];
+        };
         /** ConditionFill */
         ConditionFill: {
             /** Index */
             index: number | null;
             /** Key */
             key: string;
-            /** Participants */
+            /**
+             * Participants
+             * @description every participant given this condition order
+             */
             participants: number;
+            /**
+             * Completed
+             * @description real participants who completed
+             */
+            completed: number;
+            /**
+             * Active
+             * @description real participants under way (not timed out)
+             */
+            active: number;
+            /**
+             * Dropped
+             * @description real participants who declined, were screened out or timed out
+             */
+            dropped: number;
         };
         /**
          * ConflictBody
@@ -697,6 +1206,138 @@ export interface components {
             n: number;
             /** Construct */
             construct: string;
+        };
+        /**
+         * Correction
+         * @description How `preflab analyze` corrects a family of pairwise tests for multiple comparisons.
+         * @enum {string}
+         */
+        Correction: "holm" | "bonferroni" | "fdr_bh" | "none";
+        /** CurvePoint */
+        CurvePoint: {
+            /** Iteration */
+            iteration: number;
+            /** Mean */
+            mean: number;
+            /** Se */
+            se: number | null;
+            /** N */
+            n: number;
+        };
+        /** Curves */
+        Curves: {
+            /** Reference */
+            reference: string;
+            /** N With Hidden Reward */
+            n_with_hidden_reward: number;
+            /**
+             * By Algorithm
+             * @description algorithm -> convergence | quality | alignment | quality_true -> points
+             */
+            by_algorithm: {
+                [key: string]: {
+                    [key: string]: components["schemas"]["CurvePoint"][];
+                };
+            };
+        };
+        /** Descriptive */
+        Descriptive: {
+            /**
+             * Measure
+             * @description a scale name, or block_rank
+             */
+            measure: string;
+            /** Block */
+            block: string;
+            /** Algorithm */
+            algorithm: string;
+            /** N */
+            n: number;
+            /** Mean */
+            mean: number | null;
+            /** Sd */
+            sd: number | null;
+            /** Se */
+            se: number | null;
+            /** Median */
+            median: number | null;
+            /** Q1 */
+            q1: number | null;
+            /** Q3 */
+            q3: number | null;
+            /** Min */
+            min: number | null;
+            /** Max */
+            max: number | null;
+        };
+        /**
+         * DeviceCheckIn
+         * @description What the browser found; the server decides whether it meets the protocol.
+         */
+        DeviceCheckIn: {
+            /** Viewport Width */
+            viewport_width: number;
+            /** Viewport Height */
+            viewport_height: number;
+            /**
+             * Pointer
+             * @description the input devices the browser reports
+             */
+            pointer: ("mouse" | "touch")[];
+            /**
+             * Can Play
+             * @description canPlayType(clip_type) answered probably or maybe
+             */
+            can_play: boolean;
+            /**
+             * Clip Loaded
+             * @description the test clip loaded and played (null: not asked)
+             */
+            clip_loaded?: boolean | null;
+            /**
+             * User Agent
+             * @default
+             */
+            user_agent?: string;
+            /**
+             * Leave
+             * @description the participant gives up on a failing device
+             * @default false
+             */
+            leave?: boolean;
+        };
+        /** DeviceCheckOut */
+        DeviceCheckOut: {
+            /**
+             * Min Width
+             * @description viewport width needed, CSS px (0: any)
+             */
+            min_width: number;
+            /**
+             * Min Height
+             * @description viewport height needed, CSS px (0: any)
+             */
+            min_height: number;
+            /**
+             * Pointer
+             * @description input devices allowed
+             */
+            pointer: ("mouse" | "touch")[];
+            /**
+             * Test Clip Url
+             * @description a clip the browser must load and play
+             */
+            test_clip_url: string | null;
+            /**
+             * Clip Type
+             * @description the clips' MIME type, for canPlayType
+             */
+            clip_type: string;
+            /**
+             * Problems
+             * @description why the previous check failed (empty at first)
+             */
+            problems: string[];
         };
         /** DomainDetail */
         DomainDetail: {
@@ -749,12 +1390,113 @@ export interface components {
             /** Fingerprint */
             fingerprint: string;
         };
+        /** EnrolIn */
+        EnrolIn: {
+            /**
+             * External Id
+             * @description the panel's id of the person; the same id resumes
+             */
+            external_id?: string | null;
+            /**
+             * Parameters
+             * @description entry parameters, as in the link
+             */
+            parameters?: {
+                [key: string]: string;
+            };
+            /**
+             * Simulated
+             * @description a pilot's or load test's person
+             * @default false
+             */
+            simulated?: boolean;
+        };
+        /** Enrolled */
+        Enrolled: {
+            /** Participant Id */
+            participant_id: number;
+            /** Token */
+            token: string;
+            /** Url */
+            url: string;
+            /**
+             * Resumed
+             * @description true when this external id already had a participant
+             */
+            resumed: boolean;
+        };
+        /** Enrolment */
+        Enrolment: {
+            status: components["schemas"]["EnrolmentStatus"];
+            /**
+             * Accepting
+             * @description whether the public link takes new people now
+             */
+            accepting: boolean;
+            /**
+             * Reason
+             * @description why not, when it does not
+             */
+            reason: string | null;
+            /**
+             * Held
+             * @description real participants completed or active
+             */
+            held: number;
+            /** Total Cap */
+            total_cap: number | null;
+            /** Per Condition Cap */
+            per_condition_cap: number | null;
+        };
+        /** EnrolmentIn */
+        EnrolmentIn: {
+            status: components["schemas"]["EnrolmentStatus"];
+        };
+        /**
+         * EnrolmentStatus
+         * @description Whether the public study link takes new participants.
+         * @enum {string}
+         */
+        EnrolmentStatus: "open" | "paused" | "closed";
         /** ErrorBody */
         ErrorBody: {
             /** Detail */
             detail: string;
             /** Code */
             code: string;
+        };
+        /** ExcludedParticipant */
+        ExcludedParticipant: {
+            /** Participant Id */
+            participant_id: number;
+            /** Label */
+            label: string;
+            /** Reasons */
+            reasons: string[];
+        };
+        /** Exclusion */
+        Exclusion: {
+            /** Id */
+            id: number;
+            /** Label */
+            label: string;
+            /** Excluded At */
+            excluded_at: string | null;
+            /** Exclusion Reason */
+            exclusion_reason: string | null;
+        };
+        /** ExclusionIn */
+        ExclusionIn: {
+            /**
+             * Excluded
+             * @description exclude (true) or take the exclusion back (false)
+             */
+            excluded: boolean;
+            /**
+             * Reason
+             * @description why; required to exclude
+             */
+            reason?: string | null;
         };
         /** FavoriteIn */
         FavoriteIn: {
@@ -816,6 +1558,36 @@ export interface components {
              */
             n: number;
         };
+        /** Omnibus */
+        Omnibus: {
+            /** Measure */
+            measure: string;
+            /** Block */
+            block: string;
+            /** Algorithms */
+            algorithms: string[];
+            /**
+             * Test
+             * @constant
+             */
+            test: "friedman";
+            /** N */
+            n: number;
+            /** Chi2 */
+            chi2: number | null;
+            /** Df */
+            df: number;
+            /** P */
+            p: number | null;
+            /** Kendall W */
+            kendall_w: number | null;
+        };
+        /**
+         * Outcome
+         * @description How a participant's session ended.
+         * @enum {string}
+         */
+        Outcome: "completed" | "declined" | "screened_out" | "timed_out";
         /** PageText */
         PageText: {
             /** Title */
@@ -882,6 +1654,32 @@ export interface components {
             completed_at: string | null;
             /** Last Seen At */
             last_seen_at: string | null;
+            /** @description researcher link, public link or enrol API */
+            source: components["schemas"]["ParticipantSource"];
+            /**
+             * External Id
+             * @description the panel's id of the person (PROLIFIC_PID)
+             */
+            external_id: string | null;
+            /** @description how the session ended; null while it goes on */
+            outcome: components["schemas"]["Outcome"] | null;
+            /**
+             * Quality Flags
+             * @description data-quality flags (see the data dictionary)
+             */
+            quality_flags: string[];
+            /**
+             * Preview
+             * @description a researcher trying the study (never counted)
+             */
+            preview: boolean;
+            /**
+             * Excluded At
+             * @description when excluded from analysis, if so
+             */
+            excluded_at: string | null;
+            /** Exclusion Reason */
+            exclusion_reason: string | null;
         };
         /** ParticipantPublic */
         ParticipantPublic: {
@@ -912,6 +1710,12 @@ export interface components {
              */
             created_at: string;
         };
+        /**
+         * ParticipantSource
+         * @description How a participant came to exist.
+         * @enum {string}
+         */
+        ParticipantSource: "researcher" | "join" | "enrol";
         /** ParticipantsCreate */
         ParticipantsCreate: {
             /** Count */
@@ -935,6 +1739,11 @@ export interface components {
             candidate_id?: string | null;
             /** Trajectory Id */
             trajectory_id?: number | null;
+            /**
+             * Query Id
+             * @description the query on the screen when it happened; an event for a query that is no longer pending is refused (409 with the current document)
+             */
+            query_id?: string | null;
         };
         /**
          * PlayKind
@@ -989,12 +1798,80 @@ export interface components {
              */
             error: string | null;
         };
+        /** ProtocolIn */
+        ProtocolIn: {
+            /**
+             * Protocol
+             * @description a protocol file name in the protocols folder or YAML text
+             */
+            protocol: string;
+        };
+        /** ProtocolProblem */
+        ProtocolProblem: {
+            /**
+             * Field
+             * @description dotted path of the field, e.g. blocks.0.domain ('' = file)
+             */
+            field: string;
+            /**
+             * Line
+             * @description 1-based line in the file
+             */
+            line: number | null;
+            /**
+             * Column
+             * @description 1-based column in the file
+             */
+            column?: number | null;
+            /** Message */
+            message: string;
+        };
+        /** ProtocolValidation */
+        ProtocolValidation: {
+            /**
+             * Ok
+             * @description the protocol can be used to create a study
+             */
+            ok: boolean;
+            /**
+             * Source
+             * @description the file name, or <inline> for pasted text
+             */
+            source: string;
+            /** Problems */
+            problems: components["schemas"]["ProtocolProblem"][];
+            /**
+             * Design
+             * @description how many condition orders, what is balanced
+             */
+            design: string[];
+            /**
+             * Warnings
+             * @description where a factor is tied to a trial position
+             */
+            warnings: string[];
+            /**
+             * Protocols Dir
+             * @description the server's protocols folder
+             */
+            protocols_dir: string;
+        };
         /** QueryOut */
         QueryOut: {
             /** Id */
             id: string;
             /** Candidates */
             candidates: components["schemas"]["CandidateOut"][];
+            /**
+             * Require Full View
+             * @description Submit needs every candidate's clip watched to the end once
+             */
+            require_full_view: boolean;
+            /**
+             * Min Watched Fraction
+             * @description watched to the end: ended with at least this share of the clip played
+             */
+            min_watched_fraction: number;
         };
         /** QuestionnaireIn */
         QuestionnaireIn: {
@@ -1014,6 +1891,11 @@ export interface components {
             text: string;
             /** Construct */
             construct: string;
+            /**
+             * Attention Check
+             * @description an instructed-response item (its text says which answer to give)
+             */
+            attention_check: boolean;
         };
         /** QuestionnaireOut */
         QuestionnaireOut: {
@@ -1050,9 +1932,47 @@ export interface components {
             };
             /**
              * Elapsed Ms
-             * @description time from showing to submitting
+             * @description time from showing the query to submitting, as the client measured it (it includes waiting for clips, and restarts when the page is reloaded)
              */
             elapsed_ms?: number | null;
+            /** @description the moments of this query on the browser's clock */
+            timing?: components["schemas"]["RankingTiming"] | null;
+        };
+        /**
+         * RankingTiming
+         * @description Moments of this query on the browser's monotonic clock (performance.now(), ms since the
+         *     page loaded): comparable with each other, not with the server's clock or another page.
+         */
+        RankingTiming: {
+            /**
+             * Query Shown Ms
+             * @description the query appeared on the screen
+             */
+            query_shown_ms: number;
+            /**
+             * Clips Ready Ms
+             * @description every candidate's clip could play (null: never, or no clips)
+             */
+            clips_ready_ms?: number | null;
+            /**
+             * First Play Ms
+             * @description the first clip played
+             */
+            first_play_ms?: number | null;
+            /**
+             * Submitted Ms
+             * @description Submit was pressed
+             */
+            submitted_ms: number;
+        };
+        /** Reliability */
+        Reliability: {
+            /** Cronbach Alpha */
+            cronbach_alpha: number | null;
+            /** Alpha Ci */
+            alpha_ci: number[] | null;
+            /** N Responses */
+            n_responses: number;
         };
         /** Scale */
         Scale: {
@@ -1065,6 +1985,23 @@ export interface components {
              * @description anchor labels for some scale values
              */
             labels: components["schemas"]["ScaleLabel"][];
+        };
+        /** ScaleAnalysis */
+        ScaleAnalysis: {
+            /** Cronbach Alpha */
+            cronbach_alpha: number | null;
+            /** Alpha Ci */
+            alpha_ci: number[] | null;
+            /** N Responses */
+            n_responses: number;
+            /** Items */
+            items: string[];
+            /** Reverse Keyed */
+            reverse_keyed: string[];
+            /** Per Block */
+            per_block: {
+                [key: string]: components["schemas"]["Reliability"];
+            };
         };
         /** ScaleLabel */
         ScaleLabel: {
@@ -1090,14 +2027,48 @@ export interface components {
             questionnaire: components["schemas"]["QuestionnaireOut"] | null;
             block_ranking: components["schemas"]["BlockRankingOut"] | null;
             completion: components["schemas"]["Completion"] | null;
+            device_check: components["schemas"]["DeviceCheckOut"] | null;
+            comprehension: components["schemas"]["ComprehensionOut"] | null;
+            survey: components["schemas"]["SurveyOut"] | null;
             progress: components["schemas"]["Progress"];
         };
         /**
          * Step
          * @description Where a participant is in the study, in the order a session passes through them.
+         *
+         *     ``device_check``, ``comprehension`` and ``survey`` appear only when the protocol asks
+         *     for them; a survey comes right after consent (``when: before_trials``) or here, after
+         *     the last trial.
          * @enum {string}
          */
-        Step: "consent" | "instructions" | "ranking" | "questionnaire" | "block_ranking" | "done";
+        Step: "device_check" | "consent" | "instructions" | "comprehension" | "ranking" | "questionnaire" | "block_ranking" | "survey" | "done";
+        /** StudyAnalysis */
+        StudyAnalysis: {
+            /** Schema Version */
+            schema_version: string;
+            /** Generated At */
+            generated_at: string;
+            /** Preflab Version */
+            preflab_version: string;
+            study: components["schemas"]["AnalysisStudy"];
+            settings: components["schemas"]["AnalysisSettings"];
+            design: components["schemas"]["AnalysisDesign"];
+            n: components["schemas"]["AnalysisN"];
+            /** Scales */
+            scales: {
+                [key: string]: components["schemas"]["ScaleAnalysis"];
+            };
+            /** Descriptives */
+            descriptives: components["schemas"]["Descriptive"][];
+            /** Omnibus */
+            omnibus: components["schemas"]["Omnibus"][];
+            /** Comparisons */
+            comparisons: components["schemas"]["Comparison"][];
+            block_rank: components["schemas"]["BlockRankAnalysis"] | null;
+            curves: components["schemas"]["Curves"] | null;
+            /** Notes */
+            notes: string[];
+        };
         /** StudyCreate */
         StudyCreate: {
             /**
@@ -1149,15 +2120,43 @@ export interface components {
             participants_by_step: {
                 [key: string]: number;
             };
+            /**
+             * Archived At
+             * @description archived: read-only, listed apart
+             */
+            archived_at: string | null;
             /** Participants */
             participants: components["schemas"]["ParticipantProgress"][];
             /** Conditions */
             conditions: components["schemas"]["ConditionFill"][];
+            /**
+             * Join Url
+             * @description the public study link to give a panel
+             */
+            join_url: string;
+            enrolment: components["schemas"]["Enrolment"];
         };
         /** StudyInfo */
         StudyInfo: {
             /** Title */
             title: string;
+        };
+        /** StudyProtocol */
+        StudyProtocol: {
+            /** File Name */
+            file_name: string;
+            /**
+             * Yaml
+             * @description the protocol file exactly as the study was created from it
+             */
+            yaml: string;
+            /**
+             * Protocol
+             * @description the validated protocol, every default filled
+             */
+            protocol: {
+                [key: string]: unknown;
+            };
         };
         /** StudyPublic */
         StudyPublic: {
@@ -1197,6 +2196,11 @@ export interface components {
             participants_by_step: {
                 [key: string]: number;
             };
+            /**
+             * Archived At
+             * @description archived: read-only, listed apart
+             */
+            archived_at: string | null;
         };
         /** StudySummary */
         StudySummary: {
@@ -1219,6 +2223,56 @@ export interface components {
             block_rank_coding: string;
             /** Algorithms */
             algorithms: components["schemas"]["AlgorithmSummary"][];
+        };
+        /** SurveyIn */
+        SurveyIn: {
+            /**
+             * Answers
+             * @description item id -> answer (an option, options, a number or text)
+             */
+            answers: {
+                [key: string]: boolean | number | string | string[] | null;
+            };
+            /**
+             * Prefer Not To Say
+             * @description items answered 'Prefer not to say'
+             */
+            prefer_not_to_say?: string[];
+        };
+        /** SurveyItemOut */
+        SurveyItemOut: {
+            /** Id */
+            id: string;
+            /**
+             * Kind
+             * @enum {string}
+             */
+            kind: "single" | "multiple" | "number" | "text";
+            /** Text */
+            text: string;
+            /** Options */
+            options: string[];
+            /** Min */
+            min: number | null;
+            /** Max */
+            max: number | null;
+            /** Integer */
+            integer: boolean;
+            /** Max Length */
+            max_length: number;
+            /** Required */
+            required: boolean;
+            /** Prefer Not To Say */
+            prefer_not_to_say: boolean;
+        };
+        /** SurveyOut */
+        SurveyOut: {
+            /** Title */
+            title: string;
+            /** Prompt */
+            prompt: string;
+            /** Items */
+            items: components["schemas"]["SurveyItemOut"][];
         };
         /** Timeline */
         Timeline: {
@@ -1307,6 +2361,111 @@ export interface components {
              */
             can_view_predicted_best: boolean;
         };
+        /** ViewEventIn */
+        ViewEventIn: {
+            /**
+             * Client Event Id
+             * @description the client's id; a resend is stored once
+             */
+            client_event_id: string;
+            /**
+             * Query Id
+             * @description the query on the screen when it happened; an event for a query that is no longer pending is refused (409 with the current document)
+             */
+            query_id?: string | null;
+            clip_kind: components["schemas"]["PlayKind"];
+            /** Candidate Id */
+            candidate_id?: string | null;
+            /** Trajectory Id */
+            trajectory_id?: number | null;
+            kind: components["schemas"]["ViewEventKind"];
+            /**
+             * Position S
+             * @description playback position at the event
+             */
+            position_s: number;
+            /** Duration S */
+            duration_s?: number | null;
+            /**
+             * Watched Fraction
+             * @description share of the clip played so far
+             */
+            watched_fraction: number;
+            /**
+             * Client Time Ms
+             * @description the page's performance.now() at the event
+             */
+            client_time_ms?: number | null;
+        };
+        /**
+         * ViewEventKind
+         * @description What the clip player reports.
+         * @enum {string}
+         */
+        ViewEventKind: "play" | "pause" | "seek" | "ended";
+        /** ViewEventOut */
+        ViewEventOut: {
+            /** Id */
+            id: number;
+            /** Client Event Id */
+            client_event_id: string;
+            kind: components["schemas"]["ViewEventKind"];
+            clip_kind: components["schemas"]["PlayKind"];
+            /** Candidate Id */
+            candidate_id: string | null;
+            /** Trajectory Id */
+            trajectory_id: number;
+            /** Iteration */
+            iteration: number;
+            /** Watched Fraction */
+            watched_fraction: number;
+            /**
+             * Created At
+             * Format: date-time
+             */
+            created_at: string;
+        };
+        /** WithdrawIn */
+        WithdrawIn: {
+            /**
+             * Confirm Label
+             * @description the participant's label, typed again: a withdrawal deletes every row
+             */
+            confirm_label: string;
+            /** Reason */
+            reason?: string | null;
+        };
+        /** WithdrawalOut */
+        WithdrawalOut: {
+            /** Participant Id */
+            participant_id: number;
+            /** Participant Label */
+            participant_label: string;
+            /** Condition Key */
+            condition_key: string;
+            /**
+             * Withdrawn At
+             * Format: date-time
+             */
+            withdrawn_at: string;
+            /** Withdrawn By */
+            withdrawn_by: string;
+            /** Reason */
+            reason: string | null;
+            /**
+             * Rows Deleted
+             * @description table -> rows deleted
+             */
+            rows_deleted: {
+                [key: string]: number;
+            };
+        };
+        /**
+         * ZeroMethod
+         * @description Zero differences in the Wilcoxon signed-rank test: dropped, or ranked then dropped.
+         * @enum {string}
+         */
+        ZeroMethod: "wilcox" | "pratt";
     };
     responses: never;
     parameters: never;
@@ -1315,33 +2474,61 @@ export interface components {
     pathItems: never;
 }
 export type AlgorithmSummary = components['schemas']['AlgorithmSummary'];
+export type AnalysisBlock = components['schemas']['AnalysisBlock'];
+export type AnalysisDesign = components['schemas']['AnalysisDesign'];
+export type AnalysisN = components['schemas']['AnalysisN'];
+export type AnalysisScaleRange = components['schemas']['AnalysisScaleRange'];
+export type AnalysisSettings = components['schemas']['AnalysisSettings'];
+export type AnalysisStudy = components['schemas']['AnalysisStudy'];
+export type ArchiveIn = components['schemas']['ArchiveIn'];
 export type BlockInfo = components['schemas']['BlockInfo'];
+export type BlockRankAnalysis = components['schemas']['BlockRankAnalysis'];
 export type BlockRankingIn = components['schemas']['BlockRankingIn'];
 export type BlockRankingOut = components['schemas']['BlockRankingOut'];
 export type BlockRankingTrial = components['schemas']['BlockRankingTrial'];
 export type BlockSummary = components['schemas']['BlockSummary'];
 export type CandidateOut = components['schemas']['CandidateOut'];
+export type ChoiceQuestionOut = components['schemas']['ChoiceQuestionOut'];
 export type ClientEventIn = components['schemas']['ClientEventIn'];
 export type ClientEventKind = components['schemas']['ClientEventKind'];
 export type ClientEventOut = components['schemas']['ClientEventOut'];
+export type Comparison = components['schemas']['Comparison'];
 export type Completion = components['schemas']['Completion'];
-export type CompletionStatus = components['schemas']['CompletionStatus'];
+export type ComprehensionIn = components['schemas']['ComprehensionIn'];
+export type ComprehensionOut = components['schemas']['ComprehensionOut'];
 export type ConditionFill = components['schemas']['ConditionFill'];
 export type ConflictBody = components['schemas']['ConflictBody'];
 export type ConsentIn = components['schemas']['ConsentIn'];
 export type ConsentPage = components['schemas']['ConsentPage'];
 export type ConstructScore = components['schemas']['ConstructScore'];
+export type Correction = components['schemas']['Correction'];
+export type CurvePoint = components['schemas']['CurvePoint'];
+export type Curves = components['schemas']['Curves'];
+export type Descriptive = components['schemas']['Descriptive'];
+export type DeviceCheckIn = components['schemas']['DeviceCheckIn'];
+export type DeviceCheckOut = components['schemas']['DeviceCheckOut'];
 export type DomainDetail = components['schemas']['DomainDetail'];
 export type DomainPublic = components['schemas']['DomainPublic'];
+export type EnrolIn = components['schemas']['EnrolIn'];
+export type Enrolled = components['schemas']['Enrolled'];
+export type Enrolment = components['schemas']['Enrolment'];
+export type EnrolmentIn = components['schemas']['EnrolmentIn'];
+export type EnrolmentStatus = components['schemas']['EnrolmentStatus'];
 export type ErrorBody = components['schemas']['ErrorBody'];
+export type ExcludedParticipant = components['schemas']['ExcludedParticipant'];
+export type Exclusion = components['schemas']['Exclusion'];
+export type ExclusionIn = components['schemas']['ExclusionIn'];
 export type FavoriteIn = components['schemas']['FavoriteIn'];
 export type FavoriteOut = components['schemas']['FavoriteOut'];
 export type Health = components['schemas']['Health'];
 export type IterationReward = components['schemas']['IterationReward'];
 export type MeanSE = components['schemas']['MeanSE'];
+export type Omnibus = components['schemas']['Omnibus'];
+export type Outcome = components['schemas']['Outcome'];
 export type PageText = components['schemas']['PageText'];
 export type ParticipantProgress = components['schemas']['ParticipantProgress'];
 export type ParticipantPublic = components['schemas']['ParticipantPublic'];
+export type ParticipantSource = components['schemas']['ParticipantSource'];
 export type ParticipantsCreate = components['schemas']['ParticipantsCreate'];
 export type PlayIn = components['schemas']['PlayIn'];
 export type PlayKind = components['schemas']['PlayKind'];
@@ -1349,23 +2536,40 @@ export type PlayOut = components['schemas']['PlayOut'];
 export type PredictedBestOut = components['schemas']['PredictedBestOut'];
 export type Progress = components['schemas']['Progress'];
 export type ProtocolFile = components['schemas']['ProtocolFile'];
+export type ProtocolIn = components['schemas']['ProtocolIn'];
+export type ProtocolProblem = components['schemas']['ProtocolProblem'];
+export type ProtocolValidation = components['schemas']['ProtocolValidation'];
 export type QueryOut = components['schemas']['QueryOut'];
 export type QuestionnaireIn = components['schemas']['QuestionnaireIn'];
 export type QuestionnaireItem = components['schemas']['QuestionnaireItem'];
 export type QuestionnaireOut = components['schemas']['QuestionnaireOut'];
 export type RankingIn = components['schemas']['RankingIn'];
+export type RankingTiming = components['schemas']['RankingTiming'];
+export type Reliability = components['schemas']['Reliability'];
 export type Scale = components['schemas']['Scale'];
+export type ScaleAnalysis = components['schemas']['ScaleAnalysis'];
 export type ScaleLabel = components['schemas']['ScaleLabel'];
 export type SessionDocument = components['schemas']['SessionDocument'];
 export type Step = components['schemas']['Step'];
+export type StudyAnalysis = components['schemas']['StudyAnalysis'];
 export type StudyCreate = components['schemas']['StudyCreate'];
 export type StudyDetail = components['schemas']['StudyDetail'];
 export type StudyInfo = components['schemas']['StudyInfo'];
+export type StudyProtocol = components['schemas']['StudyProtocol'];
 export type StudyPublic = components['schemas']['StudyPublic'];
 export type StudySummary = components['schemas']['StudySummary'];
+export type SurveyIn = components['schemas']['SurveyIn'];
+export type SurveyItemOut = components['schemas']['SurveyItemOut'];
+export type SurveyOut = components['schemas']['SurveyOut'];
 export type Timeline = components['schemas']['Timeline'];
 export type TimelineEvent = components['schemas']['TimelineEvent'];
 export type TrialInfo = components['schemas']['TrialInfo'];
+export type ViewEventIn = components['schemas']['ViewEventIn'];
+export type ViewEventKind = components['schemas']['ViewEventKind'];
+export type ViewEventOut = components['schemas']['ViewEventOut'];
+export type WithdrawIn = components['schemas']['WithdrawIn'];
+export type WithdrawalOut = components['schemas']['WithdrawalOut'];
+export type ZeroMethod = components['schemas']['ZeroMethod'];
 export type $defs = Record<string, never>;
 export interface operations {
     get_session_api_v1_session_get: {
@@ -1449,6 +2653,222 @@ export interface operations {
         requestBody: {
             content: {
                 "application/json": components["schemas"]["ConsentIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["SessionDocument"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or unknown participant token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description not possible at this step; the body carries the current session document */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ConflictBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    device_check_api_v1_session_device_check_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description the token from the participant's link (/p/<token>) */
+                "x-participant-token"?: string | null;
+            };
+            path?: never;
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["DeviceCheckIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["SessionDocument"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or unknown participant token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description not possible at this step; the body carries the current session document */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ConflictBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    comprehension_api_v1_session_comprehension_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description the token from the participant's link (/p/<token>) */
+                "x-participant-token"?: string | null;
+            };
+            path?: never;
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["ComprehensionIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["SessionDocument"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or unknown participant token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description not possible at this step; the body carries the current session document */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ConflictBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    survey_api_v1_session_survey_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description the token from the participant's link (/p/<token>) */
+                "x-participant-token"?: string | null;
+            };
+            path?: never;
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["SurveyIn"];
             };
         };
         responses: {
@@ -1743,6 +3163,78 @@ export interface operations {
                 };
                 content: {
                     "application/json": components["schemas"]["ClientEventOut"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or unknown participant token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description not possible at this step; the body carries the current session document */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ConflictBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    log_view_api_v1_session_views_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description the token from the participant's link (/p/<token>) */
+                "x-participant-token"?: string | null;
+            };
+            path?: never;
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["ViewEventIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            201: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ViewEventOut"];
                 };
             };
             /** @description the body is not valid JSON */
@@ -2212,6 +3704,78 @@ export interface operations {
             };
         };
     };
+    validate_protocol_api_v1_protocols_validate_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path?: never;
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["ProtocolIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ProtocolValidation"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
     list_studies_api_v1_studies_get: {
         parameters: {
             query?: never;
@@ -2569,6 +4133,598 @@ export interface operations {
             };
         };
     };
+    get_protocol_api_v1_studies__study_id__protocol_get: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["StudyProtocol"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    enrol_api_v1_studies__study_id__enrol_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["EnrolIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            201: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Enrolled"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    set_enrolment_api_v1_studies__study_id__enrolment_put: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["EnrolmentIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Enrolment"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    archive_study_api_v1_studies__study_id__archive_put: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["ArchiveIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["StudyPublic"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    create_preview_api_v1_studies__study_id__preview_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            201: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ParticipantPublic"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    set_exclusion_api_v1_studies__study_id__participants__participant_id__exclusion_put: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+                /** @description the participant's id */
+                participant_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["ExclusionIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Exclusion"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    withdraw_api_v1_studies__study_id__participants__participant_id__withdraw_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+                /** @description the participant's id */
+                participant_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["WithdrawIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["WithdrawalOut"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    list_withdrawals_api_v1_studies__study_id__withdrawals_get: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["WithdrawalOut"][];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
     participant_timeline_api_v1_studies__study_id__participants__participant_id__timeline_get: {
         parameters: {
             query?: never;
@@ -2718,7 +4874,10 @@ export interface operations {
     };
     export_table_api_v1_studies__study_id__export__table__csv_get: {
         parameters: {
-            query?: never;
+            query?: {
+                /** @description include the researcher's preview participants (left out by default) */
+                include_preview?: boolean;
+            };
             header?: {
                 /** @description Bearer <researcher token> */
                 authorization?: string | null;
@@ -2726,8 +4885,8 @@ export interface operations {
             path: {
                 /** @description the study's id */
                 study_id: number;
-                /** @description one of: participants, trials, queries, rankings, plays, favorites, predicted_best, client_events, questionnaire, block_rankings */
-                table: "participants" | "trials" | "queries" | "rankings" | "plays" | "favorites" | "predicted_best" | "client_events" | "questionnaire" | "block_rankings";
+                /** @description one of: participants, trials, queries, rankings, plays, favorites, predicted_best, client_events, questionnaire, block_rankings, views, device_checks, comprehension, survey, quality_flags, withdrawals */
+                table: "participants" | "trials" | "queries" | "rankings" | "plays" | "favorites" | "predicted_best" | "client_events" | "questionnaire" | "block_rankings" | "views" | "device_checks" | "comprehension" | "survey" | "quality_flags" | "withdrawals";
             };
             cookie?: never;
         };
@@ -2791,7 +4950,166 @@ export interface operations {
     };
     export_zip_api_v1_studies__study_id__export_zip_get: {
         parameters: {
-            query?: never;
+            query?: {
+                /** @description include the researcher's preview participants (left out by default) */
+                include_preview?: boolean;
+            };
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/zip": unknown;
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    study_analysis_api_v1_studies__study_id__analysis_get: {
+        parameters: {
+            query?: {
+                /** @description analyse simulated participants too (default: the protocol's rule) */
+                include_simulated?: boolean | null;
+                /** @description analyse unfinished participants with their data so far */
+                include_incomplete?: boolean | null;
+                /** @description correction over each family of pairwise tests (default: protocol) */
+                correction?: components["schemas"]["Correction"] | null;
+            };
+            header?: {
+                /** @description Bearer <researcher token> */
+                authorization?: string | null;
+            };
+            path: {
+                /** @description the study's id */
+                study_id: number;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["StudyAnalysis"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or invalid researcher token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description no such study, participant, domain or table */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    study_analysis_zip_api_v1_studies__study_id__analysis_zip_get: {
+        parameters: {
+            query?: {
+                /** @description analyse simulated participants too (default: the protocol's rule) */
+                include_simulated?: boolean | null;
+                /** @description analyse unfinished participants with their data so far */
+                include_incomplete?: boolean | null;
+                /** @description correction over each family of pairwise tests (default: protocol) */
+                correction?: components["schemas"]["Correction"] | null;
+            };
             header?: {
                 /** @description Bearer <researcher token> */
                 authorization?: string | null;
@@ -3151,8 +5469,17 @@ type ReadonlyArray<T> = [
     unknown[]
 ] ? Readonly<Exclude<T, undefined>> : Readonly<Exclude<T, undefined>[]>;
 export const pathsApiV1StudiesStudy_idSummaryGetParametersQueryParticipantsValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/summary"]["get"]["parameters"]["query"]["participants"]> = ["all", "real", "simulated"];
-export const pathsApiV1StudiesStudy_idExportTableCsvGetParametersPathTableValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/export/{table}.csv"]["get"]["parameters"]["path"]["table"]> = ["participants", "trials", "queries", "rankings", "plays", "favorites", "predicted_best", "client_events", "questionnaire", "block_rankings"];
+export const pathsApiV1StudiesStudy_idExportTableCsvGetParametersPathTableValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/export/{table}.csv"]["get"]["parameters"]["path"]["table"]> = ["participants", "trials", "queries", "rankings", "plays", "favorites", "predicted_best", "client_events", "questionnaire", "block_rankings", "views", "device_checks", "comprehension", "survey", "quality_flags", "withdrawals"];
 export const clientEventKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ClientEventKind"]> = ["clip_error"];
-export const completionStatusValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["CompletionStatus"]> = ["completed", "declined"];
+export const comparisonP_methodAnyOf0Values: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Comparison"]["p_method"]> = ["exact", "normal"];
+export const correctionValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Correction"]> = ["holm", "bonferroni", "fdr_bh", "none"];
+export const deviceCheckInPointerValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["DeviceCheckIn"]["pointer"]> = ["mouse", "touch"];
+export const deviceCheckOutPointerValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["DeviceCheckOut"]["pointer"]> = ["mouse", "touch"];
+export const enrolmentStatusValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["EnrolmentStatus"]> = ["open", "paused", "closed"];
+export const outcomeValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Outcome"]> = ["completed", "declined", "screened_out", "timed_out"];
+export const participantSourceValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ParticipantSource"]> = ["researcher", "join", "enrol"];
 export const playKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["PlayKind"]> = ["candidate", "favorite", "predicted_best"];
-export const stepValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Step"]> = ["consent", "instructions", "ranking", "questionnaire", "block_ranking", "done"];
+export const stepValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Step"]> = ["device_check", "consent", "instructions", "comprehension", "ranking", "questionnaire", "block_ranking", "survey", "done"];
+export const surveyItemOutKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["SurveyItemOut"]["kind"]> = ["single", "multiple", "number", "text"];
+export const viewEventKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ViewEventKind"]> = ["play", "pause", "seek", "ended"];
+export const zeroMethodValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ZeroMethod"]> = ["wilcox", "pratt"];

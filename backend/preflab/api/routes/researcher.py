@@ -7,23 +7,47 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Depends, Path, Query
 from fastapi.responses import Response
 
-from preflab.api.deps import BaseUrl, ContextDep, require_researcher
+from preflab.analysis.analyze import Options
+from preflab.api.deps import BaseUrl, ContextDep, ResearcherName, require_researcher
 from preflab.api.schemas.participant import ErrorBody
 from preflab.api.schemas.researcher import (
+    ArchiveIn,
     DomainDetail,
     DomainPublic,
+    EnrolIn,
+    Enrolled,
+    Enrolment,
+    EnrolmentIn,
+    Exclusion,
+    ExclusionIn,
     ExportTable,
     ParticipantProgress,
     ParticipantPublic,
     ParticipantsCreate,
     ProtocolFile,
+    ProtocolIn,
+    ProtocolValidation,
+    StudyAnalysis,
     StudyCreate,
     StudyDetail,
+    StudyProtocol,
     StudyPublic,
     StudySummary,
     Timeline,
+    WithdrawalOut,
+    WithdrawIn,
 )
-from preflab.services import export, studies, summary
+from preflab.enums import Correction
+from preflab.services import (
+    analysis,
+    enrolment,
+    export,
+    participants,
+    studies,
+    summary,
+    withdrawal,
+)
+from preflab.services.participants import participant_url
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorBody, "description": "missing or invalid researcher token"},
@@ -41,12 +65,22 @@ router = APIRouter(
 TableName = Annotated[ExportTable, Path(description="one of: " + ", ".join(export.TABLE_NAMES))]
 StudyId = Annotated[int, Path(ge=1, le=2**31 - 1, description="the study's id")]
 ParticipantId = Annotated[int, Path(ge=1, le=2**31 - 1, description="the participant's id")]
+IncludePreview = Annotated[
+    bool, Query(description="include the researcher's preview participants (left out by default)")
+]
 
 
 @router.get("/protocols", response_model=list[ProtocolFile])
 def list_protocols(ctx: ContextDep) -> list[dict[str, Any]]:
     """Protocol files in the protocols folder, each with its validation result."""
     return studies.list_protocols(ctx=ctx)
+
+
+@router.post("/protocols/validate", response_model=ProtocolValidation)
+def validate_protocol(body: ProtocolIn, ctx: ContextDep) -> dict[str, Any]:
+    """Check a protocol as creating a study would, without creating it: every problem with
+    its line, or the design's balance."""
+    return studies.validate_protocol(ctx=ctx, protocol=body.protocol)
 
 
 @router.post("/studies", response_model=StudyPublic, status_code=201)
@@ -75,7 +109,7 @@ def create_participants(
 ) -> list[dict[str, Any]]:
     """Create participants (counterbalanced, least-filled condition first); a label that
     already exists returns that participant."""
-    return studies.create_participants(
+    return participants.create_participants(
         ctx=ctx,
         study_id=study_id,
         count=body.count,
@@ -85,10 +119,101 @@ def create_participants(
     )
 
 
+@router.get("/studies/{study_id}/protocol", response_model=StudyProtocol)
+def get_protocol(study_id: StudyId, ctx: ContextDep) -> dict[str, Any]:
+    """The protocol the study was created with: its file name, its YAML and as validated."""
+    file_name, yaml_text = studies.get_study_protocol(ctx=ctx, study_id=study_id)
+    return {
+        "file_name": file_name,
+        "yaml": yaml_text,
+        "protocol": studies.get_validated_protocol(ctx=ctx, study_id=study_id),
+    }
+
+
+@router.post("/studies/{study_id}/enrol", response_model=Enrolled, status_code=201)
+def enrol(study_id: StudyId, body: EnrolIn, ctx: ContextDep, base: BaseUrl) -> Enrolled:
+    """Enrol a person as the public link would (balance, caps, enrolment status); the same
+    external id returns its existing participant (``resumed``)."""
+    done = enrolment.enrol(
+        ctx=ctx,
+        study_id=study_id,
+        external_id=body.external_id,
+        parameters=body.parameters,
+        simulated=body.simulated,
+    )
+    return Enrolled(
+        participant_id=done.participant_id,
+        token=done.token,
+        url=participant_url(base, done.token),
+        resumed=done.resumed,
+    )
+
+
+@router.put("/studies/{study_id}/enrolment", response_model=Enrolment)
+def set_enrolment(study_id: StudyId, body: EnrolmentIn, ctx: ContextDep) -> dict[str, Any]:
+    """Open, pause or close the study's public link (people already in it continue)."""
+    return enrolment.set_enrolment(ctx=ctx, study_id=study_id, status=body.status)
+
+
+@router.put("/studies/{study_id}/archive", response_model=StudyPublic)
+def archive_study(study_id: StudyId, body: ArchiveIn, ctx: ContextDep) -> dict[str, Any]:
+    """Archive a study (read-only, listed apart) or bring it back."""
+    return studies.archive_study(ctx=ctx, study_id=study_id, archived=body.archived)
+
+
+@router.post("/studies/{study_id}/preview", response_model=ParticipantPublic, status_code=201)
+def create_preview(study_id: StudyId, ctx: ContextDep, base: BaseUrl) -> dict[str, Any]:
+    """A link to try the study as a participant; previews never count for balance and are
+    left out of exports, plots and analyses unless asked for."""
+    return withdrawal.create_preview(ctx=ctx, study_id=study_id, base_url=base)
+
+
+@router.put("/studies/{study_id}/participants/{participant_id}/exclusion", response_model=Exclusion)
+def set_exclusion(
+    study_id: StudyId, participant_id: ParticipantId, body: ExclusionIn, ctx: ContextDep
+) -> dict[str, Any]:
+    """Exclude a participant from analysis with a reason (their data stay), or take it back."""
+    return withdrawal.exclude_participant(
+        ctx=ctx,
+        study_id=study_id,
+        participant_id=participant_id,
+        reason=body.reason,
+        excluded=body.excluded,
+    )
+
+
+@router.post(
+    "/studies/{study_id}/participants/{participant_id}/withdraw", response_model=WithdrawalOut
+)
+def withdraw(
+    study_id: StudyId,
+    participant_id: ParticipantId,
+    body: WithdrawIn,
+    ctx: ContextDep,
+    who: ResearcherName,
+) -> dict[str, Any]:
+    """Delete every row of the participant from every table (the deletion is recorded).
+    ``confirm_label`` must repeat the participant's label."""
+    return withdrawal.withdraw_participant(
+        ctx=ctx,
+        study_id=study_id,
+        participant_id=participant_id,
+        withdrawn_by=who,
+        reason=body.reason,
+        confirm_label=body.confirm_label,
+    )
+
+
+@router.get("/studies/{study_id}/withdrawals", response_model=list[WithdrawalOut])
+def list_withdrawals(study_id: StudyId, ctx: ContextDep) -> list[dict[str, Any]]:
+    """The participants whose data were withdrawn: who, when, by whom."""
+    return withdrawal.list_withdrawals(ctx=ctx, study_id=study_id)
+
+
 @router.get("/studies/{study_id}/participants", response_model=list[ParticipantProgress])
 def list_participants(study_id: StudyId, ctx: ContextDep, base: BaseUrl) -> list[dict[str, Any]]:
     """The study's participants with their links and progress."""
-    return studies.list_participants(ctx=ctx, study_id=study_id, base_url=base)
+    return participants.list_participants(ctx=ctx, study_id=study_id, base_url=base)
 
 
 @router.get("/studies/{study_id}/participants/{participant_id}/timeline", response_model=Timeline)
@@ -118,9 +243,13 @@ def study_summary(
     response_class=Response,
     responses={200: {"content": {"text/csv": {}}}},
 )
-def export_table(study_id: StudyId, table: TableName, ctx: ContextDep) -> Response:
+def export_table(
+    study_id: StudyId, table: TableName, ctx: ContextDep, include_preview: IncludePreview = False
+) -> Response:
     """One table of the study's data as CSV (see data_dictionary.md in the zip)."""
-    text = export.export_table(ctx=ctx, study_id=study_id, table=table)
+    text = export.export_table(
+        ctx=ctx, study_id=study_id, table=table, include_preview=include_preview
+    )
     return Response(
         text,
         media_type="text/csv; charset=utf-8",
@@ -133,13 +262,61 @@ def export_table(study_id: StudyId, table: TableName, ctx: ContextDep) -> Respon
     response_class=Response,
     responses={200: {"content": {"application/zip": {}}}},
 )
-def export_zip(study_id: StudyId, ctx: ContextDep) -> Response:
+def export_zip(
+    study_id: StudyId, ctx: ContextDep, include_preview: IncludePreview = False
+) -> Response:
     """All tables, data_dictionary.md, the protocol file and study.json in one zip."""
-    data = export.export_zip(ctx=ctx, study_id=study_id)
+    data = export.export_zip(ctx=ctx, study_id=study_id, include_preview=include_preview)
     return Response(
         data,
         media_type="application/zip",
         headers={"Content-Disposition": f'attachment; filename="study-{study_id}.zip"'},
+    )
+
+
+def _analysis_options(
+    include_simulated: Annotated[
+        bool | None,
+        Query(description="analyse simulated participants too (default: the protocol's rule)"),
+    ] = None,
+    include_incomplete: Annotated[
+        bool | None,
+        Query(description="analyse unfinished participants with their data so far"),
+    ] = None,
+    correction: Annotated[
+        Correction | None,
+        Query(description="correction over each family of pairwise tests (default: protocol)"),
+    ] = None,
+) -> Options:
+    return Options(
+        include_simulated=include_simulated,
+        include_incomplete=include_incomplete,
+        correction=correction,
+    )
+
+
+AnalysisOptions = Annotated[Options, Depends(_analysis_options)]
+
+
+@router.get("/studies/{study_id}/analysis", response_model=StudyAnalysis)
+def study_analysis(study_id: StudyId, ctx: ContextDep, options: AnalysisOptions) -> dict[str, Any]:
+    """The paper's RQ3 analysis of the study's data so far (what `preflab analyze` writes to
+    analysis.json): reliability, Friedman and pairwise Wilcoxon tests with Hedges' g."""
+    return analysis.study_analysis(ctx=ctx, study_id=study_id, options=options)
+
+
+@router.get(
+    "/studies/{study_id}/analysis.zip",
+    response_class=Response,
+    responses={200: {"content": {"application/zip": {}}}},
+)
+def study_analysis_zip(study_id: StudyId, ctx: ContextDep, options: AnalysisOptions) -> Response:
+    """The analysis report as one zip: analysis.json, report.md, report.html, figures."""
+    data = analysis.study_analysis_zip(ctx=ctx, study_id=study_id, options=options)
+    return Response(
+        data,
+        media_type="application/zip",
+        headers={"Content-Disposition": f'attachment; filename="study-{study_id}-analysis.zip"'},
     )
 
 

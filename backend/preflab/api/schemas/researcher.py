@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
@@ -12,10 +12,12 @@ from pydantic import (
     StrictBool,
     StrictInt,
     StrictStr,
+    StringConstraints,
     WithJsonSchema,
 )
 
 from preflab.api.schemas.common import Label, Name
+from preflab.enums import Correction, EnrolmentStatus, Outcome, ParticipantSource, ZeroMethod
 from preflab.services.export import TABLE_NAMES
 
 # A table of the study export, listed in the OpenAPI document as an enum of the
@@ -39,6 +41,30 @@ class ProtocolFile(_Out):
     title: str | None
     description: str | None
     error: str | None = Field(description="why the file cannot be used now, else null")
+
+
+class ProtocolIn(_In):
+    protocol: StrictStr = Field(
+        min_length=1,
+        max_length=512 * 1024,
+        description="a protocol file name in the protocols folder or YAML text",
+    )
+
+
+class ProtocolProblem(_Out):
+    field: str = Field(description="dotted path of the field, e.g. blocks.0.domain ('' = file)")
+    line: int | None = Field(description="1-based line in the file")
+    column: int | None = Field(default=None, description="1-based column in the file")
+    message: str
+
+
+class ProtocolValidation(_Out):
+    ok: bool = Field(description="the protocol can be used to create a study")
+    source: str = Field(description="the file name, or <inline> for pasted text")
+    problems: list[ProtocolProblem]
+    design: list[str] = Field(description="how many condition orders, what is balanced")
+    warnings: list[str] = Field(description="where a factor is tied to a trial position")
+    protocols_dir: str = Field(description="the server's protocols folder")
 
 
 class StudyCreate(_In):
@@ -74,6 +100,7 @@ class StudyPublic(_Out):
     domains: dict[str, str] = Field(description="domain name -> fingerprint at creation")
     n_participants: int
     participants_by_step: dict[str, int]
+    archived_at: datetime | None = Field(description="archived: read-only, listed apart")
 
 
 class ParticipantsCreate(_In):
@@ -115,17 +142,68 @@ class ParticipantProgress(ParticipantPublic):
     consented_at: datetime | None
     completed_at: datetime | None
     last_seen_at: datetime | None
+    source: ParticipantSource = Field(description="researcher link, public link or enrol API")
+    external_id: str | None = Field(description="the panel's id of the person (PROLIFIC_PID)")
+    outcome: Outcome | None = Field(description="how the session ended; null while it goes on")
+    quality_flags: list[str] = Field(description="data-quality flags (see the data dictionary)")
+    preview: bool = Field(description="a researcher trying the study (never counted)")
+    excluded_at: datetime | None = Field(description="when excluded from analysis, if so")
+    exclusion_reason: str | None
 
 
 class ConditionFill(_Out):
     index: int | None
     key: str
-    participants: int
+    participants: int = Field(description="every participant given this condition order")
+    completed: int = Field(description="real participants who completed")
+    active: int = Field(description="real participants under way (not timed out)")
+    dropped: int = Field(
+        description="real participants who declined, were screened out or timed out"
+    )
+
+
+class Enrolment(_Out):
+    status: EnrolmentStatus
+    accepting: bool = Field(description="whether the public link takes new people now")
+    reason: str | None = Field(description="why not, when it does not")
+    held: int = Field(description="real participants completed or active")
+    total_cap: int | None
+    per_condition_cap: int | None
 
 
 class StudyDetail(StudyPublic):
     participants: list[ParticipantProgress]
     conditions: list[ConditionFill]
+    join_url: str = Field(description="the public study link to give a panel")
+    enrolment: Enrolment
+
+
+class StudyProtocol(_Out):
+    file_name: str
+    yaml: str = Field(description="the protocol file exactly as the study was created from it")
+    protocol: dict[str, Any] = Field(description="the validated protocol, every default filled")
+
+
+class EnrolmentIn(_In):
+    status: EnrolmentStatus
+
+
+class EnrolIn(_In):
+    external_id: Annotated[StrictStr, StringConstraints(min_length=1, max_length=200)] | None = (
+        Field(default=None, description="the panel's id of the person; the same id resumes")
+    )
+    parameters: dict[
+        Annotated[StrictStr, StringConstraints(max_length=64)],
+        Annotated[StrictStr, StringConstraints(max_length=200)],
+    ] = Field(default_factory=dict, max_length=20, description="entry parameters, as in the link")
+    simulated: StrictBool = Field(default=False, description="a pilot's or load test's person")
+
+
+class Enrolled(_Out):
+    participant_id: int
+    token: str
+    url: str
+    resumed: bool = Field(description="true when this external id already had a participant")
 
 
 class DomainPublic(_Out):
@@ -209,3 +287,195 @@ class Health(_Out):
     version: str
     database: str
     clips: bool
+
+
+# ------------------------------------------------------------------ analysis
+# The analysis.json document (docs/analysis.md, docs/analysis.schema.json).
+
+
+class AnalysisStudy(_Out):
+    id: int | None
+    name: str | None
+    protocol_name: str
+    seed: int | None
+    exported_at: str | None
+
+
+class AnalysisSettings(_Out):
+    include_simulated: bool
+    include_incomplete: bool
+    exclude_flags: list[str]
+    correction: Correction
+    alpha: float
+    zero_method: ZeroMethod
+    confidence: float
+    wilcoxon_exact_max_n: int
+
+
+class AnalysisBlock(_Out):
+    name: str
+    algorithms: list[str]
+
+
+class AnalysisScaleRange(_Out):
+    min: float
+    max: float
+
+
+class AnalysisDesign(_Out):
+    algorithms: list[str]
+    blocks: list[AnalysisBlock]
+    units: list[str] = Field(description="'pooled', then each block when there are several")
+    scale: AnalysisScaleRange | None
+
+
+class ExcludedParticipant(_Out):
+    participant_id: int
+    label: str
+    reasons: list[str]
+
+
+class AnalysisN(_Out):
+    enrolled: int
+    consented: int
+    declined: int
+    completed: int
+    in_progress: int
+    simulated: int
+    analysed: int
+    excluded: list[ExcludedParticipant]
+
+
+class Reliability(_Out):
+    cronbach_alpha: float | None
+    alpha_ci: list[float] | None
+    n_responses: int
+
+
+class ScaleAnalysis(Reliability):
+    items: list[str]
+    reverse_keyed: list[str]
+    per_block: dict[str, Reliability]
+
+
+class Descriptive(_Out):
+    measure: str = Field(description="a scale name, or block_rank")
+    block: str
+    algorithm: str
+    n: int
+    mean: float | None
+    sd: float | None
+    se: float | None
+    median: float | None
+    q1: float | None
+    q3: float | None
+    min: float | None
+    max: float | None
+
+
+class Omnibus(_Out):
+    measure: str
+    block: str
+    algorithms: list[str]
+    test: Literal["friedman"]
+    n: int
+    chi2: float | None
+    df: int
+    p: float | None
+    kendall_w: float | None
+
+
+class Comparison(_Out):
+    measure: str
+    block: str = Field(description="a block name or 'pooled'")
+    a: str
+    b: str
+    n: int
+    n_zero: int
+    W: float | None = Field(description="min(W+, W-)")
+    W_plus: float | None
+    p: float | None = Field(description="two-sided, uncorrected")
+    p_method: Literal["exact", "normal"] | None
+    p_adjusted: float | None
+    significant: bool | None
+    hedges_g: float | None
+    cohens_dz: float | None
+    mean_a: float | None
+    mean_b: float | None
+    sd_a: float | None
+    sd_b: float | None
+
+
+class BlockRankAnalysis(_Out):
+    coding: str
+    means: dict[str, float | None]
+    per_block_means: dict[str, dict[str, float | None]]
+    omnibus: list[Omnibus]
+    comparisons: list[Comparison]
+
+
+class CurvePoint(_Out):
+    iteration: int
+    mean: float
+    se: float | None
+    n: int
+
+
+class Curves(_Out):
+    reference: str
+    n_with_hidden_reward: int
+    by_algorithm: dict[str, dict[str, list[CurvePoint]]] = Field(
+        description="algorithm -> convergence | quality | alignment | quality_true -> points"
+    )
+
+
+class StudyAnalysis(_Out):
+    schema_version: str
+    generated_at: str
+    preflab_version: str
+    study: AnalysisStudy
+    settings: AnalysisSettings
+    design: AnalysisDesign
+    n: AnalysisN
+    scales: dict[str, ScaleAnalysis]
+    descriptives: list[Descriptive]
+    omnibus: list[Omnibus]
+    comparisons: list[Comparison]
+    block_rank: BlockRankAnalysis | None
+    curves: Curves | None
+    notes: list[str]
+
+
+class ExclusionIn(_In):
+    excluded: StrictBool = Field(description="exclude (true) or take the exclusion back (false)")
+    reason: Annotated[StrictStr, StringConstraints(max_length=500)] | None = Field(
+        default=None, description="why; required to exclude"
+    )
+
+
+class Exclusion(_Out):
+    id: int
+    label: str
+    excluded_at: datetime | None
+    exclusion_reason: str | None
+
+
+class WithdrawIn(_In):
+    confirm_label: Annotated[StrictStr, StringConstraints(min_length=1, max_length=100)] = Field(
+        description="the participant's label, typed again: a withdrawal deletes every row"
+    )
+    reason: Annotated[StrictStr, StringConstraints(max_length=500)] | None = None
+
+
+class WithdrawalOut(_Out):
+    participant_id: int
+    participant_label: str
+    condition_key: str
+    withdrawn_at: datetime
+    withdrawn_by: str
+    reason: str | None
+    rows_deleted: dict[str, int] = Field(description="table -> rows deleted")
+
+
+class ArchiveIn(_In):
+    archived: StrictBool

@@ -67,7 +67,7 @@ def give_consent(*, ctx: ServerContext, token: str, agree: bool) -> SessionDocum
             else:
                 snap.participant.consent_declined_at = now
 
-        return plan_transition(ctx, snap, flow.after_consent(agree=agree), mutate)
+        return plan_transition(ctx, snap, flow.after_consent(snap.protocol, agree=agree), mutate)
 
     return run_action(ctx, token, prepare)
 
@@ -79,7 +79,7 @@ def finish_instructions(*, ctx: ServerContext, token: str) -> SessionDocument:
         def mutate(s: Session, snap: Snapshot, now: datetime) -> None:
             snap.participant.instructions_done_at = now
 
-        return plan_transition(ctx, snap, flow.after_instructions(), mutate)
+        return plan_transition(ctx, snap, flow.after_instructions(snap.protocol), mutate)
 
     return run_action(ctx, token, prepare)
 
@@ -93,6 +93,7 @@ def submit_ranking(
     client_event_id: str,
     plays: Mapping[str, int] | None = None,
     elapsed_ms: int | None = None,
+    client_timing: Mapping[str, float | None] | None = None,
     timings: dict[str, float] | None = None,
 ) -> SessionDocument:
     ranking = list(ranking)
@@ -150,6 +151,7 @@ def submit_ranking(
             ranking=ranking,
             plays=plays,
             elapsed_ms=elapsed_ms,
+            client_timing=dict(client_timing) if client_timing is not None else None,
             client_event_id=client_event_id,
             cached=cached,
             stored=None if cached is not None else load_state_parts(s, trial.id),

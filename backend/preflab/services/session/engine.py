@@ -37,8 +37,8 @@ from preflab.api.schemas.participant import SessionDocument
 from preflab.db.models import Candidate, Participant, Query, Ranking, Trial
 from preflab.db.types import utcnow
 from preflab.domains import Domain
-from preflab.enums import FinishReason, QueryStatus, Step, TrialStatus
-from preflab.errors import ConcurrentUpdate, PrefLabError, WrongStep
+from preflab.enums import FinishReason, Outcome, QueryStatus, Step, TrialStatus
+from preflab.errors import ConcurrentUpdate, PrefLabError, StudyArchived, WrongStep
 from preflab.protocols import Protocol
 from preflab.services.context import ServerContext
 from preflab.services.optimizer import CachedOptimizer, TrialOptimizer, split_parts
@@ -120,6 +120,7 @@ class RankingStep:
     ranking: list[str]
     plays: dict[str, int]
     elapsed_ms: int | None
+    client_timing: dict[str, Any] | None
     client_event_id: str
     cached: CachedOptimizer | None
     stored: dict[str, bytes] | None  # the stored state parts, when not cached
@@ -172,6 +173,7 @@ class RankingStep:
             "ranking": self.ranking,
             "plays": {c.id: int(self.plays.get(c.id, 0)) for c in self.candidates},
             "elapsed_ms": self.elapsed_ms,
+            "client_timing": self.client_timing,
             "received_at": now,
             "belief_mean": self.mean,
             "predicted_best": self.best,
@@ -239,8 +241,14 @@ class Plan:
             self.start.apply(s, snap, now)
         elif self.transition is not None:
             snap.participant.step = self.transition.step
-            if self.transition.step == Step.done and snap.participant.consent_declined_at is None:
-                snap.participant.completed_at = now
+            outcome = self.transition.outcome
+            if outcome is not None:
+                snap.participant.outcome = outcome
+                snap.participant.outcome_at = now
+                snap.participant.outcome_reason = self.transition.reason
+                if outcome == Outcome.completed:
+                    snap.participant.completed_at = now
+        resume(snap.participant)
 
     def abandon(self) -> None:
         # The optimizer was stepped for a change that was not stored: drop it.
@@ -363,8 +371,21 @@ def conflict(
     return cls(message, extra=build_document(ctx, snap).model_dump(mode="json", by_alias=True))
 
 
+def resume(participant: Participant) -> None:
+    """A participant marked timed out who acts again is active again (the protocol allows
+    it, or the action would have been refused as the session being over)."""
+    if participant.outcome == Outcome.timed_out and participant.step != Step.done:
+        participant.outcome = None
+        participant.outcome_at = None
+        participant.outcome_reason = None
+
+
 def require_allowed(ctx: ServerContext, snap: Snapshot, action: Action) -> None:
     """Refuse (409, with the current document) an action the current step does not allow."""
+    if snap.archived and action != Action.log_client_event:
+        raise conflict(
+            ctx, snap, StudyArchived, "this study has been archived: nothing more can be stored"
+        )
     reason = refusal(action, snap.step)
     if reason is not None:
         raise conflict(ctx, snap, WrongStep, reason)

@@ -10,14 +10,33 @@ from typing import TypeVar
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from preflab.api.schemas.participant import ClientEventOut, PlayOut, PredictedBestOut
-from preflab.db.models import Candidate, ClientEvent, PlayEvent, PredictedBestView, Query
+from preflab.api.schemas.participant import (
+    ClientEventOut,
+    PlayOut,
+    PredictedBestOut,
+    ViewEventOut,
+)
+from preflab.db.models import (
+    Candidate,
+    ClientEvent,
+    PlayEvent,
+    PredictedBestView,
+    Query,
+    ViewEvent,
+)
 from preflab.db.types import utcnow
-from preflab.enums import ClientEventKind, PlayKind, Step, values
-from preflab.errors import Conflict, EventLimit, InvalidInput, NoPredictionYet, WrongStep
+from preflab.enums import ClientEventKind, PlayKind, Step, ViewEventKind, values
+from preflab.errors import (
+    Conflict,
+    EventLimit,
+    InvalidInput,
+    NoPredictionYet,
+    StaleQuery,
+    WrongStep,
+)
 from preflab.services.context import ServerContext
 from preflab.services.session.document import predicted_best_available
-from preflab.services.session.engine import conflict, require_allowed
+from preflab.services.session.engine import conflict, require_allowed, resume
 from preflab.services.session.flow import Action
 from preflab.services.session.snapshot import Snapshot, read_snapshot
 
@@ -48,23 +67,45 @@ def record_event(
         answer, stored = write(s, snap, now)
         if stored:
             snap.participant.last_seen_at = now
+            resume(snap.participant)
         return answer
 
 
+_EVENT_NAMES = {PlayEvent: "clip plays", ClientEvent: "browser reports", ViewEvent: "view events"}
+
+
 def _within_limit(
-    ctx: ServerContext, s: Session, snap: Snapshot, row: type[PlayEvent | ClientEvent], limit: int
+    ctx: ServerContext,
+    s: Session,
+    snap: Snapshot,
+    row: type[PlayEvent | ClientEvent | ViewEvent],
+    limit: int,
 ) -> None:
     """Refuse (409) an event beyond the number stored per participant.
 
     A real participant stays far below the limits (a study of 6 trials of 10
-    queries with every clip played 5 times is 900 plays); without them one
-    client could fill the database with rows.
+    queries with every clip played 5 times is 900 plays, and about four view
+    events per play); without them one client could fill the database with rows.
     """
     stored = s.scalar(select(func.count(row.id)).where(row.participant_id == snap.participant.id))
     if (stored or 0) >= limit:
-        what = "clip plays" if row is PlayEvent else "browser reports"
+        what = _EVENT_NAMES[row]
         raise conflict(
             ctx, snap, EventLimit, f"the study stores at most {limit} {what} per participant"
+        )
+
+
+def require_pending(ctx: ServerContext, snap: Snapshot, query_id: str | None) -> None:
+    """An event that names its query must name the pending one (a late event from another
+    tab, or from before a submit, would otherwise be stored against the next query)."""
+    if query_id is not None and (snap.query is None or snap.query.id != query_id):
+        pending = snap.query.id if snap.query is not None else None
+        raise conflict(
+            ctx,
+            snap,
+            StaleQuery,
+            f"query {query_id!r} is not the pending query (that is {pending!r}); the event "
+            "was not stored",
         )
 
 
@@ -110,6 +151,7 @@ def log_play(
     kind: str,
     candidate_id: str | None = None,
     trajectory_id: int | None = None,
+    query_id: str | None = None,
 ) -> PlayOut:
     """Log that the participant played a clip (a candidate, the favorite or the predicted best)."""
     if kind not in values(PlayKind):
@@ -119,6 +161,7 @@ def log_play(
 
     def write(s: Session, snap: Snapshot, now: datetime) -> tuple[PlayOut, bool]:
         trial = snap.current_trial()
+        require_pending(ctx, snap, query_id)
         assert snap.query is not None
         played_candidate, played = _played_item(s, snap, kind, candidate_id, trajectory_id)
         _within_limit(ctx, s, snap, PlayEvent, ctx.settings.max_plays_per_participant)
@@ -259,3 +302,68 @@ def log_client_event(
         return ClientEventOut.model_validate(event, from_attributes=True), stored
 
     return record_event(ctx, token, Action.log_client_event, write)
+
+
+def log_view(
+    *,
+    ctx: ServerContext,
+    token: str,
+    client_event_id: str,
+    clip_kind: str,
+    kind: str,
+    position_s: float,
+    watched_fraction: float,
+    candidate_id: str | None = None,
+    trajectory_id: int | None = None,
+    duration_s: float | None = None,
+    client_time_ms: float | None = None,
+    query_id: str | None = None,
+) -> ViewEventOut:
+    """Record what the clip player saw (play, pause, seek, ended) and how much was watched.
+
+    The clip is named as in a play (a candidate, the favorite, the predicted
+    best) and checked against what was shown; a resend with the same
+    ``client_event_id`` is stored once.
+    """
+    if clip_kind not in values(PlayKind):
+        raise InvalidInput(f"clip_kind must be one of {list(values(PlayKind))}, got {clip_kind!r}")
+    if kind not in values(ViewEventKind):
+        raise InvalidInput(f"kind must be one of {list(values(ViewEventKind))}, got {kind!r}")
+    if (candidate_id is None) == (trajectory_id is None):
+        raise InvalidInput("send exactly one of candidate_id and trajectory_id")
+
+    def write(s: Session, snap: Snapshot, now: datetime) -> tuple[ViewEventOut, bool]:
+        event = s.scalar(
+            select(ViewEvent).where(
+                ViewEvent.participant_id == snap.participant.id,
+                ViewEvent.client_event_id == client_event_id,
+            )
+        )
+        stored = event is None
+        if event is None:
+            trial = snap.current_trial()
+            require_pending(ctx, snap, query_id)
+            assert snap.query is not None
+            played_candidate, played = _played_item(s, snap, clip_kind, candidate_id, trajectory_id)
+            _within_limit(ctx, s, snap, ViewEvent, ctx.settings.max_view_events_per_participant)
+            event = ViewEvent(
+                participant_id=snap.participant.id,
+                client_event_id=client_event_id,
+                trial_id=trial.id,
+                query_id=snap.query.id,
+                iteration=trial.iterations,
+                clip_kind=clip_kind,
+                candidate_id=played_candidate,
+                trajectory_id=played,
+                kind=kind,
+                position_s=position_s,
+                duration_s=duration_s,
+                watched_fraction=watched_fraction,
+                client_time_ms=client_time_ms,
+                created_at=now,
+            )
+            s.add(event)
+            s.flush()
+        return ViewEventOut.model_validate(event, from_attributes=True), stored
+
+    return record_event(ctx, token, Action.log_view, write)
