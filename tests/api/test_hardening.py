@@ -398,6 +398,7 @@ def test_plays_and_browser_reports_are_capped_and_reports_end_with_the_study(
         tmp_path,
         max_plays_per_participant=3,
         max_client_events_per_participant=2,
+        max_view_events_per_participant=2,
     )
     with app_client(settings) as c:
         researcher = Researcher(c)
@@ -411,6 +412,19 @@ def test_plays_and_browser_reports_are_capped_and_reports_end_with_the_study(
             p.play(candidate_id=cid, kind="candidate")
         r = p.post("/api/v1/session/plays", {"candidate_id": cid, "kind": "candidate"})
         assert r.status_code == 409 and r.json()["code"] == "event_limit"
+
+        def view(i: int) -> int:
+            body = {
+                "client_event_id": f"v{i}",
+                "clip_kind": "candidate",
+                "candidate_id": cid,
+                "kind": "play",
+                "position_s": 0.0,
+                "watched_fraction": 0.0,
+            }
+            return int(p.post("/api/v1/session/views", body).status_code)
+
+        assert [view(0), view(1), view(0), view(2)] == [201, 201, 201, 409]  # a resend is not new
 
         def report(i: int) -> int:
             body = {"client_event_id": f"e{i}", "kind": "clip_error", "message": "HTTP 500"}
