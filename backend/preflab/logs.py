@@ -3,8 +3,9 @@
 A participant's link token is their whole credential, and it travels in the
 path of their page (``/p/<token>``) and in the ``X-Participant-Token`` header;
 researcher tokens travel in ``Authorization``. :class:`RedactSecrets` replaces
-them (and the signature of clip links) with ``[redacted]`` in access and
-error log records, tracebacks included, before any handler writes them.
+them (and the signature of clip links, and the panel's participant ids in a
+public-link visit's query) with ``[redacted]`` in access and error log
+records, tracebacks included, before any handler writes them.
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ _PATTERNS: list[tuple[re.Pattern[str], str]] = [
     ),
     # the signature of a clip link
     (re.compile(r"([?&]sig=)[^&\s\"']+"), rf"\g<1>{REDACTED}"),
+    # the panel's parameters of a public-link visit (participant ids such as PROLIFIC_PID)
+    (re.compile(r"(/join/[^/?\s\"']+\?)[^\s\"']+"), rf"\g<1>{REDACTED}"),
     # researcher tokens made by `preflab admin create-token`
     (re.compile(r"\bpfl_[A-Za-z0-9_-]{8,}"), f"pfl_{REDACTED}"),
 ]

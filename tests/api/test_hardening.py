@@ -148,6 +148,10 @@ def test_security_headers(client) -> None:
     assert "script-src 'self'" in admin.headers["content-security-policy"]
     assert admin.headers["x-frame-options"] == "DENY"
     assert api.headers["cache-control"] == "no-store"
+    join = client.get("/join/no-such-key")
+    assert join.status_code == 404 and "<script" not in join.text
+    assert join.headers["content-security-policy"].startswith("default-src 'none'")
+    assert "frame-ancestors 'none'" in join.headers["content-security-policy"]
     assert api.headers["content-security-policy"] == "default-src 'none'; frame-ancestors 'none'"
 
 

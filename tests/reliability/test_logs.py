@@ -40,6 +40,7 @@ def test_participant_and_researcher_tokens_are_redacted_in_the_servers_log(
         token = p["token"]
         httpx.get(f"{server.url}/p/{token}")
         httpx.get(f"{server.url}/p/{token}/anything?x=1")
+        httpx.get(f"{server.url}/join/no-such-key?PROLIFIC_PID=pid-5f1a9c&SESSION_ID=s1")
         assert (
             httpx.get(
                 f"{server.url}/api/v1/session", headers={"X-Participant-Token": token}
@@ -50,7 +51,7 @@ def test_participant_and_researcher_tokens_are_redacted_in_the_servers_log(
         httpx.get(f"{server.url}/api/v1/studies", headers={"Authorization": "Bearer pfl_guess1234"})
     log = server.log_path.read_text()
     assert "GET /p/" in log, log[-2000:]
-    for secret in (token, token[::-1], ADMIN_TOKEN, "pfl_guess1234"):
+    for secret in (token, token[::-1], ADMIN_TOKEN, "pfl_guess1234", "pid-5f1a9c"):
         assert secret not in log, f"{secret} is in the server log"
     assert f"/p/{REDACTED}" in log
 
@@ -62,6 +63,9 @@ def test_redaction_covers_headers_tracebacks_and_clip_signatures() -> None:
     )
     assert redact("Authorization: Bearer sekrit") == f"Authorization: Bearer {REDACTED}"
     assert "s1gn" not in redact("/clips/d/v/1.mp4?pk=abc&exp=17&sig=s1gn")
+    assert redact("GET /join/k3y?PROLIFIC_PID=5f1a&STUDY_ID=9 HTTP/1.1") == (
+        f"GET /join/k3y?{REDACTED} HTTP/1.1"
+    )
     record = logging.LogRecord("x", logging.ERROR, __file__, 1, "failed for %s", ("/p/tok",), None)
     try:
         raise RuntimeError("X-Participant-Token: tok2")

@@ -115,6 +115,7 @@ def test_the_documented_nginx_site_enforces_the_proxy_limits(
     token = p["token"]
     httpx.get(f"{base}/p/{token}")
     httpx.get(f"{base}/p/{token}/x?y=1")
+    httpx.get(f"{base}/join/no-such-key?PROLIFIC_PID=pid-5f1a9c")
     assert (
         httpx.get(f"{base}/api/v1/session", headers={"X-Participant-Token": token}).status_code
         == 200
@@ -147,4 +148,4 @@ def test_the_documented_nginx_site_enforces_the_proxy_limits(
     time.sleep(1)  # nginx writes its access log as requests end
     log = (logs / "preflab.access.log").read_text()
     assert "/p/[redacted]" in log and "/p/[redacted]/x?y=1" in log
-    assert token not in log
+    assert token not in log and "pid-5f1a9c" not in log

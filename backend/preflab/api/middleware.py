@@ -188,6 +188,11 @@ _PAGE_POLICY = (
     "base-uri 'self'; form-action 'self'; frame-ancestors {ancestors}"
 )
 _API_POLICY = "default-src 'none'; frame-ancestors 'none'"
+# The public link's own pages (services.enrolment): no script at all, their one inline style.
+_JOIN_POLICY = (
+    "default-src 'none'; style-src 'unsafe-inline'; base-uri 'none'; form-action 'none'; "
+    "frame-ancestors 'none'"
+)
 
 
 def _headers_for(path: str) -> list[tuple[bytes, bytes]]:
@@ -205,6 +210,12 @@ def _headers_for(path: str) -> list[tuple[bytes, bytes]]:
             *common,
             (b"content-security-policy", _PAGE_POLICY.format(ancestors="'self'").encode()),
             (b"x-frame-options", b"SAMEORIGIN"),
+        ]
+    if path.startswith("/join/"):
+        return [
+            *common,
+            (b"content-security-policy", _JOIN_POLICY.encode()),
+            (b"x-frame-options", b"DENY"),
         ]
     if path in ("/", "/admin", "/docs") or path.startswith(("/admin/", "/docs/")):
         return [
