@@ -1,13 +1,13 @@
 # PrefLab's entry points. Every target that runs code first brings the
 # environment up to date itself (virtual environment, Python packages, the
-# Debian packages for headless rendering and browser tests, the front end's
-# node modules and build), so a fresh Debian machine needs nothing but
-# Python 3.11, Node 20, npm and apt.
+# Debian packages for headless rendering, browser tests and the reverse-proxy
+# test, the front end's node modules and build), so a fresh Debian machine
+# needs nothing but Python 3.11, Node 20, npm and apt.
 
 PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
-APT_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri ffmpeg espeak-ng
+APT_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri ffmpeg espeak-ng nginx-light
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
@@ -56,7 +56,7 @@ frontend/node_modules/.stamp: frontend/package-lock.json
 	cd frontend && npm ci --no-audit --no-fund
 	@touch $@
 
-frontend/dist/index.html: frontend/node_modules/.stamp $(shell find frontend/src frontend/index.html frontend/vite.config.ts frontend/tsconfig.json -type f 2>/dev/null)
+frontend/dist/index.html: frontend/node_modules/.stamp $(shell find frontend/src frontend/api-docs frontend/index.html frontend/vite.config.ts frontend/tsconfig.json -type f 2>/dev/null)
 	cd frontend && npm run build
 
 frontend:

@@ -110,6 +110,11 @@ def make_settings(database_url: str, workdir: Path, **overrides: Any) -> Any:
         "frontend_dist": workdir / "dist",
         "clips_enabled": False,
         "clip_cache_dir": workdir / "clips",
+        # Tests send many failed authentications on purpose, from one address; the
+        # limit itself is tested with its own settings (tests/api/test_hardening.py).
+        "auth_failure_limit": 1_000_000,
+        # TestClient's requests name the host "testserver".
+        "allowed_hosts": "testserver,127.0.0.1,localhost",
     }
     values.update(overrides)
     return Settings(**values)
@@ -135,14 +140,20 @@ def free_port() -> int:
 
 @contextmanager
 def serve_in_thread(settings: Any, **app_kwargs: Any) -> Iterator[str]:
-    """The app served by uvicorn on a free port in this process; yields its base URL."""
+    """The app served on a free port in this process, configured as ``preflab serve``
+    configures uvicorn (the same limits and log filter); yields its base URL."""
     import uvicorn
 
     from preflab.app import create_app
+    from preflab.http_server import server_config
 
     port = free_port()
-    config = uvicorn.Config(
-        create_app(settings, **app_kwargs), host="127.0.0.1", port=port, log_level="warning"
+    config = server_config(
+        create_app(settings, **app_kwargs),
+        settings,
+        host="127.0.0.1",
+        port=port,
+        log_level="warning",
     )
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, daemon=True)

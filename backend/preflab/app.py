@@ -15,15 +15,22 @@ from pydantic import SecretStr
 
 from preflab import __version__
 from preflab.api.errors import install_error_handlers
-from preflab.api.middleware import BodySizeLimit, SecurityHeaders
+from preflab.api.middleware import (
+    AuthFailures,
+    BodySizeLimit,
+    InternalErrors,
+    RequestLimits,
+    SecurityHeaders,
+)
 from preflab.api.routes import clips, join, participant, researcher
+from preflab.api.routes.docs import mount_api_docs
 from preflab.api.routes.frontend import mount_frontend
 from preflab.api.schemas.participant import ErrorBody
 from preflab.api.schemas.researcher import Health
 from preflab.db.engine import Database
 from preflab.db.migrate import ensure_schema
 from preflab.domains import DomainRegistry
-from preflab.services.auth import check_admin_token, count_active_tokens
+from preflab.services.auth import FailureLimiter, check_admin_token, count_active_tokens
 from preflab.services.clips import ClipProvider, load_clip_service
 from preflab.services.context import ServerContext
 from preflab.services.optimizer import OptimizerCache
@@ -87,6 +94,10 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
         version=__version__,
         description=DESCRIPTION,
         lifespan=lifespan,
+        # Served by mount_api_docs, when the settings allow (see api/routes/docs.py).
+        docs_url=None,
+        redoc_url=None,
+        openapi_url=None,
         # Answers any operation can give (a body that is not JSON, too large, or
         # not matching the operation's schema), all in the one error shape.
         responses={
@@ -112,8 +123,22 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
             "clips": context.clips is not None,
         }
 
-    mount_frontend(app, settings.frontend_dist)
+    mount_api_docs(app, mode=settings.api_docs_mode, dist=settings.frontend_dist)
+    mount_frontend(app, settings.frontend_dist, dev=settings.dev)
+    app.add_middleware(InternalErrors)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(
+        AuthFailures,
+        limiter=FailureLimiter(
+            limit=settings.auth_failure_limit, window_s=settings.auth_failure_window_s
+        ),
+    )
+    app.add_middleware(
+        RequestLimits,
+        max_headers=settings.max_header_count,
+        max_header_bytes=settings.max_header_bytes,
+        max_target_bytes=settings.max_target_bytes,
+    )
     app.add_middleware(SecurityHeaders)
     return app
 

@@ -177,8 +177,8 @@ def _guard(fn: Any) -> Any:
 
 @_guard
 def _serve(args: argparse.Namespace) -> int:
-    import uvicorn
-
+    from preflab import http_server
+    from preflab.enums import ApiDocs
     from preflab.errors import ConfigurationError
     from preflab.services.auth import check_admin_token, count_active_tokens
     from preflab.settings import DEFAULT_DATABASE_URL
@@ -209,22 +209,28 @@ def _serve(args: argparse.Namespace) -> int:
             print(f"Researcher token (dev): {dev_token}")
         elif args.demo and settings.admin_token is not None:
             print(f"Researcher token: {settings.admin_token.get_secret_value()}")
+        if not settings.dev and not settings.public_url and args.host not in ("127.0.0.1", "::1"):
+            print(
+                "note: PREFLAB_PUBLIC_URL is not set, so participant links are made only for "
+                f"requests to {settings.allowed_hosts} (PREFLAB_ALLOWED_HOSTS); set it to the "
+                "address participants use"
+            )
         print(f"Dashboard: {base}/admin")
-        print(f"API docs:  {base}/docs")
+        if settings.api_docs_mode != ApiDocs.off:
+            print(f"API docs:  {base}/docs")
         sys.stdout.flush()
     finally:
         ctx.db.dispose()
-    uvicorn.run(
+    config = http_server.server_config(
         "preflab.app:create_app_from_env",
+        settings,
         factory=True,
         host=args.host,
         port=args.port,
         workers=args.workers,
         log_level=args.log_level,
-        # Longer than a client's think time between requests, so a kept-alive
-        # connection is not closed just as the participant's next request reuses it.
-        timeout_keep_alive=75,
     )
+    http_server.run(config)
     return 0
 
 

@@ -14,6 +14,8 @@ from pathlib import Path
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from preflab.enums import ApiDocs
+
 DEFAULT_DATABASE_URL = "sqlite:///var/preflab.db"
 
 
@@ -50,8 +52,21 @@ class Settings(BaseSettings):
         gt=0,
         description="Seconds a clip request waits for its render before a 503 with Retry-After",
     )
+    clip_link_ttl_s: float = Field(
+        default=3600.0,
+        ge=60,
+        description="Seconds a clip link of a session document stays valid at least "
+        "(at most 1.5 times as long)",
+    )
     public_url: str | None = Field(
-        default=None, description="Base URL put in participant links (default: the request's own)"
+        default=None,
+        description="Base URL put in participant links (default: the request's own origin, "
+        "if its host is in allowed_hosts or in development mode)",
+    )
+    allowed_hosts: str = Field(
+        default="127.0.0.1,localhost,::1",
+        description="Comma-separated host names whose Host header may start participant links "
+        "when public_url is not set (outside development mode)",
     )
     optimizer_cache_size: int = Field(
         default=64, ge=0, description="Live optimizer states kept in memory per process (0 = none)"
@@ -62,11 +77,78 @@ class Settings(BaseSettings):
     submit_retries: int = Field(
         default=8, ge=1, description="Attempts for a participant write that races another process"
     )
+    # Limits of the HTTP server (preflab.http_server): a study on the open
+    # internet meets clients that send huge or never-ending requests.
+    max_header_bytes: int = Field(
+        default=16 * 1024,
+        ge=1024,
+        description="Longest request head (request line and headers) in bytes (431 above it)",
+    )
+    max_header_count: int = Field(
+        default=100, ge=10, description="Most headers in one request (431 above it)"
+    )
+    max_target_bytes: int = Field(
+        default=8 * 1024, ge=256, description="Longest request target, path and query (414)"
+    )
+    header_timeout_s: float = Field(
+        default=10.0, gt=0, description="Seconds a client has to send a request head (408)"
+    )
+    body_timeout_s: float = Field(
+        default=30.0, gt=0, description="Seconds a client has to send a request body (408)"
+    )
+    keep_alive_s: float = Field(
+        default=75.0, gt=0, description="Seconds an idle kept-alive connection stays open"
+    )
+    max_connections: int = Field(
+        default=1000, ge=1, description="Open connections per server process (503 beyond)"
+    )
+    trusted_proxies: str = Field(
+        default="127.0.0.1,::1",
+        description="Comma-separated addresses (or CIDR ranges) of reverse proxies whose "
+        "X-Forwarded-For and X-Forwarded-Proto are believed; empty: none",
+    )
+    access_log: bool = Field(default=True, description="Log every request (tokens redacted)")
+    auth_failure_limit: int = Field(
+        default=20,
+        ge=1,
+        description="Failed authentications (401, 403) from one address within the window "
+        "after which its requests get 429",
+    )
+    auth_failure_window_s: float = Field(
+        default=300.0, gt=0, description="Seconds over which failed authentications count"
+    )
+    max_plays_per_participant: int = Field(
+        default=5000, ge=1, description="Clip plays stored per participant (409 beyond)"
+    )
+    max_client_events_per_participant: int = Field(
+        default=200, ge=1, description="Browser reports stored per participant (409 beyond)"
+    )
+    max_view_events_per_participant: int = Field(
+        default=20_000,
+        ge=1,
+        description="Clip player events (play, pause, seek, ended) stored per participant "
+        "(409 beyond)",
+    )
+    api_docs: ApiDocs | None = Field(
+        default=None,
+        description="Who may read /openapi.json and /docs: off, researcher (with the researcher "
+        "token) or open; default: open in development mode, else off",
+    )
 
     @field_validator("public_url")
     @classmethod
     def _strip_slash(cls, value: str | None) -> str | None:
         return value.rstrip("/") if value else value
+
+    @property
+    def allowed_host_names(self) -> set[str]:
+        return {h.strip().lower() for h in self.allowed_hosts.split(",") if h.strip()}
+
+    @property
+    def api_docs_mode(self) -> ApiDocs:
+        if self.api_docs is not None:
+            return self.api_docs
+        return ApiDocs.open if self.dev else ApiDocs.off
 
     @property
     def is_sqlite(self) -> bool:

@@ -30,6 +30,7 @@ from typing import Any
 
 import pytest
 from factories import (
+    ADMIN_TOKEN,
     PROTOCOLS_DIR,
     Researcher,
     app_client,
@@ -132,7 +133,7 @@ def test_researcher_tokens_are_stored_only_as_hashes(tmp_path: Path) -> None:
 
 def _participant_routes(client: Any) -> set[tuple[str, str]]:
     routes = set()
-    for path, operations in client.get("/openapi.json").json()["paths"].items():
+    for path, operations in client.app.openapi()["paths"].items():
         if path == SESSION or path.startswith(SESSION + "/"):
             routes |= {(method.upper(), path) for method in operations}
     return routes
@@ -250,7 +251,7 @@ def test_researcher_endpoints_do_not_reveal_whether_a_study_exists(client: Any) 
     researcher = Researcher(client)
     study = researcher.create_study(protocol_yaml())
     (person,) = researcher.add_participants(study["id"], count=1)
-    paths = client.get("/openapi.json").json()["paths"]
+    paths = client.app.openapi()["paths"]
     checked = 0
     for path, operations in paths.items():
         for method, op in operations.items():
@@ -276,12 +277,14 @@ def test_researcher_endpoints_do_not_reveal_whether_a_study_exists(client: Any) 
 # ----------------------------------------------------------------- traversal
 
 
-def _raw_get(base: str, path: str) -> tuple[int, bytes]:
+def _raw_get(base: str, path: str, headers: dict[str, str] | None = None) -> tuple[int, bytes]:
     """Send the path exactly as written (no client-side normalisation of .. or %2e)."""
     host, port = base.removeprefix("http://").split(":")
     conn = http.client.HTTPConnection(host, int(port), timeout=30)
     try:
         conn.putrequest("GET", path, skip_accept_encoding=True)
+        for name, value in (headers or {}).items():
+            conn.putheader(name, value)
         conn.endheaders()
         response = conn.getresponse()
         return response.status, response.read()
@@ -326,10 +329,12 @@ class _CacheClips:
         self.asked.append((domain, variant, trajectory_id))
         return self.folder / f"{domain}-{variant}-{int(trajectory_id)}.mp4"
 
-    def render_clip(self, domain: str, variant: str, trajectory_id: int) -> tuple[Path, None]:
+    def render_clip(
+        self, domain: str, variant: str, trajectory_id: int, *, priority: int
+    ) -> tuple[Path, None]:
         return self.clip_path(domain, variant, trajectory_id), None
 
-    def prefetch(self, domain: str, variant: str, trajectory_ids: Any) -> None:
+    def prefetch(self, domain: str, variant: str, trajectory_ids: Any, *, priority: int) -> None:
         pass
 
     def close(self) -> None:
@@ -361,12 +366,17 @@ def test_paths_cannot_escape_the_asset_page_and_clip_folders(
     )
     with serve_in_thread(settings, clip_provider=clips) as base:
         assert _raw_get(base, "/assets/app.js") == (200, b"console.log(1)")
-        assert _raw_get(base, "/clips/blossom-gesture/happy/1.mp4")[0] == 200
+        researcher = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
+        assert _raw_get(base, "/clips/blossom-gesture/happy/1.mp4", researcher)[0] == 200
         for path in TRAVERSALS:
-            status, body = _raw_get(base, path)
-            assert secret not in body, path
-            # Refused, or (under /p/ and /admin/) the single-page app's own index page.
-            assert status in (400, 404, 422) or (status, body) == (200, index), (path, status)
+            for headers in ({}, researcher):
+                status, body = _raw_get(base, path, headers)
+                assert secret not in body, path
+                # Refused, or (under /p/ and /admin/) the single-page app's own index page.
+                assert status in (400, 403, 404, 422) or (status, body) == (200, index), (
+                    path,
+                    status,
+                )
     # The clip service was only ever asked for real (domain, variant, id) triples.
     assert set(clips.asked) == {("blossom-gesture", "happy", 1)}
 
@@ -379,15 +389,16 @@ def test_every_exported_text_cell_is_neutralised(client: Any) -> None:
     study = researcher.create_study(protocol_yaml(min_iterations=1, max_iterations=2))
     dangerous = ["=1+1", "+SUM(A1)", "-2+3", "@cmd", '=HYPERLINK("x")', "-"]
     people = researcher.add_participants(study["id"], labels=dangerous)
-    for person in people[:2]:
+    for n, person in enumerate(people[:2]):
         p = start_participant(client, person["token"])
+        if n == 1:
+            # A client event's text comes from the browser: it is neutralised too.
+            reported = p.post(
+                "/api/v1/session/client-events",
+                {"client_event_id": "=evt", "kind": "clip_error", "message": '=HYPERLINK("x")'},
+            )
+            assert reported.status_code == 201, reported.text
         p.complete()
-    # A client event's text comes from the browser: it is neutralised too.
-    reported = p.post(
-        "/api/v1/session/client-events",
-        {"client_event_id": "=evt", "kind": "clip_error", "message": '=HYPERLINK("x")'},
-    )
-    assert reported.status_code == 201, reported.text
     for table in TABLE_NAMES:
         text = researcher.get(f"/api/v1/studies/{study['id']}/export/{table}.csv").text
         for row in csv.reader(io.StringIO(text)):

@@ -1,12 +1,17 @@
-"""ASGI middleware: a request-body size limit and security headers on every answer."""
+"""ASGI middleware: limits on headers, target and body, security headers on every answer,
+and a JSON 500 for unexpected errors."""
 
 from __future__ import annotations
 
 import json
+import math
+import time
 from collections.abc import Awaitable, Callable, MutableMapping
 from typing import Any
 
 from fastapi import HTTPException
+
+from preflab.services.auth import FailureLimiter
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]
@@ -18,6 +23,117 @@ ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 # about 8 kB; protocol files are capped at 512 kB), small enough that nobody can
 # make the server buffer arbitrary amounts.
 MAX_BODY_BYTES = 1024 * 1024
+
+
+def _json_answer(status: int, detail: str, code: str) -> tuple[Message, Message]:
+    """The two ASGI messages of a JSON error answer that closes the connection."""
+    body = json.dumps({"detail": detail, "code": code}).encode()
+    start: Message = {
+        "type": "http.response.start",
+        "status": status,
+        "headers": [
+            (b"content-type", b"application/json"),
+            (b"content-length", str(len(body)).encode()),
+            (b"connection", b"close"),
+        ],
+    }
+    return start, {"type": "http.response.body", "body": body}
+
+
+class RequestLimits:
+    """Refuse requests with more than ``max_headers`` headers or ``max_header_bytes`` of them
+    (431), or a longer target (414).
+
+    The HTTP server bounds what it buffers of a head still arriving (see
+    :mod:`preflab.http_server`), but a whole head that arrives in one read is
+    parsed at once; its size is checked here, and so are the number of its
+    headers and the length of its target.
+    """
+
+    def __init__(
+        self, app: ASGIApp, *, max_headers: int, max_header_bytes: int, max_target_bytes: int
+    ) -> None:
+        self.app = app
+        self.max_headers = max_headers
+        self.max_header_bytes = max_header_bytes
+        self.max_target_bytes = max_target_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http":
+            refusal = None
+            headers = scope.get("headers", [])
+            if len(headers) > self.max_headers:
+                refusal = _json_answer(
+                    431, f"the request has more than {self.max_headers} headers", "headers_too_many"
+                )
+            elif sum(len(k) + len(v) + 4 for k, v in headers) > self.max_header_bytes:
+                refusal = _json_answer(
+                    431,
+                    f"the request head exceeds {self.max_header_bytes} bytes",
+                    "headers_too_large",
+                )
+            elif (
+                len(scope.get("raw_path", b"")) + len(scope.get("query_string", b""))
+                > self.max_target_bytes
+            ):
+                refusal = _json_answer(
+                    414,
+                    f"the request target (path and query) exceeds {self.max_target_bytes} bytes",
+                    "uri_too_long",
+                )
+            if refusal is not None:
+                for message in refusal:
+                    await send(message)
+                return
+        await self.app(scope, receive, send)
+
+
+# Where credentials are checked (the participant and researcher APIs, clips, the
+# schema); the health check and the pages need none.
+_GUARDED_PREFIXES = ("/api/", "/clips/", "/openapi.json")
+_UNGUARDED = frozenset({"/api/v1/health"})
+
+
+class AuthFailures:
+    """429 for an address with too many failed authentications (401 or 403) recently.
+
+    The address is the client's as the HTTP server sees it: with a reverse proxy
+    in front, uvicorn takes it from X-Forwarded-For only when the proxy is in
+    PREFLAB_TRUSTED_PROXIES (else every client would share the proxy's address).
+    A refused address is refused before its credentials are looked at, so
+    during the wait a guess cannot be tested at all.
+    """
+
+    def __init__(self, app: ASGIApp, *, limiter: FailureLimiter) -> None:
+        self.app = app
+        self.limiter = limiter
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        path = scope.get("path", "")
+        if scope["type"] != "http" or not path.startswith(_GUARDED_PREFIXES) or path in _UNGUARDED:
+            await self.app(scope, receive, send)
+            return
+        client = scope.get("client")
+        address = str(client[0]) if client else "unknown"
+        wait = self.limiter.retry_after(address, now=time.monotonic())
+        if wait > 0:
+            seconds = max(1, math.ceil(wait))
+            start, body = _json_answer(
+                429,
+                f"too many failed authentications from this address; try again in {seconds} s",
+                "too_many_failures",
+            )
+            start["headers"] = [*start["headers"], (b"retry-after", str(seconds).encode())]
+            await send(start)
+            await send(body)
+            return
+
+        async def watched(message: Message) -> None:
+            if message["type"] == "http.response.start" and message["status"] in (401, 403):
+                self.limiter.failed(address, now=time.monotonic())
+            await send(message)
+
+        await self.app(scope, receive, watched)
 
 
 def _too_large(limit: int) -> str:
@@ -42,21 +158,10 @@ class BodySizeLimit:
                 except ValueError:
                     declared = 0
                 if declared > self.max_bytes:
-                    body = json.dumps(
-                        {"detail": _too_large(self.max_bytes), "code": "payload_too_large"}
-                    ).encode()
-                    await send(
-                        {
-                            "type": "http.response.start",
-                            "status": 413,
-                            "headers": [
-                                (b"content-type", b"application/json"),
-                                (b"content-length", str(len(body)).encode()),
-                                (b"connection", b"close"),
-                            ],
-                        }
-                    )
-                    await send({"type": "http.response.body", "body": body})
+                    for message in _json_answer(
+                        413, _too_large(self.max_bytes), "payload_too_large"
+                    ):
+                        await send(message)
                     return
         received = 0
 
@@ -83,11 +188,16 @@ _PAGE_POLICY = (
     "base-uri 'self'; form-action 'self'; frame-ancestors {ancestors}"
 )
 _API_POLICY = "default-src 'none'; frame-ancestors 'none'"
+# The public link's own pages (services.enrolment): no script at all, their one inline style.
+_JOIN_POLICY = (
+    "default-src 'none'; style-src 'unsafe-inline'; base-uri 'none'; form-action 'none'; "
+    "frame-ancestors 'none'"
+)
 
 
 def _headers_for(path: str) -> list[tuple[bytes, bytes]]:
     common = [(b"x-content-type-options", b"nosniff"), (b"referrer-policy", b"no-referrer")]
-    if path.startswith("/api/"):
+    if path.startswith("/api/") or path == "/openapi.json":
         return [
             *common,
             (b"content-security-policy", _API_POLICY.encode()),
@@ -101,7 +211,13 @@ def _headers_for(path: str) -> list[tuple[bytes, bytes]]:
             (b"content-security-policy", _PAGE_POLICY.format(ancestors="'self'").encode()),
             (b"x-frame-options", b"SAMEORIGIN"),
         ]
-    if path in ("/", "/admin") or path.startswith("/admin/"):
+    if path.startswith("/join/"):
+        return [
+            *common,
+            (b"content-security-policy", _JOIN_POLICY.encode()),
+            (b"x-frame-options", b"DENY"),
+        ]
+    if path in ("/", "/admin", "/docs") or path.startswith(("/admin/", "/docs/")):
         return [
             *common,
             (b"content-security-policy", _PAGE_POLICY.format(ancestors="'none'").encode()),
@@ -130,3 +246,47 @@ class SecurityHeaders:
             await send(message)
 
         await self.app(scope, receive, with_headers)
+
+
+class InternalErrors:
+    """Answer an unexpected exception with a JSON 500 inside the middleware stack.
+
+    Starlette's own 500 is made by its outermost middleware, outside every
+    middleware added here, so it would carry none of the security headers.
+    This answers first (when nothing has been sent yet), then re-raises so
+    the exception is still logged with its traceback; its text never reaches
+    the client.
+    """
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        started = False
+
+        async def tracked(message: Message) -> None:
+            nonlocal started
+            if message["type"] == "http.response.start":
+                started = True
+            await send(message)
+
+        try:
+            await self.app(scope, receive, tracked)
+        except Exception:
+            if not started:
+                body = json.dumps({"detail": "internal server error", "code": "internal_error"})
+                await send(
+                    {
+                        "type": "http.response.start",
+                        "status": 500,
+                        "headers": [
+                            (b"content-type", b"application/json"),
+                            (b"content-length", str(len(body)).encode()),
+                        ],
+                    }
+                )
+                await send({"type": "http.response.body", "body": body.encode()})
+            raise

@@ -8,6 +8,7 @@ completed participants stay balanced however many drop out.
 from __future__ import annotations
 
 import secrets
+import unicodedata
 from collections.abc import Mapping, Sequence
 from datetime import datetime, timedelta
 from typing import Any
@@ -350,6 +351,10 @@ def _wanted_labels(count: int | None, labels: Sequence[str] | None) -> list[str 
     bad = [label for label in cleaned if not isinstance(label, str) or not 1 <= len(label) <= 100]
     if bad:
         raise InvalidInput(f"labels must be strings of 1 to 100 characters; bad: {bad}")
+    for i, label in enumerate(cleaned):
+        problem = hidden_characters(label)
+        if problem:
+            raise InvalidInput(f"labels.{i}: {problem}")
     if len(cleaned) > MAX_PARTICIPANTS_PER_REQUEST:
         raise InvalidInput(f"at most {MAX_PARTICIPANTS_PER_REQUEST} labels per request")
     dupes = sorted({label for label in cleaned if cleaned.count(label) > 1})
@@ -358,6 +363,22 @@ def _wanted_labels(count: int | None, labels: Sequence[str] | None) -> list[str 
     if count is not None and count != len(cleaned):
         raise InvalidInput(f"count ({count}) differs from the number of labels ({len(cleaned)})")
     return list(cleaned)
+
+
+def hidden_characters(text: str) -> str | None:
+    """What is wrong with ``text`` as a name shown to people, or None.
+
+    Control characters, and format characters (Unicode category Cf): bidi overrides
+    such as U+202E, which make a label display reversed, and zero-width ones,
+    which make two different labels look the same on the dashboard and in exports.
+    """
+    for ch in text:
+        category = unicodedata.category(ch)
+        if category in ("Cc", "Cf"):
+            kind = "a control" if category == "Cc" else "an invisible or direction-changing"
+            name = unicodedata.name(ch, "unnamed")
+            return f"contains {kind} character (U+{ord(ch):04X} {name})"
+    return None
 
 
 def _next_free_label(existing: Mapping[str, Participant], number: int) -> str:

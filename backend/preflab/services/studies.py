@@ -5,6 +5,7 @@ from __future__ import annotations
 import secrets
 from typing import Any
 
+import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
@@ -22,7 +23,8 @@ from preflab.protocols.counterbalance import describe_design
 from preflab.services.context import ServerContext
 from preflab.services.enrolment import enrolment_state, join_path
 from preflab.services.lookups import study_or_404
-from preflab.services.participants import list_participants_in, places_of
+from preflab.services.optimizer import TrialOptimizer, trial_seed
+from preflab.services.participants import hidden_characters, list_participants_in, places_of
 
 MAX_PARTICIPANTS_PER_REQUEST = 1000
 
@@ -92,12 +94,62 @@ def _check_domains(ctx: ServerContext, loaded: LoadedProtocol) -> dict[str, str]
     return fingerprints
 
 
+def _dry_run(ctx: ServerContext, loaded: LoadedProtocol, seed: int) -> None:
+    """Run one short simulated trial of every (block, algorithm) before a study is accepted.
+
+    The schema bounds every number, but only running the optimizer proves that
+    its settings work together on the block's domain: without this, a protocol
+    the optimizer cannot run would be accepted and then fail for every
+    participant at their first trial. Each trial is a first query, a ranking of
+    it, and the next query; every belief mean and query must be finite.
+    """
+    protocol = loaded.protocol
+    problems: list[tuple[str, str]] = []
+    for b, block in enumerate(protocol.blocks):
+        domain = ctx.domains.get(block.domain)
+        for a, algorithm in enumerate(block.algorithms):
+            where = f"blocks.{b}.algorithms.{a}"
+            try:
+                opt = TrialOptimizer.fresh(
+                    algorithm=algorithm,
+                    dim=domain.dim,
+                    settings=protocol.optimizer,
+                    seed=trial_seed(study_seed=seed, participant_number=b, position=a),
+                )
+                for _ in range(2):
+                    points, items = opt.ask(domain.features)
+                    if not np.isfinite(points).all():
+                        raise ValueError("the generator proposed a query that is not finite")
+                    shown = domain.features[items]
+                    opt.tell(shown, list(range(len(items))))
+                    mean, _ = opt.estimate(domain.features)
+                    if not np.isfinite(mean).all():
+                        raise ValueError("the belief mean is not finite after a ranking")
+            except Exception as exc:
+                detail = str(exc).splitlines()[0][:200] if str(exc) else ""
+                problems.append(
+                    (
+                        where,
+                        f"dry run of block {block.name!r} with algorithm {algorithm!r} failed: "
+                        f"{type(exc).__name__}{': ' + detail if detail else ''}",
+                    )
+                )
+    if problems:
+        lines = "\n".join(f"  {field}: {msg}" for field, msg in problems)
+        raise ProtocolError(
+            f"{loaded.source}: the optimizer cannot run this protocol:\n{lines}",
+            source=loaded.source,
+            problems=[{"field": f, "line": None, "message": m} for f, m in problems],
+        )
+
+
 def validate_protocol(*, ctx: ServerContext, protocol: str) -> dict[str, Any]:
     """Every problem of a protocol (file name or YAML text), or how its design balances."""
     base = {"protocols_dir": str(ctx.settings.protocols_dir)}
     try:
         loaded = resolve_protocol(protocol, protocols_dir=ctx.settings.protocols_dir)
         _check_domains(ctx, loaded)
+        _dry_run(ctx, loaded, loaded.protocol.seed or 0)
     except ProtocolError as exc:
         return {**base, "ok": False, "source": exc.source, "problems": exc.problems,
                 "design": [], "warnings": []}  # fmt: skip
@@ -116,13 +168,19 @@ def validate_protocol(*, ctx: ServerContext, protocol: str) -> dict[str, Any]:
 
 
 def create_study(*, ctx: ServerContext, protocol: str, name: str | None = None) -> dict[str, Any]:
-    """Validate the protocol (file name or YAML text) against the domains, then store the study."""
+    """Validate the protocol (file name or YAML text) against the domains, dry-run it, then
+    store the study."""
     loaded = resolve_protocol(protocol, protocols_dir=ctx.settings.protocols_dir)
     fingerprints = _check_domains(ctx, loaded)
     p = loaded.protocol
     study_name = (name or p.title).strip()
     if not study_name or len(study_name) > 200:
         raise InvalidInput("name must have 1 to 200 characters")
+    problem = hidden_characters(study_name)
+    if problem:
+        raise InvalidInput(f"name: {problem}")
+    seed = p.seed if p.seed is not None else secrets.randbelow(2**31)
+    _dry_run(ctx, loaded, seed)
     with ctx.db.write() as s:
         study = Study(
             name=study_name,
@@ -130,7 +188,7 @@ def create_study(*, ctx: ServerContext, protocol: str, name: str | None = None) 
             protocol_source=loaded.source,
             protocol_yaml=loaded.text,
             protocol=p.model_dump(mode="json", by_alias=True),
-            seed=p.seed if p.seed is not None else secrets.randbelow(2**31),
+            seed=seed,
             domains=fingerprints,
             created_at=utcnow(),
         )

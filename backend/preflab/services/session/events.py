@@ -7,7 +7,7 @@ from collections.abc import Callable
 from datetime import datetime
 from typing import TypeVar
 
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from preflab.api.schemas.participant import (
@@ -25,8 +25,15 @@ from preflab.db.models import (
     ViewEvent,
 )
 from preflab.db.types import utcnow
-from preflab.enums import ClientEventKind, PlayKind, ViewEventKind, values
-from preflab.errors import Conflict, InvalidInput, NoPredictionYet, StaleQuery
+from preflab.enums import ClientEventKind, PlayKind, Step, ViewEventKind, values
+from preflab.errors import (
+    Conflict,
+    EventLimit,
+    InvalidInput,
+    NoPredictionYet,
+    StaleQuery,
+    WrongStep,
+)
 from preflab.services.context import ServerContext
 from preflab.services.session.document import predicted_best_available
 from preflab.services.session.engine import conflict, require_allowed, resume
@@ -62,6 +69,30 @@ def record_event(
             snap.participant.last_seen_at = now
             resume(snap.participant)
         return answer
+
+
+_EVENT_NAMES = {PlayEvent: "clip plays", ClientEvent: "browser reports", ViewEvent: "view events"}
+
+
+def _within_limit(
+    ctx: ServerContext,
+    s: Session,
+    snap: Snapshot,
+    row: type[PlayEvent | ClientEvent | ViewEvent],
+    limit: int,
+) -> None:
+    """Refuse (409) an event beyond the number stored per participant.
+
+    A real participant stays far below the limits (a study of 6 trials of 10
+    queries with every clip played 5 times is 900 plays, and about four view
+    events per play); without them one client could fill the database with rows.
+    """
+    stored = s.scalar(select(func.count(row.id)).where(row.participant_id == snap.participant.id))
+    if (stored or 0) >= limit:
+        what = _EVENT_NAMES[row]
+        raise conflict(
+            ctx, snap, EventLimit, f"the study stores at most {limit} {what} per participant"
+        )
 
 
 def require_pending(ctx: ServerContext, snap: Snapshot, query_id: str | None) -> None:
@@ -104,7 +135,9 @@ def view_predicted_best(*, ctx: ServerContext, token: str) -> PredictedBestOut:
         )
         answer = PredictedBestOut(
             trajectory_id=trial.predicted_best,
-            clip_url=ctx.clip_url(domain, trial.variant, trial.predicted_best),
+            clip_url=ctx.clip_url(
+                domain, trial.variant, trial.predicted_best, token=snap.participant.token
+            ),
         )
         return answer, True
 
@@ -131,6 +164,7 @@ def log_play(
         require_pending(ctx, snap, query_id)
         assert snap.query is not None
         played_candidate, played = _played_item(s, snap, kind, candidate_id, trajectory_id)
+        _within_limit(ctx, s, snap, PlayEvent, ctx.settings.max_plays_per_participant)
         event = PlayEvent(
             participant_id=snap.participant.id,
             trial_id=trial.id,
@@ -215,11 +249,13 @@ def log_client_event(
 ) -> ClientEventOut:
     """Store what the participant's browser reports (e.g. a clip that would not load).
 
-    Accepted at any step, with where the session was at the time; a resend
-    with the same ``client_event_id`` is stored once and answered the same.
+    Accepted at any step until the end, with where the session was at the time;
+    a resend with the same ``client_event_id`` is stored once and answered the same.
     """
     if kind not in values(ClientEventKind):
         raise InvalidInput(f"kind must be one of {list(values(ClientEventKind))}, got {kind!r}")
+    if clip_url is not None:
+        clip_url = clip_url.partition("?")[0]  # the clip, not its link's signature
 
     def write(s: Session, snap: Snapshot, now: datetime) -> tuple[ClientEventOut, bool]:
         event = s.scalar(
@@ -239,6 +275,15 @@ def log_client_event(
                     "event; send a new id for a new event",
                 )
         else:
+            if snap.step == Step.done:
+                raise conflict(
+                    ctx,
+                    snap,
+                    WrongStep,
+                    "the study is over for this participant: browser reports are not stored "
+                    "after the end",
+                )
+            _within_limit(ctx, s, snap, ClientEvent, ctx.settings.max_client_events_per_participant)
             trial = snap.trial
             event = ClientEvent(
                 participant_id=snap.participant.id,
@@ -300,6 +345,7 @@ def log_view(
             require_pending(ctx, snap, query_id)
             assert snap.query is not None
             played_candidate, played = _played_item(s, snap, clip_kind, candidate_id, trajectory_id)
+            _within_limit(ctx, s, snap, ViewEvent, ctx.settings.max_view_events_per_participant)
             event = ViewEvent(
                 participant_id=snap.participant.id,
                 client_event_id=client_event_id,
