@@ -136,3 +136,40 @@ def test_history_likelihood_scores_every_past_ranking_whatever_the_query_sizes()
     belief.update(q, [2, 0, 1])
     expected += plackett_luce_log_likelihood(q, np.array([2, 0, 1]), omegas, 7.0)
     np.testing.assert_allclose(belief._history_log_likelihood(omegas), expected, rtol=1e-12)
+
+
+def test_top_choice_belief_learns_from_the_first_pick_only():
+    # The reference code's update: log P = beta R_top - LSE(beta R) over the whole query;
+    # how the other items were ordered changes nothing.
+    from preflab.algorithms.belief import TopChoiceBelief
+
+    rng = np.random.default_rng(5)
+    q = rng.uniform(-1, 1, (4, 3))
+    a = TopChoiceBelief(dim=3, n_particles=500, rationality=10.0, seed=1, ess_threshold=0.0)
+    b = TopChoiceBelief(dim=3, n_particles=500, rationality=10.0, seed=1, ess_threshold=0.0)
+    a.update(q, [2, 0, 1, 3])
+    b.update(q, [2, 3, 1, 0])
+    np.testing.assert_allclose(a.log_weights, b.log_weights, rtol=1e-12)
+    rewards = 10.0 * (a.particles @ q.T)
+    top = rewards[:, 2] - np.log(np.exp(rewards).sum(axis=1))
+    np.testing.assert_allclose(a.log_likelihood, top, rtol=1e-12)
+    full = ParticleBelief(dim=3, n_particles=500, rationality=10.0, seed=1, ess_threshold=0.0)
+    full.update(q, [2, 0, 1, 3])
+    assert not np.allclose(full.log_weights, a.log_weights)
+    # Its Metropolis-Hastings moves score the history with the same likelihood.
+    omegas = rng.uniform(-0.5, 0.5, (20, 3))
+    expected = 10.0 * (omegas @ q[2]) - np.log(np.exp(10.0 * (omegas @ q.T)).sum(axis=1))
+    np.testing.assert_allclose(a._history_log_likelihood(omegas), expected, rtol=1e-12)
+
+
+def test_top_choice_state_round_trips_and_is_not_mistaken_for_the_full_belief():
+    from preflab.algorithms.belief import TopChoiceBelief
+
+    belief = TopChoiceBelief(dim=2, n_particles=200, seed=0)
+    belief.update(np.eye(2), [1, 0])
+    state = belief.state_dict()
+    assert state["kind"] == "particle-belief-top-choice"
+    again = TopChoiceBelief.from_state_dict(state)
+    np.testing.assert_array_equal(again.log_weights, belief.log_weights)
+    with pytest.raises(ValueError, match="not a ParticleBelief"):
+        ParticleBelief.from_state_dict(state)

@@ -8,11 +8,15 @@ Metropolis-Hastings steps under the full posterior ("resample-move"), which
 keeps a d = 32 belief from collapsing onto a handful of particles.
 ``ess_threshold=0`` turns that off and gives plain sequential importance
 sampling, as in the paper's reference code.
+
+:class:`TopChoiceBelief` learns from each ranking's first pick only, the
+update of the paper's reference code (kept to reproduce its numbers; it
+discards most of what a ranking says).
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -27,7 +31,7 @@ from ._validation import (
     check_query,
     check_ranking,
 )
-from .likelihood import ranked_log_likelihood, ranking_log_likelihood
+from .likelihood import ranked_log_likelihood, top_choice_log_likelihood
 
 
 def sample_unit_ball(rng: np.random.Generator, n: int, dim: int) -> FloatArray:
@@ -61,6 +65,9 @@ class ParticleBelief:
     >>> bool(belief.mean()[0] > belief.mean()[2] > belief.mean()[1])
     True
     """
+
+    # The state dict's "kind"; a subclass with another likelihood has its own.
+    kind: ClassVar[str] = "particle-belief"
 
     def __init__(
         self,
@@ -98,10 +105,11 @@ class ParticleBelief:
 
     # ----------------------------------------------------------------- update
     def update(self, query: ArrayLike, ranking: ArrayLike) -> None:
-        """Bayes update with the Plackett-Luce likelihood of the full ranking."""
+        """Bayes update (eq. 4) with the Plackett-Luce likelihood of the full ranking (eq. 3)."""
         q = check_query(query, self.dim)
         r = check_ranking(ranking, q.shape[0])
-        ll = ranking_log_likelihood(self.rationality * (self.particles @ q.T), r)
+        rewards = self.rationality * (self.particles @ q.T)
+        ll = self._log_likelihood([rewards[:, int(j)] for j in r])
         self.log_likelihood = self.log_likelihood + ll
         self.log_weights = _log_normalise(self.log_weights + ll)
         self.queries.append(q)
@@ -109,12 +117,17 @@ class ParticleBelief:
         if self.ess() < self.ess_threshold * self.n_particles:
             self._resample_move()
 
+    @staticmethod
+    def _log_likelihood(ranked: list[FloatArray]) -> FloatArray:
+        """log P(ranking | Q, omega) from the items' rewards in rank order (eq. 3)."""
+        return ranked_log_likelihood(ranked)
+
     def _history_log_likelihood(self, omegas: FloatArray) -> FloatArray:
         """Total log-likelihood of all past rankings for each row of ``omegas``."""
         total = np.zeros(omegas.shape[0])
         for ranked in self._ranked_history():
             # (n, T) rewards of the i-th ranked item of each of T queries, per rank i.
-            total += ranked_log_likelihood([omegas @ items for items in ranked]).sum(axis=1)
+            total += self._log_likelihood([omegas @ items for items in ranked]).sum(axis=1)
         return total
 
     def _ranked_history(self) -> list[list[FloatArray]]:
@@ -190,7 +203,7 @@ class ParticleBelief:
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to continue bit-identically, as JSON-safe values."""
         return {
-            "kind": "particle-belief",
+            "kind": self.kind,
             "dim": self.dim,
             "n_particles": self.n_particles,
             "rationality": self.rationality,
@@ -207,8 +220,8 @@ class ParticleBelief:
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        if state.get("kind") != "particle-belief":
-            raise ValueError("not a ParticleBelief state dict")
+        if state.get("kind") != self.kind:
+            raise ValueError(f"not a {type(self).__name__} state dict")
         if int(state["dim"]) != self.dim or int(state["n_particles"]) != self.n_particles:
             raise ValueError(
                 f"state is for dim={state['dim']}, n_particles={state['n_particles']}; "
@@ -237,3 +250,20 @@ class ParticleBelief:
         belief.n_particles = int(state["n_particles"])
         belief.load_state_dict(state)
         return belief
+
+
+class TopChoiceBelief(ParticleBelief):
+    """The reference code's belief update: only each ranking's top choice counts.
+
+    The likelihood of a ranking is the Luce-Shepard probability of its first
+    pick from all k items (eq. 2); the order of the other k - 1 is ignored.
+    PrefLab keeps it to reproduce the paper's numbers (``preflab simulate
+    --belief-update top-choice``, part of ``--paper``); studies use the full
+    ranking.
+    """
+
+    kind: ClassVar[str] = "particle-belief-top-choice"
+
+    @staticmethod
+    def _log_likelihood(ranked: list[FloatArray]) -> FloatArray:
+        return top_choice_log_likelihood(ranked)

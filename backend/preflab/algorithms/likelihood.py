@@ -56,6 +56,22 @@ def ranked_log_likelihood(ranked: Sequence[FloatArray]) -> FloatArray:
     return total
 
 
+def top_choice_log_likelihood(ranked: Sequence[FloatArray]) -> FloatArray:
+    """Log probability of the ranking's first pick alone (eq. 2), items in rank order.
+
+    ``ranked[0] - LSE_j ranked[j]``: the Luce-Shepard choice of the best item
+    from the whole query, ignoring how the rest were ordered. The paper's
+    reference code updated its belief this way; PrefLab's default uses the
+    whole ranking (:func:`ranked_log_likelihood`).
+    """
+    if len(ranked) < 2:
+        raise ValueError(f"a ranking needs at least 2 items, got {len(ranked)}")
+    lse = ranked[-1]
+    for r in reversed(ranked[:-1]):
+        lse = np.maximum(lse, r) + np.log1p(np.exp(-np.abs(lse - r)))
+    return np.asarray(ranked[0] - lse, dtype=np.float64)
+
+
 def plackett_luce_log_likelihood(
     query: FloatArray, ranking: IntArray, omegas: FloatArray, rationality: float
 ) -> FloatArray:
