@@ -42,6 +42,10 @@ def limit_blas_threads(n: int = 1) -> None:
     2-core machine (load average 5): a d = 32 Infogain query took 350-440 ms with
     the default BLAS threads and 93 ms with one.
     """
+    # threadpoolctl limits the BLAS libraries loaded so far; SciPy bundles its own
+    # OpenBLAS, which Infogain's L-BFGS-B uses, so it is loaded first. Left
+    # multi-threaded, it made each L-BFGS-B iteration 20 times slower (0.4 vs 8.8 ms).
+    import scipy.linalg  # noqa: F401
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(n, user_api="blas")

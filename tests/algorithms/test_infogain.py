@@ -56,3 +56,46 @@ def test_query_items_tie_under_the_estimate_so_quality_stays_near_zero():
     assert np.abs(cos).mean() < 0.35
     # The items themselves are far apart (near the box's corners).
     assert np.linalg.norm(q, axis=1).mean() > 1.0
+
+
+def test_screening_values_equal_the_objective_to_the_last_bit():
+    from preflab.algorithms.infogain import infogain_values
+    from preflab.algorithms.likelihood import outcome_set
+
+    belief, _ = _learned_belief(5)
+    rng = np.random.default_rng(4)
+    for k in (3, 4, 5):
+        q = rng.uniform(-1, 1, (6, k, 5))
+        for objective in ("paper", "mutual-information"):
+            args = (q, belief.particles, belief.weights(), 10.0, outcome_set(k), objective)
+            np.testing.assert_array_equal(infogain_values(*args), infogain_objective(*args)[0])
+
+
+def test_the_calibrated_search_finds_better_queries_than_the_cheap_ones():
+    # Over several beliefs, multi-start L-BFGS-B to convergence scores higher on eq. 5
+    # than one start (the reference code's search) and than 4 x 60 Adam steps.
+    totals = {"lbfgs": 0.0, "reference": 0.0, "adam": 0.0}
+    for seed in range(3):
+        belief, _ = _learned_belief(6, n_updates=8, seed=seed)
+        w = belief.weights()
+        for search in totals:
+            q = make_generator("infogain", dim=6, k=4, seed=seed, search=search).ask(belief)
+            value, _ = infogain_objective(q[None], belief.particles, w, 10.0, full_rankings(4))
+            totals[search] += float(value[0])
+    assert totals["lbfgs"] > totals["reference"]
+    assert totals["lbfgs"] > totals["adam"]
+
+
+def test_map_estimate_changes_the_query_and_search_settings_round_trip():
+    import json
+
+    belief, _ = _learned_belief(3, n_updates=6)
+    mean = make_generator("infogain", dim=3, k=3, seed=1, search="reference")
+    map_ = make_generator("infogain", dim=3, k=3, seed=1, search="reference", omega_hat="map")
+    assert not np.allclose(mean.ask(belief), map_.ask(belief))
+    state = json.loads(json.dumps(map_.state_dict()))
+    assert state["omega_hat"] == "map" and state["search"] == "reference"
+    again = make_generator("infogain", dim=3, k=3, seed=7, search="adam")
+    again.load_state_dict(state)
+    assert (again.search, again.omega_hat, again.n_starts) == ("reference", "map", 1)
+    np.testing.assert_array_equal(again.ask(belief), map_.ask(belief))

@@ -66,3 +66,32 @@ def test_projection_errors_name_the_problem():
         project_to_dataset(np.array([[np.nan, 0.0], [0.0, 0.0]]), features)
     with pytest.raises(ValueError, match="NaN"):
         project_to_dataset(np.zeros((2, 2)), np.array([[np.nan, 0.0], [1, 1], [2, 2]]))
+
+
+def test_projection_never_returns_a_set_it_is_told_to_avoid():
+    rng = np.random.default_rng(3)
+    features = rng.uniform(-1, 1, (300, 4))
+    q = rng.uniform(-1, 1, (4, 4))
+    nearest = project_to_dataset(q, features)
+    shown = [nearest.tolist()]
+    for _ in range(30):  # the same query again and again, as a collapsed search proposes it
+        idx = project_to_dataset(q, features, avoid=shown)
+        assert frozenset(idx.tolist()) not in {frozenset(s) for s in shown}
+        assert len(set(idx.tolist())) == 4
+        shown.append(idx.tolist())
+    # The first substitute is the cheapest single change: three items stay.
+    assert len(set(shown[1]) & set(shown[0])) == 3
+
+
+def test_projection_substitutes_the_item_that_adds_the_least_distance():
+    features = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.2, 0.0], [0.0, 3.0]])
+    q = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]
+    assert project_to_dataset(q, features).tolist() == [0, 1, 2]
+    # Row 1 moving to item 3 adds 0.04; any other change adds at least 1.
+    assert project_to_dataset(q, features, avoid=[[2, 1, 0]]).tolist() == [0, 3, 2]
+
+
+def test_projection_without_a_new_set_within_reach_repeats_rather_than_fails():
+    features = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    idx = project_to_dataset([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], features, avoid=[[0, 1, 2]])
+    assert sorted(idx.tolist()) == [0, 1, 2]

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from collections.abc import Iterable, Sequence
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -12,7 +13,10 @@ from ._serial import pack_rng, unpack_rng
 from ._validation import FloatArray, IntArray, check_bounds, check_dim, check_k, check_query
 from ._validation import check_ranking as _check_ranking
 from .belief import ParticleBelief
-from .options import BOUNDS, Option
+from .dataset import project_to_dataset
+from .options import BOUNDS, PROJECTION, Option
+
+Projection = Literal["novel", "nearest"]
 
 
 class QueryGenerator(ABC):
@@ -26,7 +30,7 @@ class QueryGenerator(ABC):
 
     name: ClassVar[str]
     # The settings a study protocol may give this generator (see options.py).
-    options: ClassVar[tuple[Option, ...]] = (BOUNDS,)
+    options: ClassVar[tuple[Option, ...]] = (PROJECTION, BOUNDS)
 
     def __init__(
         self,
@@ -34,15 +38,33 @@ class QueryGenerator(ABC):
         k: int,
         seed: int | None = None,
         bounds: tuple[float, float] = (-1.0, 1.0),
+        *,
+        projection: Projection = "novel",
     ) -> None:
         self.dim = check_dim(dim)
         self.k = check_k(k)
         self.bounds = check_bounds(bounds)
+        if projection not in PROJECTION.choices:
+            raise ValueError(
+                f"projection must be one of {', '.join(PROJECTION.choices)}, got {projection!r}"
+            )
+        self.projection: Projection = projection
         self.seed = seed
         self.rng = np.random.default_rng(seed)
 
     @abstractmethod
     def ask(self, belief: ParticleBelief | None = None) -> FloatArray: ...
+
+    def project(
+        self, points: ArrayLike, features: ArrayLike, *, shown: Sequence[Iterable[int]] = ()
+    ) -> IntArray:
+        """The k distinct dataset rows to show for the query ``points``.
+
+        ``shown`` lists the rows of the queries already shown in this trial;
+        with ``projection="novel"`` the result is never one of those sets.
+        """
+        avoid = shown if self.projection == "novel" else ()
+        return project_to_dataset(points, features, avoid=avoid)
 
     def tell(self, query: ArrayLike, ranking: ArrayLike) -> None:
         """Record the ranking of a shown query; generators without a model ignore it."""
@@ -64,6 +86,9 @@ class QueryGenerator(ABC):
             "bounds": list(self.bounds),
             "seed": self.seed,
             "rng": pack_rng(self.rng),
+            # Stored only when it is not the behaviour before the setting existed, so a
+            # state stored then equals the state a replay of its trial produces now.
+            **({"projection": self.projection} if self.projection != "nearest" else {}),
             **self._extra_state(),
         }
 
@@ -79,6 +104,7 @@ class QueryGenerator(ABC):
             )
         self.bounds = check_bounds(tuple(state["bounds"]))
         self.seed = state["seed"]
+        self.projection = state.get("projection", "nearest")
         self.rng = unpack_rng(state["rng"])
         self._load_extra_state(state)
 

@@ -11,15 +11,21 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-OptionKind = Literal["float", "int", "interval"]
-OptionValue = float | int | tuple[float, float]
+OptionKind = Literal["float", "int", "interval", "choice"]
+OptionValue = float | int | str | tuple[float, float]
 
 
 @dataclass(frozen=True)
 class Option:
     """One protocol setting of a generator: its type, default, documented range and meaning.
 
-    ``interval`` options are (low, high) pairs with low < high, e.g. the search box.
+    ``interval`` options are (low, high) pairs with low < high, e.g. the search box;
+    ``choice`` options are one of the strings in ``choices``.
+
+    ``legacy`` is the value that reproduces what the generator did before the
+    option existed, when that differs from ``default``: a study stored before
+    then must replay with it (its stored protocol lacks the option), while new
+    studies get ``default``. None: the default is the old behaviour.
     """
 
     name: str
@@ -29,6 +35,21 @@ class Option:
     gt: float | None = None  # exclusive lower bound
     ge: float | None = None  # inclusive lower bound
     le: float | None = None  # inclusive upper bound
+    choices: tuple[str, ...] = ()
+    legacy: OptionValue | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind == "choice" and self.default not in self.choices:
+            raise ValueError(
+                f"option {self.name!r}: default {self.default!r} not in {self.choices}"
+            )
+        if self.kind == "choice" and self.legacy is not None and self.legacy not in self.choices:
+            raise ValueError(f"option {self.name!r}: legacy {self.legacy!r} not in {self.choices}")
+
+    @property
+    def replay_value(self) -> OptionValue:
+        """The value for a stored protocol that does not name this option."""
+        return self.default if self.legacy is None else self.legacy
 
 
 SIGMA = Option(
@@ -38,7 +59,44 @@ SIGMA = Option(
     "initial CMA-ES step size (the paper's simulation used 0.5, its study code 1.0-1.3)",
     gt=0.0,
 )
+SIGMA_FLOOR = Option(
+    "sigma_floor",
+    "choice",
+    "shown-items",
+    "CMA-ES step-size floor: 'shown-items' (before each update sigma is raised so that the "
+    "search distribution is no narrower than the dataset items actually shown) or 'none' "
+    "(CMA-ES's own step size, as in the paper and in PrefLab before)",
+    choices=("shown-items", "none"),
+    legacy="none",
+)
 N_SAMPLES = Option("n_samples", "int", 200, "CMA-ES-IG draws per query, clustered into k", ge=2)
+PROJECTION = Option(
+    "projection",
+    "choice",
+    "novel",
+    "how query points become dataset items: 'novel' (the nearest items, but never a set "
+    "already shown in the trial) or 'nearest' (the nearest items, as PrefLab did before)",
+    choices=("novel", "nearest"),
+    legacy="nearest",
+)
 BOUNDS = Option(
     "bounds", "interval", (-1.0, 1.0), "the box of the representation space searched (low, high)"
+)
+SEARCH = Option(
+    "search",
+    "choice",
+    "lbfgs",
+    "Infogain's search for the query: 'lbfgs' (256 random queries scored, the 8 best refined "
+    "by L-BFGS-B to convergence), 'reference' (the paper's code: one random start, L-BFGS-B) "
+    "or 'adam' (4 starts x 60 Adam steps, PrefLab's search before it was calibrated)",
+    choices=("lbfgs", "reference", "adam"),
+    legacy="adam",
+)
+OMEGA_HAT = Option(
+    "omega_hat",
+    "choice",
+    "mean",
+    "Infogain's estimate in the first entropy term of eq. 5: the posterior 'mean' "
+    "(the reference code's) or the 'map' particle (the paper's text)",
+    choices=("mean", "map"),
 )
