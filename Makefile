@@ -11,7 +11,7 @@ APT_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri ffmpeg
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: help serve simulate test lint typecheck pytest frontend-test setup python-env system-packages frontend robot-domains clean
+.PHONY: help serve simulate test lint typecheck pytest frontend-test setup python-env extras system-packages frontend robot-domains clean
 
 help:
 	@echo "make serve     start the study server (SQLite, demo study) and print its links"
@@ -30,6 +30,17 @@ $(VENV)/.stamp: pyproject.toml
 	@touch $@
 
 python-env: $(VENV)/.stamp
+
+# The optional extras the tests and benchmarks need but the server does not:
+# Dask's distributed (simulation sweeps on a cluster) and torch + BoTorch (the
+# peer comparison). torch is the pinned CPU build, installed on its own first
+# so that resolving BoTorch cannot pull another torch build.
+$(VENV)/.stamp-extras: $(VENV)/.stamp
+	$(BIN)/python -m pip install --quiet 'torch==2.13.0'
+	$(BIN)/python -m pip install --quiet -e '.[dev,cluster,peers]'
+	@touch $@
+
+extras: $(VENV)/.stamp-extras
 
 # apt-get runs only when a package is missing, so repeated runs stay offline.
 system-packages:
@@ -67,7 +78,7 @@ robot-domains: $(ROBOT_DOMAINS)
 serve: setup robot-domains
 	$(BIN)/preflab serve --dev --demo
 
-test: setup
+test: setup extras
 	$(MAKE) --no-print-directory lint typecheck frontend-test pytest
 
 # --- parts of the test command ------------------------------------------

@@ -1,20 +1,49 @@
-"""``preflab simulate``: the paper's RQ1 experiment from the command line."""
+"""``preflab simulate``: the paper's simulated evaluation (RQ1, RQ2) from the command line."""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Any
+
+# Switches whose default depends on the preset (PrefLab's or --paper's), with their
+# ExperimentConfig field. None on the command line means "the preset's value".
+_PRESET_SWITCHES = {
+    "belief_update": "belief_update",
+    "alignment": "alignment",
+    "quality": "quality",
+    "regret_curve": "regret_from_prior",
+    "ess_threshold": "ess_threshold",
+}
+
+
+def _default_jobs() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
 
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "simulate",
-        help="run the paper's parameter-estimation simulation (RQ1)",
-        description="Simulated users teach a linear reward; writes AUC tables, curves and plots.",
+        help="run the paper's simulated evaluation (RQ1 parameter estimation, RQ2 domains)",
+        description=(
+            "Simulated users teach a linear reward; writes AUC tables, curves and plots. "
+            "Defaults are PrefLab's choices; --paper selects the paper's reference code's "
+            "(docs/simulation.md explains each switch)."
+        ),
     )
-    p.add_argument("--dims", type=int, nargs="+", default=[4, 8, 16, 32])
+    p.add_argument(
+        "--paper",
+        action="store_true",
+        help="the reference code's choices: top-choice belief update, plain importance "
+        "sampling, alignment cos(E[w], w*), quality mean cosine, regret curve without t = 0, "
+        "Infogain's one-start search; switches given as well override single choices",
+    )
+    p.add_argument("--dims", type=int, nargs="+", default=None, help="default 4 8 16 32")
     p.add_argument("--users", type=int, default=100)
     p.add_argument("--iterations", type=int, default=30)
     p.add_argument("--k", type=int, default=4, help="items per query")
@@ -27,18 +56,148 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--ess-threshold",
         type=float,
-        default=0.5,
-        help="resample-move when ESS < this fraction of particles (0: plain importance sampling)",
+        default=None,
+        help="resample-move when ESS < this fraction of particles; 0: plain importance "
+        "sampling (default 0.5, --paper 0)",
+    )
+    p.add_argument(
+        "--belief-update",
+        choices=["full", "top-choice"],
+        default=None,
+        help="learn from the whole ranking (default) or its top choice only (--paper)",
+    )
+    p.add_argument(
+        "--alignment",
+        choices=["expected-cosine", "mean-cosine"],
+        default=None,
+        help="E_w[cos(w, w*)], the paper's eq. 6 (default), or cos(E[w], w*) (--paper)",
+    )
+    p.add_argument(
+        "--quality",
+        choices=["reward", "cosine"],
+        default=None,
+        help="mean true reward of the shown items, the paper's eq. 8 (default), or mean "
+        "cosine to w* (--paper)",
+    )
+    p.add_argument(
+        "--regret-curve",
+        choices=["from-prior", "from-first-query"],
+        default=None,
+        help="regret AUC over t = 0..T, the prior included (default), or t = 1..T (--paper)",
     )
     p.add_argument("--regret-points", type=int, default=5000)
     p.add_argument(
         "--user-noise", choices=["deterministic", "plackett-luce"], default="deterministic"
     )
     p.add_argument("--user-rationality", type=float, default=10.0)
-    p.add_argument("--infogain-objective", choices=["paper", "mutual-information"], default="paper")
-    p.add_argument("--jobs", type=int, default=1, help="worker processes (parallel over users)")
+    p.add_argument("--infogain-objective", choices=["paper", "mutual-information"], default=None)
+    p.add_argument(
+        "--infogain-omega-hat",
+        choices=["mean", "map"],
+        default=None,
+        help="Infogain's estimate in eq. 5: posterior mean (default, and the reference "
+        "code's) or the MAP particle (the paper's text)",
+    )
+    p.add_argument(
+        "--infogain-search",
+        choices=["lbfgs", "reference", "adam"],
+        default=None,
+        help="multi-start L-BFGS-B to convergence (default), one start (--paper), or the "
+        "uncalibrated 4 x 60 Adam steps",
+    )
+    p.add_argument(
+        "--domain",
+        metavar="NAME",
+        help="project queries onto a domain's items (a name in --domains-dir or a .npz path); "
+        "regret is measured over its items (the paper's RQ2 protocol)",
+    )
+    p.add_argument(
+        "--rq2",
+        action="store_true",
+        help="run the paper's RQ2 on --rq2-domains and write its tables beside the paper's",
+    )
+    p.add_argument(
+        "--rq2-domains",
+        nargs="+",
+        metavar="NAME",
+        default=None,
+        help="domains for --rq2 (default: lunar-lander driving robot-face robot-voice)",
+    )
+    p.add_argument("--domains-dir", type=Path, default=Path("var/domains"))
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=_default_jobs(),
+        help="local worker processes (default: this machine's cores; 1: in this process)",
+    )
+    p.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help="run on the Dask cluster whose scheduler is at ADDRESS (e.g. tcp://10.0.0.5:8786) "
+        "instead of local processes; results are identical",
+    )
     p.add_argument("--out", type=Path, default=Path("var/simulate"))
     p.set_defaults(handler=run)
+
+
+def _error(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def build_config(args: argparse.Namespace, **extra: Any) -> Any:
+    """The ExperimentConfig the arguments describe (raises ValueError on bad values)."""
+    from .experiment import PAPER, PAPER_GENERATOR_OPTIONS, ExperimentConfig
+
+    base: dict[str, Any] = dict(PAPER) if args.paper else {}
+    options: dict[str, dict[str, Any]] = (
+        {a: dict(o) for a, o in PAPER_GENERATOR_OPTIONS.items()} if args.paper else {}
+    )
+    for switch, name in _PRESET_SWITCHES.items():
+        value = getattr(args, switch)
+        if value is not None:
+            base[name] = value == "from-prior" if switch == "regret_curve" else value
+    for option in ("objective", "omega_hat", "search"):
+        value = getattr(args, f"infogain_{option}")
+        if value is not None:
+            options.setdefault("infogain", {})[option] = value
+    settings: dict[str, Any] = {
+        **base,
+        "dims": tuple(args.dims) if args.dims else (4, 8, 16, 32),
+        "algorithms": tuple(args.algorithms),
+        "users": args.users,
+        "iterations": args.iterations,
+        "k": args.k,
+        "seed": args.seed,
+        "sigma": args.sigma,
+        "n_samples": args.n_samples,
+        "particles": args.particles,
+        "rationality": args.rationality,
+        "regret_points": args.regret_points,
+        "user_noise": args.user_noise,
+        "user_rationality": args.user_rationality,
+        "generator_options": options,
+    }
+    return ExperimentConfig(**{**settings, **extra})
+
+
+def load_items(name: str, domains_dir: Path) -> Any:
+    """A domain's items, by name (a file in ``domains_dir`` or built-in) or .npz path."""
+    from preflab.domains.files import read_domain_file
+    from preflab.domains.registry import DomainRegistry
+    from preflab.errors import DomainError, NotFound
+
+    from .experiment import ItemSet
+
+    path = Path(name)
+    try:
+        if path.suffix == ".npz":
+            domain = read_domain_file(path)
+        else:
+            domain = DomainRegistry(domains_dir).get(name)
+    except (DomainError, NotFound) as exc:
+        raise ValueError(str(exc)) from None
+    return ItemSet(domain.name, domain.features, domain.fingerprint)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -46,51 +205,51 @@ def run(args: argparse.Namespace) -> int:
 
     from preflab.algorithms.registry import algorithm_names
 
-    from .experiment import ExperimentConfig, run_experiment
+    from .experiment import run_experiment
     from .report import write_report
 
     unknown = [a for a in args.algorithms if a not in algorithm_names()]
     if unknown:
-        print(
-            f"error: unknown algorithm(s) {', '.join(unknown)}; "
-            f"choose from {', '.join(algorithm_names())}",
-            file=sys.stderr,
+        return _error(
+            f"unknown algorithm(s) {', '.join(unknown)}; choose from {', '.join(algorithm_names())}"
         )
-        return 2
     for name in ("users", "iterations", "particles", "regret_points", "jobs"):
         if getattr(args, name) < 1:
-            print(f"error: --{name.replace('_', '-')} must be at least 1", file=sys.stderr)
-            return 2
-    config = ExperimentConfig(
-        dims=tuple(args.dims),
-        algorithms=tuple(args.algorithms),
-        users=args.users,
-        iterations=args.iterations,
-        k=args.k,
-        seed=args.seed,
-        sigma=args.sigma,
-        n_samples=args.n_samples,
-        particles=args.particles,
-        rationality=args.rationality,
-        ess_threshold=args.ess_threshold,
-        regret_points=args.regret_points,
-        user_noise=args.user_noise,
-        user_rationality=args.user_rationality,
-        generator_options={"infogain": {"objective": args.infogain_objective}},
-    )
+            return _error(f"--{name.replace('_', '-')} must be at least 1")
+    if args.rq2 and args.domain:
+        return _error("--rq2 runs its own domains (--rq2-domains); drop --domain")
 
     def progress(it: Any, total: int) -> Any:
         return tqdm(it, total=total, desc="simulated users", unit="run", file=sys.stderr)
 
     try:
-        runs = run_experiment(config, jobs=args.jobs, progress=progress)
+        if args.rq2:
+            from .rq2 import RQ2_DOMAINS, run_rq2
+
+            names = args.rq2_domains or list(RQ2_DOMAINS)
+            items = [load_items(n, args.domains_dir) for n in names]
+            configs = [build_config(args, dims=(i.dim,), domain=i) for i in items]
+            run_rq2(configs, args.out, jobs=args.jobs, cluster=args.cluster, progress=progress)
+            print((args.out / "rq2.md").read_text())
+            print(f"wrote {args.out}/: rq2.md, summary.csv, tests.csv, curves.csv, quality.png")
+            return 0
+        extra: dict[str, Any] = {}
+        if args.domain:
+            domain = load_items(args.domain, args.domains_dir)
+            if args.dims and tuple(args.dims) != (domain.dim,):
+                return _error(
+                    f"domain {domain.name!r} is {domain.dim}-dimensional; drop --dims or give "
+                    f"--dims {domain.dim}"
+                )
+            extra = {"domain": domain, "dims": (domain.dim,)}
+        config = build_config(args, **extra)
+        runs = run_experiment(config, jobs=args.jobs, cluster=args.cluster, progress=progress)
     except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _error(str(exc))
     write_report(runs, config, args.out)
     print((args.out / "table1.md").read_text())
     print(
-        f"wrote {args.out}/: summary.csv, curves.csv, runtime.csv, table1.md, "
+        f"wrote {args.out}/: summary.csv, curves.csv, runtime.csv, table1.md, config.json, "
         "quality.png, alignment.png"
     )
     return 0

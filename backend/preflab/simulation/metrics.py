@@ -1,10 +1,24 @@
-"""The paper's evaluation metrics (Section "Evaluation Metrics")."""
+"""The paper's evaluation metrics (Section "Evaluation Metrics").
+
+Where the paper's text and its reference code define a metric differently,
+both are here and ``preflab simulate`` says which one a run used:
+
+- alignment: the text's E_omega[cos(omega, omega*)] over the belief
+  (:func:`expected_alignment`, after Sadigh et al. 2017) or the code's
+  cos(E[omega], omega*) (:func:`alignment`);
+- quality: the text's mean true reward of the query's items or the code's
+  mean cosine between each item and omega* (:func:`quality`).
+"""
 
 from __future__ import annotations
+
+from typing import Literal
 
 import numpy as np
 
 from preflab.algorithms._validation import FloatArray
+
+QualityKind = Literal["reward", "cosine"]
 
 
 def _cos(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -19,6 +33,11 @@ def alignment(estimate: FloatArray, omega_star: FloatArray) -> float:
     return float(_cos(estimate, omega_star))
 
 
+def expected_alignment(particles: FloatArray, weights: FloatArray, omega_star: FloatArray) -> float:
+    """E_omega[cos(omega, omega*)] under a weighted particle belief (the paper's eq. 6)."""
+    return float(weights @ _cos(particles, omega_star[None, :]))
+
+
 def regret(estimate: FloatArray, omega_star: FloatArray, dataset: FloatArray) -> float:
     """omega*.x* - omega*.x', x* the true best item of the dataset, x' the estimate's best."""
     true_rewards = dataset @ omega_star
@@ -26,9 +45,13 @@ def regret(estimate: FloatArray, omega_star: FloatArray, dataset: FloatArray) ->
     return float(true_rewards.max() - true_rewards[chosen])
 
 
-def quality(query: FloatArray, omega_star: FloatArray) -> float:
-    """Mean over the query's items of cos(item, omega*)."""
-    return float(np.mean(_cos(query, omega_star[None, :])))
+def quality(query: FloatArray, omega_star: FloatArray, kind: QualityKind = "cosine") -> float:
+    """Mean over the query's items of their true reward omega*.x, or of cos(x, omega*)."""
+    if kind == "reward":
+        return float(np.mean(query @ omega_star))
+    if kind == "cosine":
+        return float(np.mean(_cos(query, omega_star[None, :])))
+    raise ValueError(f"quality kind must be 'reward' or 'cosine', got {kind!r}")
 
 
 def auc(curve: FloatArray, n_iterations: int) -> float:

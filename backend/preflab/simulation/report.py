@@ -4,16 +4,15 @@ from __future__ import annotations
 
 import csv
 import json
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .experiment import ExperimentConfig, UserRun, select
+from .experiment import METRICS, ExperimentConfig, UserRun, select
 from .metrics import auc
 
-METRICS = ("alignment", "regret", "quality")
 LABELS = {"cmaes-ig": "CMA-ES-IG", "cmaes": "CMA-ES", "infogain": "Infogain", "random": "Random"}
 
 # Dennler et al., Table 2 ("Marginal means for accuracy metrics in the parameter
@@ -83,12 +82,17 @@ def summarise(runs: Sequence[UserRun], config: ExperimentConfig) -> list[Summary
             if not chosen:
                 continue
             for metric in METRICS:
-                values = np.array([auc(getattr(r, metric), config.iterations) for r in chosen])
+                values = user_aucs(chosen, config, metric)
                 se = values.std(ddof=1) / np.sqrt(len(values)) if len(values) > 1 else float("nan")
                 rows.append(
                     SummaryRow(algorithm, dim, metric, float(values.mean()), float(se), len(values))
                 )
     return rows
+
+
+def user_aucs(runs: Sequence[UserRun], config: ExperimentConfig, metric: str) -> np.ndarray:
+    """Each run's AUC of ``metric`` as ``config`` defines it, in the order of ``runs``."""
+    return np.array([auc(config.curve(r, metric), config.iterations) for r in runs])
 
 
 def _lookup(rows: Sequence[SummaryRow], algorithm: str, dim: int, metric: str) -> SummaryRow:
@@ -105,71 +109,168 @@ def write_summary(rows: Sequence[SummaryRow], path: Path) -> None:
             )
 
 
-def write_curves(runs: Sequence[UserRun], path: Path) -> None:
-    with path.open("w", newline="") as fh:
+CURVE_COLUMNS = (
+    "alignment_mean_cosine",
+    "alignment_expected_cosine",
+    "regret",
+    "quality_cosine",
+    "quality_reward",
+    "step_size",
+)
+
+
+def curve_rows(run: UserRun) -> Iterator[list[object]]:
+    """[iteration, every curve's value, shown items] per iteration; quality has no t = 0."""
+    n = len(run.curves["regret"]) - 1
+    for t in range(n + 1):
+        row: list[object] = [t]
+        for name in CURVE_COLUMNS:
+            if name.startswith("quality"):
+                row.append("" if t == 0 else f"{run.curves[name][t - 1]:.6f}")
+            else:
+                row.append(f"{run.curves[name][t]:.6f}")
+        row.append("" if run.shown is None or t == 0 else " ".join(map(str, run.shown[t - 1])))
+        yield row
+
+
+def write_curves(runs: Sequence[UserRun], path: Path, domain: str | None = None) -> None:
+    """Every recorded curve of every run, one row per (run, iteration)."""
+    with path.open("a" if domain is not None and path.exists() else "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["algorithm", "dim", "user", "iteration", "alignment", "regret", "quality"])
+        lead = ["domain"] if domain is not None else []
+        if fh.tell() == 0:
+            w.writerow([*lead, "algorithm", "dim", "user", "iteration", *CURVE_COLUMNS,
+                        "shown_items"])  # fmt: skip
         for r in runs:
-            for t in range(len(r.alignment)):
-                q = "" if t == 0 else f"{r.quality[t - 1]:.6f}"
-                w.writerow(
-                    [
-                        r.algorithm,
-                        r.dim,
-                        r.user,
-                        t,
-                        f"{r.alignment[t]:.6f}",
-                        f"{r.regret[t]:.6f}",
-                        q,
-                    ]
-                )
+            for row in curve_rows(r):
+                w.writerow([*([domain] if domain is not None else []), r.algorithm, r.dim,
+                            r.user, *row])  # fmt: skip
 
 
-def runtime_rows(
-    runs: Sequence[UserRun], config: ExperimentConfig
-) -> list[tuple[str, int, float, float]]:
+@dataclass(frozen=True)
+class RuntimeRow:
+    algorithm: str
+    dim: int
+    ask_median_ms: float
+    ask_p90_ms: float
+    round_median_ms: float  # ask (with projection) + tell (generator and belief)
+
+
+def runtime_rows(runs: Sequence[UserRun], config: ExperimentConfig) -> list[RuntimeRow]:
     rows = []
     for dim in config.dims:
         for algorithm in config.algorithms:
             chosen = select(runs, algorithm, dim)
             if chosen:
-                ms = np.concatenate([r.ask_seconds for r in chosen]) * 1000.0
-                rows.append((algorithm, dim, float(np.median(ms)), float(np.percentile(ms, 90))))
+                ask = np.concatenate([r.ask_seconds for r in chosen]) * 1000.0
+                total = np.concatenate([r.ask_seconds + r.tell_seconds for r in chosen]) * 1000.0
+                rows.append(
+                    RuntimeRow(
+                        algorithm,
+                        dim,
+                        float(np.median(ask)),
+                        float(np.percentile(ask, 90)),
+                        float(np.median(total)),
+                    )
+                )
     return rows
 
 
-def write_runtime(rows: Sequence[tuple[str, int, float, float]], path: Path) -> None:
+def write_runtime(rows: Sequence[RuntimeRow], path: Path) -> None:
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["algorithm", "dim", "median_ms", "p90_ms"])
-        for a, d, med, p90 in rows:
-            w.writerow([a, d, f"{med:.3f}", f"{p90:.3f}"])
+        w.writerow(["algorithm", "dim", "median_ms", "p90_ms", "round_median_ms"])
+        for r in rows:
+            w.writerow(
+                [
+                    r.algorithm,
+                    r.dim,
+                    f"{r.ask_median_ms:.3f}",
+                    f"{r.ask_p90_ms:.3f}",
+                    f"{r.round_median_ms:.3f}",
+                ]
+            )
 
 
 def _cell(value: float, se: float, digits: int = 3) -> str:
     return f"{value:.{digits}f} ± {se:.{digits}f}"
 
 
+def follows_reference_metrics(config: ExperimentConfig) -> bool:
+    """Whether the tables use the reference code's metric definitions (comparable to the paper)."""
+    return (
+        config.alignment == "mean-cosine"
+        and config.quality == "cosine"
+        and not config.regret_from_prior
+    )
+
+
+def within_two_se(ours: SummaryRow, paper: tuple[float, float]) -> bool:
+    """|ours - paper| <= 2 sqrt(se_ours^2 + se_paper^2), the paper's SE as printed (2 digits)."""
+    return abs(ours.auc_mean - paper[0]) <= 2.0 * float(np.hypot(ours.auc_se, paper[1]))
+
+
+def describe(config: ExperimentConfig, where: str | None = None) -> str:
+    """One paragraph naming every setting the tables depend on (``where``: the queries' space)."""
+    noise: str = config.user_noise
+    if config.user_noise != "deterministic":
+        noise += f" (rationality {config.user_rationality:g})"
+    evidence = "top choice" if config.belief_update == "top-choice" else "full ranking"
+    belief = (
+        f"{config.particles} particles, rationality {config.rationality:g}, "
+        + (
+            f"resample-move below ESS {config.ess_threshold:g} n"
+            if config.ess_threshold > 0
+            else "plain importance sampling"
+        )
+        + f", learning from the {evidence}"
+    )
+    where = where or (
+        "queries in [-1, 1]^d, regret over 5,000 N(0, I) points per user"
+        if config.domain is None
+        else f"queries projected onto the {config.domain.features.shape[0]} items of "
+        f"{config.domain.name}, regret over those items"
+    )
+    options = {a: o for a, o in config.generator_options.items() if o}
+    return (
+        f"Preset **{config.preset}**. {config.users} simulated users, {config.iterations} queries "
+        f"of k = {config.k}, {where}; belief of {belief}; sigma {config.sigma:g}; user noise "
+        f"{noise}; seed {config.seed}. Alignment = "
+        + (
+            "E_ω[cos(ω, ω*)] over the belief"
+            if config.alignment == "expected-cosine"
+            else "cos(E[ω], ω*)"
+        )
+        + "; quality = mean "
+        + ("true reward ω*·x" if config.quality == "reward" else "cos(x, ω*)")
+        + " of the shown items; regret curve "
+        + ("from t = 0 (the prior)" if config.regret_from_prior else "from the first query")
+        + (f"; generator options {options}" if options else "")
+        + ". AUC mean ± standard error over users."
+    )
+
+
 def table1_markdown(
     rows: Sequence[SummaryRow],
-    runtimes: Sequence[tuple[str, int, float, float]],
+    runtimes: Sequence[RuntimeRow],
     config: ExperimentConfig,
 ) -> str:
     dims = config.dims
+    comparable = follows_reference_metrics(config)
     out = [
         "# Parameter-estimation task (the paper's RQ1)",
         "",
-        f"{config.users} simulated users, {config.iterations} queries of k = {config.k}, "
-        f"belief of {config.particles} particles (rationality {config.rationality:g}, "
-        f"resample-move below ESS {config.ess_threshold:g} n), sigma {config.sigma:g}, "
-        f"user noise: {config.user_noise}"
+        describe(config),
+        "",
+        "'paper' is Dennler et al. (Table 2 and the appendix quality table). "
         + (
-            f" (rationality {config.user_rationality:g})"
-            if config.user_noise != "deterministic"
-            else ""
-        )
-        + f", seed {config.seed}. AUC mean ± standard error over users; "
-        "'paper' is Dennler et al. (Table 2 and the appendix quality table).",
+            "These tables use the reference code's metric definitions, so the paper's numbers "
+            "compare: ✓ marks a cell within 2 standard errors of the paper's (the SE of the "
+            "difference, sqrt(se_ours² + se_paper²), the paper's SE as printed), ✗ one outside."
+            if comparable
+            else "These tables use PrefLab's metric definitions, which differ from the ones "
+            "behind the paper's numbers; the paper's column is for orientation only."
+        ),
         "",
     ]
     for metric, arrow in (("alignment", "↑"), ("regret", "↓"), ("quality", "↑")):
@@ -183,30 +284,45 @@ def table1_markdown(
             cells = []
             for d in dims:
                 try:
-                    r = _lookup(rows, algorithm, d, metric)
-                    cells.append(_cell(r.auc_mean, r.auc_se))
+                    r: SummaryRow | None = _lookup(rows, algorithm, d, metric)
                 except StopIteration:
-                    cells.append("–")
+                    r = None
+                paper = PAPER_AUC.get((algorithm, metric), {}).get(d)
+                mark = ""
+                if comparable and r is not None and paper is not None:
+                    mark = " ✓" if within_two_se(r, paper) else " ✗"
+                cells.append("–" if r is None else _cell(r.auc_mean, r.auc_se) + mark)
                 if metric == "quality":
                     paper_q = PAPER_QUALITY.get(algorithm, {}).get(d)
                     cells.append("–" if paper_q is None else f"{paper_q:.2f}")
                 else:
-                    paper = PAPER_AUC.get((algorithm, metric), {}).get(d)
                     cells.append("–" if paper is None else _cell(*paper))
             out.append(f"| {LABELS.get(algorithm, algorithm)} | " + " | ".join(cells) + " |")
         out.append("")
-    out += ["## Query generation time (ms per query)", ""]
+    out += [
+        "## Query generation time (ms)",
+        "",
+        "Ours: proposing a query (median / 90th percentile) and a whole round (median: "
+        "proposing, plus learning from the ranking, generator and belief). The paper's: "
+        "mean per query (its Table 3).",
+        "",
+    ]
     out.append(
         "| algorithm | "
-        + " | ".join(f"d = {d} median / p90 (ours) | d = {d} (paper, mean)" for d in dims)
+        + " | ".join(f"d = {d} query / p90 / round (ours) | d = {d} (paper)" for d in dims)
         + " |"
     )
     out.append("|---" * (1 + 2 * len(dims)) + "|")
     for algorithm in config.algorithms:
         cells = []
         for d in dims:
-            match = [r for r in runtimes if r[0] == algorithm and r[1] == d]
-            cells.append(f"{match[0][2]:.2f} / {match[0][3]:.2f}" if match else "–")
+            match = [r for r in runtimes if r.algorithm == algorithm and r.dim == d]
+            cells.append(
+                f"{match[0].ask_median_ms:.2f} / {match[0].ask_p90_ms:.2f} / "
+                f"{match[0].round_median_ms:.2f}"
+                if match
+                else "–"
+            )
             paper_ms = PAPER_RUNTIME_MS.get(algorithm, {}).get(d)
             cells.append("–" if paper_ms is None else f"{paper_ms:g}")
         out.append(f"| {LABELS.get(algorithm, algorithm)} | " + " | ".join(cells) + " |")
@@ -214,41 +330,62 @@ def table1_markdown(
     return "\n".join(out)
 
 
-def plot_curves(runs: Sequence[UserRun], config: ExperimentConfig, metric: str, path: Path) -> None:
+COLOURS = {
+    "cmaes-ig": "tab:orange",
+    "cmaes": "tab:blue",
+    "infogain": "tab:gray",
+    "random": "tab:green",
+}
+
+
+def plot_panels(
+    panels: Sequence[tuple[str, ExperimentConfig, Sequence[UserRun]]],
+    metric: str,
+    path: Path,
+) -> None:
+    """One panel per (title, config, runs): the mean curve of ``metric`` ± SE per algorithm."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(
-        1, len(config.dims), figsize=(4 * len(config.dims), 3.4), squeeze=False
-    )
-    colours = {
-        "cmaes-ig": "tab:orange",
-        "cmaes": "tab:blue",
-        "infogain": "tab:gray",
-        "random": "tab:green",
-    }
-    for ax, dim in zip(axes[0], config.dims, strict=True):
+    fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.4), squeeze=False)
+    for ax, (title, config, runs) in zip(axes[0], panels, strict=True):
         for algorithm in config.algorithms:
-            chosen = select(runs, algorithm, dim)
+            chosen = [r for r in runs if r.algorithm == algorithm]
             if not chosen:
                 continue
-            curves = np.stack([getattr(r, metric) for r in chosen])
-            x = np.arange(curves.shape[1]) + (1 if metric == "quality" else 0)
+            curves = np.stack([config.curve(r, metric) for r in chosen])
+            start = config.iterations + 1 - curves.shape[1]  # curves without t = 0 start at 1
+            x = np.arange(curves.shape[1]) + start
             mean = curves.mean(axis=0)
             se = curves.std(axis=0, ddof=1) / np.sqrt(len(chosen)) if len(chosen) > 1 else 0 * mean
-            colour = colours.get(algorithm)
+            colour = COLOURS.get(algorithm)
             ax.plot(x, mean, label=LABELS.get(algorithm, algorithm), color=colour)
             ax.fill_between(x, mean - se, mean + se, alpha=0.25, color=colour)
-        ax.set_title(f"d = {dim}")
+        ax.set_title(title)
         ax.set_xlabel("iteration")
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel(metric)
+    first = panels[0][1]
+    label = {
+        "alignment": f"alignment ({first.alignment})",
+        "quality": f"quality ({first.quality})",
+        "regret": "regret",
+    }[metric]
+    axes[0][0].set_ylabel(label)
     axes[0][-1].legend(loc="best", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_curves(runs: Sequence[UserRun], config: ExperimentConfig, metric: str, path: Path) -> None:
+    panels = [(f"d = {d}", config, [r for r in runs if r.dim == d]) for d in config.dims]
+    plot_panels(panels, metric, path)
+
+
+def write_config(config: ExperimentConfig, path: Path) -> None:
+    path.write_text(json.dumps(config.to_dict(), indent=2) + "\n")
 
 
 def write_report(runs: Sequence[UserRun], config: ExperimentConfig, out: Path) -> list[SummaryRow]:
@@ -259,7 +396,7 @@ def write_report(runs: Sequence[UserRun], config: ExperimentConfig, out: Path) -
     write_curves(runs, out / "curves.csv")
     write_runtime(runtimes, out / "runtime.csv")
     (out / "table1.md").write_text(table1_markdown(rows, runtimes, config))
-    (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+    write_config(config, out / "config.json")
     plot_curves(runs, config, "quality", out / "quality.png")
     plot_curves(runs, config, "alignment", out / "alignment.png")
     return rows
