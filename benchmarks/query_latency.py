@@ -3,6 +3,10 @@
 For each algorithm and d, a 5,000-particle belief (beta 10) is first updated
 with 10 rankings from a simulated user, then ``ask`` is timed over --calls
 calls after --warmup untimed ones (median and 90th percentile, milliseconds).
+Infogain is timed with each of its searches: the default (256 scored, the
+best 8 refined by L-BFGS-B to convergence), the reference code's (one
+start) and PrefLab's search before its calibration (4 x 60 Adam steps);
+--infogain-calls sets how many calls each gets.
 The rows marked "reference path" time what the paper's public code did, for
 comparison: 200 single ``ask()`` calls of the ``cmaes`` package plus
 scikit-learn's KMeans for CMA-ES-IG, and (with --reference-infogain, slow)
@@ -86,6 +90,7 @@ def main() -> None:
     parser.add_argument("--calls", type=int, default=100)
     parser.add_argument("--warmup", type=int, default=5)
     parser.add_argument("--particles", type=int, default=5000)
+    parser.add_argument("--infogain-calls", type=int, default=20)
     parser.add_argument("--reference-infogain", action="store_true")
     args = parser.parse_args()
     tune_process()
@@ -93,10 +98,15 @@ def main() -> None:
     rows = []
     for dim in args.dims:
         belief = _belief(dim, args.particles)
-        for name in ("cmaes-ig", "cmaes", "infogain", "random"):
+        for name in ("cmaes-ig", "cmaes", "random"):
             gen = make_generator(name, dim=dim, k=args.k, seed=0)
             med, p90 = _time(lambda g=gen, b=belief: g.ask(b), args.calls, args.warmup)
             rows.append((name, dim, med, p90))
+        for search in ("lbfgs", "reference", "adam"):
+            gen = make_generator("infogain", dim=dim, k=args.k, seed=0, search=search)
+            med, p90 = _time(lambda g=gen, b=belief: g.ask(b), args.infogain_calls, 1)
+            label = "infogain" if search == "lbfgs" else f"infogain ({search} search)"
+            rows.append((label, dim, med, p90))
         med, p90 = _time(_reference_cmaes_ig(dim, args.k), args.calls, args.warmup)
         rows.append(("cmaes-ig (reference path)", dim, med, p90))
         if args.reference_infogain:
