@@ -42,6 +42,7 @@ import numpy as np
 from preflab._runtime import tune_process
 from preflab.domains.synthetic import synthetic_domain
 from preflab.simulation.experiment import (
+    PAPER_GENERATOR_OPTIONS,
     ExperimentConfig,
     ItemSet,
     UserRun,
@@ -56,7 +57,7 @@ QEUBO = "qeubo"
 # PrefLab's rows: (label, algorithm, generator options).
 PREFLAB_ROWS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("CMA-ES-IG (PrefLab)", "cmaes-ig", {}),
-    ("CMA-ES-IG (paper)", "cmaes-ig", {"projection": "nearest"}),
+    ("CMA-ES-IG (paper)", "cmaes-ig", PAPER_GENERATOR_OPTIONS["cmaes-ig"]),
     ("CMA-ES (PrefLab)", "cmaes", {}),
     ("Infogain (PrefLab)", "infogain", {}),
 )
@@ -205,12 +206,17 @@ def main() -> None:
             domain=ItemSet(domain.name, domain.features, domain.fingerprint),
         )
         rows: list[tuple[str, dict[str, float]]] = []
+        per_user: dict[str, dict[str, np.ndarray]] = {}
         for label, algorithm, options in PREFLAB_ROWS:
             if label in args.skip:
                 continue
             config = replace(base, algorithms=(algorithm,), generator_options={algorithm: options})
-            runs = run_experiment(config, jobs=args.jobs)
+            runs = sorted(run_experiment(config, jobs=args.jobs), key=lambda r: r.user)
             rows.append((label, describe_runs(runs, args.rounds)))
+            per_user[label] = {
+                kind: np.array([auc(r.curves[f"quality_{kind}"], args.rounds) for r in runs])
+                for kind in ("reward", "cosine")
+            }
             print(dim, label, rows[-1], flush=True)
         if "BoTorch qEUBO" not in args.skip:
             runs = [qeubo_user(base, dim, u) for u in range(args.users)]
@@ -232,6 +238,15 @@ def main() -> None:
                 f"{m['distinct']:.1f} / {m['distinct_late']:.1f} | {m['repeats']:.1f} | "
                 f"{m['ms_per_round']:.1f} |"
             )
+        ours, theirs = "CMA-ES-IG (PrefLab)", "CMA-ES-IG (paper)"
+        if ours in per_user and theirs in per_user:
+            diffs = []
+            for kind in ("reward", "cosine"):
+                d = per_user[ours][kind] - per_user[theirs][kind]
+                se = d.std(ddof=1) / np.sqrt(len(d))
+                diffs.append(f"{d.mean():+.4f} ± {se:.4f} ({kind})")
+            lines += ["", f"Quality AUC, {ours} − {theirs}, paired over users (mean ± SE): "
+                      + ", ".join(diffs)]  # fmt: skip
         lines.append("")
     text = "\n".join(lines)
     print(text)

@@ -29,6 +29,8 @@ TITLES = {
     "driving": "Driving",
     "robot-face": "Robot Face Design",
     "robot-voice": "Robot Voice Design",
+    "jaco-handover": "JACO handover",
+    "blossom-gesture": "Blossom gesture",
 }
 # Dennler et al., Table 4 (accuracy across simulated robot tasks): AUC mean and SE.
 PAPER_RQ2_AUC: dict[str, dict[tuple[str, str], tuple[float, float]]] = {
