@@ -266,7 +266,8 @@ def table1_markdown(
         + (
             "These tables use the reference code's metric definitions, so the paper's numbers "
             "compare: ✓ marks a cell within 2 standard errors of the paper's (the SE of the "
-            "difference, sqrt(se_ours² + se_paper²), the paper's SE as printed), ✗ one outside."
+            "difference, sqrt(se_ours² + se_paper²), the paper's SE as printed; for quality, "
+            "which the paper gives without SE, ours alone), ✗ one outside."
             if comparable
             else "These tables use PrefLab's metric definitions, which differ from the ones "
             "behind the paper's numbers; the paper's column is for orientation only."
@@ -288,13 +289,15 @@ def table1_markdown(
                 except StopIteration:
                     r = None
                 paper = PAPER_AUC.get((algorithm, metric), {}).get(d)
+                if metric == "quality":  # the paper gives no standard error for quality
+                    paper_q = PAPER_QUALITY.get(algorithm, {}).get(d)
+                    paper = None if paper_q is None else (paper_q, 0.0)
                 mark = ""
                 if comparable and r is not None and paper is not None:
                     mark = " ✓" if within_two_se(r, paper) else " ✗"
                 cells.append("–" if r is None else _cell(r.auc_mean, r.auc_se) + mark)
                 if metric == "quality":
-                    paper_q = PAPER_QUALITY.get(algorithm, {}).get(d)
-                    cells.append("–" if paper_q is None else f"{paper_q:.2f}")
+                    cells.append("–" if paper is None else f"{paper[0]:.2f}")
                 else:
                     cells.append("–" if paper is None else _cell(*paper))
             out.append(f"| {LABELS.get(algorithm, algorithm)} | " + " | ".join(cells) + " |")
