@@ -46,6 +46,7 @@ SEARCHES: tuple[tuple[str, dict[str, Any], int], ...] = (
         (f"L-BFGS-B, best {s} of 256 scored", {"search": "lbfgs", "n_starts": s}, 4)
         for s in (1, 2, 4, 8, 16)
     ),
+    ("L-BFGS-B, best 8 of 256, ftol 1e-6", {"search": "lbfgs", "ftol": 1e-6}, 4),
     (
         "L-BFGS-B, best 32 of 1,024 scored",
         {"search": "lbfgs", "n_starts": 32, "n_candidates": 1024},
