@@ -11,7 +11,7 @@ APT_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri ffmpeg espeak-ng n
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: help serve simulate test lint typecheck pytest frontend-test frontend-format api-types api-types-check setup python-env rq2-env system-packages frontend robot-domains clean
+.PHONY: help serve simulate test lint typecheck pytest frontend-test frontend-format api-types api-types-check setup python-env extras system-packages frontend robot-domains clean
 
 help:
 	@echo "make serve     start the study server (SQLite, demo study) and print its links"
@@ -31,15 +31,17 @@ $(VENV)/.stamp: pyproject.toml
 
 python-env: $(VENV)/.stamp
 
-# The RQ2 domain builders' optional extra (torch, Box2D, pyribs, resemblyzer,
-# pylips): make test installs it, make serve does not. torch goes first, from
-# its pinned CPU build, so nothing that depends on it pulls another build.
-$(VENV)/.stamp-rq2: $(VENV)/.stamp
+# The optional extras the tests and benchmarks need but the server does not:
+# the RQ2 domain builders (torch, Box2D, pyribs, resemblyzer, pylips), Dask's
+# distributed (simulation sweeps on a cluster) and BoTorch (the peer
+# comparison). torch is the pinned CPU build, installed on its own first so
+# that nothing that depends on it pulls another build.
+$(VENV)/.stamp-extras: $(VENV)/.stamp
 	$(BIN)/python -m pip install --quiet 'torch==2.13.0'
-	$(BIN)/python -m pip install --quiet -e '.[dev,rq2]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,rq2,cluster,peers]'
 	@touch $@
 
-rq2-env: $(VENV)/.stamp-rq2
+extras: $(VENV)/.stamp-extras
 
 # apt-get runs only when a package is missing, so repeated runs stay offline.
 system-packages:
@@ -77,7 +79,7 @@ robot-domains: $(ROBOT_DOMAINS)
 serve: setup robot-domains
 	$(BIN)/preflab serve --dev --demo
 
-test: setup rq2-env
+test: setup extras
 	$(MAKE) --no-print-directory lint typecheck api-types-check frontend-format frontend-test pytest
 
 # --- parts of the test command ------------------------------------------

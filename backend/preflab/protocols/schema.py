@@ -154,6 +154,11 @@ def _option_field(option: Option) -> Any:
     if option.kind == "interval":
         end = Annotated[float, Field(gt=option.gt, ge=option.ge, le=option.le)]
         return (tuple[end, end], Field(default=option.default, description=option.description))
+    if option.kind == "choice":
+        return (
+            Literal[option.choices],
+            Field(default=option.default, description=option.description),
+        )
     annotation = float if option.kind == "float" else int
     field = Field(
         default=option.default,

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 from sqlalchemy.orm import Session
 
+from preflab.algorithms.registry import protocol_options
 from preflab.db.engine import Database
 from preflab.db.models import Study
 from preflab.domains import Domain, DomainRegistry
@@ -76,7 +77,14 @@ class ServerContext:
         """The study's protocol (parsed once per process; a study's protocol never changes)."""
         protocol = self._protocols.get(study.id)
         if protocol is None:
-            protocol = Protocol.model_validate(study.protocol)
+            # A study stored before a generator option existed replays with the value
+            # that reproduces what the generator did then (Option.replay_value).
+            stored = dict(study.protocol)
+            optimizer = dict(stored.get("optimizer") or {})
+            for name, option in protocol_options().items():
+                optimizer.setdefault(name, option.replay_value)
+            stored["optimizer"] = optimizer
+            protocol = Protocol.model_validate(stored)
             self._protocols[study.id] = protocol
         return protocol
 

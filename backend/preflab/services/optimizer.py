@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from preflab.algorithms import ParticleBelief, make_generator, project_to_dataset
+from preflab.algorithms import ParticleBelief, make_generator
 from preflab.algorithms.base import QueryGenerator
 from preflab.protocols.schema import Optimizer
 
@@ -92,9 +92,13 @@ class TrialOptimizer:
         belief = ParticleBelief.from_state_dict(states["belief"])
         return cls(generator, belief)
 
-    def ask(self, features: NDArray[np.float64]) -> tuple[list[list[float]], list[int]]:
+    def ask(
+        self, features: NDArray[np.float64], *, shown: Sequence[Sequence[int]] = ()
+    ) -> tuple[list[list[float]], list[int]]:
+        """The next query's points and the dataset items shown for them; ``shown`` holds the
+        item sets of the trial's earlier queries (a generator may avoid repeating one)."""
         points = self.generator.ask(self.belief)
-        items = project_to_dataset(points, features)
+        items = self.generator.project(points, features, shown=shown)
         return points.tolist(), [int(i) for i in items]
 
     def tell(self, shown: NDArray[np.float64], ranking: Sequence[int]) -> None:
@@ -231,7 +235,7 @@ def replay(
     queries: list[list[int]] = []
     points: list[list[list[float]]] = []
     for i in range(n_queries):
-        q_points, items = optimizer.ask(features)
+        q_points, items = optimizer.ask(features, shown=queries)
         queries.append(items)
         points.append(q_points)
         if i < len(rankings):

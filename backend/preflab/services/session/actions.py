@@ -47,7 +47,7 @@ from preflab.services.session.engine import (
 )
 from preflab.services.session.flow import Action
 from preflab.services.session.snapshot import Snapshot, read_snapshot
-from preflab.services.session.store import load_state_parts
+from preflab.services.session.store import load_state_parts, shown_item_sets
 
 T = TypeVar("T")
 
@@ -155,6 +155,7 @@ def submit_ranking(
             client_event_id=client_event_id,
             cached=cached,
             stored=None if cached is not None else load_state_parts(s, trial.id),
+            shown=shown_item_sets(s, trial.id),
         )
         if step.is_last:
             return plan_transition(ctx, snap, flow.after_finish(snap, trial.position), ranking=step)

@@ -124,6 +124,7 @@ class RankingStep:
     client_event_id: str
     cached: CachedOptimizer | None
     stored: dict[str, bytes] | None  # the stored state parts, when not cached
+    shown: list[list[int]]  # the item sets of the trial's queries so far, this one included
     optimizer: TrialOptimizer | None = None
     mean: list[float] = field(default_factory=list)
     best: int = 0
@@ -155,7 +156,7 @@ class RankingStep:
         opt.tell(shown, [order.index(cid) for cid in self.ranking])
         self.mean, self.best = opt.estimate(self.domain.features)
         if not self.is_last:
-            self.next_points, self.next_items = opt.ask(self.domain.features)
+            self.next_points, self.next_items = opt.ask(self.domain.features, shown=self.shown)
         self.parts = split_parts(opt.state_dicts())
         self.optimizer = opt
 

@@ -141,3 +141,18 @@ def load_state_parts(s: Session, trial_id: str) -> dict[str, bytes]:
             raise RuntimeError(f"stored optimizer state {name!r} of trial {trial_id} is corrupt")
         parts[name] = data
     return parts
+
+
+def shown_item_sets(s: Session, trial_id: str) -> list[list[int]]:
+    """The dataset items of each query the trial has shown, in order (for a generator that
+    never shows a set twice)."""
+    rows = s.execute(
+        select(Query.iteration, Candidate.position, Candidate.trajectory_id)
+        .join(Candidate, Candidate.query_id == Query.id)
+        .where(Query.trial_id == trial_id)
+        .order_by(Query.iteration, Candidate.position)
+    )
+    sets: dict[int, list[int]] = {}
+    for iteration, _, item in rows:
+        sets.setdefault(int(iteration), []).append(int(item))
+    return [sets[i] for i in sorted(sets)]
