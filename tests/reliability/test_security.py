@@ -203,6 +203,18 @@ def test_one_participant_can_never_read_or_change_another(client: Any) -> None:
         ("POST", f"{SESSION}/consent", a, {"agree": False}, {409}),
         ("POST", f"{SESSION}/instructions/done", a, None, {409}),
         ("POST", f"{SESSION}/finish-trial", a, None, {409}),  # the attacker's own: too early
+        ("POST", f"{SESSION}/views", a,
+         {"client_event_id": str(uuid.uuid4()), "clip_kind": "candidate", "candidate_id": vc[0],
+          "kind": "ended", "position_s": 1.0, "watched_fraction": 1.0}, {422}),
+        ("POST", f"{SESSION}/views", a,
+         {"client_event_id": str(uuid.uuid4()), "query_id": vq["id"], "clip_kind": "candidate",
+          "candidate_id": vc[0], "kind": "play", "position_s": 0.0, "watched_fraction": 0.0},
+         {409}),
+        ("POST", f"{SESSION}/device-check", a,
+         {"viewport_width": 1400, "viewport_height": 900, "pointer": ["mouse"],
+          "can_play": True}, {409}),
+        ("POST", f"{SESSION}/comprehension", a, {"answers": {"q1": "x"}}, {409}),
+        ("POST", f"{SESSION}/survey", a, {"answers": {"age": 30}}, {409}),
     ]  # fmt: skip
     covered = set()
     for method, path, who, body, statuses in attempts:
