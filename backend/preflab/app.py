@@ -123,6 +123,9 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
             "clips": context.clips is not None,
         }
 
+    app.state.join_limiter = FailureLimiter(
+        limit=settings.join_limit, window_s=settings.join_window_s
+    )
     mount_api_docs(app, mode=settings.api_docs_mode, dist=settings.frontend_dist)
     mount_frontend(app, settings.frontend_dist, dev=settings.dev)
     app.add_middleware(InternalErrors)

@@ -70,6 +70,16 @@ class ClipLinkExpired(ClipLinkInvalid):
     code = "clip_link_expired"
 
 
+class TooManyEnrolments(PrefLabError):
+    """Too many new participants enrolled from one address through public links recently."""
+
+    status_code = 429
+    code = "too_many_enrolments"
+
+    def __init__(self, message: str, *, retry_after: int) -> None:
+        super().__init__(message, extra={"retry_after": retry_after})
+
+
 class TooManyFailures(PrefLabError):
     """Too many failed authentications from one address: wait ``retry_after`` seconds."""
 

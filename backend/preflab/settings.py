@@ -117,6 +117,15 @@ class Settings(BaseSettings):
     auth_failure_window_s: float = Field(
         default=300.0, gt=0, description="Seconds over which failed authentications count"
     )
+    join_limit: int = Field(
+        default=30,
+        ge=1,
+        description="New participants one address may enrol through public links within the "
+        "window (a returning participant always gets back in); beyond it 429",
+    )
+    join_window_s: float = Field(
+        default=600.0, gt=0, description="Seconds over which new enrolments per address count"
+    )
     max_plays_per_participant: int = Field(
         default=5000, ge=1, description="Clip plays stored per participant (409 beyond)"
     )

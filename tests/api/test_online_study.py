@@ -463,3 +463,34 @@ def test_a_late_event_for_a_query_that_moved_on_is_refused(client, researcher) -
     assert view.status_code == 409 and view.json()["query"]["id"] == p.doc["query"]["id"]
     assert researcher.export_rows(study["id"], "views") == []
     assert researcher.export_rows(study["id"], "plays") == []
+
+
+def test_one_address_cannot_flood_a_public_link(database_url: str, tmp_path) -> None:
+    settings = make_settings(database_url, tmp_path, join_limit=3, join_window_s=600)
+    with app_client(settings) as c:
+        researcher = Researcher(c)
+        study = _study(researcher)
+        made = [_join(c, study, PROLIFIC_PID=f"f{i}") for i in range(3)]
+        assert all(r.status_code == 303 for r in made)
+        flood = _join(c, study, PROLIFIC_PID="f3")
+        assert flood.status_code == 429 and "try again" in flood.text
+        assert int(flood.headers["retry-after"]) > 0
+        # Someone already enrolled still gets back in.
+        assert _join(c, study, PROLIFIC_PID="f0").headers["location"] == made[0].headers["location"]
+        listed = researcher.get(f"/api/v1/studies/{study['id']}/participants").json()
+        assert len(listed) == 3
+
+
+def test_a_visit_that_never_starts_holds_its_place_only_briefly(client, researcher) -> None:
+    protocol = online_protocol().replace(
+        "assignment: {activity_timeout_minutes: 30}",
+        "assignment: {activity_timeout_minutes: 30, unstarted_timeout_minutes: 5, total_cap: 1}",
+    )
+    study = _study(researcher, protocol)
+    quiet = _participant(client, _join(client, study, PROLIFIC_PID="never-starts"))
+    assert _join(client, study, PROLIFIC_PID="second").status_code == 409  # the one place
+    _age(client, quiet.token, 6)  # 6 minutes since arriving, nothing done
+    assert _join(client, study, PROLIFIC_PID="second").status_code == 303
+    rows = {r["external_id"]: r for r in researcher.export_rows(study["id"], "participants")}
+    assert rows["never-starts"]["outcome"] == "timed_out"
+    assert "did not start within 5 minutes" in rows["never-starts"]["outcome_reason"]

@@ -43,7 +43,8 @@ PROTOCOL = protocol_yaml(
     max_iterations=1,
     questionnaire=False,
     block_ranking=False,
-    extra=f"assignment: {{activity_timeout_minutes: {TIMEOUT_MINUTES}}}\n",
+    extra=f"assignment: {{activity_timeout_minutes: {TIMEOUT_MINUTES}, "
+    f"unstarted_timeout_minutes: {TIMEOUT_MINUTES}}}\n",
 )
 # Where a person who abandons stops: before consent, after consent, after the
 # instructions, or after their first of the three trials.

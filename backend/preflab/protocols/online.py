@@ -72,6 +72,14 @@ class Assignment(_Model):
         description="a participant who arrived through the public link and has done nothing "
         "for this long stops counting for balance (timed out)",
     )
+    unstarted_timeout_minutes: float = Field(
+        default=10.0,
+        gt=0,
+        le=7 * 24 * 60,
+        description="a participant from the public link who has done nothing at all since "
+        "arriving holds a place only this long (so visits that never start, or a flood of "
+        "them, do not fill the study)",
+    )
     resume_after_timeout: bool = Field(
         default=True,
         description="a timed-out participant who comes back continues (and counts again); "

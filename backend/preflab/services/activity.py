@@ -39,9 +39,15 @@ def times_out(p: Participant) -> bool:
     return p.source != ParticipantSource.researcher
 
 
+def timeout_of(p: Participant, protocol: Protocol) -> timedelta:
+    """How long this participant may stay idle: shorter for one who never acted at all."""
+    a = protocol.assignment
+    minutes = a.activity_timeout_minutes if p.last_seen_at else a.unstarted_timeout_minutes
+    return timedelta(minutes=minutes)
+
+
 def idle_past_timeout(p: Participant, protocol: Protocol, now: datetime) -> bool:
-    timeout = timedelta(minutes=protocol.assignment.activity_timeout_minutes)
-    return times_out(p) and p.step != Step.done and last_activity(p) < now - timeout
+    return times_out(p) and p.step != Step.done and last_activity(p) < now - timeout_of(p, protocol)
 
 
 def effective_outcome(p: Participant, protocol: Protocol, now: datetime) -> str | None:

@@ -11,7 +11,7 @@ in total; a visit that finds no place gets the protocol's ``no_places`` page.
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -81,11 +81,14 @@ def join(
     study_key: str,
     query: Mapping[str, str],
     returning_token: str | None = None,
+    may_enrol: Callable[[], None] | None = None,
 ) -> Enrolled:
     """Resume or enrol the person visiting the public link with these query parameters.
 
     ``returning_token`` is the participant token this browser was given on an
     earlier visit (a cookie), used when the link carries no external id.
+    ``may_enrol`` is called before a new participant is made (not for one who
+    comes back) and raises to refuse it, e.g. when one address enrols too many.
     """
     with ctx.db.read() as s:
         study = study_by_key(s, study_key)
@@ -106,6 +109,7 @@ def join(
         returning_token=returning_token,
         source=ParticipantSource.public_link,
         simulated=False,
+        may_enrol=may_enrol,
     )
 
 
@@ -146,6 +150,7 @@ def _enrol(
     returning_token: str | None,
     source: ParticipantSource,
     simulated: bool,
+    may_enrol: Callable[[], None] | None = None,
 ) -> Enrolled:
     for _ in range(2):
         try:
@@ -158,6 +163,8 @@ def _enrol(
                 if earlier is not None:
                     return Enrolled(earlier.id, earlier.token, resumed=True)
                 _check_accepting(study)
+                if may_enrol is not None:
+                    may_enrol()
                 now = utcnow()
                 mark_timed_out(s, study, protocol, now)
                 number = next_number(s, study.id)

@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from datetime import datetime, timedelta
 from typing import Any
 
-from sqlalchemy import func, select, update
+from sqlalchemy import and_, func, select, update
 from sqlalchemy.orm import Session
 
 from preflab.db.models import Participant, Study, Trial
@@ -38,26 +38,39 @@ def mark_timed_out(s: Session, study: Study, protocol: Protocol, now: datetime) 
     The version bump makes a request of such a participant that is under way
     decide afresh (it then finds the session timed out, or resumes it).
     """
-    cutoff = now - timedelta(minutes=protocol.assignment.activity_timeout_minutes)
-    result = s.execute(
-        update(Participant)
-        .where(
-            Participant.study_id == study.id,
-            Participant.outcome.is_(None),
-            Participant.step != Step.done,
-            Participant.source != ParticipantSource.researcher,
-            func.coalesce(Participant.last_seen_at, Participant.created_at) < cutoff,
+    a = protocol.assignment
+    cutoff = now - timedelta(minutes=a.activity_timeout_minutes)
+    unstarted_cutoff = now - timedelta(minutes=a.unstarted_timeout_minutes)
+    marked = 0
+    for idle, reason in (
+        (
+            and_(Participant.last_seen_at.is_not(None), Participant.last_seen_at < cutoff),
+            f"no action for {a.activity_timeout_minutes:g} minutes",
+        ),
+        (
+            and_(Participant.last_seen_at.is_(None), Participant.created_at < unstarted_cutoff),
+            f"did not start within {a.unstarted_timeout_minutes:g} minutes",
+        ),
+    ):
+        result = s.execute(
+            update(Participant)
+            .where(
+                Participant.study_id == study.id,
+                Participant.outcome.is_(None),
+                Participant.step != Step.done,
+                Participant.source != ParticipantSource.researcher,
+                idle,
+            )
+            .values(
+                outcome=Outcome.timed_out,
+                outcome_at=now,
+                outcome_reason=reason,
+                version=Participant.version + 1,
+            )
+            .execution_options(synchronize_session=False)
         )
-        .values(
-            outcome=Outcome.timed_out,
-            outcome_at=now,
-            outcome_reason=f"no action for {protocol.assignment.activity_timeout_minutes:g} "
-            "minutes",
-            version=Participant.version + 1,
-        )
-        .execution_options(synchronize_session=False)
-    )
-    return int(result.rowcount)  # type: ignore[attr-defined]
+        marked += int(result.rowcount)  # type: ignore[attr-defined]
+    return marked
 
 
 # ------------------------------------------------------------------ creation

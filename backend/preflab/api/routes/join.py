@@ -10,14 +10,23 @@ participant.
 from __future__ import annotations
 
 import html
+import time
 from typing import Annotated
 
 from fastapi import APIRouter, Cookie, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
 from preflab.api.deps import ContextDep
-from preflab.errors import EnrolmentClosed, InvalidInput, NotFound, StudyArchived, StudyFull
+from preflab.errors import (
+    EnrolmentClosed,
+    InvalidInput,
+    NotFound,
+    StudyArchived,
+    StudyFull,
+    TooManyEnrolments,
+)
 from preflab.services import enrolment
+from preflab.services.auth import FailureLimiter
 
 router = APIRouter(include_in_schema=False)
 
@@ -36,13 +45,34 @@ def join_study(
     returning: Annotated[str | None, Cookie(alias=COOKIE)] = None,
 ) -> Response:
     """Resume or enrol the visitor, then redirect to their participant page."""
+    limiter: FailureLimiter = request.app.state.join_limiter
+    address = request.client.host if request.client else "unknown"
+
+    def may_enrol() -> None:
+        # An anonymous link invites floods of new "participants" holding places; one
+        # address gets join_limit new ones per window (people behind one NAT included).
+        now = time.monotonic()
+        wait = limiter.retry_after(address, now=now)
+        if wait > 0:
+            raise TooManyEnrolments(
+                "too many new participants from this network just now; please try again in "
+                f"{int(wait) + 1} seconds",
+                retry_after=int(wait) + 1,
+            )
+        limiter.failed(address, now=now)  # counted as one enrolment
+
     try:
         enrolled = enrolment.join(
             ctx=ctx,
             study_key=study_key,
             query=dict(request.query_params),
             returning_token=returning,
+            may_enrol=may_enrol,
         )
+    except TooManyEnrolments as exc:
+        wait = _page("Please wait a moment", exc.message, status=429)
+        wait.headers["Retry-After"] = str(exc.extra["retry_after"])
+        return wait
     except NotFound as exc:
         return _page("Study not found", exc.message, status=404)
     except InvalidInput as exc:
