@@ -69,6 +69,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     screate = study_sub.add_parser("create", help="create a study from a protocol")
     screate.add_argument("protocol", help="file name in study_protocols/ or a path to YAML")
     screate.add_argument("--name")
+    screate.add_argument(
+        "--allow-duplicate-name",
+        action="store_true",
+        help="create it even if another study already has this name",
+    )
     screate.set_defaults(handler=_study_create)
     study_sub.add_parser("list", help="list studies").set_defaults(handler=_study_list)
     svalidate = study_sub.add_parser(
@@ -76,6 +81,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     svalidate.add_argument("protocol", help="file name in the protocols folder or a path")
     svalidate.set_defaults(handler=_study_validate)
+    sref = study_sub.add_parser(
+        "reference", help="write the protocol reference (every key) generated from the schema"
+    )
+    sref.add_argument("--out", type=Path, default=None, help="file to write (default: print)")
+    sref.set_defaults(handler=_study_reference)
     padd = study_sub.add_parser("add-participants", help="create participants, print links")
     padd.add_argument("study_id", type=int)
     padd.add_argument("--count", type=int)
@@ -375,11 +385,18 @@ def _study_create(args: argparse.Namespace) -> int:
 
     spec = args.protocol
     path = Path(spec)
+    source_name = None
     if path.suffix in {".yaml", ".yml"} and path.is_file() and path.parent != Path("."):
-        spec = path.read_text(encoding="utf-8")
+        spec, source_name = path.read_text(encoding="utf-8"), str(path)
     ctx = _context(_settings())
     try:
-        study = studies.create_study(ctx=ctx, protocol=spec, name=args.name)
+        study = studies.create_study(
+            ctx=ctx,
+            protocol=spec,
+            name=args.name,
+            source_name=source_name,
+            allow_duplicate_name=args.allow_duplicate_name,  # people are asked first
+        )
     finally:
         ctx.db.dispose()
     print(f"created study {study['id']}: {study['name']} (protocol {study['protocol_name']})")
@@ -420,6 +437,18 @@ def _study_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _study_reference(args: argparse.Namespace) -> int:
+    from preflab.protocols.reference import reference_markdown
+
+    text = reference_markdown(_settings().protocols_dir)
+    if args.out is None:
+        print(text, end="")
+    else:
+        args.out.write_text(text, encoding="utf-8")
+        print(f"wrote {args.out}")
+    return 0
+
+
 @_guard
 def _study_validate(args: argparse.Namespace) -> int:
     from preflab.services import studies
@@ -429,17 +458,22 @@ def _study_validate(args: argparse.Namespace) -> int:
     text = path.read_text(encoding="utf-8") if path.is_file() else spec
     ctx = _context(_settings())
     try:
-        result = studies.validate_protocol(ctx=ctx, protocol=text)
+        result = studies.validate_protocol(
+            ctx=ctx, protocol=text, source_name=str(path) if path.is_file() else None
+        )
     finally:
         ctx.db.dispose()
-    source = str(path) if path.is_file() else result["source"]
+    source = result["source"]
     if not result["ok"]:
         n = len(result["problems"])
         print(f"{source}: {n} problem{'s' if n != 1 else ''}:", file=sys.stderr)
         for pr in result["problems"]:
-            where = f"line {pr['line']}: " if pr.get("line") else ""
-            field = f"{pr['field']}: " if pr.get("field") else ""
-            print(f"  {where}{field}{pr['message']}", file=sys.stderr)
+            where = f"line {pr['line']}" if pr.get("line") else ""
+            if pr.get("line") and pr.get("column"):
+                where += f", column {pr['column']}"
+            field = pr.get("field") or ""
+            place = ": ".join(x for x in (where, field) if x)
+            print(f"  {place + ': ' if place else ''}{pr['message']}", file=sys.stderr)
         return 1
     print(f"{source}: valid")
     for line in result["design"]:

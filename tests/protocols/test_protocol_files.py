@@ -134,7 +134,7 @@ def test_items_can_be_reverse_keyed_and_analysis_settings_changed() -> None:
         (("variants: [x, y]", "variants: [x, x]"), "blocks.0", "distinct"),
         (("title: Minimal", "title: Minimal\ncolour: blue"), "colour", "unknown field"),
         (("consent: {title: C, text: Consent text.}\n", ""), "consent", "required field"),
-        (("name: minimal", "name: Has Spaces"), "name", "should match pattern"),
+        (("name: minimal", "name: Has Spaces"), "name", "is not a valid name"),
         (
             ("name: minimal", "name: minimal\ntrials: {min_iterations: 4, max_iterations: 2}"),
             "trials",
@@ -143,7 +143,7 @@ def test_items_can_be_reverse_keyed_and_analysis_settings_changed() -> None:
         (
             ("name: minimal", "name: minimal\noptimizer: {k: 1}"),
             "optimizer.k",
-            "greater than or equal to 2",
+            "must be at least 2, got 1",
         ),
         (
             ("name: minimal", "name: minimal\noptimizer: {bounds: [1, -1]}"),
@@ -162,7 +162,7 @@ def test_items_can_be_reverse_keyed_and_analysis_settings_changed() -> None:
                 "{0: no}}, items: [{id: a, construct: A, text: t}]}",
             ),
             "questionnaire.scale.labels.0.label",
-            "valid string",
+            "must be text",
         ),
         (
             (
@@ -203,7 +203,7 @@ def test_problems_carry_their_line_in_the_file(tmp_path: Path) -> None:
         parse_protocol(text, source="x.yaml")
     (problem,) = info.value.problems
     assert problem["line"] == 1 + text.splitlines().index("    algorithms: [cmaes-ig, nope]")
-    assert f"(line {problem['line']})" in info.value.message
+    assert f"line {problem['line']}, column {problem['column']}: " in info.value.message
 
 
 @pytest.mark.parametrize(
@@ -232,3 +232,22 @@ def test_resolve_by_name_or_text_and_never_outside_the_folder(tmp_path: Path) ->
     for spec in ["../secret", "../secret.yaml", "/etc/passwd", ".hidden", "missing"]:
         with pytest.raises((NotFound, ProtocolError)):
             resolve_protocol(spec, protocols_dir=PROTOCOLS)
+
+
+def test_the_protocol_reference_is_generated_from_the_schema() -> None:
+    """docs/protocol-reference.md is what the schema gives now (regenerate it with
+    `preflab study reference --out docs/protocol-reference.md`)."""
+    from preflab.protocols.reference import reference_markdown
+
+    committed = (PROTOCOLS.parent / "docs" / "protocol-reference.md").read_text()
+    assert committed == reference_markdown(PROTOCOLS), (
+        "docs/protocol-reference.md is out of date: run "
+        "`preflab study reference --out docs/protocol-reference.md`"
+    )
+    for key in (
+        "`optimizer.k`",
+        "`blocks[].pairing`",
+        "`entry.external_id`",
+        "`survey.items[].kind`",
+    ):
+        assert key in committed

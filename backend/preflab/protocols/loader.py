@@ -13,7 +13,11 @@ or printed; nesting is limited; and values quoted in messages are shortened.
 
 from __future__ import annotations
 
+import difflib
+import re
 import reprlib
+import typing
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -108,29 +112,62 @@ class LoadedProtocol:
 def parse_protocol(text: str, *, source: str) -> Protocol:
     """Validate protocol YAML ``text``; ``source`` names it in error messages."""
     if len(text.encode("utf-8")) > _MAX_BYTES:
-        raise _error(source, [("", f"file is larger than {_MAX_BYTES // 1024} KiB", None)])
+        raise _error(source, [Problem("", f"file is larger than {_MAX_BYTES // 1024} KiB")])
     try:
         data, root = _load(text)
     except _Refused as exc:
-        raise _error(source, [("", exc.problem, exc.line)]) from None
+        raise _error(source, [Problem("", exc.problem, exc.line)]) from None
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = mark.line + 1 if mark is not None else None
-        column = f", column {mark.column + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise _error(source, [("", f"not valid YAML{column}: {problem}", line)]) from None
+        raise _error(source, [yaml_problem(exc)]) from None
     if not isinstance(data, dict):
-        raise _error(source, [("", "the file must hold a mapping of protocol fields", None)])
+        raise _error(source, [Problem("", "the file must hold a mapping of protocol fields")])
     try:
         return Protocol.model_validate(data)
     except ValidationError as exc:
-        problems = []
+        found: list[tuple[tuple[Any, ...], str, Problem]] = []
         for err in exc.errors():
             loc = tuple(part for part in err["loc"] if not _is_internal(part))
-            problems.append(
-                (".".join(str(part) for part in loc), _message(err), _line_of(root, loc))
+            field = ".".join(str(part) for part in loc)
+            line, column = _position(root, loc, key=err["type"] == "extra_forbidden")
+            found.append((loc, err["type"], Problem(field, _message(err, loc), line, column)))
+        raise _error(source, _tidy(found)) from None
+
+
+def _tidy(found: list[tuple[tuple[Any, ...], str, Problem]]) -> list[Problem]:
+    """The problems as a researcher should read them.
+
+    A misspelt field also leaves the right one missing: the misspelling says it
+    all. The same mistake in several items of one list is said once, with the
+    other items named.
+    """
+    misspelt = {
+        (loc[:-1], close)
+        for loc, kind, problem in found
+        if kind == "extra_forbidden"
+        for close in difflib.get_close_matches(str(loc[-1]), fields_at(loc[:-1]), n=1, cutoff=0.6)
+    }
+    kept = [
+        (loc, problem)
+        for loc, kind, problem in found
+        if not (kind == "missing" and loc and (loc[:-1], str(loc[-1])) in misspelt)
+    ]
+    groups: dict[tuple[Any, ...], list[tuple[tuple[Any, ...], Problem]]] = {}
+    for loc, problem in kept:
+        shape = (tuple("#" if isinstance(p, int) else p for p in loc), problem.message)
+        if problem.message.startswith(("must be a whole number, got", "must be a number, got")):
+            shape = (shape[0], problem.message.split(", got")[0])
+        groups.setdefault(shape, []).append((loc, problem))
+    tidy = []
+    for members in groups.values():
+        first = members[0][1]
+        if len(members) > 1:
+            others = ", ".join(m[1].field for m in members[1:3])
+            more = f" and {len(members) - 3} more" if len(members) > 3 else ""
+            first = Problem(
+                first.field, f"{first.message} (also {others}{more})", first.line, first.column
             )
-        raise _error(source, problems) from None
+        tidy.append(first)
+    return tidy
 
 
 def load_protocol_file(path: Path) -> LoadedProtocol:
@@ -140,19 +177,23 @@ def load_protocol_file(path: Path) -> LoadedProtocol:
     except FileNotFoundError:
         raise NotFound(f"protocol file {path.name} does not exist") from None
     except UnicodeDecodeError:
-        raise _error(path.name, [("", "file is not UTF-8 text", None)]) from None
+        raise _error(path.name, [Problem("", "file is not UTF-8 text")]) from None
     return LoadedProtocol(
         protocol=parse_protocol(text, source=path.name), text=text, source=path.name
     )
 
 
-def resolve_protocol(spec: str, *, protocols_dir: Path) -> LoadedProtocol:
+def resolve_protocol(
+    spec: str, *, protocols_dir: Path, source_name: str | None = None
+) -> LoadedProtocol:
     """``spec`` is a file name in ``protocols_dir`` (``quick-pilot`` or ``quick-pilot.yaml``)
-    or the YAML text of a protocol."""
+    or the YAML text of a protocol, which ``source_name`` names in messages (the file it
+    came from; default ``<inline>``)."""
     stripped = spec.strip()
     if "\n" in stripped or ":" in stripped:
+        source = Path(source_name).name if source_name else "<inline>"
         return LoadedProtocol(
-            protocol=parse_protocol(spec, source="<inline>"), text=spec, source="<inline>"
+            protocol=parse_protocol(spec, source=source), text=spec, source=source
         )
     name = stripped if stripped.endswith((".yaml", ".yml")) else f"{stripped}.yaml"
     if "/" in name or "\\" in name or name.startswith("."):
@@ -172,23 +213,55 @@ def list_protocol_files(protocols_dir: Path) -> list[Path]:
     return sorted(p for p in protocols_dir.iterdir() if p.suffix in {".yaml", ".yml"})
 
 
-def _error(source: str, problems: list[tuple[str, str, int | None]]) -> ProtocolError:
-    """One error for all problems; each is (dotted field path, message, line or None)."""
-    lines = []
-    problems = [(field[:MAX_MESSAGE], _clip(msg), line) for field, msg, line in problems]
-    for field, msg, line in problems:
-        where = (
-            f"{field} (line {line})"
-            if field and line
-            else field or (f"line {line}" if line else "")
-        )
-        lines.append(f"  {where}: {msg}" if where else f"  {msg}")
+@dataclass(frozen=True)
+class Problem:
+    """One thing wrong with a protocol: the field (dotted path, '' for the file), what is
+    wrong, and where in the file (1-based line and column, when known)."""
+
+    field: str
+    message: str
+    line: int | None = None
+    column: int | None = None
+
+    def where(self) -> str:
+        place = f"line {self.line}" if self.line else ""
+        if self.line and self.column:
+            place += f", column {self.column}"
+        if self.field:
+            place = f"{place}: {self.field}" if place else self.field
+        return place
+
+
+def _error(source: str, problems: list[Problem]) -> ProtocolError:
+    """One error for all problems, each on a line of its own."""
+    problems = [
+        Problem(p.field[:MAX_MESSAGE], _clip(p.message), p.line, p.column) for p in problems
+    ]
+    lines = [f"  {p.where()}: {p.message}" if p.where() else f"  {p.message}" for p in problems]
     count = f"{len(problems)} problem" + ("s" if len(problems) != 1 else "")
     return ProtocolError(
         f"{source}: invalid protocol ({count}):\n" + "\n".join(lines),
         source=source,
-        problems=[{"field": field, "line": line, "message": msg} for field, msg, line in problems],
+        problems=[
+            {"field": p.field, "line": p.line, "column": p.column, "message": p.message}
+            for p in problems
+        ],
     )
+
+
+def protocol_error(source: str, text: str, problems: list[tuple[str, str]]) -> ProtocolError:
+    """An error for problems found after validation (e.g. against the registered domains),
+    each (dotted field, message), placed at its line and column in ``text``."""
+    try:
+        _, root = _load(text)
+    except yaml.YAMLError:
+        root = None
+    placed = []
+    for field, message in problems:
+        loc = tuple(int(p) if p.isdigit() else p for p in field.split(".")) if field else ()
+        line, column = _position(root, loc)
+        placed.append(Problem(field, message, line, column))
+    return _error(source, placed)
 
 
 def _clip(message: str) -> str:
@@ -200,32 +273,132 @@ def _is_internal(part: Any) -> bool:
     return isinstance(part, str) and ("[" in part or part.startswith("function-"))
 
 
-def _message(err: Any) -> str:
+def suggestion(word: str, choices: Iterable[str]) -> str:
+    """' (did you mean 'x'?)' for the closest of ``choices`` to a mistyped ``word``, or ''."""
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def _message(err: Any, loc: tuple[Any, ...]) -> str:
+    """The researcher's sentence for one validation error (no pydantic wording)."""
+    kind = err["type"]
     msg = str(err["msg"])
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, ") :]
-    if err["type"] == "extra_forbidden":
-        msg = "unknown field (check the spelling; see study_protocols/README.md)"
-    elif err["type"] == "missing":
-        msg = "required field is missing"
-    elif "input" in err and err["type"] not in {"model_type", "dict_type"}:
-        msg = f"{msg} (got {_SHOWN.repr(err['input'])})"
+    got = _SHOWN.repr(err.get("input"))
+    if kind == "extra_forbidden":
+        name = str(loc[-1]) if loc else ""
+        return (
+            f"unknown field {name!r}{suggestion(name, fields_at(loc[:-1]))} "
+            "(docs/protocol-reference.md lists every field)"
+        )
+    if kind == "missing":
+        name = str(loc[-1]) if loc else "a field"
+        return f"required field {name!r} is missing"
+    if kind == "literal_error":
+        choices = re.findall(r"'([^']*)'", str(err.get("ctx", {}).get("expected", "")))
+        value = err.get("input")
+        hint = suggestion(str(value), choices) if isinstance(value, str) else ""
+        return f"{got} is not one of {', '.join(repr(c) for c in choices)}{hint}"
+    if kind in ("model_type", "model_attributes_type", "dict_type"):
+        return f"must be a mapping of fields (name: value), got {_kind_of(err.get('input'))}"
+    if kind in ("list_type", "tuple_type"):
+        return f"must be a list (- item, or [a, b]), got {_kind_of(err.get('input'))}"
+    bound = err.get("ctx", {})
+    if kind == "less_than_equal":
+        return f"must be at most {bound.get('le')}, got {got}"
+    if kind == "greater_than_equal":
+        return f"must be at least {bound.get('ge')}, got {got}"
+    if kind == "greater_than":
+        return f"must be above {bound.get('gt')}, got {got}"
+    if kind == "less_than":
+        return f"must be below {bound.get('lt')}, got {got}"
+    if kind in ("int_parsing", "int_type", "int_from_float"):
+        return f"must be a whole number, got {got}"
+    if kind in ("float_parsing", "float_type"):
+        return f"must be a number, got {got}"
+    if kind in ("bool_parsing", "bool_type"):
+        return f"must be true or false, got {got}"
+    if kind in ("string_type",):
+        return f"must be text, got {_kind_of(err.get('input'))}"
+    if kind == "string_too_short":
+        return "must not be empty"
+    if kind == "too_short":
+        return f"needs at least {bound.get('min_length')} entries, got {got}"
+    if kind == "too_long":
+        return f"may have at most {bound.get('max_length')} entries"
+    if kind == "string_pattern_mismatch":
+        return (
+            f"{got} is not a valid name: lower-case letters, digits, '-', '_' and '.', "
+            "starting with a letter or digit"
+        )
+    if "input" in err and kind not in {"value_error", "assertion_error"}:
+        return f"{msg} (got {got})"
     return msg
 
 
-def _line_of(node: yaml.Node | None, loc: tuple[Any, ...]) -> int | None:
-    """The 1-based line of the YAML node at ``loc``, or of its nearest existing parent."""
-    line = None
+def _kind_of(value: Any) -> str:
+    names = {
+        list: "a list",
+        dict: "a mapping",
+        str: "text",
+        bool: "true/false",
+        type(None): "nothing",
+    }
+    return names.get(type(value), "a number" if isinstance(value, int | float) else "a value")
+
+
+def fields_at(loc: tuple[Any, ...]) -> list[str]:
+    """The field names (as written in a file) of the protocol model at ``loc``."""
+    model: Any = Protocol
     for part in loc:
+        if isinstance(part, int):
+            continue
+        field = _model_fields(model).get(str(part))
+        if field is None:
+            return []
+        model = _inner_model(field.annotation)
+        if model is None:
+            return []
+    return list(_model_fields(model))
+
+
+def _model_fields(model: Any) -> dict[str, Any]:
+    fields = getattr(model, "model_fields", None)
+    if not fields:
+        return {}
+    return {f.alias or name: f for name, f in fields.items()}
+
+
+def _inner_model(annotation: Any) -> Any:
+    """The pydantic model inside an annotation like ``list[Block] | None``."""
+    if isinstance(annotation, type) and hasattr(annotation, "model_fields"):
+        return annotation
+    for arg in typing.get_args(annotation):
+        inner = _inner_model(arg)
+        if inner is not None:
+            return inner
+    return None
+
+
+def _position(
+    node: yaml.Node | None, loc: tuple[Any, ...], *, key: bool = False
+) -> tuple[int | None, int | None]:
+    """1-based (line, column) of the YAML node at ``loc`` (or of its nearest existing parent);
+    with ``key``, of the mapping key itself (where an unknown field is written)."""
+    mark = None
+    for n, part in enumerate(loc):
         if node is None:
             break
-        line = node.start_mark.line + 1
+        mark = node.start_mark
         child = None
         if isinstance(node, yaml.MappingNode):
-            for key, value in node.value:
-                if key.value == str(part):
+            for k, value in node.value:
+                if k.value == str(part):
                     child = value
-                    line = key.start_mark.line + 1
+                    mark = k.start_mark
+                    if key and n == len(loc) - 1:
+                        return mark.line + 1, mark.column + 1
                     break
         elif (
             isinstance(node, yaml.SequenceNode)
@@ -235,5 +408,39 @@ def _line_of(node: yaml.Node | None, loc: tuple[Any, ...]) -> int | None:
             child = node.value[part]
         node = child
     if node is not None:
-        line = node.start_mark.line + 1
-    return line
+        mark = node.start_mark
+    return (mark.line + 1, mark.column + 1) if mark is not None else (None, None)
+
+
+# What PyYAML's problems mean, in a researcher's words.
+_YAML_PROBLEMS = (
+    ("mapping values are not allowed", "a 'name: value' pair where none can start: check "
+     "this line's indentation against the line above, or put quotes around a value that "
+     "contains ': '"),
+    ("could not find expected ':'", "a line without 'name: value' inside a mapping: check "
+     "the indentation, or a missing ':'"),
+    ("found character '\\t' that cannot start any token", "a tab: indent with spaces only"),
+    ("found character '\t' that cannot start any token", "a tab: indent with spaces only"),
+    ("expected <block end>", "the indentation does not line up with the lines above: items "
+     "of one list or mapping must start in the same column"),
+    ("did not find expected key", "the indentation does not line up with the lines above"),
+    ("did not find expected '-' indicator", "a list item that is not indented like the "
+     "others ('- ' in the same column)"),
+    ("found unexpected end of stream", "the file ends inside a quoted text or a bracket: a "
+     "quote or a closing bracket is missing"),
+    ("expected ',' or '}'", "inside {...} a value holds a ':', '?', '#' or ',': put quotes "
+     "around it, or write the mapping one field per line"),
+    ("expected ',' or ']'", "inside [...] a value holds a ':' or ',': put quotes around it"),
+    ("found duplicate anchor", "anchors (&name) are not allowed"),
+)  # fmt: skip
+
+
+def yaml_problem(exc: yaml.YAMLError) -> Problem:
+    """A PyYAML error as a sentence at its line and column."""
+    mark = getattr(exc, "problem_mark", None)
+    raw = str(getattr(exc, "problem", None) or exc).strip()
+    sentence = next((s for needle, s in _YAML_PROBLEMS if needle in raw), None)
+    message = f"not valid YAML: {sentence}" if sentence else f"not valid YAML ({raw})"
+    if mark is None:
+        return Problem("", message)
+    return Problem("", message, mark.line + 1, mark.column + 1)

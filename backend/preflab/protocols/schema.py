@@ -41,8 +41,12 @@ def _registered_algorithm(name: str) -> str:
     # import), so a generator registered later is accepted like a built-in one.
     names = [repr(n) for n in algorithm_names()]
     if name not in algorithm_names():
+        import difflib
+
         choices = names[0] if len(names) == 1 else f"{', '.join(names[:-1])} or {names[-1]}"
-        raise ValueError(f"unknown algorithm {name!r}; it should be {choices}")
+        close = difflib.get_close_matches(name, algorithm_names(), n=1, cutoff=0.6)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ValueError(f"unknown algorithm {name!r}{hint} (it should be {choices})")
     return name
 
 
@@ -294,6 +298,12 @@ class Scale(_Model):
         # YAML authors write `labels: {0: Strongly disagree, 8: Strongly agree}`.
         if isinstance(value, dict):
             return [{"value": k, "label": v} for k, v in value.items()]
+        if isinstance(value, list) and value and not all(isinstance(v, dict) for v in value):
+            raise ValueError(
+                "labels map scale values to their words, e.g. "
+                "`labels: {1: Strongly disagree, 7: Strongly agree}`; a list of words does "
+                "not say which value each belongs to"
+            )
         return value
 
     @model_validator(mode="after")

@@ -11,7 +11,7 @@ from sqlalchemy.orm import Session
 
 from preflab.db.models import Participant, Study
 from preflab.db.types import utcnow
-from preflab.errors import InvalidInput, NotFound, PrefLabError, ProtocolError
+from preflab.errors import Conflict, InvalidInput, NotFound, PrefLabError, ProtocolError
 from preflab.protocols import (
     LoadedProtocol,
     condition_orders,
@@ -20,6 +20,7 @@ from preflab.protocols import (
     resolve_protocol,
 )
 from preflab.protocols.counterbalance import describe_design
+from preflab.protocols.loader import protocol_error, suggestion
 from preflab.services.context import ServerContext
 from preflab.services.enrolment import enrolment_state, join_path
 from preflab.services.lookups import study_or_404
@@ -63,8 +64,15 @@ def _check_domains(ctx: ServerContext, loaded: LoadedProtocol) -> dict[str, str]
     for b, block in enumerate(protocol.blocks):
         try:
             domain = ctx.domains.get(block.domain)
-        except NotFound as exc:
-            problems.append((f"blocks.{b}.domain", exc.message))
+        except NotFound:
+            known = [d.name for d in ctx.domains.all()]
+            problems.append(
+                (
+                    f"blocks.{b}.domain",
+                    f"unknown domain {block.domain!r}{suggestion(block.domain, known)} "
+                    f"(registered: {', '.join(known)})",
+                )
+            )
             continue
         fingerprints[domain.name] = domain.fingerprint
         if domain.n_items < protocol.optimizer.k:
@@ -80,17 +88,13 @@ def _check_domains(ctx: ServerContext, loaded: LoadedProtocol) -> dict[str, str]
                 problems.append(
                     (
                         f"blocks.{b}.variants.{v}.name",
-                        f"domain {domain.name!r} has no variant {variant.name!r} "
-                        f"(it has {domain.variants})",
+                        f"domain {domain.name!r} has no variant {variant.name!r}"
+                        f"{suggestion(variant.name, domain.variants)} "
+                        f"(it has {', '.join(domain.variants)})",
                     )
                 )
     if problems:
-        lines = "\n".join(f"  {field}: {msg}" for field, msg in problems)
-        raise ProtocolError(
-            f"{loaded.source}: protocol does not fit the registered domains:\n{lines}",
-            source=loaded.source,
-            problems=[{"field": f, "line": None, "message": m} for f, m in problems],
-        )
+        raise protocol_error(loaded.source, loaded.text, problems)
     return fingerprints
 
 
@@ -135,19 +139,20 @@ def _dry_run(ctx: ServerContext, loaded: LoadedProtocol, seed: int) -> None:
                     )
                 )
     if problems:
-        lines = "\n".join(f"  {field}: {msg}" for field, msg in problems)
-        raise ProtocolError(
-            f"{loaded.source}: the optimizer cannot run this protocol:\n{lines}",
-            source=loaded.source,
-            problems=[{"field": f, "line": None, "message": m} for f, m in problems],
-        )
+        raise protocol_error(loaded.source, loaded.text, problems)
 
 
-def validate_protocol(*, ctx: ServerContext, protocol: str) -> dict[str, Any]:
-    """Every problem of a protocol (file name or YAML text), or how its design balances."""
+def validate_protocol(
+    *, ctx: ServerContext, protocol: str, source_name: str | None = None
+) -> dict[str, Any]:
+    """Every problem of a protocol (file name or YAML text), or how its design balances.
+
+    ``source_name`` names pasted text in the messages (e.g. the file it came from)."""
     base = {"protocols_dir": str(ctx.settings.protocols_dir)}
     try:
-        loaded = resolve_protocol(protocol, protocols_dir=ctx.settings.protocols_dir)
+        loaded = resolve_protocol(
+            protocol, protocols_dir=ctx.settings.protocols_dir, source_name=source_name
+        )
         _check_domains(ctx, loaded)
         _dry_run(ctx, loaded, loaded.protocol.seed or 0)
     except ProtocolError as exc:
@@ -167,10 +172,19 @@ def validate_protocol(*, ctx: ServerContext, protocol: str) -> dict[str, Any]:
 # -------------------------------------------------------------------- studies
 
 
-def create_study(*, ctx: ServerContext, protocol: str, name: str | None = None) -> dict[str, Any]:
+def create_study(
+    *,
+    ctx: ServerContext,
+    protocol: str,
+    name: str | None = None,
+    source_name: str | None = None,
+    allow_duplicate_name: bool = True,
+) -> dict[str, Any]:
     """Validate the protocol (file name or YAML text) against the domains, dry-run it, then
-    store the study."""
-    loaded = resolve_protocol(protocol, protocols_dir=ctx.settings.protocols_dir)
+    store the study. A name another study has needs ``allow_duplicate_name``."""
+    loaded = resolve_protocol(
+        protocol, protocols_dir=ctx.settings.protocols_dir, source_name=source_name
+    )
     fingerprints = _check_domains(ctx, loaded)
     p = loaded.protocol
     study_name = (name or p.title).strip()
@@ -179,6 +193,14 @@ def create_study(*, ctx: ServerContext, protocol: str, name: str | None = None) 
     problem = hidden_characters(study_name)
     if problem:
         raise InvalidInput(f"name: {problem}")
+    if not allow_duplicate_name:
+        with ctx.db.read() as s:
+            same = s.scalar(select(Study.id).where(Study.name == study_name).limit(1))
+        if same is not None:
+            raise Conflict(
+                f"study {same} is already called {study_name!r}; choose another name, or "
+                "create it anyway (--allow-duplicate-name on the command line)"
+            )
     seed = p.seed if p.seed is not None else secrets.randbelow(2**31)
     _dry_run(ctx, loaded, seed)
     with ctx.db.write() as s:

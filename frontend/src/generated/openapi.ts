@@ -1805,6 +1805,11 @@ export interface components {
              * @description a protocol file name in the protocols folder or YAML text
              */
             protocol: string;
+            /**
+             * Source Name
+             * @description the file pasted text came from, to name it in messages
+             */
+            source_name?: string | null;
         };
         /** ProtocolProblem */
         ProtocolProblem: {
@@ -2081,6 +2086,17 @@ export interface components {
              * @description the study's name (default: protocol title)
              */
             name?: string | null;
+            /**
+             * Source Name
+             * @description the file pasted text came from, to name it in messages
+             */
+            source_name?: string | null;
+            /**
+             * Refuse Duplicate Name
+             * @description answer 409 instead when another study has this name (the dashboard and the command line ask first; scripts may create studies of one name)
+             * @default false
+             */
+            refuse_duplicate_name?: boolean;
         };
         /** StudyDetail */
         StudyDetail: {

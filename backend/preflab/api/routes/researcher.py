@@ -80,13 +80,19 @@ def list_protocols(ctx: ContextDep) -> list[dict[str, Any]]:
 def validate_protocol(body: ProtocolIn, ctx: ContextDep) -> dict[str, Any]:
     """Check a protocol as creating a study would, without creating it: every problem with
     its line, or the design's balance."""
-    return studies.validate_protocol(ctx=ctx, protocol=body.protocol)
+    return studies.validate_protocol(ctx=ctx, protocol=body.protocol, source_name=body.source_name)
 
 
 @router.post("/studies", response_model=StudyPublic, status_code=201)
 def create_study(body: StudyCreate, ctx: ContextDep) -> dict[str, Any]:
     """Create a study from a protocol file name or protocol YAML (validated first)."""
-    return studies.create_study(ctx=ctx, protocol=body.protocol, name=body.name)
+    return studies.create_study(
+        ctx=ctx,
+        protocol=body.protocol,
+        name=body.name,
+        source_name=body.source_name,
+        allow_duplicate_name=not body.refuse_duplicate_name,
+    )
 
 
 @router.get("/studies", response_model=list[StudyPublic])

@@ -43,11 +43,17 @@ class ProtocolFile(_Out):
     error: str | None = Field(description="why the file cannot be used now, else null")
 
 
+SourceName = Annotated[StrictStr, StringConstraints(min_length=1, max_length=255)]
+
+
 class ProtocolIn(_In):
     protocol: StrictStr = Field(
         min_length=1,
         max_length=512 * 1024,
         description="a protocol file name in the protocols folder or YAML text",
+    )
+    source_name: SourceName | None = Field(
+        default=None, description="the file pasted text came from, to name it in messages"
     )
 
 
@@ -75,6 +81,14 @@ class StudyCreate(_In):
     )
     name: Name | None = Field(
         default=None, description="the study's name (default: protocol title)"
+    )
+    source_name: SourceName | None = Field(
+        default=None, description="the file pasted text came from, to name it in messages"
+    )
+    refuse_duplicate_name: StrictBool = Field(
+        default=False,
+        description="answer 409 instead when another study has this name (the dashboard and "
+        "the command line ask first; scripts may create studies of one name)",
     )
 
 
