@@ -84,7 +84,7 @@ def current_query(page: Page) -> tuple[str, list[str]]:
 
 
 def slot_contents(page: Page) -> list[str | None]:
-    """Candidate id in each rank slot, left (lowest) to right (highest)."""
+    """Candidate id in each rank slot, left (least preferred) to right (rank 1, most preferred)."""
     return page.locator('[data-testid="rank-slot"]').evaluate_all(
         """els => els.map(e => {
             const c = e.querySelector('[data-testid="candidate"]');
@@ -187,16 +187,35 @@ def block_rank_by_mouse(page: Page, reverse: bool = False) -> list[str]:
 # --------------------------------------------------------------- by keyboard
 
 
-def tab_to(page: Page, selector: str, *, max_presses: int = 120, backwards: bool = False) -> None:
-    """Press Tab until the focused element matches `selector` (what a keyboard user does)."""
+def tab_to(page: Page, selector: str, *, max_presses: int = 120, backwards: bool = False) -> int:
+    """Press Tab until the focused element matches `selector` (what a keyboard user does);
+    returns how many presses it took."""
     key = "Shift+Tab" if backwards else "Tab"
-    for _ in range(max_presses):
+    for presses in range(max_presses):
         if page.evaluate(
             "s => !!document.activeElement && document.activeElement.matches(s)", selector
         ):
-            return
+            return presses
         page.keyboard.press(key)
     raise AssertionError(f"{selector} never got the keyboard focus after {max_presses} Tab presses")
+
+
+def offered_order(page: Page, item_attr: str = "data-candidate-id") -> list[str]:
+    """The boxes in the order they were offered (the unranked pool's order)."""
+    return page.locator(f".pool [{item_attr}]").evaluate_all(
+        f"els => els.map(e => e.getAttribute('{item_attr}'))"
+    )
+
+
+def expected_focus_after_placing(offered: list[str], placed: set[str], moved: str) -> str | None:
+    """After a box goes from the pool into the ranking, focus moves to the next unranked box in
+    the offered order (wrapping around), or on to Submit (None) when all are placed."""
+    start = offered.index(moved)
+    for step in range(1, len(offered) + 1):
+        candidate = offered[(start + step) % len(offered)]
+        if candidate not in placed:
+            return candidate
+    return None
 
 
 def focus_outline(page: Page) -> dict[str, Any]:
@@ -210,9 +229,13 @@ def focus_outline(page: Page) -> dict[str, Any]:
 
 
 def rank_by_keyboard(page: Page, order_lowest_first: list[str]) -> Submitted:
-    """Focus each candidate with Tab, play it (Enter), put it in place with its number key."""
+    """Focus each candidate with Tab, play it (Enter), give it its rank with the number key
+    (1 = most preferred, the rightmost slot); returns after Submit, pressed with Enter."""
     query_id, _ = current_query(page)
     tids = trajectory_ids(page)
+    offered = offered_order(page)
+    k = len(order_lowest_first)
+    placed: set[str] = set()
     for position, cid in enumerate(order_lowest_first):
         box = page.locator(f'[data-testid="candidate"][data-candidate-id="{cid}"]')
         expect(box).to_have_attribute("data-rankable", "true", timeout=STEP_TIMEOUT_MS)
@@ -220,16 +243,18 @@ def rank_by_keyboard(page: Page, order_lowest_first: list[str]) -> Submitted:
         outline = focus_outline(page)
         assert outline["style"] != "none" and outline["width"] >= 2, outline
         page.keyboard.press("Enter")
-        page.keyboard.press(str(position + 1))
-        expect(
-            page.locator('[data-testid="rank-slot"]')
-            .nth(position)
-            .locator('[data-testid="candidate"]')
-        ).to_have_attribute("data-candidate-id", cid)
-        # focus stays on the moved box, so the next Tab continues from there
-        assert page.evaluate("() => document.activeElement.dataset.boxMain") == cid
+        page.keyboard.press(str(k - position))
+        slot = page.locator('[data-testid="rank-slot"]').nth(position)
+        expect(slot).to_have_attribute("data-rank", str(k - position))
+        expect(slot.locator('[data-testid="candidate"]')).to_have_attribute(
+            "data-candidate-id", cid
+        )
+        placed.add(cid)
+        # focus moves on: to the next unranked box, or to Submit once all are placed
+        nxt = expected_focus_after_placing(offered, placed, cid)
+        focused = f'[data-box-main="{nxt}"]' if nxt else '[data-testid="submit"]'
+        page.wait_for_function("s => document.activeElement?.matches(s)", arg=focused)
     assert slot_contents(page) == order_lowest_first
-    tab_to(page, '[data-testid="submit"]')
     page.keyboard.press("Enter")
     wait_new_query(page, query_id)
     return Submitted(query_id, list(reversed(order_lowest_first)), tids)
@@ -238,6 +263,19 @@ def rank_by_keyboard(page: Page, order_lowest_first: list[str]) -> Submitted:
 def press_button_by_keyboard(page: Page, test_id: str) -> None:
     tab_to(page, f'[data-testid="{test_id}"]')
     page.keyboard.press("Enter")
+
+
+def finish_trial_by_mouse(page: Page) -> None:
+    """Finish this trial, answering its question (it asks first)."""
+    page.get_by_test_id("finish-trial").click()
+    page.get_by_test_id("finish-trial-confirm").click()
+
+
+def finish_trial_by_keyboard(page: Page) -> None:
+    press_button_by_keyboard(page, "finish-trial")
+    # The question takes the buttons' place, with focus on its way back.
+    page.wait_for_function("() => document.activeElement?.textContent === 'Keep ranking'")
+    press_button_by_keyboard(page, "finish-trial-confirm")
 
 
 def answer_questionnaire_by_keyboard(page: Page, pick: int = 5) -> dict[str, int]:
@@ -269,7 +307,7 @@ def block_rank_by_keyboard(page: Page) -> list[str]:
     )
     for position, tid in enumerate(ids):
         tab_to(page, f'[data-box-main="{tid}"]')
-        page.keyboard.press(str(position + 1))
+        page.keyboard.press(str(len(ids) - position))  # rank 1 = most preferred = rightmost
     press_button_by_keyboard(page, "submit")
     page.wait_for_function(
         "() => document.querySelector('main[data-step]')?.dataset.step !== 'block_ranking'"

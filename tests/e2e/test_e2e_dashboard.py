@@ -22,6 +22,7 @@ from e2e_helpers import (
     consent_and_instructions_by_mouse,
     current_query,
     drag,
+    finish_trial_by_mouse,
     rank_by_mouse,
     rankings_from_export,
     wait_step,
@@ -74,7 +75,7 @@ def _complete_participant(page: Page, url: str) -> Record:
     page.get_by_test_id("predicted-best").click()
     expect(page.get_by_test_id("viewer")).to_have_attribute("data-kind", "predicted_best")
     record.rankings.append(rank_by_mouse(page, current_query(page)[1]))
-    page.get_by_test_id("finish-trial").click()
+    finish_trial_by_mouse(page)
     record.answers.append(answer_questionnaire_by_mouse(page, pick=1))
     for _ in range(3):
         record.rankings.append(rank_by_mouse(page, current_query(page)[1][::-1]))

@@ -20,6 +20,8 @@ from e2e_helpers import (
     current_query,
     drag,
     expect_slots,
+    finish_trial_by_keyboard,
+    finish_trial_by_mouse,
     press_button_by_keyboard,
     rank_by_keyboard,
     rank_by_mouse,
@@ -108,7 +110,11 @@ def test_participant_completes_quick_pilot_by_mouse(page: Page, server: Server, 
         expect(page.get_by_test_id("finish-trial")).to_be_disabled()
         record.rankings.append(rank_by_mouse(page, _lowest_first(ids, n)))
     expect(page.get_by_test_id("finish-trial")).to_be_enabled()
+    # Finishing asks first; going back keeps the trial going.
     page.get_by_test_id("finish-trial").click()
+    page.get_by_role("button", name="Keep ranking").click()
+    expect(page.get_by_test_id("submit")).to_be_visible()
+    finish_trial_by_mouse(page)
     record.answers.append(answer_questionnaire_by_mouse(page, pick=2))
     screenshot_after = page.locator("main[data-step]").get_attribute("data-step")
     assert screenshot_after == "ranking"
@@ -160,7 +166,7 @@ def test_participant_completes_quick_pilot_by_keyboard_only(
             expect(page.get_by_test_id("viewer")).to_have_attribute("data-kind", "predicted_best")
         record.rankings.append(rank_by_keyboard(page, _lowest_first(ids, n)))
         expect(page.get_by_test_id("live-polite")).to_contain_text("Ranking received")
-    press_button_by_keyboard(page, "finish-trial")
+    finish_trial_by_keyboard(page)
     record.answers.append(answer_questionnaire_by_keyboard(page, pick=4))
 
     for n in range(3):

@@ -253,7 +253,8 @@ def test_submit_is_enabled_only_when_every_slot_is_filled_and_reset_empties_them
     _, ids = current_query(page)
     slots = page.locator('[data-testid="rank-slot"]')
     expect(slots).to_have_count(3)
-    assert [slots.nth(i).get_attribute("data-rank") for i in range(3)] == ["1", "2", "3"]
+    # Numbered as in the export: rank 1 (most preferred) is the rightmost slot.
+    assert [slots.nth(i).get_attribute("data-rank") for i in range(3)] == ["3", "2", "1"]
     submit = page.get_by_test_id("submit")
     for i, cid in enumerate(ids):
         expect(submit).to_be_disabled()

@@ -1,13 +1,17 @@
 /**
  * The drag-to-rank widget shared by the ranking screen (candidates) and the
- * block-ranking screen (trials): a pool of boxes above a row of slots,
- * lowest-ranked on the left, highest on the right.
+ * block-ranking screen (trials): a pool of boxes and a row of slots,
+ * least preferred on the left, most preferred on the right (the paper's
+ * layout), numbered with the export's ranks (1 = most preferred).
  *
- * Every move can be made three ways: drag and drop (mouse, touch), the
- * position buttons on each box (one tap or Enter), and shortcut keys on the
- * focused box (1..k place, 0 / Delete take out, arrow keys shift left or
- * right, F favorite). After a keyboard move the box is re-rendered in its
- * new place, so focus is moved back onto it.
+ * Every move can be made three ways: drag and drop (mouse, touch), the rank
+ * buttons on each box (tap-to-place: one tap or Enter, so a phone never
+ * needs to drag to a slot off screen), and shortcut keys on the focused box
+ * (1..k put it at that rank, 0 / Delete take out, arrow keys shift left or
+ * right, F favorite). A box put into the ranking from the pool hands focus
+ * to the next unranked box (or, once all are placed, to the caller, e.g.
+ * Submit), so ranking by keyboard needs no Tab presses between boxes; a move
+ * within the ranking keeps focus on the moved box.
  */
 import type { KeyboardEvent, ReactNode } from "react";
 import { useEffect, useRef, useState } from "react";
@@ -17,8 +21,11 @@ import {
   nudge,
   place,
   pool,
+  nextUnranked,
+  rankOfSlot,
   slotLabel,
   slotOf,
+  slotOfRank,
   unplace,
 } from "../lib/rankBoard";
 import { DropZone, NO_DRAG, useDragBox } from "./dnd";
@@ -69,6 +76,11 @@ export interface RankBoardViewProps {
   poolTitle: string;
   helpId: string;
   disabled?: boolean;
+  /**
+   * Every box is placed after a move from the pool: move focus on (e.g. to
+   * Submit); false when it could not (then focus stays on the moved box).
+   */
+  onFilled?: () => boolean;
 }
 
 /** Apply a drop from the drag system; returns null when nothing changes. */
@@ -127,18 +139,30 @@ export function RankBoardView(props: RankBoardViewProps) {
   const [focusItem, setFocusItem] = useState<string | null>(null);
   const root = useRef<HTMLDivElement>(null);
 
+  // After a keyboard or button move the boxes are re-rendered in their new places, so focus is
+  // set again once they are: on the next unranked box, on the caller's target, or the mover.
+  const [focusFilled, setFocusFilled] = useState<string | null>(null);
+  const onFilled = props.onFilled;
   useEffect(() => {
-    if (!focusItem || !root.current) return;
-    const target = root.current.querySelector<HTMLElement>(
-      `[data-box-main="${CSS.escape(focusItem)}"]`,
-    );
-    target?.focus();
-    setFocusItem(null);
-  }, [focusItem, board]);
+    if (!root.current) return;
+    const focusBox = (id: string): void =>
+      root.current
+        ?.querySelector<HTMLElement>(`[data-box-main="${CSS.escape(id)}"]`)
+        ?.focus({ preventScroll: false });
+    if (focusFilled) {
+      if (!onFilled?.()) focusBox(focusFilled);
+      setFocusFilled(null);
+    } else if (focusItem) {
+      focusBox(focusItem);
+      setFocusItem(null);
+    }
+  }, [focusItem, focusFilled, board, onFilled]);
 
-  const change = (next: BoardState, announcement: string, focus: string): void => {
+  const change = (next: BoardState, announcement: string, moved: string): void => {
     props.onChange(next, announcement);
-    setFocusItem(focus);
+    const target = nextUnranked(board, next, moved);
+    if (target === null) setFocusFilled(moved);
+    else setFocusItem(target);
   };
 
   const guard = (itemId: string): boolean => {
@@ -176,7 +200,7 @@ export function RankBoardView(props: RankBoardViewProps) {
     const n = board.slots.length;
     if (/^[1-9]$/.test(event.key) && Number(event.key) <= n) {
       event.preventDefault();
-      placeAt(itemId, Number(event.key) - 1);
+      placeAt(itemId, slotOfRank(Number(event.key), n));
     } else if (event.key === "0" || event.key === "Delete" || event.key === "Backspace") {
       event.preventDefault();
       takeOut(itemId);
@@ -230,12 +254,12 @@ export function RankBoardView(props: RankBoardViewProps) {
           Your ranking
         </h3>
         <div className="rank-scale" aria-hidden="true">
-          <span>← lowest</span>
-          <span>highest →</span>
+          <span>← least preferred</span>
+          <span>most preferred →</span>
         </div>
         <ol
           className="slots"
-          aria-label="Ranking positions, lowest on the left, highest on the right"
+          aria-label={`Ranks, ${n} (least preferred) on the left to 1 (most preferred) on the right`}
         >
           {board.slots.map((occupant, slot) => (
             <li key={slot} className="slot-cell">
@@ -243,7 +267,7 @@ export function RankBoardView(props: RankBoardViewProps) {
                 id={`slot:${slot}`}
                 className={`slot${occupant ? " filled" : ""}`}
                 testId={testIds.slot}
-                extra={{ "data-rank": slot + 1 }}
+                extra={{ "data-rank": rankOfSlot(slot, n) }}
                 label={slotLabel(slot, n)}
               >
                 <span className="slot-label">{slotLabel(slot, n)}</span>
@@ -288,7 +312,7 @@ function RankBox({ item, board, testIds, helpId, disabled, ...handlers }: RankBo
       {...{ [testIds.itemIdAttr]: item.id }}
       data-rankable={item.rankable ? "true" : "false"}
       {...item.data}
-      data-slot={current >= 0 ? current + 1 : undefined}
+      data-rank={current >= 0 ? rankOfSlot(current, n) : undefined}
       onClick={(e) => {
         // Clicks on the small buttons are theirs; a click anywhere else plays the clip.
         if (e.target instanceof Element && e.target.closest(`[${NO_DRAG}]`)) return;
@@ -301,7 +325,7 @@ function RankBox({ item, board, testIds, helpId, disabled, ...handlers }: RankBo
         data-box-main={item.id}
         aria-label={`${item.label}${current >= 0 ? `, in ${slotLabel(current, n).toLowerCase()}` : ", not ranked"}${handlers.onActivate ? ". Press Enter to play" : ""}`}
         aria-describedby={helpId}
-        aria-keyshortcuts={`1-${n} 0 Delete ArrowLeft ArrowRight${handlers.onFavorite ? " F" : ""}`}
+        aria-keyshortcuts={`${Array.from({ length: n }, (_, i) => i + 1).join(" ")} 0 Delete ArrowLeft ArrowRight${handlers.onFavorite ? " F" : ""}`}
         onKeyDown={handlers.onKey}
       >
         <span className="box-label">{item.label}</span>
@@ -312,7 +336,7 @@ function RankBox({ item, board, testIds, helpId, disabled, ...handlers }: RankBo
         className="box-tools"
         {...{ [NO_DRAG]: "" }}
         role="group"
-        aria-label={`Place ${item.label}`}
+        aria-label={`Rank ${item.label}`}
       >
         {board.slots.map((_, slot) => (
           <button
@@ -325,7 +349,7 @@ function RankBox({ item, board, testIds, helpId, disabled, ...handlers }: RankBo
             disabled={disabled || !item.rankable}
             onClick={() => handlers.onPlace(slot)}
           >
-            {slot + 1}
+            {rankOfSlot(slot, n)}
           </button>
         ))}
         {current >= 0 && (

@@ -55,6 +55,27 @@ describe("drafts", () => {
     expect(loadDraft(store, "tok", "query:q1")?.viewing).toEqual(viewing);
   });
 
+  it("keeps a pending submit's timing, so a resend after a reload carries the same moments", () => {
+    const store = new MemoryStore();
+    const timing = {
+      query_shown_ms: 120.5,
+      clips_ready_ms: null,
+      first_play_ms: 900,
+      submitted_ms: 4220.25,
+    };
+    saveDraft(store, "tok", "q", { ...draft, pending_submit: { ...draft.pending_submit, timing } });
+    expect(loadDraft(store, "tok", "q")?.pending_submit?.timing).toEqual(timing);
+    // A malformed timing is left out; the ranking itself still goes.
+    const bad = { ...timing, submitted_ms: -1 };
+    saveDraft(store, "tok", "q", {
+      ...draft,
+      pending_submit: { ...draft.pending_submit, timing: bad },
+    });
+    const loaded = loadDraft(store, "tok", "q")?.pending_submit;
+    expect(loaded?.ranking).toEqual(draft.pending_submit.ranking);
+    expect(loaded?.timing).toBeUndefined();
+  });
+
   it("keeps drafts apart per participant and per screen", () => {
     const store = new MemoryStore();
     saveDraft(store, "tok", "query:q1", draft);

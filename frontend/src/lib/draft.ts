@@ -9,6 +9,7 @@
  * for a query the server no longer shows is simply never read again, and
  * `prune` removes it.
  */
+import type { RankingTiming } from "../api";
 import { type ViewingState, parseViewing } from "./viewing";
 
 export interface PendingSubmit {
@@ -16,6 +17,8 @@ export interface PendingSubmit {
   ranking: string[];
   plays: Record<string, number>;
   elapsed_ms: number;
+  /** The query's moments on the clock of the page that pressed Submit (RankingTiming). */
+  timing?: RankingTiming;
 }
 
 export interface Draft {
@@ -67,11 +70,31 @@ function parsePending(value: unknown): PendingSubmit | null {
   ) {
     return null;
   }
-  return {
+  const pending: PendingSubmit = {
     client_event_id: p.client_event_id,
     ranking: p.ranking as string[],
     plays: p.plays,
     elapsed_ms: p.elapsed_ms,
+  };
+  const timing = parseTiming(p.timing);
+  if (timing) pending.timing = timing;
+  return pending;
+}
+
+/** A saved RankingTiming, or null when absent or malformed (the ranking is sent without it). */
+function parseTiming(value: unknown): RankingTiming | null {
+  if (typeof value !== "object" || value === null) return null;
+  const t = value as Record<string, unknown>;
+  const ms = (x: unknown): x is number => typeof x === "number" && Number.isFinite(x) && x >= 0;
+  const optional = (x: unknown): x is number | null | undefined =>
+    x === null || x === undefined || ms(x);
+  if (!ms(t.query_shown_ms) || !ms(t.submitted_ms)) return null;
+  if (!optional(t.clips_ready_ms) || !optional(t.first_play_ms)) return null;
+  return {
+    query_shown_ms: t.query_shown_ms,
+    clips_ready_ms: t.clips_ready_ms ?? null,
+    first_play_ms: t.first_play_ms ?? null,
+    submitted_ms: t.submitted_ms,
   };
 }
 

@@ -11,6 +11,9 @@ import {
   reset,
   restore,
   slotLabel,
+  rankOfSlot,
+  slotOfRank,
+  nextUnranked,
   slotOf,
   unplace,
 } from "./rankBoard";
@@ -126,9 +129,31 @@ describe("rank board", () => {
     expect(restore(items, ["a", "b"]).slots).toEqual([null, null, null]);
   });
 
-  it("labels the leftmost slot lowest and the rightmost highest", () => {
-    expect(slotLabel(0, 3)).toBe("Position 1 (lowest)");
-    expect(slotLabel(1, 3)).toBe("Position 2");
-    expect(slotLabel(2, 3)).toBe("Position 3 (highest)");
+  it("labels slots with the export's ranks: the rightmost is rank 1, most preferred", () => {
+    expect(slotLabel(0, 3)).toBe("Rank 3 · least preferred");
+    expect(slotLabel(1, 3)).toBe("Rank 2");
+    expect(slotLabel(2, 3)).toBe("Rank 1 · most preferred");
+    expect([0, 1, 2].map((s) => rankOfSlot(s, 3))).toEqual([3, 2, 1]);
+    expect([1, 2, 3, 4, 0].map((r) => slotOfRank(r, 3))).toEqual([2, 1, 0, -1, -1]);
+  });
+
+  it("agrees with the wire order: rank r is entry r of the most-preferred-first list", () => {
+    let b = newBoard(items);
+    b = place(place(place(b, "a", slotOfRank(1, 3)), "b", slotOfRank(2, 3)), "c", slotOfRank(3, 3));
+    expect(rankingMostPreferredFirst(b)).toEqual(["a", "b", "c"]);
+  });
+
+  it("sends focus to the next unranked item after a placement from the pool", () => {
+    const four = ["a", "b", "c", "d"];
+    const b0 = newBoard(four);
+    const b1 = place(b0, "b", 0);
+    expect(nextUnranked(b0, b1, "b")).toBe("c");
+    const b2 = place(b1, "d", 1);
+    // wraps around to the first unranked one
+    expect(nextUnranked(b1, b2, "d")).toBe("a");
+    const b3 = place(place(b2, "a", 2), "c", 3);
+    expect(nextUnranked(place(b2, "a", 2), b3, "c")).toBeNull();
+    // a move within the slots keeps focus on the moved item
+    expect(nextUnranked(b3, place(b3, "c", 0), "c")).toBe("c");
   });
 });

@@ -2,9 +2,11 @@
  * The state of one drag-to-rank board: a pool of items and a row of slots.
  *
  * Slots are indexed left to right; slot 0 is the leftmost and holds the
- * LOWEST-ranked item, the last slot the HIGHEST (the paper's layout). The
- * wire format wants the opposite order (most preferred first), so
- * `rankingMostPreferredFirst` is the only place that flips it.
+ * LOWEST-ranked item, the last slot the HIGHEST (the paper's layout). What
+ * the participant reads is the export's rank (1 = most preferred, so the
+ * rightmost slot is rank 1; `rankOfSlot`), and the wire format lists the
+ * ranking most preferred first: `rankingMostPreferredFirst` is the only place
+ * that flips the slot order.
  *
  * Every function is pure and returns a new state, so the screens can keep
  * the board in React state and the tests can check each move exactly.
@@ -137,11 +139,44 @@ export function restore(items: readonly string[], saved: readonly (string | null
   return state;
 }
 
-/** Human label of a slot: position 1 is the leftmost, lowest-ranked one. */
+/**
+ * The rank a slot stands for, in the export's convention: 1 = most preferred.
+ * The rightmost slot is rank 1, the leftmost rank k (the paper's layout, read
+ * with the same numbers as rankings.csv and block_rankings.csv).
+ */
+export function rankOfSlot(slot: number, slotCount: number): number {
+  return slotCount - slot;
+}
+
+/** The slot (left to right index) of a rank, 1 = most preferred; -1 outside 1..k. */
+export function slotOfRank(rank: number, slotCount: number): number {
+  return Number.isInteger(rank) && rank >= 1 && rank <= slotCount ? slotCount - rank : -1;
+}
+
+/** Human label of a slot: "Rank 1 · most preferred" (rightmost) ... "Rank k · least preferred". */
 export function slotLabel(slot: number, slotCount: number): string {
-  const position = slot + 1;
-  if (slotCount === 1) return `Position ${position}`;
-  if (slot === 0) return `Position ${position} (lowest)`;
-  if (slot === slotCount - 1) return `Position ${position} (highest)`;
-  return `Position ${position}`;
+  const rank = rankOfSlot(slot, slotCount);
+  if (slotCount === 1) return `Rank ${rank}`;
+  if (rank === 1) return `Rank 1 · most preferred`;
+  if (rank === slotCount) return `Rank ${rank} · least preferred`;
+  return `Rank ${rank}`;
+}
+
+/**
+ * Where keyboard focus goes after `itemId` was put into a slot from the
+ * unranked pool: the next unranked item after it in the offered order
+ * (wrapping around), so a ranking by keyboard needs no Tab between boxes;
+ * null when every item is placed (the caller moves on to Submit). A move
+ * within the slots keeps focus on the moved item (the caller's default).
+ */
+export function nextUnranked(before: BoardState, after: BoardState, itemId: string): string | null {
+  if (slotOf(before, itemId) >= 0 || slotOf(after, itemId) < 0) return itemId;
+  const left = pool(after);
+  if (left.length === 0) return null;
+  const start = after.items.indexOf(itemId);
+  for (let step = 1; step <= after.items.length; step += 1) {
+    const candidate = after.items[(start + step) % after.items.length] as string;
+    if (left.includes(candidate)) return candidate;
+  }
+  return null;
 }

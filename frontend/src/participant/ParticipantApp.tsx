@@ -8,6 +8,7 @@ import { useCallback, useEffect, useLayoutEffect, useMemo, useRef, useState } fr
 import { type ClientEventIn, ParticipantApi, type SessionDocument } from "../api";
 import { useAnnounce } from "../components/LiveRegion";
 import { ClipStore } from "../lib/clips";
+import { pageTitle } from "../lib/pageTitle";
 import { uuid4 } from "../lib/draft";
 import { Outbox, retryUntilAnswered } from "../lib/retry";
 import { type ParticipantContext, describeError } from "./context";
@@ -125,6 +126,11 @@ export function ParticipantApp({ token }: { token: string }) {
       h.focus({ preventScroll: true });
     }
   }, [key, step]);
+
+  const title = doc ? pageTitle(doc) : "";
+  useEffect(() => {
+    if (title) document.title = title;
+  }, [title]);
 
   useEffect(() => {
     // Clips of earlier queries are no longer needed once the study moves on.

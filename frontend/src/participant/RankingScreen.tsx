@@ -1,10 +1,14 @@
 /**
  * The ranking screen (the paper's interface): k candidate boxes, a large
- * viewer, the ranking row (lowest left, highest right), a Favorite box, View
- * Predicted Best, Submit / Reset / Finish this trial.
+ * viewer, the ranking row (least preferred left, most preferred right,
+ * numbered with the export's ranks), a Favorite box, View Predicted Best,
+ * Submit / Reset / Finish this trial (which asks first). On a laptop screen
+ * the viewer, the candidates, the ranking row and Submit are visible together;
+ * on a phone they stack in one column.
  *
  * Produces one ranking per query: `{query_id, ranking (most preferred first),
- * client_event_id, plays, elapsed_ms}`. Plays, favorite changes,
+ * client_event_id, plays, elapsed_ms, timing}`, `timing` being the moments of
+ * the query on this page's performance.now() clock. Plays, favorite changes,
  * predicted-best views and the viewer's viewing records (play, pause, seek,
  * ended with the watched fraction) are sent as they happen through the
  * outbox. When the query has `require_full_view`, Submit waits until every
@@ -19,6 +23,7 @@ import type {
   SessionDocument,
   ViewEventIn,
 } from "../api";
+import { Confirm } from "../components/Confirm";
 import { DragBoard, DropZone } from "../components/dnd";
 import { useAnnounce } from "../components/LiveRegion";
 import { type BoardItem, RankBoardView, applyDrop } from "../components/RankBoardView";
@@ -38,6 +43,7 @@ import {
   rankingMostPreferredFirst,
   reset,
   restore,
+  slotLabel,
 } from "../lib/rankBoard";
 import {
   type ViewingState,
@@ -101,9 +107,15 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
   const [viewerLoading, setViewerLoading] = useState<string | null>(null);
   const [pending, setPending] = useState<PendingSubmit | null>(initial?.pending_submit ?? null);
   const [busy, setBusy] = useState<"submit" | "finish" | null>(null);
+  const [confirmFinish, setConfirmFinish] = useState(false);
+  const submitButton = useRef<HTMLButtonElement>(null);
   const [error, setError] = useState<string | null>(null);
   const elapsedBefore = useRef(initial?.elapsed_ms ?? 0);
   const shownAt = useRef(performance.now());
+  // The moments of this query on the page's clock (RankingTiming); only for this page load:
+  // after a reload the query is shown again, and counted from then.
+  const clipsReadyAt = useRef<number | null>(null);
+  const firstPlayAt = useRef<number | null>(null);
   const playSerial = useRef(0);
   const viewerControl = useRef<ViewerControl>(null);
   // The viewing records so far; a ref as well, since several player events can come between
@@ -159,6 +171,10 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
   const isReady = (c: CandidateOut): boolean =>
     c.clip_url === null || ctx.clips.isLoaded(c.clip_url);
   const allReady = query.candidates.every(isReady);
+  const hasClips = query.candidates.some((c) => c.clip_url !== null);
+  if (allReady && hasClips && clipsReadyAt.current === null) {
+    clipsReadyAt.current = performance.now();
+  }
   const unwatched = query.require_full_view
     ? unwatchedCandidates(query.candidates, viewing.ended)
     : [];
@@ -264,6 +280,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
     announcement: string,
   ): void => {
     playSerial.current += 1;
+    if (firstPlayAt.current === null) firstPlayAt.current = performance.now();
     setViewerLoading(null);
     setViewer({ ...shown, play_count: playSerial.current });
     ctx.outbox.push(what, () => ctx.api.logPlay(event));
@@ -381,11 +398,19 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
         body = resume;
       } else {
         if (!isComplete(board)) return;
+        const round = (ms: number | null): number | null =>
+          ms === null ? null : Math.round(ms * 1000) / 1000;
         body = {
           client_event_id: uuid4(),
           ranking: rankingMostPreferredFirst(board),
           plays,
           elapsed_ms: elapsed(),
+          timing: {
+            query_shown_ms: round(shownAt.current) as number,
+            clips_ready_ms: round(clipsReadyAt.current),
+            first_play_ms: round(firstPlayAt.current),
+            submitted_ms: round(performance.now()) as number,
+          },
         };
       }
       stopRecording();
@@ -431,6 +456,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
   }, [initial, submit]);
 
   const finishTrial = async (): Promise<void> => {
+    setConfirmFinish(false);
     stopRecording();
     setBusy("finish");
     setError(null);
@@ -474,6 +500,30 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
   const helpId = `help-${query.id}`;
   const position = trial.iteration + 1;
 
+  // The question replaces the buttons, so focus goes to its way back (and, on the way back, to
+  // the button that asked); a keyboard user is never left on a button that disappeared.
+  const finishButton = useRef<HTMLButtonElement>(null);
+  const confirmShown = useRef(false);
+  useEffect(() => {
+    if (confirmFinish) {
+      document
+        .getElementById(`${helpId}-finish`)
+        ?.closest(".confirm")
+        ?.querySelector<HTMLButtonElement>("button")
+        ?.focus();
+    } else if (confirmShown.current) {
+      finishButton.current?.focus();
+    }
+    confirmShown.current = confirmFinish;
+  }, [confirmFinish, helpId]);
+
+  const focusSubmit = (): boolean => {
+    const button = submitButton.current;
+    if (!button || button.disabled) return false;
+    button.focus();
+    return true;
+  };
+
   return (
     <main
       className="page ranking"
@@ -497,17 +547,17 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
             ? " · you may finish this trial whenever you are satisfied"
             : ` · you can finish this trial after ${trial.min_iterations} ranking${trial.min_iterations === 1 ? "" : "s"} (${trial.min_iterations - trial.iteration} to go)`}
         </p>
+        {doc.progress && doc.progress.n_trials > 1 && (
+          <p className="study-progress" data-testid="study-progress">
+            <progress
+              max={doc.progress.n_trials}
+              value={doc.progress.trials_completed}
+              aria-label="Trials completed"
+            />{" "}
+            {doc.progress.trials_completed} of {doc.progress.n_trials} trials done
+          </p>
+        )}
       </header>
-      {doc.progress && doc.progress.n_trials > 1 && (
-        <p className="study-progress" data-testid="study-progress">
-          <progress
-            max={doc.progress.n_trials}
-            value={doc.progress.trials_completed}
-            aria-label="Trials completed"
-          />{" "}
-          {doc.progress.trials_completed} of {doc.progress.n_trials} trials done
-        </p>
-      )}
       {trial.prompt && (
         <p className="task-prompt" data-testid="task-prompt">
           {trial.prompt}
@@ -522,7 +572,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
             ? "the Favorite box"
             : zone === "pool"
               ? "the unranked row"
-              : `position ${Number(zone.split(":")[1]) + 1}`
+              : slotLabel(Number(zone.split(":")[1]), board.slots.length).toLowerCase()
         }
         renderOverlay={(id) => (
           <div className="box overlay" aria-hidden="true">
@@ -530,84 +580,88 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
           </div>
         )}
       >
-        <div className="stage">
-          <Viewer
-            item={viewer}
-            clip={viewerClip}
-            loading={viewerLoading}
-            onRetry={(url) => ctx.clips.retry(url)}
-            onView={recordView}
-            control={viewerControl}
-          />
-          <aside className="side" aria-label="Favorite and predicted best">
-            <DropZone
-              id={FAVORITE_ZONE}
-              className={`favorite${favorite ? " has-favorite" : ""}`}
-              testId="favorite"
-              label="Favorite"
-            >
-              <h2 className="side-title">Favorite</h2>
-              {favorite ? (
-                <div
-                  className="favorite-copy"
-                  data-testid="favorite-item"
-                  data-trajectory-id={favorite.trajectory_id}
+        {/* One grid: the viewer beside the candidates and the Favorite, the ranking row under
+            both (the stage and the board take part in it with `display: contents`). */}
+        <div className="ranking-layout">
+          <div className="stage">
+            <Viewer
+              item={viewer}
+              clip={viewerClip}
+              loading={viewerLoading}
+              onRetry={(url) => ctx.clips.retry(url)}
+              onView={recordView}
+              control={viewerControl}
+            />
+            <aside className="side" aria-label="Favorite and predicted best">
+              <DropZone
+                id={FAVORITE_ZONE}
+                className={`favorite${favorite ? " has-favorite" : ""}`}
+                testId="favorite"
+                label="Favorite"
+              >
+                <h2 className="side-title">Favorite</h2>
+                {favorite ? (
+                  <div
+                    className="favorite-copy"
+                    data-testid="favorite-item"
+                    data-trajectory-id={favorite.trajectory_id}
+                  >
+                    <span className="favorite-name">
+                      {favoriteMatch >= 0
+                        ? `Same as ${candidateLabel(favoriteMatch)}`
+                        : "From an earlier query"}
+                      {favorite.clip_url === null && (
+                        <> · {syntheticName(favorite.trajectory_id)}</>
+                      )}
+                    </span>
+                    <button type="button" data-testid="play-favorite" onClick={playFavorite}>
+                      ▶ Play favorite
+                    </button>
+                  </div>
+                ) : (
+                  <p className="favorite-empty">
+                    Drag a box here, or press its ☆, to keep it for the whole trial.
+                  </p>
+                )}
+              </DropZone>
+              <div className="predicted-box">
+                <button
+                  type="button"
+                  className="predicted"
+                  data-testid="predicted-best"
+                  disabled={viewerLoading !== null || !trial.can_view_predicted_best}
+                  aria-describedby={
+                    trial.can_view_predicted_best ? undefined : `${helpId}-predicted`
+                  }
+                  onClick={() => void playPredictedBest()}
                 >
-                  <span className="favorite-name">
-                    {favoriteMatch >= 0
-                      ? `Same as ${candidateLabel(favoriteMatch)}`
-                      : "From an earlier query"}
-                    {favorite.clip_url === null && <> · {syntheticName(favorite.trajectory_id)}</>}
-                  </span>
-                  <button type="button" data-testid="play-favorite" onClick={playFavorite}>
-                    ▶ Play favorite
-                  </button>
-                </div>
-              ) : (
-                <p className="favorite-empty">
-                  Drag a box here, or press its ☆ button, to keep it for later. It stays for the
-                  whole trial.
-                </p>
-              )}
-            </DropZone>
-            <button
-              type="button"
-              className="predicted"
-              data-testid="predicted-best"
-              disabled={viewerLoading !== null || !trial.can_view_predicted_best}
-              aria-describedby={trial.can_view_predicted_best ? undefined : `${helpId}-predicted`}
-              onClick={() => void playPredictedBest()}
-            >
-              View Predicted Best
-            </button>
-            {!trial.can_view_predicted_best && (
-              <p className="predicted-note" id={`${helpId}-predicted`}>
-                Available after your first ranking: until then nothing has been learned about what
-                you prefer.
-              </p>
-            )}
-          </aside>
+                  View Predicted Best
+                </button>
+                {!trial.can_view_predicted_best && (
+                  <p className="predicted-note" id={`${helpId}-predicted`}>
+                    Available after your first ranking (until then nothing is known about what you
+                    prefer).
+                  </p>
+                )}
+              </div>
+            </aside>
+          </div>
+
+          <RankBoardView
+            board={board}
+            items={items}
+            testIds={{ item: "candidate", slot: "rank-slot", itemIdAttr: "data-candidate-id" }}
+            onChange={changeBoard}
+            onBlocked={(message) => announce(message, "assertive")}
+            onActivate={playCandidate}
+            onFavorite={makeFavorite}
+            onFilled={focusSubmit}
+            poolTitle="Candidates (click to play)"
+            helpId={helpId}
+            disabled={busy !== null}
+          />
         </div>
-
-        <RankBoardView
-          board={board}
-          items={items}
-          testIds={{ item: "candidate", slot: "rank-slot", itemIdAttr: "data-candidate-id" }}
-          onChange={changeBoard}
-          onBlocked={(message) => announce(message, "assertive")}
-          onActivate={playCandidate}
-          onFavorite={makeFavorite}
-          poolTitle="Candidates (click to play)"
-          helpId={helpId}
-          disabled={busy !== null}
-        />
       </DragBoard>
-
-      <p id={helpId} className="keys-help">
-        Keyboard: Tab to a box, <kbd>Enter</kbd> plays it, <kbd>1</kbd>–
-        <kbd>{board.slots.length}</kbd> put it in that position, <kbd>0</kbd> takes it out,{" "}
-        <kbd>←</kbd> <kbd>→</kbd> shift it, <kbd>F</kbd> makes it your favorite.
-      </p>
 
       {error && (
         <p className="error" role="alert" data-testid="error">
@@ -615,40 +669,68 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
         </p>
       )}
 
-      <div className="actions">
-        <button
-          type="button"
-          className="secondary"
-          data-testid="reset"
-          onClick={resetBoard}
-          disabled={busy !== null || filledCount(board) === 0}
+      {confirmFinish ? (
+        <Confirm
+          id={`${helpId}-finish`}
+          question="Finish this trial now?"
+          backLabel="Keep ranking"
+          onBack={() => setConfirmFinish(false)}
+          confirmLabel="Finish this trial"
+          confirmTestId="finish-trial-confirm"
+          disabled={busy !== null}
+          onConfirm={() => void finishTrial()}
         >
-          Reset
-        </button>
-        <span className="submit-hint" id={`${helpId}-submit`} data-testid="submit-hint">
-          {hint}
-        </span>
-        <button
-          type="button"
-          className="primary"
-          data-testid="submit"
-          disabled={!canSubmit}
-          aria-describedby={`${helpId}-submit`}
-          onClick={() => void submit(null)}
-        >
-          {busy === "submit" ? "Submitting…" : "Submit ranking"}
-        </button>
-        <button
-          type="button"
-          className="finish"
-          data-testid="finish-trial"
-          disabled={!trial.can_finish || busy !== null}
-          title={trial.can_finish ? undefined : `Available after ${trial.min_iterations} rankings`}
-          onClick={() => void finishTrial()}
-        >
-          Finish this trial
-        </button>
-      </div>
+          You will see no more queries in it
+          {complete ? "; the ranking on the screen is not sent" : ""}. Your {trial.iteration}{" "}
+          submitted ranking{trial.iteration === 1 ? " is" : "s are"} kept.
+        </Confirm>
+      ) : (
+        <div className="actions">
+          <button
+            type="button"
+            className="secondary"
+            data-testid="reset"
+            onClick={resetBoard}
+            disabled={busy !== null || filledCount(board) === 0}
+          >
+            Reset
+          </button>
+          <span className="submit-hint" id={`${helpId}-submit`} data-testid="submit-hint">
+            {hint}
+          </span>
+          <button
+            ref={submitButton}
+            type="button"
+            className="primary"
+            data-testid="submit"
+            disabled={!canSubmit}
+            aria-describedby={`${helpId}-submit`}
+            onClick={() => void submit(null)}
+          >
+            {busy === "submit" ? "Submitting…" : "Submit ranking"}
+          </button>
+          <button
+            ref={finishButton}
+            type="button"
+            className="finish"
+            data-testid="finish-trial"
+            disabled={!trial.can_finish || busy !== null}
+            title={
+              trial.can_finish ? undefined : `Available after ${trial.min_iterations} rankings`
+            }
+            onClick={() => setConfirmFinish(true)}
+          >
+            Finish this trial
+          </button>
+        </div>
+      )}
+
+      <p id={helpId} className="keys-help">
+        Keyboard: Tab to a box, <kbd>Enter</kbd> plays it, <kbd>1</kbd>–
+        <kbd>{board.slots.length}</kbd> give it that rank (1 = most preferred), <kbd>0</kbd> takes
+        it out, <kbd>←</kbd> <kbd>→</kbd> shift it, <kbd>F</kbd> makes it your favorite. After a box
+        is placed, the next unranked one has the focus.
+      </p>
     </main>
   );
 }
