@@ -129,8 +129,8 @@ function describePlacement(
   const filled = filledCount(after);
   text +=
     filled === after.slots.length
-      ? " All positions are filled."
-      : ` ${filled} of ${after.slots.length} positions filled.`;
+      ? " All ranks are filled."
+      : ` ${filled} of ${after.slots.length} ranks filled.`;
   return text;
 }
 

@@ -138,14 +138,12 @@ describe("full-view gating", () => {
   it("names what is missing beside the Submit button", () => {
     const base = { filled: 3, slots: 3, allReady: true, unwatched: [], sending: false };
     expect(submitHint(base)).toBe("Ready to submit.");
-    expect(submitHint({ ...base, filled: 1 })).toBe(
-      "Fill every position to submit (1 of 3 filled).",
-    );
+    expect(submitHint({ ...base, filled: 1 })).toBe("Fill every rank to submit (1 of 3 filled).");
     expect(submitHint({ ...base, unwatched: ["Candidate B"] })).toBe(
       "Watch 1 more clip to the end to submit (Candidate B).",
     );
     expect(submitHint({ ...base, filled: 2, unwatched: ["Candidate A", "Candidate C"] })).toBe(
-      "To submit, fill every position (2 of 3 filled) and watch 2 more clips to the end " +
+      "To submit, fill every rank (2 of 3 filled) and watch 2 more clips to the end " +
         "(Candidate A and Candidate C).",
     );
     expect(submitHint({ ...base, allReady: false })).toBe("Waiting for every clip to load.");

@@ -148,7 +148,7 @@ export function submitHint(state: {
   // Each need as [what to do, its detail].
   const needs: Array<[string, string]> = [];
   if (state.filled < state.slots) {
-    needs.push(["fill every position", `${state.filled} of ${state.slots} filled`]);
+    needs.push(["fill every rank", `${state.filled} of ${state.slots} filled`]);
   }
   const n = state.unwatched.length;
   if (n > 0) {

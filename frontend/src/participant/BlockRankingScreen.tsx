@@ -16,6 +16,7 @@ import {
   rankingMostPreferredFirst,
   reset,
   restore,
+  slotLabel,
 } from "../lib/rankBoard";
 import { type ParticipantContext, reportSubmitError } from "./context";
 
@@ -104,7 +105,9 @@ export function BlockRankingScreen({
         }}
         itemLabel={(id) => items.get(id)?.label ?? id}
         zoneLabel={(zone) =>
-          zone === "pool" ? "the unranked row" : `position ${Number(zone.split(":")[1]) + 1}`
+          zone === "pool"
+            ? "the unranked row"
+            : slotLabel(Number(zone.split(":")[1]), board.slots.length).toLowerCase()
         }
         renderOverlay={(id) => (
           <div className="box overlay" aria-hidden="true">
@@ -124,8 +127,8 @@ export function BlockRankingScreen({
         />
       </DragBoard>
       <p id="block-help" className="keys-help">
-        Keyboard: Tab to a trial, <kbd>1</kbd>–<kbd>{board.slots.length}</kbd> put it in that
-        position, <kbd>0</kbd> takes it out, <kbd>←</kbd> <kbd>→</kbd> shift it.
+        Keyboard: Tab to a trial, <kbd>1</kbd>–<kbd>{board.slots.length}</kbd> give it that rank (1
+        = most preferred), <kbd>0</kbd> takes it out, <kbd>←</kbd> <kbd>→</kbd> shift it.
       </p>
       {error && (
         <p className="error" role="alert">
@@ -145,7 +148,7 @@ export function BlockRankingScreen({
         <span className="submit-hint" id="block-submit-hint">
           {complete
             ? "Ready to submit."
-            : `Fill every position to submit (${filledCount(board)} of ${board.slots.length} filled).`}
+            : `Fill every rank to submit (${filledCount(board)} of ${board.slots.length} filled).`}
         </span>
         <button
           type="button"

@@ -82,7 +82,9 @@ export function InstructionsScreen({
           <li>Click or tap a box to play its clip in the large viewer.</li>
           <li>
             Drag the boxes into the ranking row: the one you like <strong>least on the left</strong>
-            , the one you like <strong>most on the right</strong>.
+            , the one you like <strong>most on the right</strong>. The ranks are numbered from the
+            right: rank 1 is the one you like most. On a phone the ranks are listed with rank 1 on
+            top, and tapping a box&apos;s rank number puts it there.
           </li>
           <li>
             Drag a box onto <strong>Favorite</strong> (or press its ☆ button) to keep a copy you can
@@ -93,9 +95,10 @@ export function InstructionsScreen({
             most.
           </li>
           <li>
-            Without a mouse: Tab to a box, press Enter to play it, a number key (1, 2, 3…) to put it
-            in that position, 0 to take it out, the arrow keys to shift it left or right, and F to
-            make it your favorite. Each box also has buttons for the positions.
+            Without a mouse: Tab to a box, press Enter to play it, a number key (1, 2, 3…) to give
+            it that rank (1 = most preferred), 0 to take it out, the arrow keys to shift it left or
+            right, and F to make it your favorite; the next unranked box then has the focus. Each
+            box also has buttons for the ranks.
           </li>
         </ul>
       </section>
