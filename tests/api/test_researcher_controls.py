@@ -84,7 +84,17 @@ def test_exclusion_keeps_the_data_and_records_why(client, researcher) -> None:
     analysis = researcher.get(f"/api/v1/studies/{study['id']}/analysis").json()
     (excluded,) = analysis["n"]["excluded"]
     assert "excluded on the dashboard: fell asleep in trial 2" in excluded["reasons"]
+    # The dashboard's results leave them out too, unless asked for.
+    summary_url = f"/api/v1/studies/{study['id']}/summary"
+    summary = researcher.get(summary_url, params={"participants": "real"}).json()
+    assert (summary["n_participants"], summary["n_excluded"]) == (0, 1)
+    assert all(a["n_trials_started"] == 0 for a in summary["algorithms"])
+    assert summary["scale"] == {"min": 0, "max": 8}  # the protocol's scale
+    asked = researcher.get(summary_url, params={"include_excluded": "true"}).json()
+    assert asked["n_participants"] == 1 and asked["include_excluded"] is True
+    assert any(a["n_trials_started"] > 0 for a in asked["algorithms"])
     assert put({"excluded": False}).json()["excluded_at"] is None
+    assert researcher.get(summary_url).json()["n_excluded"] == 0
 
 
 def test_withdrawal_deletes_every_row_and_gives_the_place_back(client, researcher) -> None:
@@ -97,6 +107,12 @@ def test_withdrawal_deletes_every_row_and_gives_the_place_back(client, researche
     p2.rank()
     before = _all_rows(researcher, study["id"])
     assert any(r["participant_id"] == str(first["id"]) for r in before["rankings"])
+    fill = lambda: {  # noqa: E731
+        c["key"]: (c["participants"], c["completed"], c["active"])
+        for c in researcher.get(f"/api/v1/studies/{study['id']}").json()["conditions"]
+    }
+    balance_before = fill()
+    assert balance_before[first["condition_key"]][:2] == (1, 1)
     url = f"/api/v1/studies/{study['id']}/participants/{first['id']}/withdraw"
     wrong = researcher.post(url, json={"confirm_label": "someone else"})
     assert wrong.status_code == 422 and first["label"] in wrong.json()["detail"]
@@ -113,6 +129,12 @@ def test_withdrawal_deletes_every_row_and_gives_the_place_back(client, researche
         ids = {r.get("participant_id") for r in after[table]}
         assert str(first["id"]) not in ids, table
     assert any(r["participant_id"] == str(second["id"]) for r in after["rankings"])
+    # The balance counts no longer hold the withdrawn participant.
+    balance_after = fill()
+    assert balance_after[first["condition_key"]][:2] == (0, 0)
+    assert {k: v for k, v in balance_after.items() if k != first["condition_key"]} == {
+        k: v for k, v in balance_before.items() if k != first["condition_key"]
+    }
     (record,) = after["withdrawals"]
     assert (record["participant_label"], record["reason"]) == (first["label"], "asked by email")
     # The withdrawn participant's condition order is free again: the next person gets it.

@@ -39,6 +39,7 @@ def list_protocols(*, ctx: ServerContext) -> list[dict[str, Any]]:
     for path in list_protocol_files(ctx.settings.protocols_dir):
         entry: dict[str, Any] = {
             "file": path.name,
+            "directory": str(ctx.settings.protocols_dir),
             "name": None,
             "title": None,
             "description": None,

@@ -56,9 +56,15 @@ def _per_participant(values: dict[tuple[int, str], list[float]]) -> dict[str, li
 
 
 def study_summary(
-    *, ctx: ServerContext, study_id: int, participants: str = "all"
+    *,
+    ctx: ServerContext,
+    study_id: int,
+    participants: str = "all",
+    include_excluded: bool = False,
 ) -> dict[str, Any]:
-    """``participants``: "all", "real" or "simulated" (whose data to summarise)."""
+    """``participants``: "all", "real" or "simulated" (whose data to summarise). Participants
+    excluded from analysis are left out, as the analysis leaves them out, unless
+    ``include_excluded``."""
     if participants not in ("all", "real", "simulated"):
         raise InvalidInput(f"participants must be all, real or simulated, not {participants!r}")
     with ctx.db.read() as s:
@@ -69,7 +75,9 @@ def study_summary(
         query = query.where(Participant.preview.is_(False))
         if participants != "all":
             query = query.where(Participant.simulated == (participants == "simulated"))
-        people = list(s.scalars(query))
+        chosen = list(s.scalars(query))
+        n_excluded = sum(1 for p in chosen if p.excluded_at is not None)
+        people = [p for p in chosen if include_excluded or p.excluded_at is None]
         trials = {
             t.id: t
             for t in s.scalars(
@@ -163,6 +171,13 @@ def study_summary(
             "n_participants": len(people),
             "n_simulated": sum(1 for p in people if p.simulated),
             "n_completed": sum(1 for p in people if p.completed_at is not None),
+            "n_excluded": n_excluded,
+            "include_excluded": include_excluded,
+            "scale": (
+                {"min": protocol.questionnaire.scale.min, "max": protocol.questionnaire.scale.max}
+                if protocol.questionnaire
+                else None
+            ),
             "reward_definition": REWARD_DEFINITION,
             "block_rank_coding": "paper coding: 0 = lowest ranked ... n-1 = highest ranked",
             "algorithms": out_algorithms,

@@ -1786,6 +1786,11 @@ export interface components {
         ProtocolFile: {
             /** File */
             file: string;
+            /**
+             * Directory
+             * @description the server's protocols folder, which holds the file
+             */
+            directory: string;
             /** Name */
             name: string | null;
             /** Title */
@@ -2227,18 +2232,37 @@ export interface components {
              * @description whose data: all, real or simulated
              */
             participants: string;
-            /** N Participants */
+            /**
+             * N Participants
+             * @description participants summarised
+             */
             n_participants: number;
             /** N Simulated */
             n_simulated: number;
             /** N Completed */
             n_completed: number;
+            /**
+             * N Excluded
+             * @description of the chosen kind, participants excluded from analysis (summarised only with include_excluded)
+             */
+            n_excluded: number;
+            /** Include Excluded */
+            include_excluded: boolean;
+            /** @description the questionnaire's scale (plots of its scores start at its minimum) */
+            scale: components["schemas"]["SummaryScale"] | null;
             /** Reward Definition */
             reward_definition: string;
             /** Block Rank Coding */
             block_rank_coding: string;
             /** Algorithms */
             algorithms: components["schemas"]["AlgorithmSummary"][];
+        };
+        /** SummaryScale */
+        SummaryScale: {
+            /** Min */
+            min: number;
+            /** Max */
+            max: number;
         };
         /** SurveyIn */
         SurveyIn: {
@@ -2574,6 +2598,7 @@ export type StudyInfo = components['schemas']['StudyInfo'];
 export type StudyProtocol = components['schemas']['StudyProtocol'];
 export type StudyPublic = components['schemas']['StudyPublic'];
 export type StudySummary = components['schemas']['StudySummary'];
+export type SummaryScale = components['schemas']['SummaryScale'];
 export type SurveyIn = components['schemas']['SurveyIn'];
 export type SurveyItemOut = components['schemas']['SurveyItemOut'];
 export type SurveyOut = components['schemas']['SurveyOut'];
@@ -4819,6 +4844,8 @@ export interface operations {
             query?: {
                 /** @description whose data to summarise (simulated: pilots and load tests) */
                 participants?: "all" | "real" | "simulated";
+                /** @description summarise participants excluded from analysis too */
+                include_excluded?: boolean;
             };
             header?: {
                 /** @description Bearer <researcher token> */

@@ -238,10 +238,15 @@ def study_summary(
         Literal["all", "real", "simulated"],
         Query(description="whose data to summarise (simulated: pilots and load tests)"),
     ] = "all",
+    include_excluded: Annotated[
+        bool, Query(description="summarise participants excluded from analysis too")
+    ] = False,
 ) -> dict[str, Any]:
     """Per algorithm: estimated reward of ranked queries by iteration, questionnaire
     constructs and end-of-block rank (paper coding), each as mean, standard error and n."""
-    return summary.study_summary(ctx=ctx, study_id=study_id, participants=participants)
+    return summary.study_summary(
+        ctx=ctx, study_id=study_id, participants=participants, include_excluded=include_excluded
+    )
 
 
 @router.get(

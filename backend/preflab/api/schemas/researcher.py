@@ -37,6 +37,7 @@ class _In(BaseModel):
 
 class ProtocolFile(_Out):
     file: str
+    directory: str = Field(description="the server's protocols folder, which holds the file")
     name: str | None
     title: str | None
     description: str | None
@@ -261,12 +262,25 @@ class AlgorithmSummary(_Out):
     block_rank: MeanSE
 
 
+class SummaryScale(_Out):
+    min: int
+    max: int
+
+
 class StudySummary(_Out):
     study_id: int
     participants: str = Field(description="whose data: all, real or simulated")
-    n_participants: int
+    n_participants: int = Field(description="participants summarised")
     n_simulated: int
     n_completed: int
+    n_excluded: int = Field(
+        description="of the chosen kind, participants excluded from analysis (summarised only "
+        "with include_excluded)"
+    )
+    include_excluded: bool
+    scale: SummaryScale | None = Field(
+        description="the questionnaire's scale (plots of its scores start at its minimum)"
+    )
     reward_definition: str
     block_rank_coding: str
     algorithms: list[AlgorithmSummary]
