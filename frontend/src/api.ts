@@ -14,6 +14,7 @@ import {
   type DomainPublic,
   type Enrolment,
   type EnrolmentStatus,
+  type Exclusion,
   type ParticipantPublic,
   type ParticipantsCreate,
   type paths,
@@ -21,6 +22,8 @@ import {
   type PlayOut,
   type PredictedBestOut,
   type ProtocolFile,
+  type ProtocolIn,
+  type ProtocolValidation,
   type RankingIn,
   type SessionDocument,
   type StudyCreate,
@@ -32,6 +35,8 @@ import {
   type Timeline,
   type ViewEventIn,
   type ViewEventOut,
+  type WithdrawalOut,
+  type WithdrawIn,
 } from "./generated/openapi";
 
 // Every shape on the wire comes from the server's OpenAPI document
@@ -100,7 +105,12 @@ export type AnalysisOptions = NonNullable<
   paths["/api/v1/studies/{study_id}/analysis"]["get"]["parameters"]["query"]
 >;
 
-function analysisQuery(options: AnalysisOptions): string {
+/** Whose data the live summary shows. */
+export type SummaryOptions = NonNullable<
+  paths["/api/v1/studies/{study_id}/summary"]["get"]["parameters"]["query"]
+>;
+
+function analysisQuery(options: AnalysisOptions | SummaryOptions): string {
   const query = new URLSearchParams();
   for (const [key, value] of Object.entries(options)) {
     if (value !== undefined && value !== null) query.set(key, String(value));
@@ -111,10 +121,15 @@ function analysisQuery(options: AnalysisOptions): string {
 
 // ---------------------------------------------------------------------- errors
 
-/** One problem reported by the server, with the path of the field it concerns (may be empty). */
+/**
+ * One problem reported by the server, with the path of the field it concerns (may be empty)
+ * and, for a protocol file, the 1-based line and column it is at (null when unknown).
+ */
 export interface FieldProblem {
   path: string;
   message: string;
+  line?: number | null;
+  column?: number | null;
 }
 
 /** The server answered with an error status. */
@@ -169,7 +184,10 @@ export function parseProblems(body: unknown): { message: string; problems: Field
     if (typeof entry !== "object" || entry === null) return [];
     const e = entry as Record<string, unknown>;
     const message = String(e.msg ?? e.message ?? "");
-    return [{ path: pathOf(e.loc ?? e.path ?? e.field), message }];
+    const problem: FieldProblem = { path: pathOf(e.loc ?? e.path ?? e.field), message };
+    if (typeof e.line === "number") problem.line = e.line;
+    if (typeof e.column === "number") problem.column = e.column;
+    return [problem];
   });
   let message = typeof record.detail === "string" ? record.detail : "";
   if (!message && typeof record.message === "string") message = record.message;
@@ -374,6 +392,48 @@ export class ResearcherApi {
     return this.post("/api/v1/studies", {}, body);
   }
 
+  /** Check a protocol as creating a study would, without creating it. */
+  validateProtocol(body: ProtocolIn): Promise<ProtocolValidation> {
+    return this.post("/api/v1/protocols/validate", {}, body);
+  }
+
+  /** Archive a study (read-only, listed apart) or bring it back. */
+  archive(studyId: string, archived: boolean): Promise<StudyPublic> {
+    return this.put("/api/v1/studies/{study_id}/archive", { study_id: studyId }, { archived });
+  }
+
+  /** A participant link for the researcher to try the study with (never counted). */
+  preview(studyId: string): Promise<ParticipantPublic> {
+    return this.post("/api/v1/studies/{study_id}/preview", { study_id: studyId });
+  }
+
+  /** Exclude a participant from analysis with a reason (their data stay), or take it back. */
+  setExclusion(
+    studyId: string,
+    participantId: string,
+    excluded: boolean,
+    reason: string | null,
+  ): Promise<Exclusion> {
+    return this.put(
+      "/api/v1/studies/{study_id}/participants/{participant_id}/exclusion",
+      { study_id: studyId, participant_id: participantId },
+      { excluded, reason },
+    );
+  }
+
+  /** Delete every row of a participant; `confirm_label` repeats their label. */
+  withdraw(studyId: string, participantId: string, body: WithdrawIn): Promise<WithdrawalOut> {
+    return this.post(
+      "/api/v1/studies/{study_id}/participants/{participant_id}/withdraw",
+      { study_id: studyId, participant_id: participantId },
+      body,
+    );
+  }
+
+  withdrawals(studyId: string): Promise<WithdrawalOut[]> {
+    return this.get("/api/v1/studies/{study_id}/withdrawals", { study_id: studyId });
+  }
+
   addParticipants(studyId: string, body: ParticipantsCreate): Promise<ParticipantPublic[]> {
     return this.post("/api/v1/studies/{study_id}/participants", { study_id: studyId }, body);
   }
@@ -391,8 +451,12 @@ export class ResearcherApi {
     return this.get("/api/v1/domains", {});
   }
 
-  summary(studyId: string): Promise<StudySummary> {
-    return this.get("/api/v1/studies/{study_id}/summary", { study_id: studyId });
+  /** The live plots' numbers; `options` chooses whose data (default: everyone but excluded). */
+  summary(studyId: string, options: SummaryOptions = {}): Promise<StudySummary> {
+    const path = fill("/api/v1/studies/{study_id}/summary" satisfies PathWith<"get">, {
+      study_id: studyId,
+    });
+    return json(this.fetchFn, path + analysisQuery(options), { headers: this.headers });
   }
 
   timeline(studyId: string, participantId: string): Promise<Timeline> {

@@ -221,7 +221,13 @@ def test_questionnaire_answers_must_be_complete_and_in_range(client, study) -> N
 
 def test_block_ranking_must_order_the_blocks_trials(client, study) -> None:
     p = ranking_participant(client, study)
-    for _ in range(2):
+    kept: list[int] = []
+    variants: list[tuple[str, str]] = []
+    for n in range(2):
+        variants.append((p.doc["trial"]["variant"], p.doc["trial"]["prompt"]))
+        if n == 0:
+            kept.append(p.doc["query"]["candidates"][1]["trajectory_id"])
+            p.favorite(1)
         p.rank()
         p.rank()
         p.finish_trial()
@@ -229,6 +235,13 @@ def test_block_ranking_must_order_the_blocks_trials(client, study) -> None:
     assert p.doc["step"] == "block_ranking"
     trials = [t["id"] for t in p.doc["block_ranking"]["trials"]]
     assert [t["label"] for t in p.doc["block_ranking"]["trials"]] == ["Trial 1", "Trial 2"]
+    # Each trial comes with what reminds the participant of it: its variant, its prompt, how
+    # many rankings they made and the favorite they kept (never the algorithm).
+    first, second = p.doc["block_ranking"]["trials"]
+    assert [(t["variant"], t["prompt"]) for t in (first, second)] == variants
+    assert first["rankings"] == 2 == second["rankings"]
+    assert first["favorite"]["trajectory_id"] == kept[0] and second["favorite"] is None
+    assert "algorithm" not in first
     for ranking in ([trials[0]], [trials[0], trials[0]], [trials[0], "t_other"], []):
         r = p.post("/api/v1/session/block-ranking", {"ranking": ranking})
         assert r.status_code == 422, r.text

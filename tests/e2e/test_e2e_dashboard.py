@@ -139,7 +139,7 @@ def test_researcher_creates_a_study_adds_participants_and_exports_what_they_did(
     # Live progress (the dashboard polls; no reload).
     progress = [rows.nth(i).get_by_test_id("participant-progress") for i in range(2)]
     expect(progress[0]).to_contain_text("done", timeout=15_000)
-    expect(progress[1]).to_contain_text("trial 1 · iteration 2 — ranking", timeout=15_000)
+    expect(progress[1]).to_contain_text("trial 1 · query 2 — ranking", timeout=15_000)
     reward_plot = page.get_by_test_id("plot-reward")
     expect(reward_plot.locator("polyline")).to_have_count(2, timeout=15_000)
     expect(page.get_by_test_id("plot-questionnaire").locator("rect")).not_to_have_count(0)

@@ -117,7 +117,9 @@ export function ParticipantTimeline({
                 <th scope="col">Event</th>
                 <th scope="col">Block</th>
                 <th scope="col">Trial</th>
-                <th scope="col">Iteration</th>
+                <th scope="col" title="query 1 is iteration 0 in the export">
+                  Query
+                </th>
                 <th scope="col">Detail</th>
               </tr>
             </thead>

@@ -1,7 +1,14 @@
 /** The studies list and the form that creates a study from a protocol. */
 import { useCallback, useEffect, useState } from "react";
-import type { ProtocolFile, StudyPublic } from "../api";
-import { type AdminContext, type ApiCall, useApi, usePolling } from "./context";
+import { ApiError, type ProtocolFile, type ProtocolValidation, type StudyPublic } from "../api";
+import { Confirm } from "../components/Confirm";
+import {
+  type ProtocolProblemLike,
+  problemField,
+  problemPlace,
+  sortProblems,
+} from "../lib/protocolProblems";
+import { type AdminContext, type ApiCall, failureOf, useApi, usePolling } from "./context";
 import { formatTime } from "./format";
 
 export function StudiesScreen({ ctx }: { ctx: AdminContext }) {
@@ -21,36 +28,23 @@ export function StudiesScreen({ ctx }: { ctx: AdminContext }) {
       ) : studies.length === 0 ? (
         <p>No studies yet. Create the first one below.</p>
       ) : (
-        <table className="data-table" data-testid="studies-table">
-          <thead>
-            <tr>
-              <th scope="col">Study</th>
-              <th scope="col">Protocol</th>
-              <th scope="col">Participants</th>
-              <th scope="col">Created</th>
-            </tr>
-          </thead>
-          <tbody>
-            {studies.map((s) => (
-              <tr key={s.id} data-study-id={s.id}>
-                <td>
-                  <a
-                    href={`/admin/studies/${s.id}`}
-                    onClick={(e) => {
-                      e.preventDefault();
-                      ctx.navigate({ name: "study", study_id: String(s.id) });
-                    }}
-                  >
-                    {s.name}
-                  </a>
-                </td>
-                <td>{s.protocol_name}</td>
-                <td>{s.n_participants}</td>
-                <td>{formatTime(s.created_at)}</td>
-              </tr>
-            ))}
-          </tbody>
-        </table>
+        <>
+          <StudyTable
+            ctx={ctx}
+            studies={studies.filter((s) => !s.archived_at)}
+            testId="studies-table"
+          />
+          {studies.some((s) => s.archived_at) && (
+            <details className="archived-studies">
+              <summary>Archived studies ({studies.filter((s) => s.archived_at).length})</summary>
+              <StudyTable
+                ctx={ctx}
+                studies={studies.filter((s) => s.archived_at)}
+                testId="archived-studies-table"
+              />
+            </details>
+          )}
+        </>
       )}
       <CreateStudy
         ctx={ctx}
@@ -60,6 +54,75 @@ export function StudiesScreen({ ctx }: { ctx: AdminContext }) {
         }}
       />
     </main>
+  );
+}
+
+/** Problems of a protocol, one per line, each with its line and column in the file. */
+export function ProtocolProblems({
+  problems,
+  testId,
+}: {
+  problems: ProtocolProblemLike[];
+  testId: string;
+}) {
+  return (
+    <ul className="problems" data-testid={testId}>
+      {sortProblems(problems).map((p, i) => {
+        const place = problemPlace(p);
+        const field = problemField(p);
+        return (
+          <li key={i} data-line={p.line ?? ""}>
+            {place && <span className="problem-place">{place}</span>}
+            {field && <code>{field}</code>} {p.message}
+          </li>
+        );
+      })}
+    </ul>
+  );
+}
+
+function StudyTable({
+  ctx,
+  studies,
+  testId,
+}: {
+  ctx: AdminContext;
+  studies: StudyPublic[];
+  testId: string;
+}) {
+  if (studies.length === 0) return <p>Every study is archived.</p>;
+  return (
+    <table className="data-table" data-testid={testId}>
+      <thead>
+        <tr>
+          <th scope="col">Study</th>
+          <th scope="col">Protocol</th>
+          <th scope="col">Participants</th>
+          <th scope="col">Created</th>
+        </tr>
+      </thead>
+      <tbody>
+        {studies.map((s) => (
+          <tr key={s.id} data-study-id={s.id}>
+            <td>
+              <a
+                href={`/admin/studies/${s.id}`}
+                onClick={(e) => {
+                  e.preventDefault();
+                  ctx.navigate({ name: "study", study_id: String(s.id) });
+                }}
+              >
+                {s.name}
+              </a>{" "}
+              <span className="hint">#{s.id}</span>
+            </td>
+            <td>{s.protocol_name}</td>
+            <td>{s.n_participants}</td>
+            <td>{formatTime(s.created_at)}</td>
+          </tr>
+        ))}
+      </tbody>
+    </table>
   );
 }
 
@@ -77,7 +140,12 @@ function CreateStudy({
   const [file, setFile] = useState("");
   const [yaml, setYaml] = useState("");
   const [name, setName] = useState("");
-  const [busy, setBusy] = useState(false);
+  const [busy, setBusy] = useState<"validate" | "create" | null>(null);
+  const [validation, setValidation] = useState<{ of: string; result: ProtocolValidation } | null>(
+    null,
+  );
+  // A 409 for the name: the question, until answered or the name changes.
+  const [sameName, setSameName] = useState<string | null>(null);
 
   useEffect(() => {
     let cancelled = false;
@@ -94,23 +162,52 @@ function CreateStudy({
   }, [listProtocols]);
 
   const selectedProtocol = protocols?.find((p) => p.file === file) ?? null;
+  // The folder the server reads protocol files from, as it says (the validation says it too).
+  const folder = protocols?.[0]?.directory ?? validation?.result.protocols_dir ?? null;
+  const protocol = source === "file" ? file.trim() : yaml;
+  // A validation shown is of the protocol as it was then; an edit makes it stale.
+  const shown = validation && validation.of === `${source}\n${protocol}` ? validation.result : null;
 
-  const submit = async (): Promise<void> => {
-    const protocol = source === "file" ? file.trim() : yaml;
-    if (!protocol.trim()) {
-      setError({
-        message: source === "file" ? "Choose a protocol file." : "Paste a protocol.",
-        problems: [],
-      });
-      return;
-    }
-    setBusy(true);
+  const missing = (): boolean => {
+    if (protocol.trim()) return false;
+    setError({
+      message: source === "file" ? "Choose a protocol file." : "Paste a protocol.",
+      problems: [],
+    });
+    return true;
+  };
+
+  const validate = async (): Promise<void> => {
+    if (missing()) return;
+    setBusy("validate");
     setError(null);
-    const study = await run((api) =>
-      api.createStudy({ protocol, name: name.trim() || defaultName(protocol, source) }),
-    );
-    setBusy(false);
-    if (study) onCreated(study);
+    const result = await run((api) => api.validateProtocol({ protocol }));
+    setBusy(null);
+    if (result) setValidation({ of: `${source}\n${protocol}`, result });
+  };
+
+  const create = async (allowSameName: boolean): Promise<void> => {
+    if (missing()) return;
+    const studyName = name.trim() || defaultName(protocol, source);
+    setBusy("create");
+    setError(null);
+    setSameName(null);
+    try {
+      const study = await ctx.api.createStudy({
+        protocol,
+        name: studyName,
+        refuse_duplicate_name: !allowSameName,
+      });
+      onCreated(study);
+    } catch (e) {
+      if (e instanceof ApiError && e.status === 409) {
+        setSameName(e.message);
+      } else {
+        setError(failureOf(e, ctx));
+      }
+    } finally {
+      setBusy(null);
+    }
   };
 
   return (
@@ -120,7 +217,7 @@ function CreateStudy({
         className="create-study"
         onSubmit={(e) => {
           e.preventDefault();
-          void submit();
+          void create(false);
         }}
       >
         <fieldset className="inline-radios">
@@ -132,7 +229,12 @@ function CreateStudy({
               checked={source === "file"}
               onChange={() => setSource("file")}
             />{" "}
-            A file in <code>study_protocols/</code>
+            A file in{" "}
+            {folder ? (
+              <code data-testid="protocols-dir">{folder}</code>
+            ) : (
+              "the server's protocols folder"
+            )}
           </label>
           <label>
             <input
@@ -178,7 +280,12 @@ function CreateStudy({
                 instead.
               </p>
             )}
-            {selectedProtocol?.error && (
+            {protocols && protocols.length === 0 && !listError && (
+              <p className="hint">
+                The protocols folder has no .yaml files; type a file name or paste YAML.
+              </p>
+            )}
+            {selectedProtocol?.error && !shown && (
               <p className="error" data-testid="protocol-file-error">
                 {selectedProtocol.error}
               </p>
@@ -205,31 +312,106 @@ function CreateStudy({
           <input
             id="study-name"
             value={name}
-            onChange={(e) => setName(e.target.value)}
+            onChange={(e) => {
+              setName(e.target.value);
+              setSameName(null);
+            }}
             placeholder="e.g. Pilot, lab 2, March"
             data-testid="study-name"
           />
         </div>
+        {shown && <ValidationResult result={shown} />}
         {error && (
           <div className="error" role="alert" data-testid="create-error">
             {/* With a list of problems, the first line of the message is its heading. */}
             <p>{error.problems.length > 0 ? error.message.split("\n")[0] : error.message}</p>
             {error.problems.length > 0 && (
-              <ul className="problems">
-                {error.problems.map((p, i) => (
-                  <li key={i}>
-                    {p.path && <code>{p.path}</code>} {p.message}
-                  </li>
-                ))}
-              </ul>
+              <ProtocolProblems problems={error.problems} testId="create-problems" />
             )}
           </div>
         )}
-        <button type="submit" className="primary" data-testid="create-study" disabled={busy}>
-          {busy ? "Creating…" : "Create study"}
-        </button>
+        {sameName ? (
+          <Confirm
+            id="same-name"
+            question="Another study already has this name."
+            backLabel="Choose another name"
+            onBack={() => {
+              setSameName(null);
+              document.getElementById("study-name")?.focus();
+            }}
+            confirmLabel="Create it anyway"
+            confirmTestId="create-same-name"
+            disabled={busy !== null}
+            onConfirm={() => void create(true)}
+          >
+            <span data-testid="same-name-message">{sameName}.</span> Two studies of one name are
+            told apart by their ids only.
+          </Confirm>
+        ) : (
+          <div className="row-buttons">
+            <button
+              type="button"
+              className="secondary"
+              data-testid="validate-protocol"
+              disabled={busy !== null}
+              onClick={() => void validate()}
+            >
+              {busy === "validate" ? "Validating…" : "Validate"}
+            </button>
+            <button
+              type="submit"
+              className="primary"
+              data-testid="create-study"
+              disabled={busy !== null}
+            >
+              {busy === "create" ? "Creating…" : "Create study"}
+            </button>
+          </div>
+        )}
       </form>
     </section>
+  );
+}
+
+/** What POST /protocols/validate found: every problem, or the design and its warnings. */
+function ValidationResult({ result }: { result: ProtocolValidation }) {
+  if (!result.ok) {
+    return (
+      <div className="error" role="alert" data-testid="validation-result" data-ok="false">
+        <p>
+          <code>{result.source}</code> has {result.problems.length} problem
+          {result.problems.length === 1 ? "" : "s"}:
+        </p>
+        <ProtocolProblems problems={result.problems} testId="validation-problems" />
+      </div>
+    );
+  }
+  return (
+    <div className="validation-ok" role="status" data-testid="validation-result" data-ok="true">
+      <p>
+        <strong className="status-good">
+          <code>{result.source}</code> is valid.
+        </strong>{" "}
+        The design:
+      </p>
+      <ul data-testid="design-summary">
+        {result.design.map((line, i) => (
+          <li key={i}>{line}</li>
+        ))}
+      </ul>
+      {result.warnings.length > 0 && (
+        <>
+          <p className="status-bad">
+            <strong>Warnings</strong> (a factor tied to a trial position):
+          </p>
+          <ul data-testid="design-warnings">
+            {result.warnings.map((line, i) => (
+              <li key={i}>{line}</li>
+            ))}
+          </ul>
+        </>
+      )}
+    </div>
   );
 }
 

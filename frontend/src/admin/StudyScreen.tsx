@@ -11,7 +11,18 @@ import {
   type ParticipantProgress,
   type StudyDetail,
   type StudySummary,
+  type SummaryOptions,
+  type WithdrawalOut,
 } from "../api";
+import { Confirm } from "../components/Confirm";
+import {
+  FILTER_LABELS,
+  type ParticipantFilter,
+  countByFilter,
+  filterParticipants,
+  kindOf,
+} from "../lib/participantFilter";
+import { ParticipantActions } from "./ParticipantActions";
 import { BarChart, type BarGroup, LineChart, hasMean } from "../components/charts";
 import { useAnnounce } from "../components/LiveRegion";
 import { type AdminContext, type ApiCall, type RequestError, useApi, usePolling } from "./context";
@@ -31,10 +42,18 @@ import { QrCode } from "./QrCode";
 import { StudyTabs } from "./StudyTabs";
 
 export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: string }) {
+  const [whose, setWhose] = useState<SummaryOptions>({ participants: "real" });
   const loadStudy = useCallback<ApiCall<StudyDetail>>((api) => api.study(studyId), [studyId]);
-  const loadSummary = useCallback<ApiCall<StudySummary>>((api) => api.summary(studyId), [studyId]);
+  const loadSummary = useCallback<ApiCall<StudySummary>>(
+    (api) => api.summary(studyId, whose),
+    [studyId, whose],
+  );
   const study = usePolling(ctx, loadStudy, 5_000);
   const summary = usePolling(ctx, loadSummary, 10_000);
+  const studyName = study.data?.name;
+  useEffect(() => {
+    if (studyName) document.title = `${studyName} · PrefLab dashboard`;
+  }, [studyName]);
   const { run: listDomains, error: domainsError } = useApi(ctx);
   const [domains, setDomains] = useState<DomainPublic[] | null>(null);
 
@@ -75,17 +94,38 @@ export function StudyScreen({ ctx, studyId }: { ctx: AdminContext; studyId: stri
         </p>
       )}
 
+      {s.archived_at && (
+        <p className="banner archived" role="status" data-testid="archived-banner">
+          Archived {formatTime(s.archived_at)}: read-only. Nobody new can join and sessions cannot
+          go on; exports, analyses and withdrawals still work.
+        </p>
+      )}
+
+      <StudyActions
+        ctx={ctx}
+        study={s}
+        onChanged={() => {
+          study.reload();
+          summary.reload();
+        }}
+      />
+
       <OnlineSection ctx={ctx} study={s} onChanged={study.reload} />
 
       <ParticipantsSection
         ctx={ctx}
         studyId={studyId}
         participants={s.participants}
-        onAdded={study.reload}
+        archived={s.archived_at !== null}
+        onChanged={() => {
+          study.reload();
+          summary.reload();
+        }}
       />
 
       <section className="card" aria-labelledby="plots-title">
         <h2 id="plots-title">Results so far</h2>
+        <SummaryFilter value={whose} onChange={setWhose} />
         {summary.error && (
           <p className="error" role="alert">
             The summary could not be loaded: {summary.error}
@@ -167,18 +207,183 @@ function DomainsSection({
   );
 }
 
+const WHOSE: Array<{ value: NonNullable<SummaryOptions["participants"]>; label: string }> = [
+  { value: "real", label: "Real participants" },
+  { value: "simulated", label: "Simulated (pilots, load tests)" },
+  { value: "all", label: "Real and simulated" },
+];
+
+/** Whose data the plots show: real participants unless the researcher chooses otherwise. */
+function SummaryFilter({
+  value,
+  onChange,
+}: {
+  value: SummaryOptions;
+  onChange: (next: SummaryOptions) => void;
+}) {
+  return (
+    <fieldset className="inline-radios summary-filter" data-testid="summary-filter">
+      <legend>Showing</legend>
+      {WHOSE.map((w) => (
+        <label key={w.value}>
+          <input
+            type="radio"
+            name="summary-whose"
+            value={w.value}
+            checked={(value.participants ?? "all") === w.value}
+            onChange={() => onChange({ ...value, participants: w.value })}
+            data-testid={`summary-${w.value}`}
+          />{" "}
+          {w.label}
+        </label>
+      ))}
+      <label>
+        <input
+          type="checkbox"
+          checked={value.include_excluded ?? false}
+          onChange={(e) => onChange({ ...value, include_excluded: e.target.checked })}
+          data-testid="summary-include-excluded"
+        />{" "}
+        with excluded participants
+      </label>
+      <span className="hint"> Previews are never results.</span>
+    </fieldset>
+  );
+}
+
+/**
+ * Things done to the study as a whole: try it as a participant (a preview
+ * that never counts) and archive it (read-only) or bring it back. Opening,
+ * pausing and closing the public link are in the link's own section.
+ */
+function StudyActions({
+  ctx,
+  study,
+  onChanged,
+}: {
+  ctx: AdminContext;
+  study: StudyDetail;
+  onChanged: () => void;
+}) {
+  const announce = useAnnounce();
+  const { run, error } = useApi(ctx);
+  const [busy, setBusy] = useState<"preview" | "archive" | null>(null);
+  const [preview, setPreview] = useState<string | null>(null);
+  const [askArchive, setAskArchive] = useState(false);
+  const studyId = String(study.id);
+
+  const tryIt = async (): Promise<void> => {
+    setBusy("preview");
+    const made = await run((api) => api.preview(studyId));
+    setBusy(null);
+    if (!made) return;
+    const url = absoluteUrl(made.url, window.location.origin);
+    setPreview(url);
+    window.open(url, "_blank", "noopener");
+    announce(`Preview ${made.label} opened in a new tab.`);
+    onChanged();
+  };
+
+  const archive = async (archived: boolean): Promise<void> => {
+    setBusy("archive");
+    setAskArchive(false);
+    const done = await run((api) => api.archive(studyId, archived));
+    setBusy(null);
+    if (!done) return;
+    announce(archived ? "The study is archived." : "The study is back in use.");
+    onChanged();
+  };
+
+  return (
+    <section className="card" aria-labelledby="study-actions-title" data-testid="study-actions">
+      <h2 id="study-actions-title">Try, pause, archive</h2>
+      <div className="row-buttons">
+        <button
+          type="button"
+          className="primary"
+          data-testid="preview-study"
+          disabled={busy !== null || study.archived_at !== null}
+          onClick={() => void tryIt()}
+        >
+          {busy === "preview" ? "Opening…" : "Try it as a participant (preview)"}
+        </button>
+        {study.archived_at ? (
+          <button
+            type="button"
+            className="secondary"
+            data-testid="unarchive-study"
+            disabled={busy !== null}
+            onClick={() => void archive(false)}
+          >
+            Bring the study back
+          </button>
+        ) : (
+          <button
+            type="button"
+            className="secondary"
+            data-testid="archive-study"
+            disabled={busy !== null}
+            onClick={() => setAskArchive(true)}
+          >
+            Archive…
+          </button>
+        )}
+      </div>
+      <p className="hint">
+        A preview runs the study exactly as a participant sees it; it holds no place in the balance
+        and is left out of exports, plots and analyses unless asked for. To stop new people joining
+        through the public link, use Pause or Close below.
+      </p>
+      {preview && (
+        <p className="link-cell" data-testid="preview-link">
+          Preview link:{" "}
+          <a href={preview} target="_blank" rel="noreferrer">
+            {preview}
+          </a>
+        </p>
+      )}
+      {askArchive && (
+        <Confirm
+          id="archive-question"
+          question="Archive this study?"
+          backLabel="Keep it running"
+          onBack={() => setAskArchive(false)}
+          confirmLabel="Archive"
+          confirmTestId="archive-confirm"
+          disabled={busy !== null}
+          onConfirm={() => void archive(true)}
+        >
+          It becomes read-only: no new participants, and sessions under way cannot go on. Data,
+          exports and withdrawals stay; it can be brought back.
+        </Confirm>
+      )}
+      {error && (
+        <p className="error" role="alert">
+          {error.message}
+        </p>
+      )}
+    </section>
+  );
+}
+
 function ParticipantsSection({
   ctx,
   studyId,
   participants,
-  onAdded,
+  archived,
+  onChanged,
 }: {
   ctx: AdminContext;
   studyId: string;
   participants: ParticipantProgress[];
-  onAdded: () => void;
+  archived: boolean;
+  onChanged: () => void;
 }) {
+  const onAdded = onChanged;
   const announce = useAnnounce();
+  const [filter, setFilter] = useState<ParticipantFilter>("all");
+  const counts = countByFilter(participants);
+  const listed = filterParticipants(participants, filter);
   const [count, setCount] = useState(1);
   const [labels, setLabels] = useState("");
   const { run, error, setError } = useApi(ctx);
@@ -223,8 +428,27 @@ function ParticipantsSection({
   return (
     <section className="card" aria-labelledby="participants-title">
       <h2 id="participants-title">Participants ({participants.length})</h2>
+      {participants.length > 0 && (
+        <fieldset className="inline-radios" data-testid="participant-filter">
+          <legend>Show</legend>
+          {(Object.keys(FILTER_LABELS) as ParticipantFilter[]).map((f) => (
+            <label key={f}>
+              <input
+                type="radio"
+                name="participant-filter"
+                checked={filter === f}
+                onChange={() => setFilter(f)}
+                data-testid={`filter-${f}`}
+              />{" "}
+              {FILTER_LABELS[f]} ({counts[f]})
+            </label>
+          ))}
+        </fieldset>
+      )}
       {participants.length === 0 ? (
         <p>No participants yet.</p>
+      ) : listed.length === 0 ? (
+        <p data-testid="participants-none">No participants of this kind.</p>
       ) : (
         <div className="table-scroll">
           <table className="data-table" data-testid="participants-table">
@@ -239,10 +463,11 @@ function ParticipantsSection({
                 <th scope="col">Quality flags</th>
                 <th scope="col">Last activity</th>
                 <th scope="col">Timeline</th>
+                <th scope="col">Data</th>
               </tr>
             </thead>
             <tbody>
-              {participants.map((p) => {
+              {listed.map((p) => {
                 const url = absoluteUrl(p.url, origin);
                 return (
                   <tr
@@ -250,8 +475,24 @@ function ParticipantsSection({
                     data-testid="participant-row"
                     data-participant-id={p.id}
                     data-label={p.label}
+                    data-kind={kindOf(p)}
+                    data-excluded={p.excluded_at ? "true" : "false"}
                   >
-                    <th scope="row">{p.label}</th>
+                    <th scope="row">
+                      {p.label}
+                      {kindOf(p) !== "real" && (
+                        <div>
+                          <span className="flag" data-testid="participant-kind">
+                            {kindOf(p)}
+                          </span>
+                        </div>
+                      )}
+                      {p.excluded_at && (
+                        <div className="hint" data-testid="participant-excluded">
+                          <span className="flag">excluded</span> {p.exclusion_reason}
+                        </div>
+                      )}
+                    </th>
                     <td className="link-cell">
                       <a href={url} target="_blank" rel="noreferrer" data-testid="participant-link">
                         {url}
@@ -334,6 +575,14 @@ function ParticipantsSection({
                         Timeline
                       </a>
                     </td>
+                    <td>
+                      <ParticipantActions
+                        ctx={ctx}
+                        studyId={studyId}
+                        participant={p}
+                        onChanged={onChanged}
+                      />
+                    </td>
                   </tr>
                 );
               })}
@@ -380,11 +629,52 @@ function ParticipantsSection({
             {error.message}
           </p>
         )}
-        <button type="submit" className="primary" disabled={busy} data-testid="add-participants">
+        <button
+          type="submit"
+          className="primary"
+          disabled={busy || archived}
+          data-testid="add-participants"
+        >
           {busy ? "Adding…" : "Add"}
         </button>
       </form>
+      <Withdrawals ctx={ctx} studyId={studyId} count={participants.length} />
     </section>
+  );
+}
+
+/** The withdrawals recorded for the study (who, when, by whom); the data themselves are gone. */
+function Withdrawals({
+  ctx,
+  studyId,
+  count,
+}: {
+  ctx: AdminContext;
+  studyId: string;
+  count: number;
+}) {
+  // `count` is in the dependencies only to load again when the number of participants
+  // changes (a withdrawal lowers it).
+  const load = useCallback<ApiCall<WithdrawalOut[]>>(
+    (api) => api.withdrawals(studyId),
+    [studyId, count],
+  );
+  const { data } = usePolling(ctx, load, 60_000);
+  if (!data || data.length === 0) return null;
+  return (
+    <details className="withdrawals" data-testid="withdrawals">
+      <summary>Withdrawn participants ({data.length})</summary>
+      <ul>
+        {data.map((w) => (
+          <li key={w.participant_id} data-testid="withdrawal">
+            <strong>{w.participant_label}</strong> — withdrawn {formatTime(w.withdrawn_at)} by{" "}
+            {w.withdrawn_by}
+            {w.reason ? ` (${w.reason})` : ""};{" "}
+            {Object.values(w.rows_deleted).reduce((a, b) => a + b, 0)} rows deleted.
+          </li>
+        ))}
+      </ul>
+    </details>
   );
 }
 
@@ -422,7 +712,12 @@ function SummaryPlots({ summary }: { summary: StudySummary }) {
   return (
     <>
       <p className="meta" data-testid="summary-counts">
-        {summary.n_participants} participants, {summary.n_completed} completed.{" "}
+        {summary.n_participants} participants, {summary.n_completed} completed
+        {summary.n_excluded > 0 &&
+          (summary.include_excluded
+            ? ` (${summary.n_excluded} excluded from analysis, shown here)`
+            : ` (${summary.n_excluded} excluded from analysis, left out)`)}
+        .{" "}
         {summary.algorithms
           .map(
             (a) =>
@@ -433,9 +728,9 @@ function SummaryPlots({ summary }: { summary: StudySummary }) {
       </p>
       <div className="plots">
         <LineChart
-          title="Estimated reward of the shown queries, by iteration (mean ± SE over participants)"
+          title="Estimated reward of the shown queries, by query (mean ± SE over participants)"
           series={rewardSeries}
-          xLabel="iteration"
+          xLabel="query (1 = iteration 0 in the export)"
           yLabel="estimated reward"
           testId="plot-reward"
         />
@@ -444,6 +739,7 @@ function SummaryPlots({ summary }: { summary: StudySummary }) {
           groups={questionnaireGroups}
           seriesNames={algorithms}
           yLabel="score"
+          yRange={summary.scale ?? undefined}
           testId="plot-questionnaire"
         />
         <BarChart

@@ -10,9 +10,9 @@ import {
 } from "./format";
 
 describe("dashboard formatting", () => {
-  it("describes progress by block, trial, iteration and step (1-based for people)", () => {
+  it("describes progress by block, trial, query and step (1-based for people)", () => {
     expect(formatProgress({ block_index: 0, trial_index: 1, iteration: 2, step: "ranking" })).toBe(
-      "block 1 · trial 2 · iteration 3 — ranking",
+      "block 1 · trial 2 · query 3 — ranking",
     );
     expect(
       formatProgress({ block_index: 1, trial_index: 2, iteration: 5, step: "questionnaire" }),

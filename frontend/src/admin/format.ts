@@ -48,7 +48,7 @@ export function formatProgress(p: ParticipantPosition | null | undefined): strin
   if (p.trial_index !== null && p.trial_index !== undefined)
     parts.push(`trial ${p.trial_index + 1}`);
   if (p.step === "ranking" && p.iteration !== null && p.iteration !== undefined) {
-    parts.push(`iteration ${p.iteration + 1}`);
+    parts.push(`query ${p.iteration + 1}`);
   }
   return `${parts.join(" · ")}${parts.length ? " — " : ""}${step}`;
 }

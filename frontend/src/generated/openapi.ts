@@ -950,12 +950,32 @@ export interface components {
             /** Trials */
             trials: components["schemas"]["BlockRankingTrial"][];
         };
-        /** BlockRankingTrial */
+        /**
+         * BlockRankingTrial
+         * @description A trial to rank, with what reminds the participant of it (never its algorithm).
+         */
         BlockRankingTrial: {
             /** Id */
             id: string;
             /** Label */
             label: string;
+            /**
+             * Variant
+             * @description the trial's variant (e.g. the object handed over)
+             */
+            variant: string;
+            /**
+             * Prompt
+             * @description what the participant was asked to rank in it
+             */
+            prompt: string;
+            /**
+             * Rankings
+             * @description rankings the participant submitted in it
+             */
+            rankings: number;
+            /** @description the favorite it ended with, if any */
+            favorite: components["schemas"]["FavoriteOut"] | null;
         };
         /** BlockSummary */
         BlockSummary: {

@@ -1,10 +1,13 @@
 /**
  * The forced ranking of a block's trials, shown as "Trial 1/2/3" (never by
- * algorithm), on the same drag-to-rank widget as the candidates. Produces
- * `{ranking: [trial ids, most preferred first]}`.
+ * algorithm), on the same drag-to-rank widget as the candidates. Each trial's
+ * box reminds the participant which it was: its variant and task, how many
+ * rankings they made, and the favorite they kept, which can be played again
+ * in the viewer above. Produces `{ranking: [trial ids, most preferred first]}`.
  */
-import { useEffect, useMemo, useState } from "react";
-import type { SessionDocument } from "../api";
+import { useEffect, useMemo, useState, useSyncExternalStore } from "react";
+import type { BlockRankingTrial, SessionDocument } from "../api";
+import { Viewer, type ViewerItem, syntheticName } from "../components/Viewer";
 import { DragBoard } from "../components/dnd";
 import { useAnnounce } from "../components/LiveRegion";
 import { type BoardItem, RankBoardView, applyDrop } from "../components/RankBoardView";
@@ -36,6 +39,26 @@ export function BlockRankingScreen({
   );
   const [busy, setBusy] = useState(false);
   const [error, setError] = useState<string | null>(null);
+  const [viewer, setViewer] = useState<ViewerItem | null>(null);
+  useSyncExternalStore(ctx.clips.subscribe, ctx.clips.getVersion);
+
+  // The favorites' clips load at once, so "Play its favorite" plays without waiting.
+  useEffect(() => {
+    ctx.clips.preload(trials.map((t) => t.favorite?.clip_url ?? null));
+  }, [ctx, trials]);
+
+  const playFavorite = (t: BlockRankingTrial): void => {
+    if (!t.favorite) return;
+    setViewer((v) => ({
+      kind: "favorite",
+      title: `${t.label}: your favorite`,
+      candidate_id: null,
+      trajectory_id: t.favorite?.trajectory_id as number,
+      clip_url: t.favorite?.clip_url ?? null,
+      play_count: (v?.play_count ?? 0) + 1,
+    }));
+    announce(`Playing the favorite of ${t.label}.`);
+  };
 
   useEffect(() => {
     prune(ctx.storage, ctx.token, screenId);
@@ -64,7 +87,26 @@ export function BlockRankingScreen({
   }
 
   const items = new Map<string, BoardItem>(
-    trials.map((t) => [t.id, { id: t.id, label: t.label, rankable: true }]),
+    trials.map((t) => [
+      t.id,
+      {
+        id: t.id,
+        label: t.label,
+        rankable: true,
+        detail: <TrialReminder trial={t} />,
+        footer:
+          t.favorite?.clip_url && !busy ? (
+            <button
+              type="button"
+              className="play-favorite"
+              data-testid="play-trial-favorite"
+              onClick={() => playFavorite(t)}
+            >
+              ▶ Play its favorite
+            </button>
+          ) : undefined,
+      },
+    ]),
   );
   const change = (next: BoardState, announcement: string): void => {
     setBoard(next);
@@ -98,6 +140,15 @@ export function BlockRankingScreen({
         Put the trial you liked <strong>least on the left</strong> and the one you liked{" "}
         <strong>most on the right</strong>.
       </p>
+      {viewer && (
+        <div className="block-viewer">
+          <Viewer
+            item={viewer}
+            clip={viewer.clip_url ? ctx.clips.get(viewer.clip_url) : undefined}
+            onRetry={(url) => ctx.clips.retry(url)}
+          />
+        </div>
+      )}
       <DragBoard
         onDrop={(itemId, zone) => {
           const result = applyDrop(board, itemId, zone, items);
@@ -162,5 +213,25 @@ export function BlockRankingScreen({
         </button>
       </div>
     </main>
+  );
+}
+
+/** What a trial's box says about it, so the participant can tell the trials apart. */
+function TrialReminder({ trial }: { trial: BlockRankingTrial }) {
+  return (
+    <span className="box-detail trial-reminder" data-testid="trial-reminder">
+      <strong data-testid="trial-variant">{trial.variant}</strong>
+      {trial.prompt && <span className="trial-prompt">{trial.prompt}</span>}
+      <br />
+      {trial.rankings} ranking{trial.rankings === 1 ? "" : "s"}
+      {" · "}
+      <span data-testid="trial-favorite">
+        {trial.favorite
+          ? trial.favorite.clip_url
+            ? "you kept a favorite"
+            : `your favorite: ${syntheticName(trial.favorite.trajectory_id)}`
+          : "no favorite kept"}
+      </span>
+    </span>
   );
 }

@@ -93,7 +93,13 @@ export function QuestionnaireScreen({
               <legend>
                 <span className="likert-number">{n + 1}.</span> {item.text}
               </legend>
-              <div className="likert-scale" role="radiogroup" aria-label={item.text}>
+              <div
+                className="likert-scale"
+                role="radiogroup"
+                aria-label={item.text}
+                // One column per point: equally spaced whatever the anchors' lengths.
+                style={{ gridTemplateColumns: `repeat(${values.length}, minmax(0, 1fr))` }}
+              >
                 {values.map((v) => {
                   const anchor = anchors.get(v);
                   return (

@@ -132,8 +132,14 @@ class QuestionnaireOut(_Out):
 
 
 class BlockRankingTrial(_Out):
+    """A trial to rank, with what reminds the participant of it (never its algorithm)."""
+
     id: str
     label: str
+    variant: str = Field(description="the trial's variant (e.g. the object handed over)")
+    prompt: str = Field(description="what the participant was asked to rank in it")
+    rankings: int = Field(description="rankings the participant submitted in it")
+    favorite: FavoriteOut | None = Field(description="the favorite it ended with, if any")
 
 
 class BlockRankingOut(_Out):

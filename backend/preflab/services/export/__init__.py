@@ -127,7 +127,9 @@ def data_dictionary(study: Study, protocol: Protocol) -> str:
         "- **rank**: 1 = most preferred ... n = least preferred (`rankings.rank`, "
         "`block_rankings.rank`). `paper_rank` is the paper's coding of the block ranking: "
         "0 = least preferred ... n-1 = most preferred. On the ranking screen the slots run "
-        "from least liked (left) to most liked (right), as in the paper's interface.",
+        "from least liked (left) to most liked (right), as in the paper's interface, and are "
+        "labelled with these ranks (rank 1, most preferred, is the rightmost slot; the number "
+        "keys and the boxes' rank buttons use the same numbers).",
         "- **position** (`position`, `display_position`, `block_position`, `trial_index`): a "
         "0-based place in an order (the session's trials, the candidates as displayed).",
         "- **iteration**: 0-based; the number of rankings the trial had received when "

@@ -104,7 +104,7 @@ def build_document(ctx: ServerContext, snap: Snapshot) -> SessionDocument:
                 title=br.title,
                 prompt=br.prompt,
                 trials=[
-                    BlockRankingTrial(id=t.id, label=t.label)
+                    _block_ranking_trial(ctx, snap, protocol, t)
                     for t in snap.block_trials(trial.block_position)
                 ],
             )
@@ -196,6 +196,33 @@ def _trial_info(protocol: Protocol, trial: Trial) -> TrialInfo:
         can_finish=trial.status == TrialStatus.active
         and trial.iterations >= protocol.trials.min_iterations,
         can_view_predicted_best=predicted_best_available(trial),
+    )
+
+
+def _block_ranking_trial(
+    ctx: ServerContext, snap: Snapshot, protocol: Protocol, trial: Trial
+) -> BlockRankingTrial:
+    """A trial of the block ranking with its reminders: its variant, its prompt and the favorite
+    the participant kept in it."""
+    block = protocol.block(trial.block_name)
+    prompt = next((v.prompt for v in block.variants if v.name == trial.variant), "")
+    favorite = None
+    if trial.favorite_trajectory_id is not None:
+        domain = ctx.domain_of(snap.study, trial.domain)
+        favorite = FavoriteOut(
+            candidate_id=None,
+            trajectory_id=trial.favorite_trajectory_id,
+            clip_url=ctx.clip_url(
+                domain, trial.variant, trial.favorite_trajectory_id, token=snap.participant.token
+            ),
+        )
+    return BlockRankingTrial(
+        id=trial.id,
+        label=trial.label,
+        variant=trial.variant,
+        prompt=prompt,
+        rankings=trial.iterations,
+        favorite=favorite,
     )
 
 
