@@ -55,7 +55,10 @@ def test_a_preview_is_tried_like_a_participant_and_never_counts(client, research
     assert real["condition_index"] == 0 == r.json()["condition_index"]
     listed = researcher.get(f"/api/v1/studies/{study['id']}/participants").json()
     assert [p["preview"] for p in listed] == [True, False]
-    assert researcher.get(f"/api/v1/studies/{study['id']}").json()["n_participants"] == 1
+    detail = researcher.get(f"/api/v1/studies/{study['id']}").json()
+    assert detail["n_participants"] == 1
+    # Not in the balance table either: only the real participant is assigned.
+    assert sum(c["participants"] for c in detail["conditions"]) == 1
     # Left out of every exported table unless asked for.
     default = _all_rows(researcher, study["id"])
     assert [p["label"] for p in default["participants"]] == [real["label"]]

@@ -270,7 +270,9 @@ def get_study(*, ctx: ServerContext, study_id: int, base_url: str) -> dict[str, 
         protocol = ctx.protocol_of(study)
         filled: dict[str, int] = {}
         for p in participants:
-            filled[p["condition_key"]] = filled.get(p["condition_key"], 0) + 1
+            # A researcher's preview is not a participant of the study, even when assigned.
+            if not p["preview"]:
+                filled[p["condition_key"]] = filled.get(p["condition_key"], 0) + 1
         places = places_of(s, study, protocol, simulated=False)
 
         def fill(index: int | None, key: str) -> dict[str, Any]:

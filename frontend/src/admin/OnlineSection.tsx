@@ -130,7 +130,8 @@ export function OnlineSection({
       <p className="hint">
         A new participant gets the order with the fewest completed or active participants; declined,
         screened-out and timed-out ones give their place back. Completed, active and dropped count
-        real participants only; assigned counts every participant given the order (pilots too).
+        real participants only; assigned counts every participant given the order (pilots too, the
+        researcher's previews never).
       </p>
       <div className="table-scroll">
         <table className="data-table" data-testid="balance-table">

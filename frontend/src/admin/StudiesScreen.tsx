@@ -250,7 +250,11 @@ function CreateStudy({
         {source === "file" ? (
           <div className="field">
             <label htmlFor="protocol-file">Protocol file</label>
-            {protocols && protocols.length > 0 ? (
+            {protocols === null ? (
+              <select id="protocol-file" disabled data-testid="protocol-file">
+                <option>Loading the protocol files…</option>
+              </select>
+            ) : protocols.length > 0 ? (
               <select
                 id="protocol-file"
                 value={file}

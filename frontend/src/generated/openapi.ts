@@ -1160,7 +1160,7 @@ export interface components {
             key: string;
             /**
              * Participants
-             * @description every participant given this condition order
+             * @description every participant given this condition order (pilots too, previews never)
              */
             participants: number;
             /**

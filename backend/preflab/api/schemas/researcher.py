@@ -169,7 +169,9 @@ class ParticipantProgress(ParticipantPublic):
 class ConditionFill(_Out):
     index: int | None
     key: str
-    participants: int = Field(description="every participant given this condition order")
+    participants: int = Field(
+        description="every participant given this condition order (pilots too, previews never)"
+    )
     completed: int = Field(description="real participants who completed")
     active: int = Field(description="real participants under way (not timed out)")
     dropped: int = Field(
