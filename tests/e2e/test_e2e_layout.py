@@ -11,6 +11,7 @@ were made: `PREFLAB_DOCS_IMAGES=1 pytest tests/e2e/test_e2e_layout.py`).
 
 from __future__ import annotations
 
+import itertools
 import os
 import subprocess
 from collections.abc import Iterator
@@ -18,8 +19,16 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from e2e_env import ARTIFACTS, REPO, Server
-from e2e_helpers import current_query, expect_slots, wait_step
+from e2e_env import ARTIFACTS, REPO, Server, screenshot
+from e2e_helpers import (
+    answer_questionnaire_by_mouse,
+    consent_and_instructions_by_mouse,
+    current_query,
+    expect_slots,
+    finish_trial_by_mouse,
+    wait_new_query,
+    wait_step,
+)
 from playwright.sync_api import Browser, BrowserContext, Page, Route, expect
 
 pytestmark = pytest.mark.e2e
@@ -218,3 +227,60 @@ def test_at_390x844_a_phone_ranks_by_tapping_without_horizontal_scrolling(
         expect(page.locator(".keys-help")).to_be_hidden()
     finally:
         context.close()
+
+
+def _rank_by_buttons(page: Page) -> None:
+    """Rank the current query with the boxes' rank buttons and submit it."""
+    query_id, ids = current_query(page)
+    for rank, cid in enumerate(ids, start=1):
+        page.locator(f'[data-candidate-id="{cid}"] .pos-button', has_text=str(rank)).click()
+    page.get_by_test_id("submit").click()
+    wait_new_query(page, query_id)
+
+
+@pytest.mark.slow
+def test_likert_points_are_equally_spaced_and_the_block_ranking_recalls_each_trial(
+    page: Page, make_study
+) -> None:
+    study = make_study("quick-pilot", n=1)
+    page.set_viewport_size({"width": 1366, "height": 768})
+    page.goto(study.participants[0]["url"])
+    consent_and_instructions_by_mouse(page)
+    variants = []
+    favorites = []
+    for trial in range(2):
+        variants.append(page.locator("main").get_attribute("data-variant"))
+        if trial == 0:
+            _, ids = current_query(page)
+            page.locator(f'[data-candidate-id="{ids[0]}"]').get_by_test_id("make-favorite").click()
+            favorites.append(
+                page.get_by_test_id("favorite-item").get_attribute("data-trajectory-id")
+            )
+        _rank_by_buttons(page)
+        _rank_by_buttons(page)
+        finish_trial_by_mouse(page)
+        wait_step(page, "questionnaire")
+        if trial == 0:
+            # Labelled ends ("Strongly disagree") and bare middle points take equal columns.
+            boxes = page.locator('[data-testid^="likert-"]').first.locator(".likert-option")
+            rects = boxes.evaluate_all(
+                "els => els.map(e => { const r = e.getBoundingClientRect();"
+                " return [r.left, r.width]; })"
+            )
+            assert len(rects) == 9
+            widths = [w for _, w in rects]
+            steps = [b[0] - a[0] for a, b in itertools.pairwise(rects)]
+            assert max(widths) - min(widths) < 1, widths
+            assert max(steps) - min(steps) < 1, steps
+            screenshot(page, "questionnaire-1366")
+        answer_questionnaire_by_mouse(page)
+
+    wait_step(page, "block_ranking")
+    reminders = page.get_by_test_id("trial-reminder")
+    expect(reminders).to_have_count(2)
+    shown = [reminders.nth(i).get_by_test_id("trial-variant").inner_text() for i in range(2)]
+    assert shown == variants
+    expect(reminders.nth(0)).to_contain_text("2 rankings")
+    expect(reminders.nth(0).get_by_test_id("trial-favorite")).to_contain_text(f"#{favorites[0]}")
+    expect(reminders.nth(1).get_by_test_id("trial-favorite")).to_have_text("no favorite kept")
+    screenshot(page, "block-ranking-reminders")

@@ -222,15 +222,16 @@ function TrialReminder({ trial }: { trial: BlockRankingTrial }) {
     <span className="box-detail trial-reminder" data-testid="trial-reminder">
       <strong data-testid="trial-variant">{trial.variant}</strong>
       {trial.prompt && <span className="trial-prompt">{trial.prompt}</span>}
-      <br />
-      {trial.rankings} ranking{trial.rankings === 1 ? "" : "s"}
-      {" · "}
-      <span data-testid="trial-favorite">
-        {trial.favorite
-          ? trial.favorite.clip_url
-            ? "you kept a favorite"
-            : `your favorite: ${syntheticName(trial.favorite.trajectory_id)}`
-          : "no favorite kept"}
+      <span className="trial-facts">
+        {trial.rankings} ranking{trial.rankings === 1 ? "" : "s"}
+        {" · "}
+        <span data-testid="trial-favorite">
+          {trial.favorite
+            ? trial.favorite.clip_url
+              ? "you kept a favorite"
+              : `your favorite: ${syntheticName(trial.favorite.trajectory_id)}`
+            : "no favorite kept"}
+        </span>
       </span>
     </span>
   );

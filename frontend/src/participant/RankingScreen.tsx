@@ -531,6 +531,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
       data-query-id={query.id}
       data-trial-id={trial.id}
       data-iteration={trial.iteration}
+      data-variant={trial.variant}
       aria-busy={busy !== null}
     >
       <header className="trial-header">
