@@ -167,7 +167,13 @@ def test_protocol_mistakes_by_line_validate_then_create_and_a_second_study_of_on
 def test_preview_exclude_withdraw_close_and_archive_from_the_dashboard(
     page: Page, context: BrowserContext, server: Server, make_study
 ) -> None:
-    study = make_study("quick-pilot", n=3)
+    # quick-pilot on a 1-7 scale, so that a plot starting at 0 would show.
+    one_to_seven = QUICK_PILOT.replace(
+        "    min: 0\n    max: 8\n    labels: {0: Strongly disagree, 8: Strongly agree}",
+        "    min: 1\n    max: 7\n    labels: {1: Strongly disagree, 7: Strongly agree}",
+    )
+    assert one_to_seven != QUICK_PILOT
+    study = make_study(one_to_seven, n=3)
     kept, excluded, withdrawn = study.participants
     for p in (kept, excluded, withdrawn):
         _complete_by_http(server, p["token"])
@@ -194,6 +200,10 @@ def test_preview_exclude_withdraw_close_and_archive_from_the_dashboard(
     assert _balance(page) == balance_before
     summary = page.get_by_test_id("summary-counts")
     expect(summary).to_contain_text("3 participants, 3 completed")
+    # The questionnaire's plot starts at the scale's minimum and is labelled there.
+    ticks = page.get_by_test_id("plot-questionnaire").locator("text.tick:not(.value)")
+    expect(ticks.first).to_have_text("1")
+    assert "0" not in ticks.all_inner_texts()
 
     # Exclude, with the reason required.
     row = page.locator(f'[data-testid="participant-row"][data-label="{excluded["label"]}"]')

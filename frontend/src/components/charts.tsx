@@ -5,7 +5,7 @@
  * what screen readers get.
  */
 import type { MeanSE } from "../api";
-import { extentWithErrors, formatNumber, linear, niceTicks } from "../lib/chart";
+import { extentWithErrors, formatNumber, linear, niceTicks, rangeTicks } from "../lib/chart";
 
 /** A summary statistic that has a value (charts skip the ones without participants yet). */
 export interface Stat {
@@ -184,7 +184,7 @@ export function BarChart({
     seriesNames.map((s) => g.values[s]).filter((v): v is Stat => !!v),
   );
   const extent = yRange ?? extentWithErrors([...values, { mean: 0, se: 0 }]);
-  const ticks = niceTicks(extent, 5);
+  const ticks = yRange ? rangeTicks(yRange) : niceTicks(extent, 5);
   const domain = yRange ?? {
     min: Math.min(extent.min, ticks[0] as number),
     max: Math.max(extent.max, ticks[ticks.length - 1] as number),

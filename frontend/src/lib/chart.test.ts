@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { extentWithErrors, formatNumber, linear, niceTicks } from "./chart";
+import { extentWithErrors, formatNumber, linear, niceTicks, rangeTicks } from "./chart";
 
 describe("chart axes", () => {
   it("covers the error bars, not just the means", () => {
@@ -11,6 +11,14 @@ describe("chart axes", () => {
     ).toEqual({ min: 0.5, max: 3 });
     expect(extentWithErrors([])).toEqual({ min: 0, max: 1 });
     expect(extentWithErrors([{ mean: 2, se: 0 }])).toEqual({ min: 1.5, max: 2.5 });
+  });
+
+  it("labels a fixed scale at its minimum, where its bars start", () => {
+    expect(rangeTicks({ min: 1, max: 7 })).toEqual([1, 2, 3, 4, 5, 6, 7]);
+    expect(rangeTicks({ min: 0, max: 8 })[0]).toBe(0);
+    const wide = rangeTicks({ min: 1, max: 100 });
+    expect([wide[0], wide.at(-1)]).toEqual([1, 100]);
+    expect(wide.length).toBeLessThan(10);
   });
 
   it("chooses 1-2-5 ticks that cover the extent", () => {

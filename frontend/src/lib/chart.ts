@@ -39,6 +39,20 @@ export function niceTicks(extent: Extent, count = 5): number[] {
   return ticks;
 }
 
+/**
+ * Ticks of a fixed axis such as a Likert scale: every point when there are at most 11 of
+ * them (1, 2, ... 7), else nice ticks inside it with both ends added, so the axis is always
+ * labelled at the scale's minimum, where its bars start.
+ */
+export function rangeTicks(range: Extent): number[] {
+  const { min, max } = range;
+  if (Number.isInteger(min) && Number.isInteger(max) && max > min && max - min <= 10) {
+    return Array.from({ length: max - min + 1 }, (_, i) => min + i);
+  }
+  const inside = niceTicks(range, 5).filter((t) => t > min && t < max);
+  return [min, ...inside, max];
+}
+
 /** A linear map from the domain extent to pixel range [a, b]. */
 export function linear(domain: Extent, a: number, b: number): (v: number) => number {
   const span = domain.max - domain.min || 1;
