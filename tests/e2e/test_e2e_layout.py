@@ -160,6 +160,8 @@ def test_at_1366x768_the_viewer_candidates_ranking_row_and_submit_show_together(
         expect_slots(page, [ids[1], ids[2], None, None])
 
         assert page.evaluate("() => window.scrollY") == 0
+        # The tab names the screen and the study.
+        assert page.title() == "Trial 1 of 2 · Quick pilot (synthetic domain)"
         checked = {
             "viewer": '[data-testid="viewer"]',
             "candidates": ".pool",

@@ -142,7 +142,7 @@ def test_protocol_mistakes_by_line_validate_then_create_and_a_second_study_of_on
     page.get_by_test_id("study-name").fill(name)
     page.get_by_test_id("create-study").click()
     wait_step(page, "admin-study")
-    assert page.title() == f"{name} · PrefLab dashboard"
+    expect(page).to_have_title(f"{name} · PrefLab dashboard")
 
     # The same name again: the dashboard asks, and only "Create it anyway" makes a second one.
     page.get_by_role("link", name="Studies").first.click()

@@ -14,6 +14,9 @@ import { formatTime } from "./format";
 export function StudiesScreen({ ctx }: { ctx: AdminContext }) {
   const load = useCallback<ApiCall<StudyPublic[]>>((api) => api.studies(), []);
   const { data: studies, error, reload } = usePolling(ctx, load, 10_000);
+  useEffect(() => {
+    document.title = "Studies · PrefLab dashboard";
+  }, []);
 
   return (
     <main className="page wide" data-step="admin-studies">
