@@ -43,14 +43,16 @@ $(VENV)/.stamp-extras: $(VENV)/.stamp
 
 extras: $(VENV)/.stamp-extras
 
-# apt-get runs only when a package is missing, so repeated runs stay offline.
+# apt-get runs only when a package is missing, so repeated runs stay offline. It waits
+# for the package database's lock (another install may be running) instead of failing.
+APT_GET := apt-get -o DPkg::Lock::Timeout=600
 system-packages:
 	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then \
 	  echo "installing Debian packages:$$missing"; \
 	  SUDO=""; [ "$$(id -u)" = 0 ] || SUDO=sudo; \
 	  log=$$(mktemp); \
-	  { $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $$missing; } >$$log 2>&1 \
+	  { $$SUDO $(APT_GET) update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO $(APT_GET) install -y -qq --no-install-recommends $$missing; } >$$log 2>&1 \
 	    || { cat $$log; echo "error: apt-get could not install:$$missing"; exit 1; }; \
 	fi
 
