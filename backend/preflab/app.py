@@ -21,6 +21,7 @@ from preflab.api.middleware import (
     InternalErrors,
     RequestLimits,
     SecurityHeaders,
+    ServerTiming,
 )
 from preflab.api.routes import clips, join, participant, researcher
 from preflab.api.routes.docs import mount_api_docs
@@ -143,6 +144,7 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
         max_target_bytes=settings.max_target_bytes,
     )
     app.add_middleware(SecurityHeaders)
+    app.add_middleware(ServerTiming)
     return app
 
 

@@ -374,8 +374,22 @@ def test_a_ranking_answer_says_where_its_time_went(client, study) -> None:
     p = ranking_participant(client, study)
     r = submit(p, body_for(p.doc))
     phases = dict(part.strip().split(";dur=") for part in r.headers["server-timing"].split(","))
-    assert set(phases) == {"wait", "read", "optimizer", "write"}
+    # The optimizer's step in its parts, beside the server's own work and the whole
+    # answer's time ("app", added by the middleware around everything else).
+    assert set(phases) == {
+        "wait",
+        "read",
+        "decode",
+        "tell",
+        "estimate",
+        "ask",
+        "encode",
+        "write",
+        "app",
+    }
     assert all(float(v) >= 0 for v in phases.values())
+    inside = sum(float(v) for name, v in phases.items() if name != "app")
+    assert float(phases["app"]) >= inside - 0.05  # rounding of each entry to 0.01 ms
 
 
 # ----------------------------------------------------------------- client events

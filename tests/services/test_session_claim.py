@@ -45,9 +45,9 @@ def test_a_step_computed_from_an_old_snapshot_is_never_stored(
         real_compute = engine.RankingStep.compute
         calls: list[str] = []
 
-        def slow_compute(self) -> None:
+        def slow_compute(self, lap) -> None:
             calls.append(threading.current_thread().name)
-            real_compute(self)
+            real_compute(self, lap)
             if threading.current_thread().name == "A" and len(calls) == 1:
                 computing.set()
                 assert b_done.wait(30)

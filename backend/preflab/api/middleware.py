@@ -248,6 +248,40 @@ class SecurityHeaders:
         await self.app(scope, receive, with_headers)
 
 
+class ServerTiming:
+    """Adds ``app;dur=<ms>`` to every answer's ``Server-Timing`` header.
+
+    The time runs from the request reaching the application to its answer's
+    headers being sent, so it includes parsing the body and serialising the
+    answer, which the phases a route reports (read, optimizer, write) leave
+    out; the benchmarks compare it with the optimizer's own time.
+    """
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        began = time.perf_counter()
+
+        async def timed(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                entry = f"app;dur={(time.perf_counter() - began) * 1000:.2f}".encode()
+                headers = list(message.get("headers", []))
+                for i, (name, value) in enumerate(headers):
+                    if name.lower() == b"server-timing":
+                        headers[i] = (name, value + b", " + entry)
+                        break
+                else:
+                    headers.append((b"server-timing", entry))
+                message["headers"] = headers
+            await send(message)
+
+        await self.app(scope, receive, timed)
+
+
 class InternalErrors:
     """Answer an unexpected exception with a JSON 500 inside the middleware stack.
 

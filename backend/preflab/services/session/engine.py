@@ -47,6 +47,9 @@ from preflab.services.session.flow import Action, Transition, refusal
 from preflab.services.session.snapshot import Snapshot, read_snapshot
 from preflab.services.session.store import add_query, write_parts
 
+# Marks the end of a phase of an action's work, for the Server-Timing header.
+Lap = Callable[[str], None]
+
 
 @dataclass
 class TrialStart:
@@ -67,7 +70,7 @@ class TrialStart:
     parts: dict[str, bytes] = field(default_factory=dict)
     state_version: int = 1
 
-    def compute(self) -> None:
+    def compute(self, lap: Lap) -> None:
         opt = TrialOptimizer.fresh(
             algorithm=self.algorithm,
             dim=self.domain.dim,
@@ -78,6 +81,7 @@ class TrialStart:
         self.points, self.items = opt.ask(self.domain.features)
         self.parts = split_parts(opt.state_dicts())
         self.optimizer = opt
+        lap("optimizer")
 
     def apply(self, s: Session, snap: Snapshot, now: datetime) -> None:
         trial = snap.trials[[t.id for t in snap.trials].index(self.trial_id)]
@@ -102,7 +106,8 @@ class TrialStart:
     def after_commit(self) -> None:
         assert self.optimizer is not None
         self.ctx.optimizers.put(
-            self.trial_id, CachedOptimizer(self.state_version, self.optimizer, self.parts)
+            self.trial_id,
+            CachedOptimizer(self.state_version, self.optimizer, self.parts, [list(self.items)]),
         )
         self.ctx.prefetch(self.domain, self.variant, self.items)
 
@@ -139,7 +144,7 @@ class RankingStep:
     def is_last(self) -> bool:
         return self.trial.iterations + 1 >= self.protocol.trials.max_iterations
 
-    def compute(self) -> None:
+    def compute(self, lap: Lap) -> None:
         if self.cached is not None:
             opt, self.old_parts = self.cached.optimizer, self.cached.parts
         else:
@@ -151,14 +156,19 @@ class RankingStep:
                 parts=self.stored,
             )
             self.old_parts = self.stored
+        lap("decode")
         shown = np.array([c.features for c in self.candidates], dtype=np.float64)
         order = [c.id for c in self.candidates]
         opt.tell(shown, [order.index(cid) for cid in self.ranking])
+        lap("tell")
         self.mean, self.best = opt.estimate(self.domain.features)
+        lap("estimate")
         if not self.is_last:
             self.next_points, self.next_items = opt.ask(self.domain.features, shown=self.shown)
+        lap("ask")
         self.parts = split_parts(opt.state_dicts())
         self.optimizer = opt
+        lap("encode")
 
     def apply(self, s: Session, snap: Snapshot, now: datetime) -> None:
         trial = snap.trial
@@ -213,7 +223,13 @@ class RankingStep:
             self.ctx.optimizers.discard(self.trial.id)
             return
         self.ctx.optimizers.put(
-            self.trial.id, CachedOptimizer(self.state_version, self.optimizer, self.parts)
+            self.trial.id,
+            CachedOptimizer(
+                self.state_version,
+                self.optimizer,
+                self.parts,
+                [*self.shown, list(self.next_items)],
+            ),
         )
         self.ctx.prefetch(self.domain, self.trial.variant, self.next_items)
 
@@ -227,11 +243,11 @@ class Plan:
     transition: Transition | None = None
     start: TrialStart | None = None
 
-    def compute(self) -> None:
+    def compute(self, lap: Lap) -> None:
         if self.ranking is not None:
-            self.ranking.compute()
+            self.ranking.compute(lap)
         if self.start is not None:
-            self.start.compute()
+            self.start.compute(lap)
 
     def apply(self, s: Session, snap: Snapshot, now: datetime) -> None:
         if self.mutate is not None:
@@ -303,7 +319,8 @@ def run_action(
     """Decide, compute, then store under the participant's version claim (see module doc).
 
     ``timings``, when given, receives the seconds spent waiting for the
-    participant's lock, reading, computing and writing (summed over retries).
+    participant's lock, reading, computing (a ranking's: decoding the stored
+    state, tell, estimate, ask, encoding) and writing, summed over retries.
     """
     clock = _Clock(timings)
     with ctx.locks.hold(token):
@@ -316,8 +333,7 @@ def run_action(
             clock.lap("read")
             if isinstance(plan, SessionDocument):
                 return plan  # nothing to change (an already-applied request)
-            plan.compute()
-            clock.lap("optimizer")
+            plan.compute(clock.lap)
             try:
                 with ctx.db.write() as s:
                     now = utcnow()
