@@ -173,3 +173,73 @@ def test_top_choice_state_round_trips_and_is_not_mistaken_for_the_full_belief():
     np.testing.assert_array_equal(again.log_weights, belief.log_weights)
     with pytest.raises(ValueError, match="not a ParticleBelief"):
         ParticleBelief.from_state_dict(state)
+
+
+def _ranked_queries(n, dim, seed=0):
+    rng = np.random.default_rng(seed)
+    truth = rng.standard_normal(dim)
+    queries = [rng.uniform(-1, 1, (3, dim)) for _ in range(n)]
+    return [(q, np.argsort(-(q @ truth))) for q in queries]
+
+
+@pytest.mark.parametrize("ess_threshold", [0.0, 0.5])
+def test_a_stored_state_continues_bit_identically_after_any_ranking(ess_threshold):
+    import json
+
+    history = _ranked_queries(20, 4)
+    kwargs = {"dim": 4, "n_particles": 3000, "seed": 3, "ess_threshold": ess_threshold}
+    straight = ParticleBelief(**kwargs)
+    for q, r in history:
+        straight.update(q, r)
+    assert (straight.n_resamples > 0) == (ess_threshold > 0)
+    for cut in range(len(history) + 1):
+        belief = ParticleBelief(**kwargs)
+        for q, r in history[:cut]:
+            belief.update(q, r)
+        stored = json.loads(json.dumps(belief.state_dict()))
+        resumed = ParticleBelief.from_state_dict(stored)
+        for name in ("particles", "log_weights", "log_likelihood"):
+            np.testing.assert_array_equal(getattr(resumed, name), getattr(belief, name))
+        for q, r in history[cut:]:
+            resumed.update(q, r)
+        for name in ("particles", "log_weights", "log_likelihood"):
+            np.testing.assert_array_equal(getattr(resumed, name), getattr(straight, name))
+        assert resumed.state_dict() == straight.state_dict()
+
+
+def test_the_stored_arrays_change_only_at_a_checkpoint_or_a_move():
+    every = ParticleBelief.CHECKPOINT_EVERY
+    history = _ranked_queries(3 * every, 4)
+    belief = ParticleBelief(dim=4, n_particles=1000, seed=0, ess_threshold=0.0)
+    before = belief.state_dict()
+    changed = []
+    for t, (q, r) in enumerate(history, start=1):
+        belief.update(q, r)
+        state = belief.state_dict()
+        if state["log_weights"] != before["log_weights"]:
+            changed.append(t)
+        assert state["particles"] == before["particles"]  # importance weights never move them
+        before = state
+    assert changed == [every, 2 * every, 3 * every]
+    moving = ParticleBelief(dim=4, n_particles=1000, seed=0, ess_threshold=0.9)
+    for q, r in history[:4]:
+        moving.update(q, r)
+    assert moving.n_resamples > 0
+    assert moving.state_dict()["checkpoint"] == len(moving.queries)  # a move checkpoints at once
+
+
+def test_a_state_without_a_checkpoint_is_read_as_the_arrays_after_its_last_ranking():
+    from preflab.algorithms._serial import pack_array
+
+    belief = ParticleBelief(dim=3, n_particles=500, seed=0, ess_threshold=0.0)
+    for q, r in _ranked_queries(5, 3):
+        belief.update(q, r)
+    state = belief.state_dict()
+    del state["checkpoint"]
+    for name in ("particles", "log_weights", "log_likelihood"):
+        state[name] = pack_array(getattr(belief, name))
+    again = ParticleBelief.from_state_dict(state)
+    np.testing.assert_array_equal(again.log_weights, belief.log_weights)
+    state["checkpoint"] = 9
+    with pytest.raises(ValueError, match="checkpoint 9"):
+        ParticleBelief.from_state_dict(state)

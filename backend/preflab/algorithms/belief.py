@@ -9,6 +9,12 @@ keeps a d = 32 belief from collapsing onto a handful of particles.
 ``ess_threshold=0`` turns that off and gives plain sequential importance
 sampling, as in the paper's reference code.
 
+The state dict stores the particle arrays as of a *checkpoint* (the last
+move, or every ``CHECKPOINT_EVERY`` updates) plus the rankings since; loading
+repeats those updates with the same code, so the belief continues
+bit-identically while a stored state changes little from one ranking to the
+next (the big arrays only at a checkpoint).
+
 :class:`TopChoiceBelief` learns from each ranking's first pick only, the
 update of the paper's reference code (kept to reproduce its numbers; it
 discards most of what a ranking says).
@@ -68,6 +74,10 @@ class ParticleBelief:
 
     # The state dict's "kind"; a subclass with another likelihood has its own.
     kind: ClassVar[str] = "particle-belief"
+    # Updates between two checkpoints of the particle arrays when nothing moves them:
+    # loading a state repeats at most this many - 1 updates (well under a millisecond
+    # each), and a stored state rewrites its big arrays once per this many rankings.
+    CHECKPOINT_EVERY: ClassVar[int] = 8
 
     def __init__(
         self,
@@ -102,20 +112,31 @@ class ParticleBelief:
         self.rankings: list[IntArray] = []
         self.n_resamples = 0
         self._ranked_cache: tuple[tuple[int, float], list[list[FloatArray]]] | None = None
+        self._checkpoint = _Checkpoint(0, self.particles, self.log_weights, self.log_likelihood)
 
     # ----------------------------------------------------------------- update
     def update(self, query: ArrayLike, ranking: ArrayLike) -> None:
         """Bayes update (eq. 4) with the Plackett-Luce likelihood of the full ranking (eq. 3)."""
         q = check_query(query, self.dim)
         r = check_ranking(ranking, q.shape[0])
-        rewards = self.rationality * (self.particles @ q.T)
-        ll = self._log_likelihood([rewards[:, int(j)] for j in r])
-        self.log_likelihood = self.log_likelihood + ll
-        self.log_weights = _log_normalise(self.log_weights + ll)
+        self._weigh(q, r)
         self.queries.append(q)
         self.rankings.append(r)
         if self.ess() < self.ess_threshold * self.n_particles:
             self._resample_move()
+        if len(self.queries) - self._checkpoint.step >= self.CHECKPOINT_EVERY or (
+            self.particles is not self._checkpoint.particles
+        ):
+            self._checkpoint = _Checkpoint(
+                len(self.queries), self.particles, self.log_weights, self.log_likelihood
+            )
+
+    def _weigh(self, q: FloatArray, r: IntArray) -> None:
+        """Multiply the weights by the ranking's likelihood (the whole update between moves)."""
+        rewards = self.rationality * (self.particles @ q.T)
+        ll = self._log_likelihood([rewards[:, int(j)] for j in r])
+        self.log_likelihood = self.log_likelihood + ll
+        self.log_weights = _log_normalise(self.log_weights + ll)
 
     @staticmethod
     def _log_likelihood(ranked: list[FloatArray]) -> FloatArray:
@@ -201,7 +222,13 @@ class ParticleBelief:
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict[str, Any]:
-        """Everything needed to continue bit-identically, as JSON-safe values."""
+        """Everything needed to continue bit-identically, as JSON-safe values.
+
+        The arrays are the checkpoint's (see the module doc): ``checkpoint``
+        updates in, before the rankings after it. They are packed once per
+        checkpoint, so a state dict taken after every ranking costs little.
+        """
+        cp = self._checkpoint
         return {
             "kind": self.kind,
             "dim": self.dim,
@@ -212,9 +239,10 @@ class ParticleBelief:
             "mh_steps": self.mh_steps,
             "n_resamples": self.n_resamples,
             "rng": pack_rng(self.rng),
-            "particles": pack_array(self.particles),
-            "log_weights": pack_array(self.log_weights),
-            "log_likelihood": pack_array(self.log_likelihood),
+            "checkpoint": cp.step,
+            "particles": cp.packed("particles"),
+            "log_weights": cp.packed("log_weights"),
+            "log_likelihood": cp.packed("log_likelihood"),
             "queries": [q.tolist() for q in self.queries],
             "rankings": [r.tolist() for r in self.rankings],
         }
@@ -239,9 +267,21 @@ class ParticleBelief:
         self.particles = particles
         self.log_weights = unpack_array(state["log_weights"]).astype(np.float64)
         self.log_likelihood = unpack_array(state["log_likelihood"]).astype(np.float64)
+        for name in ("log_weights", "log_likelihood"):
+            if getattr(self, name).shape != (self.n_particles,):
+                raise ValueError(f"state {name} has shape {getattr(self, name).shape}")
         self.queries = [np.asarray(q, dtype=np.float64) for q in state["queries"]]
         self.rankings = [np.asarray(r, dtype=np.intp) for r in state["rankings"]]
+        if len(self.queries) != len(self.rankings):
+            raise ValueError("state has a different number of queries and rankings")
         self._ranked_cache = None
+        # A state without "checkpoint" holds the arrays after its last ranking.
+        step = int(state.get("checkpoint", len(self.queries)))
+        if not 0 <= step <= len(self.queries):
+            raise ValueError(f"state checkpoint {step} is not between 0 and its rankings")
+        self._checkpoint = _Checkpoint(step, self.particles, self.log_weights, self.log_likelihood)
+        for q, r in zip(self.queries[step:], self.rankings[step:], strict=True):
+            self._weigh(q, r)
 
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> ParticleBelief:
@@ -250,6 +290,31 @@ class ParticleBelief:
         belief.n_particles = int(state["n_particles"])
         belief.load_state_dict(state)
         return belief
+
+
+class _Checkpoint:
+    """The particle arrays as they were ``step`` updates in, packed on first request.
+
+    The arrays are never written to in place (every update makes new ones),
+    so holding them costs no copy.
+    """
+
+    def __init__(
+        self, step: int, particles: FloatArray, log_weights: FloatArray, log_likelihood: FloatArray
+    ) -> None:
+        self.step = step
+        self.particles = particles
+        self.arrays = {
+            "particles": particles,
+            "log_weights": log_weights,
+            "log_likelihood": log_likelihood,
+        }
+        self._packed: dict[str, dict[str, Any]] = {}
+
+    def packed(self, name: str) -> dict[str, Any]:
+        if name not in self._packed:
+            self._packed[name] = pack_array(self.arrays[name])
+        return dict(self._packed[name])
 
 
 class TopChoiceBelief(ParticleBelief):

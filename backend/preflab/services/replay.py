@@ -18,7 +18,7 @@ from preflab.enums import TrialStatus
 from preflab.errors import NotFound
 from preflab.services.context import ServerContext
 from preflab.services.lookups import study_or_404, trials_of
-from preflab.services.optimizer import join_parts, replay
+from preflab.services.optimizer import TrialOptimizer, join_parts, replay
 from preflab.services.session.store import load_state_parts
 
 
@@ -93,6 +93,16 @@ def verify_trial(*, ctx: ServerContext, trial_id: str) -> dict[str, Any]:
                 if stored_state.get(owner, {}).get(k) != replay_state[owner].get(k)
             )
             problems.append(f"stored {owner} state differs from the replay in {keys}")
+    if not problems:
+        # The stored state holds the belief as of its last checkpoint plus the rankings
+        # since; decoding repeats those updates, which must land on the replay's belief.
+        decoded = TrialOptimizer.from_parts(
+            algorithm=trial.algorithm, dim=domain.dim, k=protocol.optimizer.k, parts=stored
+        ).belief
+        live = replayed.optimizer.belief
+        for name in ("particles", "log_weights", "log_likelihood"):
+            if not np.array_equal(getattr(decoded, name), getattr(live, name)):
+                problems.append(f"the stored belief decodes to different {name} than the replay")
     report.update(match=not problems, problems=problems)
     return report
 
