@@ -171,6 +171,9 @@ class CachedOptimizer:
     version: int  # the trial's state_version this object is at
     optimizer: TrialOptimizer
     parts: dict[str, bytes] = field(default_factory=dict)  # as stored, to see what changes
+    # The dataset items of each query of the trial so far (its pending one included),
+    # so that a ranking need not read them back from the candidate rows.
+    shown: list[list[int]] = field(default_factory=list)
 
 
 class OptimizerCache:

@@ -155,7 +155,7 @@ def submit_ranking(
             client_event_id=client_event_id,
             cached=cached,
             stored=None if cached is not None else load_state_parts(s, trial.id),
-            shown=shown_item_sets(s, trial.id),
+            shown=cached.shown if cached is not None else shown_item_sets(s, trial.id),
         )
         if step.is_last:
             return plan_transition(ctx, snap, flow.after_finish(snap, trial.position), ranking=step)

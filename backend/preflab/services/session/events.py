@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from datetime import datetime
-from typing import TypeVar
+from typing import Any, TypeVar
 
-from sqlalchemy import func, select
+from sqlalchemy import func, insert, select
 from sqlalchemy.orm import Session
 
 from preflab.api.schemas.participant import (
@@ -71,6 +71,15 @@ def record_event(
         return answer
 
 
+def _append(s: Session, row: type[Any], values: dict[str, Any]) -> int:
+    """Insert one event row and return its id.
+
+    A plain statement, not the unit of work: an event row is never changed
+    again, and a flush of a new object was a fifth of an event's server time.
+    """
+    return int(s.execute(insert(row).values(**values).returning(row.id)).scalar_one())
+
+
 _EVENT_NAMES = {PlayEvent: "clip plays", ClientEvent: "browser reports", ViewEvent: "view events"}
 
 
@@ -93,6 +102,11 @@ def _within_limit(
         raise conflict(
             ctx, snap, EventLimit, f"the study stores at most {limit} {what} per participant"
         )
+
+
+def _fields(schema: type[Any], values: dict[str, Any]) -> dict[str, Any]:
+    """The stored values an answer schema shows."""
+    return {k: v for k, v in values.items() if k in schema.model_fields}
 
 
 def require_pending(ctx: ServerContext, snap: Snapshot, query_id: str | None) -> None:
@@ -165,20 +179,22 @@ def log_play(
         assert snap.query is not None
         played_candidate, played = _played_item(s, snap, kind, candidate_id, trajectory_id)
         _within_limit(ctx, s, snap, PlayEvent, ctx.settings.max_plays_per_participant)
-        event = PlayEvent(
-            participant_id=snap.participant.id,
-            trial_id=trial.id,
-            query_id=snap.query.id,
-            iteration=trial.iterations,
-            kind=kind,
-            candidate_id=played_candidate,
-            trajectory_id=played,
-            created_at=now,
+        event_id = _append(
+            s,
+            PlayEvent,
+            {
+                "participant_id": snap.participant.id,
+                "trial_id": trial.id,
+                "query_id": snap.query.id,
+                "iteration": trial.iterations,
+                "kind": kind,
+                "candidate_id": played_candidate,
+                "trajectory_id": played,
+                "created_at": now,
+            },
         )
-        s.add(event)
-        s.flush()
         answer = PlayOut(
-            id=event.id,
+            id=event_id,
             kind=PlayKind(kind),
             candidate_id=played_candidate,
             trajectory_id=played,
@@ -199,7 +215,10 @@ def _played_item(
 ) -> tuple[str | None, int]:
     """The (candidate id, trajectory id) a play names, checked against what was shown."""
     trial = snap.current_trial()
-    if candidate_id is not None:
+    shown_now = {c.id: c.trajectory_id for c in snap.candidates}
+    if candidate_id in shown_now:
+        trajectory_id = shown_now[candidate_id]  # the usual case: a candidate on screen
+    elif candidate_id is not None:
         row = s.scalar(
             select(Candidate)
             .join(Query, Candidate.query_id == Query.id)
@@ -285,20 +304,20 @@ def log_client_event(
                 )
             _within_limit(ctx, s, snap, ClientEvent, ctx.settings.max_client_events_per_participant)
             trial = snap.trial
-            event = ClientEvent(
-                participant_id=snap.participant.id,
-                client_event_id=client_event_id,
-                step=snap.step,
-                trial_id=trial.id if trial is not None else None,
-                query_id=snap.query.id if snap.query is not None else None,
-                iteration=trial.iterations if trial is not None else None,
-                kind=kind,
-                clip_url=clip_url,
-                message=message,
-                created_at=now,
-            )
-            s.add(event)
-            s.flush()
+            values: dict[str, Any] = {
+                "participant_id": snap.participant.id,
+                "client_event_id": client_event_id,
+                "step": snap.step,
+                "trial_id": trial.id if trial is not None else None,
+                "query_id": snap.query.id if snap.query is not None else None,
+                "iteration": trial.iterations if trial is not None else None,
+                "kind": kind,
+                "clip_url": clip_url,
+                "message": message,
+                "created_at": now,
+            }
+            event_id = _append(s, ClientEvent, values)
+            return ClientEventOut(id=event_id, **_fields(ClientEventOut, values)), True
         return ClientEventOut.model_validate(event, from_attributes=True), stored
 
     return record_event(ctx, token, Action.log_client_event, write)
@@ -346,24 +365,24 @@ def log_view(
             assert snap.query is not None
             played_candidate, played = _played_item(s, snap, clip_kind, candidate_id, trajectory_id)
             _within_limit(ctx, s, snap, ViewEvent, ctx.settings.max_view_events_per_participant)
-            event = ViewEvent(
-                participant_id=snap.participant.id,
-                client_event_id=client_event_id,
-                trial_id=trial.id,
-                query_id=snap.query.id,
-                iteration=trial.iterations,
-                clip_kind=clip_kind,
-                candidate_id=played_candidate,
-                trajectory_id=played,
-                kind=kind,
-                position_s=position_s,
-                duration_s=duration_s,
-                watched_fraction=watched_fraction,
-                client_time_ms=client_time_ms,
-                created_at=now,
-            )
-            s.add(event)
-            s.flush()
+            values: dict[str, Any] = {
+                "participant_id": snap.participant.id,
+                "client_event_id": client_event_id,
+                "trial_id": trial.id,
+                "query_id": snap.query.id,
+                "iteration": trial.iterations,
+                "clip_kind": clip_kind,
+                "candidate_id": played_candidate,
+                "trajectory_id": played,
+                "kind": kind,
+                "position_s": position_s,
+                "duration_s": duration_s,
+                "watched_fraction": watched_fraction,
+                "client_time_ms": client_time_ms,
+                "created_at": now,
+            }
+            event_id = _append(s, ViewEvent, values)
+            return ViewEventOut(id=event_id, **_fields(ViewEventOut, values)), True
         return ViewEventOut.model_validate(event, from_attributes=True), stored
 
     return record_event(ctx, token, Action.log_view, write)
