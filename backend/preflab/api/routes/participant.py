@@ -11,6 +11,7 @@ from typing import Any
 from fastapi import APIRouter, Response
 
 from preflab.api.deps import ContextDep, ParticipantToken
+from preflab.api.responses import answer
 from preflab.api.schemas.participant import (
     BlockRankingIn,
     ClientEventIn,
@@ -46,57 +47,56 @@ router = APIRouter(prefix="/api/v1/session", tags=["participant"], responses=_ER
 
 
 @router.get("", response_model=SessionDocument)
-def get_session(ctx: ContextDep, token: ParticipantToken) -> SessionDocument:
+def get_session(ctx: ContextDep, token: ParticipantToken) -> Response:
     """The participant's current step and everything needed to show it."""
-    return session.get_session(ctx=ctx, token=token)
+    return answer(session.get_session(ctx=ctx, token=token))
 
 
 @router.post("/consent", response_model=SessionDocument)
-def consent(body: ConsentIn, ctx: ContextDep, token: ParticipantToken) -> SessionDocument:
+def consent(body: ConsentIn, ctx: ContextDep, token: ParticipantToken) -> Response:
     """Agree (continue to the instructions) or decline (the session ends)."""
-    return session.give_consent(ctx=ctx, token=token, agree=body.agree)
+    return answer(session.give_consent(ctx=ctx, token=token, agree=body.agree))
 
 
 @router.post("/device-check", response_model=SessionDocument)
-def device_check(body: DeviceCheckIn, ctx: ContextDep, token: ParticipantToken) -> SessionDocument:
+def device_check(body: DeviceCheckIn, ctx: ContextDep, token: ParticipantToken) -> Response:
     """Report what the browser found; a device that meets the protocol goes on to consent."""
     report = body.model_dump(exclude={"leave"})
-    return session.check_device(ctx=ctx, token=token, report=report, leave=body.leave)
+    return answer(session.check_device(ctx=ctx, token=token, report=report, leave=body.leave))
 
 
 @router.post("/comprehension", response_model=SessionDocument)
-def comprehension(
-    body: ComprehensionIn, ctx: ContextDep, token: ParticipantToken
-) -> SessionDocument:
+def comprehension(body: ComprehensionIn, ctx: ContextDep, token: ParticipantToken) -> Response:
     """Answer the comprehension questions (another attempt follows a wrong answer, up to the
     protocol's limit)."""
-    return session.answer_comprehension(ctx=ctx, token=token, answers=body.answers)
+    return answer(session.answer_comprehension(ctx=ctx, token=token, answers=body.answers))
 
 
 @router.post("/survey", response_model=SessionDocument)
-def survey(body: SurveyIn, ctx: ContextDep, token: ParticipantToken) -> SessionDocument:
+def survey(body: SurveyIn, ctx: ContextDep, token: ParticipantToken) -> Response:
     """Answer the survey (demographics and other questions)."""
-    return session.answer_survey(
-        ctx=ctx, token=token, answers=body.answers, prefer_not_to_say=body.prefer_not_to_say
+    return answer(
+        session.answer_survey(
+            ctx=ctx, token=token, answers=body.answers, prefer_not_to_say=body.prefer_not_to_say
+        )
     )
 
 
 @router.post("/instructions/done", response_model=SessionDocument)
-def instructions_done(ctx: ContextDep, token: ParticipantToken) -> SessionDocument:
+def instructions_done(ctx: ContextDep, token: ParticipantToken) -> Response:
     """Confirm the instructions; the first trial begins."""
-    return session.finish_instructions(ctx=ctx, token=token)
+    return answer(session.finish_instructions(ctx=ctx, token=token))
 
 
 @router.post("/rankings", response_model=SessionDocument)
-def submit_ranking(
-    body: RankingIn, ctx: ContextDep, token: ParticipantToken, response: Response
-) -> SessionDocument:
+def submit_ranking(body: RankingIn, ctx: ContextDep, token: ParticipantToken) -> Response:
     """Rank the pending query (most preferred first); returns the next session document.
 
     Resending the same ``client_event_id`` returns the same answer and changes
     nothing. A ``query_id`` that is not the pending query gives 409 with the
     current session document. The ``Server-Timing`` header says where the time
-    went (lock wait, read, optimizer, write).
+    went: the lock wait, the read, the optimizer step in its parts (decode, tell,
+    estimate, ask, encode), the write, and the whole answer (app).
     """
     timings: dict[str, float] = {}
     doc = session.submit_ranking(
@@ -110,75 +110,73 @@ def submit_ranking(
         client_timing=body.timing.model_dump() if body.timing is not None else None,
         timings=timings,
     )
-    response.headers["Server-Timing"] = ", ".join(
-        f"{phase};dur={seconds * 1000:.2f}" for phase, seconds in timings.items()
-    )
-    return doc
+    timing = ", ".join(f"{phase};dur={seconds * 1000:.2f}" for phase, seconds in timings.items())
+    return answer(doc, headers={"Server-Timing": timing})
 
 
 @router.post("/plays", response_model=PlayOut, status_code=201)
-def log_play(body: PlayIn, ctx: ContextDep, token: ParticipantToken) -> PlayOut:
+def log_play(body: PlayIn, ctx: ContextDep, token: ParticipantToken) -> Response:
     """Log that a clip was played: a candidate, the favorite or the predicted best."""
-    return session.log_play(
-        ctx=ctx,
-        token=token,
-        kind=body.kind,
-        candidate_id=body.candidate_id,
-        trajectory_id=body.trajectory_id,
-        query_id=body.query_id,
+    return answer(
+        session.log_play(
+            ctx=ctx,
+            token=token,
+            kind=body.kind,
+            candidate_id=body.candidate_id,
+            trajectory_id=body.trajectory_id,
+            query_id=body.query_id,
+        ),
+        status_code=201,
     )
 
 
 @router.post("/client-events", response_model=ClientEventOut, status_code=201)
-def log_client_event(
-    body: ClientEventIn, ctx: ContextDep, token: ParticipantToken
-) -> ClientEventOut:
+def log_client_event(body: ClientEventIn, ctx: ContextDep, token: ParticipantToken) -> Response:
     """Report what the browser saw and the server cannot (a clip that failed to load)."""
-    return session.log_client_event(
-        ctx=ctx,
-        token=token,
-        client_event_id=body.client_event_id,
-        kind=body.kind,
-        message=body.message,
-        clip_url=body.clip_url,
+    return answer(
+        session.log_client_event(
+            ctx=ctx,
+            token=token,
+            client_event_id=body.client_event_id,
+            kind=body.kind,
+            message=body.message,
+            clip_url=body.clip_url,
+        ),
+        status_code=201,
     )
 
 
 @router.post("/views", response_model=ViewEventOut, status_code=201)
-def log_view(body: ViewEventIn, ctx: ContextDep, token: ParticipantToken) -> ViewEventOut:
+def log_view(body: ViewEventIn, ctx: ContextDep, token: ParticipantToken) -> Response:
     """Record a clip player event (play, pause, seek, ended) with the share watched so far."""
-    return session.log_view(ctx=ctx, token=token, **body.model_dump())
+    return answer(session.log_view(ctx=ctx, token=token, **body.model_dump()), status_code=201)
 
 
 @router.post("/favorite", response_model=SessionDocument)
-def set_favorite(body: FavoriteIn, ctx: ContextDep, token: ParticipantToken) -> SessionDocument:
+def set_favorite(body: FavoriteIn, ctx: ContextDep, token: ParticipantToken) -> Response:
     """Mark a candidate of the current query as the favorite (replacing any earlier one)."""
-    return session.set_favorite(ctx=ctx, token=token, candidate_id=body.candidate_id)
+    return answer(session.set_favorite(ctx=ctx, token=token, candidate_id=body.candidate_id))
 
 
 @router.get("/predicted-best", response_model=PredictedBestOut)
-def predicted_best(ctx: ContextDep, token: ParticipantToken) -> PredictedBestOut:
+def predicted_best(ctx: ContextDep, token: ParticipantToken) -> Response:
     """The item with the highest estimated reward under the current belief (the view is logged)."""
-    return session.view_predicted_best(ctx=ctx, token=token)
+    return answer(session.view_predicted_best(ctx=ctx, token=token))
 
 
 @router.post("/finish-trial", response_model=SessionDocument)
-def finish_trial(ctx: ContextDep, token: ParticipantToken) -> SessionDocument:
+def finish_trial(ctx: ContextDep, token: ParticipantToken) -> Response:
     """End the current trial (allowed once it has min_iterations rankings; else 409)."""
-    return session.finish_trial(ctx=ctx, token=token)
+    return answer(session.finish_trial(ctx=ctx, token=token))
 
 
 @router.post("/questionnaire", response_model=SessionDocument)
-def questionnaire(
-    body: QuestionnaireIn, ctx: ContextDep, token: ParticipantToken
-) -> SessionDocument:
+def questionnaire(body: QuestionnaireIn, ctx: ContextDep, token: ParticipantToken) -> Response:
     """Answer every item of the trial's questionnaire."""
-    return session.answer_questionnaire(ctx=ctx, token=token, answers=body.answers)
+    return answer(session.answer_questionnaire(ctx=ctx, token=token, answers=body.answers))
 
 
 @router.post("/block-ranking", response_model=SessionDocument)
-def block_ranking(
-    body: BlockRankingIn, ctx: ContextDep, token: ParticipantToken
-) -> SessionDocument:
+def block_ranking(body: BlockRankingIn, ctx: ContextDep, token: ParticipantToken) -> Response:
     """Rank the block's trials (their ids, most preferred first)."""
-    return session.rank_block(ctx=ctx, token=token, ranking=body.ranking)
+    return answer(session.rank_block(ctx=ctx, token=token, ranking=body.ranking))
