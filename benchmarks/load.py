@@ -20,6 +20,20 @@ p95 per endpoint, with the ranking's server phases (read, optimizer, write).
     .venv/bin/python benchmarks/load.py --participants 50 --belief resample-move
     .venv/bin/python benchmarks/load.py --participants 50 --databases sqlite --think-ms 0
     .venv/bin/python benchmarks/load.py --out benchmarks/results/load.md
+    .venv/bin/python benchmarks/load.py --pace real --sweep --databases postgres \
+        --participants 500 1000 1500 --iterations 5
+
+``--pace real`` is a real study's pace: each person watches each clip for
+about ``--watch-s`` seconds (5.5 by default: the clips last 5-9 s) between the
+player's "play" and "ended" records, pauses about 0.5 s before each action,
+and people arrive spread over the first 20 s instead of all at once; a
+ranking then takes about 20 s, the pace the capacity target speaks of.
+``--sweep`` runs the participant counts in order and stops at the first one
+that misses the target (ranking p95 <= ``--target-p95-ms``, no errors, every
+ranking stored once); the last one that met it is the knee. Every run is
+checked afterwards with ``preflab verify`` (each trial replayed from its seed
+must reproduce its stored state). CPU per request is the server's process
+group's user + system time, and PostgreSQL's own, over the run's requests.
 
 The domain is ``var/domains/blossom-gesture.npz`` when it exists (the study's
 own build), else a Blossom domain built here with the PCA representation.
@@ -34,6 +48,7 @@ import argparse
 import json
 import os
 import platform
+import subprocess
 import sys
 import tempfile
 import time
@@ -101,6 +116,37 @@ def domains_dir(workdir: Path) -> tuple[Path, str]:
     return folder, "blossom-gesture built here (1500 gestures, PCA features)"
 
 
+def cpu_seconds(match: Any) -> float:
+    """User + system CPU of the live processes for which ``match(pgid, name)`` holds."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+        except OSError:
+            continue
+        name = stat[stat.index("(") + 1 : stat.rindex(")")]
+        fields = stat[stat.rindex(")") + 2 :].split()
+        if match(int(fields[2]), name):  # field 5 of stat: the process group
+            total += int(fields[11]) + int(fields[12])  # utime, stime
+    return total / tick
+
+
+def verify(server: Any, study_id: int) -> str:
+    """``preflab verify`` on the run's study: how many trials replay their stored state."""
+    done = subprocess.run(
+        [sys.executable, "-m", "preflab.cli", "verify", str(study_id)],
+        env={**os.environ, **server.environment()},
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    last = (done.stdout.strip().splitlines() or [done.stderr.strip()])[-1]
+    return last.split(" trials")[0] if done.returncode == 0 else f"FAILED: {last}"
+
+
 @contextmanager
 def database(kind: str, workdir: Path, tag: str) -> Any:
     if kind == "sqlite":
@@ -165,14 +211,29 @@ def one_run(
                 noise="plackett-luce",
                 finish="never",
                 think_ms=args.think_ms,
+                watch_s=args.watch_s,
+                arrival_s=args.arrival_s,
                 seed=args.seed,
                 fetch_clips=args.clips,
                 into_study=True,
             )
+            assert server.process is not None
+            pgid = server.process.pid
+
+            def in_server(group: int, name: str) -> bool:
+                return group == pgid
+
+            def in_postgres(group: int, name: str) -> bool:
+                return name == "postgres"
+
+            cpu_before = cpu_seconds(in_server), cpu_seconds(in_postgres)
             started = time.perf_counter()
             result = PilotRun(config).run()
             wall = time.perf_counter() - started
+            cpu_server = cpu_seconds(in_server) - cpu_before[0]
+            cpu_db = cpu_seconds(in_postgres) - cpu_before[1] if kind == "postgres" else 0.0
             summary = summarise(result)
+            replayed = verify(server, config.study_id)
     table = {row["endpoint"]: row for row in summary["latency"]}
     ranking = table["POST /api/v1/session/rankings"]
     others = [
@@ -183,6 +244,7 @@ def one_run(
     ]
     other_p95 = max((row["p95_ms"] for row in others), default=float("nan"))
     requests = sum(row["n"] for row in summary["latency"])
+    acked = sum(len(p.acked) for p in result.participants)
     return {
         "database": kind,
         "belief": belief_label(optimizer),
@@ -201,7 +263,12 @@ def one_run(
         "server_p95": ranking.get("server_p95_ms", float("nan")),
         "rankings_per_s": ranking["n"] / wall,
         "requests_per_s": requests / wall,
+        # Seconds per ranking per person: the pace the run actually had.
+        "pace_s": wall * n / max(acked, 1),
+        "cpu_ms_per_request": 1000 * cpu_server / max(requests, 1),
+        "db_cpu_ms_per_request": 1000 * cpu_db / max(requests, 1),
         "wall_s": wall,
+        "verify": replayed,
         "exactly_once": summary["data_check"]["ok"]
         and summary["data_check"]["acknowledged"] == n * args.iterations,
         # The machine's 1-minute load average before and after the run: the
@@ -217,14 +284,16 @@ COLUMNS = [
     ("rankings", "{}"), ("requests", "{}"), ("errors", "{}"), ("p50", "{:.1f}"),
     ("p95", "{:.1f}"), ("p99", "{:.1f}"), ("max", "{:.1f}"), ("server_p50", "{:.1f}"),
     ("server_p95", "{:.1f}"), ("other_p95", "{:.1f}"),
-    ("rankings_per_s", "{:.1f}"), ("requests_per_s", "{:.1f}"), ("wall_s", "{:.0f}"),
-    ("exactly_once", "{}"), ("load", "{}"),
+    ("rankings_per_s", "{:.1f}"), ("requests_per_s", "{:.1f}"), ("pace_s", "{:.1f}"),
+    ("cpu_ms_per_request", "{:.2f}"), ("db_cpu_ms_per_request", "{:.2f}"), ("wall_s", "{:.0f}"),
+    ("exactly_once", "{}"), ("verify", "{}"), ("load", "{}"),
 ]  # fmt: skip
 HEADERS = [
     "database", "belief", "workers", "participants", "think ms", "rankings", "requests", "errors",
     "ranking p50 ms", "ranking p95 ms", "ranking p99 ms", "ranking max ms",
     "in server p50 ms", "in server p95 ms", "other requests p95 ms", "rankings/s",
-    "requests/s", "wall s", "every ranking once", "load avg before / after",
+    "requests/s", "s per ranking", "server CPU ms / request", "PostgreSQL CPU ms / request",
+    "wall s", "every ranking once", "verify (trials replayed exactly)", "load avg before / after",
 ]  # fmt: skip
 
 
@@ -276,8 +345,22 @@ def main() -> int:
         help="the study protocol's belief setting, or the core's resample-move default",
     )
     parser.add_argument(
-        "--think-ms", type=float, default=1000.0, help="mean pause before each action (ms)"
+        "--pace",
+        choices=("fast", "real"),
+        default="fast",
+        help="fast: --think-ms pauses only; real: clips watched for --watch-s, 0.5 s pauses, "
+        "arrivals spread over 20 s (about 20 s per ranking)",
     )
+    parser.add_argument(
+        "--think-ms", type=float, default=None, help="mean pause before each action (ms)"
+    )
+    parser.add_argument("--watch-s", type=float, default=None, help="seconds each clip is watched")
+    parser.add_argument(
+        "--sweep",
+        action="store_true",
+        help="stop a database's runs at the first count that misses the target; report the knee",
+    )
+    parser.add_argument("--target-p95-ms", type=float, default=100.0)
     parser.add_argument("--sqlite-workers", type=int, default=1)
     parser.add_argument("--postgres-workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
@@ -289,20 +372,41 @@ def main() -> int:
     parser.add_argument("--out", type=Path, help="append the table to this markdown file")
     args = parser.parse_args()
 
+    real = args.pace == "real"
+    if args.think_ms is None:
+        args.think_ms = 500.0 if real else 1000.0
+    if args.watch_s is None:
+        args.watch_s = 5.5 if real else 0.0
+    args.arrival_s = 20.0 if real else 0.0
     optimizer = optimizer_settings(args)
     rows = []
+    knees: dict[str, int | None] = {}
     with tempfile.TemporaryDirectory(prefix="preflab-load-") as tmp:
         workdir = Path(tmp)
         domains, domain_note = domains_dir(workdir)
         for kind in args.databases:
+            knees[kind] = None
             for n in args.participants:
                 print(f"running {kind}, {n} participants ...", file=sys.stderr, flush=True)
-                rows.append(one_run(args, optimizer, kind, n, domains, workdir))
+                row = one_run(args, optimizer, kind, n, domains, workdir)
+                rows.append(row)
+                met = (
+                    row["p95"] <= args.target_p95_ms and row["errors"] == 0 and row["exactly_once"]
+                )
+                if met:
+                    knees[kind] = n
+                elif args.sweep:
+                    break
     lines = [
         f"Load benchmark ({time.strftime('%Y-%m-%d %H:%M')}, {platform.machine()}, "
         f"Python {platform.python_version()}): {args.algorithm}, {args.iterations} rankings per "
-        f"participant, optimizer {json.dumps(optimizer)}, domain {domain_note}; all "
-        "participants at once, "
+        f"participant, optimizer {json.dumps(optimizer)}, domain {domain_note}; "
+        + (
+            f"real pace (clips watched {args.watch_s:g} s, pauses {args.think_ms:g} ms, "
+            f"arrivals over {args.arrival_s:g} s), "
+            if real
+            else f"all participants at once, pauses {args.think_ms:g} ms, "
+        )
         + (
             f"clips on (rendered on first request, {CLIP_JOBS} render processes at SCHED_IDLE, "
             "each fetched before it is played)."
@@ -315,6 +419,12 @@ def main() -> int:
     ]
     for r in rows:
         lines.append("| " + " | ".join(fmt.format(r[key]) for key, fmt in COLUMNS) + " |")
+    if args.sweep:
+        lines += [""] + [
+            f"Knee ({kind}, ranking p95 <= {args.target_p95_ms:g} ms, no errors): "
+            + (f"{knee} participants" if knee else "not reached at the smallest count")
+            for kind, knee in knees.items()
+        ]
     lines += ["", *endpoint_table(rows)]
     text = "\n".join(lines) + "\n"
     print(text)
@@ -322,7 +432,10 @@ def main() -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         with args.out.open("a", encoding="utf-8") as f:
             f.write(text + "\n")
-    return 0 if all(r["errors"] == 0 and r["exactly_once"] for r in rows) else 1
+    # Data must hold in every run; a sweep's last run missing the latency target is its result.
+    intact = all(r["exactly_once"] and not r["verify"].startswith("FAILED") for r in rows)
+    clean = all(r["errors"] == 0 for r in rows)
+    return 0 if intact and (clean or args.sweep) else 1
 
 
 if __name__ == "__main__":

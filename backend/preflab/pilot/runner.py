@@ -64,6 +64,12 @@ class PilotConfig:
     finish: FinishPolicy = "satisfied"
     satisfaction: float = 0.98
     think_ms: float = 0.0
+    # Seconds a person watches each clip, between the player's "play" and "ended"
+    # records (0: at once); with think_ms this sets the pace of a ranking.
+    watch_s: float = 0.0
+    # People start spread evenly over this many seconds instead of all at once, as
+    # they arrive in a running study (0: everyone at the start).
+    arrival_s: float = 0.0
     retry_for: float = 0.0
     timeout: float = 120.0
     fetch_clips: bool = False  # download each clip before "watching" it, as a browser does
@@ -84,6 +90,8 @@ class PilotConfig:
             raise PilotError(f"--concurrency must be at least 1, got {self.concurrency}")
         if self.think_ms < 0 or self.retry_for < 0 or self.timeout <= 0:
             raise PilotError("think time and retry time must be >= 0, the timeout > 0")
+        if self.watch_s < 0 or self.arrival_s < 0:
+            raise PilotError("watching and arrival times must be >= 0")
         if not self.rationality > 0:
             raise PilotError(f"--rationality must be positive, got {self.rationality}")
         if not 0 < self.satisfaction <= 1:
@@ -243,7 +251,11 @@ class PilotRun:
             self.records = _unenrolled(cfg) if cfg.public_link else await self._participants(http)
             gate = asyncio.Semaphore(cfg.concurrency)
 
+            spacing = cfg.arrival_s / len(self.records) if self.records else 0.0
+
             async def one(rec: ParticipantRecord) -> None:
+                if spacing:
+                    await asyncio.sleep(rec.number * spacing)
                 async with gate:
                     if cfg.public_link and not await self._enrol(http, rec):
                         return
@@ -536,6 +548,8 @@ class _Person:
         self.rec.plays += 1
         # The player's records of that viewing: it started, and it ran to the end.
         for kind, fraction in (("play", 0.0), ("ended", 1.0)):
+            if kind == "ended" and self.cfg.watch_s > 0:
+                await asyncio.sleep(self.cfg.watch_s * self.pace.uniform(0.8, 1.2))
             view: dict[str, Any] = {
                 "client_event_id": str(uuid.uuid4()),
                 "clip_kind": body["kind"],
