@@ -61,6 +61,12 @@ def register(subparsers: Any) -> None:
         "sampling (default 0.5, --paper 0)",
     )
     p.add_argument(
+        "--mh-steps",
+        type=int,
+        default=5,
+        help="Metropolis-Hastings steps of each resample-move (default 5)",
+    )
+    p.add_argument(
         "--belief-update",
         choices=["full", "top-choice"],
         default=None,
@@ -172,6 +178,7 @@ def build_config(args: argparse.Namespace, **extra: Any) -> Any:
         "sigma": args.sigma,
         "n_samples": args.n_samples,
         "particles": args.particles,
+        "mh_steps": args.mh_steps,
         "rationality": args.rationality,
         "regret_points": args.regret_points,
         "user_noise": args.user_noise,

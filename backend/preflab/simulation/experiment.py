@@ -81,6 +81,7 @@ class ExperimentConfig:
     particles: int = 5000
     rationality: float = 10.0
     ess_threshold: float = 0.5
+    mh_steps: int = 5
     regret_points: int = 5000
     user_noise: UserNoise = "deterministic"
     user_rationality: float = 10.0
@@ -266,6 +267,7 @@ def run_user(config: ExperimentConfig, algorithm: str, dim: int, user: int) -> U
         rationality=config.rationality,
         seed=_int_seed(_stream(config, dim, user, _BELIEF)),
         ess_threshold=config.ess_threshold,
+        mh_steps=config.mh_steps,
     )
     generator = make_generator(
         algorithm,

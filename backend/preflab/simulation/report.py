@@ -219,7 +219,7 @@ def describe(config: ExperimentConfig, where: str | None = None) -> str:
     belief = (
         f"{config.particles} particles, rationality {config.rationality:g}, "
         + (
-            f"resample-move below ESS {config.ess_threshold:g} n"
+            f"resample-move below ESS {config.ess_threshold:g} n ({config.mh_steps} MH steps)"
             if config.ess_threshold > 0
             else "plain importance sampling"
         )
