@@ -22,6 +22,7 @@ from e2e_helpers import (
     consent_and_instructions_by_mouse,
     current_query,
     drag,
+    finish_trial_by_mouse,
     rank_by_mouse,
     rankings_from_export,
     wait_step,
@@ -74,7 +75,7 @@ def _complete_participant(page: Page, url: str) -> Record:
     page.get_by_test_id("predicted-best").click()
     expect(page.get_by_test_id("viewer")).to_have_attribute("data-kind", "predicted_best")
     record.rankings.append(rank_by_mouse(page, current_query(page)[1]))
-    page.get_by_test_id("finish-trial").click()
+    finish_trial_by_mouse(page)
     record.answers.append(answer_questionnaire_by_mouse(page, pick=1))
     for _ in range(3):
         record.rankings.append(rank_by_mouse(page, current_query(page)[1][::-1]))
@@ -138,7 +139,7 @@ def test_researcher_creates_a_study_adds_participants_and_exports_what_they_did(
     # Live progress (the dashboard polls; no reload).
     progress = [rows.nth(i).get_by_test_id("participant-progress") for i in range(2)]
     expect(progress[0]).to_contain_text("done", timeout=15_000)
-    expect(progress[1]).to_contain_text("trial 1 · iteration 2 — ranking", timeout=15_000)
+    expect(progress[1]).to_contain_text("trial 1 · query 2 — ranking", timeout=15_000)
     reward_plot = page.get_by_test_id("plot-reward")
     expect(reward_plot.locator("polyline")).to_have_count(2, timeout=15_000)
     expect(page.get_by_test_id("plot-questionnaire").locator("rect")).not_to_have_count(0)
