@@ -58,6 +58,21 @@ class PlayKind(StrEnum):
     predicted_best = "predicted_best"
 
 
+class StimulusKind(StrEnum):
+    """What a participant is shown for one item of a domain.
+
+    ``video``, ``image`` and ``audio`` are media files served through a signed
+    ``/clips/...`` link (rendered on request, or copied in when the domain was
+    imported); ``live`` items are drawn in the browser by a front-end renderer
+    module from the item's parameters, so nothing is rendered on the server.
+    """
+
+    video = "video"
+    image = "image"
+    audio = "audio"
+    live = "live"
+
+
 class ClientEventKind(StrEnum):
     clip_error = "clip_error"  # a clip failed to load in the participant's browser
 

@@ -58,6 +58,11 @@ class Settings(BaseSettings):
         description="Seconds a clip link of a session document stays valid at least "
         "(at most 1.5 times as long)",
     )
+    inspector_url: str = Field(
+        default="http://127.0.0.1:8080/",
+        description="Where `preflab inspect DOMAIN` serves its 3-D inspector (its default port); "
+        "the dashboard links MuJoCo domains there",
+    )
     public_url: str | None = Field(
         default=None,
         description="Base URL put in participant links (default: the request's own origin, "

@@ -90,8 +90,6 @@ def validate(domain: Domain) -> None:
     variants = meta["variants"]
     if not isinstance(variants, list) or len(set(variants)) != len(variants):
         raise DomainFileError("variants must be a list of distinct names")
-    if meta["has_clips"] and not variants:
-        raise DomainFileError("a domain with clips must list its variants")
     p = domain.parameters
     if p is not None and (p.ndim != 2 or len(p) != len(f)):
         raise DomainFileError(f"parameters must be (n, p) with n={len(f)}, got {p.shape}")

@@ -51,11 +51,14 @@ def test_bad_extras_are_refused_and_nothing_is_written(tmp_path: Path) -> None:
     assert not target.exists()
 
 
-def test_a_domain_with_clips_must_still_name_its_variants(tmp_path: Path) -> None:
-    broken = _domain()
-    broken.metadata["has_clips"] = True
-    with pytest.raises(domain_file.DomainFileError, match="must list its variants"):
-        domain_file.write(tmp_path / "tiny.npz", broken)
+def test_clips_that_do_not_vary_by_variant_serve_any_task_label(tmp_path: Path) -> None:
+    # E.g. Lunar Lander: one clip per item, whatever the protocol calls the task.
+    unvaried = _domain()
+    unvaried.metadata["has_clips"] = True
+    path = domain_file.write(tmp_path / "tiny.npz", unvaried)
+    served = read_domain_file(path)
+    assert served.has_clips and served.variants == []
+    assert served.accepts_variant("land-softly") and served.accepts_variant("anything")
 
 
 def _with_version(path: Path, version: object) -> Path:

@@ -92,8 +92,18 @@ def test_files_round_trip_and_register(tmp_path: Path) -> None:
             "NaN",
         ),
         (
-            lambda f, m: {"features": f, "metadata": np.array(json.dumps({**m, "variants": []}))},
-            "must list its variants",
+            lambda f, m: {
+                "features": f,
+                "metadata": np.array(json.dumps({**m, "stimulus_kind": "smell"})),
+            },
+            "stimulus_kind 'smell' is not one of",
+        ),
+        (
+            lambda f, m: {
+                "features": f,
+                "metadata": np.array(json.dumps({**m, "stimulus_kind": "audio"})),
+            },
+            "needs its media files",
         ),
     ],
 )

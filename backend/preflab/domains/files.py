@@ -1,8 +1,11 @@
 """Reading and writing domain files (``<name>.npz``).
 
 The format is the contract between the robots package (which writes the
-JACO and Blossom domains) and the server (which only reads ``features`` and
-``metadata``; it never loads ``trajectories`` and never imports MuJoCo).
+JACO and Blossom domains) and the server (which only reads ``features``,
+``metadata`` and, for a ``live`` domain, ``parameters``; it never loads
+``trajectories`` and never imports MuJoCo). A domain with media files keeps
+them in a folder beside the file (``metadata["media"]``, see
+:mod:`preflab.domains.stimuli`).
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ from typing import Any
 import numpy as np
 
 from preflab.domains.model import Domain
+from preflab.domains.stimuli import check_stimulus_metadata, media_file_name
+from preflab.enums import StimulusKind
 from preflab.errors import DomainError
 
 _REQUIRED_METADATA = ("name", "dim", "n_items", "variants", "synthetic", "has_clips")
@@ -34,6 +39,7 @@ def read_domain_file(path: Path) -> Domain:
                 raise DomainError(f"{path}: missing array(s) {missing} (has {npz.files})")
             features = npz["features"]
             raw_metadata = npz["metadata"]
+            parameters = npz["parameters"] if "parameters" in npz.files else None
     except DomainError:
         raise
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
@@ -87,11 +93,49 @@ def read_domain_file(path: Path) -> Domain:
     variants = metadata["variants"]
     if not isinstance(variants, list) or not all(isinstance(v, str) for v in variants):
         raise DomainError(f"{path}: metadata variants must be a list of strings")
-    if metadata["has_clips"] and not variants:
-        raise DomainError(f"{path}: a domain with clips must list its variants")
+    check_stimulus_metadata(metadata, str(path))
+    live = metadata.get("stimulus_kind") == StimulusKind.live
+    if live:
+        if parameters is None or parameters.ndim != 2 or len(parameters) != n:
+            shape = None if parameters is None else parameters.shape
+            raise DomainError(
+                f"{path}: a live domain needs a parameters array with one row per item "
+                f"({n}), got {shape}"
+            )
+        if parameters.dtype.kind not in "iuf" or not np.all(np.isfinite(parameters)):
+            raise DomainError(f"{path}: live parameters must be finite numbers")
+        names = (metadata.get("live") or {}).get("parameter_names")
+        if names is not None and len(names) != parameters.shape[1]:
+            raise DomainError(
+                f"{path}: live.parameter_names names {len(names)} parameters but the "
+                f"parameters array has {parameters.shape[1]} columns"
+            )
+    media_dir = None
+    if metadata.get("media") is not None:
+        media_dir = path.parent / str(metadata["media"]["directory"])
+        check_media_files(metadata, media_dir, str(path))
     return Domain(
-        name=name, features=features.astype(np.float64), metadata=metadata, source=str(path)
+        name=name,
+        features=features.astype(np.float64),
+        metadata=metadata,
+        source=str(path),
+        parameters=parameters.astype(np.float64) if live and parameters is not None else None,
+        media_dir=media_dir,
     )
+
+
+def check_media_files(metadata: dict[str, Any], media_dir: Path, where: str) -> None:
+    """Every item's media file is present (their digest is checked when they are imported)."""
+    if not media_dir.is_dir():
+        raise DomainError(f"{where}: its media folder {media_dir} is missing")
+    n = int(metadata["n_items"])
+    missing = [i for i in range(n) if not (media_dir / media_file_name(metadata, i)).is_file()]
+    if missing:
+        shown = ", ".join(media_file_name(metadata, i) for i in missing[:5])
+        more = f" and {len(missing) - 5} more" if len(missing) > 5 else ""
+        raise DomainError(
+            f"{where}: {len(missing)} media file(s) missing in {media_dir}: {shown}{more}"
+        )
 
 
 def write_domain_file(domain: Domain, path: Path) -> Path:
@@ -101,6 +145,8 @@ def write_domain_file(domain: Domain, path: Path) -> Path:
         "features": np.asarray(domain.features, dtype=np.float64),
         "metadata": np.array(json.dumps(domain.metadata)),
     }
+    if domain.parameters is not None:
+        arrays["parameters"] = np.asarray(domain.parameters, dtype=np.float64)
     tmp = path.with_name(f".{path.stem}.tmp.npz")
     np.savez(tmp, **arrays)
     os.replace(tmp, path)

@@ -1,4 +1,4 @@
-"""Robot clips: the interface the server needs from a clip renderer, and signed clip links.
+"""Clips and media: the interface the server needs from a clip renderer, and signed links.
 
 The real provider is ``preflab_robots.clips.ClipService``, which renders clips
 in a pool of worker processes (MuJoCo runs there, never in the server
@@ -14,7 +14,11 @@ The link carries the participant's key (the SHA-256 of their token, which
 the database indexes), an expiry time and an HMAC of clip and expiry keyed
 with the participant's token::
 
-    /clips/<domain>/<variant>/<id>.mp4?p=<key>&exp=<unix time>&sig=<hmac>
+    /clips/<domain>/<variant>/<id>.<ext>?p=<key>&exp=<unix time>&sig=<hmac>
+
+``<ext>`` is the extension of the domain's media type: ``mp4`` for rendered
+clips, the imported files' own (``png``, ``wav``, ...) for media files. The
+same links serve both, with the same authorisation.
 
 Expiry times are rounded up to the next ``ttl / 2``, so the same clip keeps
 the same link (and the browser's copy) for up to half the lifetime.
@@ -73,9 +77,9 @@ class ClipProvider(Protocol):
     def close(self) -> None: ...
 
 
-def clip_path(domain: str, variant: str, trajectory_id: int) -> str:
-    """The clip's path on the server, without a signature."""
-    return f"/clips/{domain}/{variant}/{trajectory_id}.mp4"
+def clip_path(domain: str, variant: str, trajectory_id: int, extension: str = "mp4") -> str:
+    """The clip's (or media file's) path on the server, without a signature."""
+    return f"/clips/{domain}/{variant}/{trajectory_id}.{extension}"
 
 
 def participant_key(token: str) -> str:
@@ -101,10 +105,17 @@ def _signature(token: str, path: str, expires: int) -> str:
 
 
 def signed_clip_url(
-    domain: str, variant: str, trajectory_id: int, *, token: str, now: float, ttl_s: float
+    domain: str,
+    variant: str,
+    trajectory_id: int,
+    *,
+    token: str,
+    now: float,
+    ttl_s: float,
+    extension: str = "mp4",
 ) -> str:
     """The link that lets the participant with ``token`` fetch this clip for ``ttl_s`` or more."""
-    path = clip_path(domain, variant, trajectory_id)
+    path = clip_path(domain, variant, trajectory_id, extension)
     step = max(ttl_s / 2, 1.0)
     expires = int(math.ceil((now + ttl_s) / step) * step)
     query = urlencode(

@@ -13,9 +13,11 @@ from dataclasses import dataclass, field
 from sqlalchemy.orm import Session
 
 from preflab.algorithms.registry import protocol_options
+from preflab.api.schemas.participant import StimulusOut
 from preflab.db.engine import Database
 from preflab.db.models import Study
 from preflab.domains import Domain, DomainRegistry
+from preflab.enums import StimulusKind
 from preflab.errors import DomainChanged
 from preflab.protocols import Protocol
 from preflab.services.clips import ClipProvider, RenderPriority, signed_clip_url
@@ -100,11 +102,16 @@ class ServerContext:
             )
         return domain
 
-    def clip_url(
+    def media_url(
         self, domain: Domain, variant: str, trajectory_id: int, *, token: str
     ) -> str | None:
-        """The clip's link for the participant with ``token`` (signed: see services.clips)."""
-        if self.clips is None or not domain.has_clips:
+        """The item's media link for the participant with ``token`` (signed: see services.clips).
+
+        None when the domain has no media, or its clips are rendered and this
+        server has no clip renderer.
+        """
+        extension = domain.media_extension
+        if extension is None or not (domain.has_media_files or self.clips is not None):
             return None
         return signed_clip_url(
             domain.name,
@@ -113,11 +120,50 @@ class ServerContext:
             token=token,
             now=time.time(),
             ttl_s=self.settings.clip_link_ttl_s,
+            extension=extension,
+        )
+
+    def clip_url(
+        self, domain: Domain, variant: str, trajectory_id: int, *, token: str
+    ) -> str | None:
+        """The item's video clip link (the ``clip_url`` of the session document), else None."""
+        if domain.stimulus_kind != StimulusKind.video:
+            return None
+        return self.media_url(domain, variant, trajectory_id, token=token)
+
+    def stimulus(
+        self, domain: Domain, variant: str, trajectory_id: int, *, token: str
+    ) -> StimulusOut | None:
+        """What the participant with ``token`` is shown for one item; None without stimuli."""
+        kind = domain.stimulus_kind
+        if kind is None:
+            return None
+        if kind == StimulusKind.live:
+            return StimulusOut(
+                kind=kind,
+                url=None,
+                mime_type=None,
+                renderer=domain.live_renderer,
+                parameters=domain.live_parameters(trajectory_id),
+                parameter_names=domain.live_parameter_names,
+                renderer_options=domain.live_options,
+            )
+        url = self.media_url(domain, variant, trajectory_id, token=token)
+        if url is None:
+            return None  # rendered clips, and no renderer on this server
+        return StimulusOut(
+            kind=kind,
+            url=url,
+            mime_type=domain.mime_type,
+            renderer=None,
+            parameters=None,
+            parameter_names=None,
+            renderer_options=None,
         )
 
     def prefetch(self, domain: Domain, variant: str, trajectory_ids: list[int]) -> None:
         """Queue the clips of a query just shown, ahead of anything but clips someone awaits."""
-        if self.clips is None or not domain.has_clips:
+        if self.clips is None or not domain.has_clips or domain.has_media_files:
             return
         try:
             self.clips.prefetch(domain.name, variant, trajectory_ids, priority=RenderPriority.live)

@@ -11,6 +11,7 @@ from sqlalchemy.orm import Session
 
 from preflab.db.models import Participant, Study
 from preflab.db.types import utcnow
+from preflab.domains import Domain
 from preflab.errors import Conflict, InvalidInput, NotFound, PrefLabError, ProtocolError
 from preflab.protocols import (
     LoadedProtocol,
@@ -306,7 +307,8 @@ def get_study_protocol(*, ctx: ServerContext, study_id: int) -> tuple[str, str]:
 # -------------------------------------------------------------------- domains
 
 
-def _domain_public(domain: Any) -> dict[str, Any]:
+def _domain_public(ctx: ServerContext, domain: Domain) -> dict[str, Any]:
+    inspector = domain.inspector == "viser"
     return {
         "name": domain.name,
         "dim": domain.dim,
@@ -314,6 +316,12 @@ def _domain_public(domain: Any) -> dict[str, Any]:
         "variants": domain.variants,
         "synthetic": domain.synthetic,
         "has_clips": domain.has_clips,
+        "stimulus_kind": domain.stimulus_kind,
+        "live_renderer": domain.live_renderer,
+        # One inspector process shows one domain, started by the researcher (it loads
+        # MuJoCo and the whole dataset, which the study server never does).
+        "inspector_url": ctx.settings.inspector_url if inspector else None,
+        "inspector_command": f"preflab inspect {domain.name}" if inspector else None,
         "description": domain.description,
         "source": domain.source,
         "fingerprint": domain.fingerprint,
@@ -321,13 +329,13 @@ def _domain_public(domain: Any) -> dict[str, Any]:
 
 
 def list_domains(*, ctx: ServerContext) -> list[dict[str, Any]]:
-    return [_domain_public(d) for d in ctx.domains.all()]
+    return [_domain_public(ctx, d) for d in ctx.domains.all()]
 
 
 def get_domain(*, ctx: ServerContext, name: str) -> dict[str, Any]:
     domain = ctx.domains.get(name)
     return {
-        **_domain_public(domain),
+        **_domain_public(ctx, domain),
         "metadata": domain.metadata,
         "features": domain.features.tolist(),
     }

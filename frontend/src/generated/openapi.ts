@@ -747,7 +747,7 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
-    "/clips/{domain}/{variant}/{trajectory_id}.mp4": {
+    "/clips/{domain}/{variant}/{trajectory_id}.{extension}": {
         parameters: {
             query?: never;
             header?: never;
@@ -756,7 +756,7 @@ export interface paths {
         };
         /**
          * Get Clip
-         * @description The rendered clip of one trajectory (rendered on first request).
+         * @description One item's clip (rendered on first request) or media file.
          *
          *     Renders a clip a participant waits for ahead of prefetches, and those
          *     ahead of researchers' requests. A clip not rendered yet is waited for up
@@ -765,7 +765,7 @@ export interface paths {
          *     thread would be one fewer for rankings); after that the answer is 503
          *     with Retry-After.
          */
-        get: operations["get_clip_clips__domain___variant___trajectory_id__mp4_get"];
+        get: operations["get_clip_clips__domain___variant___trajectory_id___extension__get"];
         put?: never;
         post?: never;
         delete?: never;
@@ -984,9 +984,11 @@ export interface components {
             trajectory_id: number;
             /**
              * Clip Url
-             * @description the clip of this item; null without clips
+             * @description the video clip of this item (equal to stimulus.url for video); null for other kinds and without clips
              */
             clip_url: string | null;
+            /** @description what is shown for this item; null when the domain has none */
+            stimulus: components["schemas"]["StimulusOut"] | null;
         };
         /** ChoiceQuestionOut */
         ChoiceQuestionOut: {
@@ -1353,6 +1355,23 @@ export interface components {
             synthetic: boolean;
             /** Has Clips */
             has_clips: boolean;
+            /** @description what participants are shown per item; null for domains without (synthetic) */
+            stimulus_kind: components["schemas"]["StimulusKind"] | null;
+            /**
+             * Live Renderer
+             * @description live domains: the front-end renderer
+             */
+            live_renderer: string | null;
+            /**
+             * Inspector Url
+             * @description the domain's 3-D inspector (viser, for MuJoCo domains); null without one
+             */
+            inspector_url: string | null;
+            /**
+             * Inspector Command
+             * @description the command that starts the inspector behind inspector_url
+             */
+            inspector_command: string | null;
             /** Description */
             description: string;
             /** Source */
@@ -1383,6 +1402,23 @@ export interface components {
             synthetic: boolean;
             /** Has Clips */
             has_clips: boolean;
+            /** @description what participants are shown per item; null for domains without (synthetic) */
+            stimulus_kind: components["schemas"]["StimulusKind"] | null;
+            /**
+             * Live Renderer
+             * @description live domains: the front-end renderer
+             */
+            live_renderer: string | null;
+            /**
+             * Inspector Url
+             * @description the domain's 3-D inspector (viser, for MuJoCo domains); null without one
+             */
+            inspector_url: string | null;
+            /**
+             * Inspector Command
+             * @description the command that starts the inspector behind inspector_url
+             */
+            inspector_command: string | null;
             /** Description */
             description: string;
             /** Source */
@@ -1514,6 +1550,7 @@ export interface components {
             trajectory_id: number;
             /** Clip Url */
             clip_url: string | null;
+            stimulus: components["schemas"]["StimulusOut"] | null;
         };
         /** Health */
         Health: {
@@ -1774,6 +1811,7 @@ export interface components {
             trajectory_id: number;
             /** Clip Url */
             clip_url: string | null;
+            stimulus: components["schemas"]["StimulusOut"] | null;
         };
         /** Progress */
         Progress: {
@@ -2047,6 +2085,56 @@ export interface components {
          * @enum {string}
          */
         Step: "device_check" | "consent" | "instructions" | "comprehension" | "ranking" | "questionnaire" | "block_ranking" | "survey" | "done";
+        /**
+         * StimulusKind
+         * @description What a participant is shown for one item of a domain.
+         *
+         *     ``video``, ``image`` and ``audio`` are media files served through a signed
+         *     ``/clips/...`` link (rendered on request, or copied in when the domain was
+         *     imported); ``live`` items are drawn in the browser by a front-end renderer
+         *     module from the item's parameters, so nothing is rendered on the server.
+         * @enum {string}
+         */
+        StimulusKind: "video" | "image" | "audio" | "live";
+        /**
+         * StimulusOut
+         * @description What the participant is shown for one item: a media file, or a live drawing.
+         */
+        StimulusOut: {
+            kind: components["schemas"]["StimulusKind"];
+            /**
+             * Url
+             * @description signed link of the media file (video, image, audio); null for live
+             */
+            url: string | null;
+            /**
+             * Mime Type
+             * @description the media file's type, e.g. audio/wav
+             */
+            mime_type: string | null;
+            /**
+             * Renderer
+             * @description live only: the front-end renderer module that draws it, e.g. pylips-face
+             */
+            renderer: string | null;
+            /**
+             * Parameters
+             * @description live only: the item's parameters the renderer draws it from
+             */
+            parameters: number[] | null;
+            /**
+             * Parameter Names
+             * @description live only: what each parameter is, in order
+             */
+            parameter_names: string[] | null;
+            /**
+             * Renderer Options
+             * @description live only: what the domain's items share (e.g. a face's fixed colours)
+             */
+            renderer_options: {
+                [key: string]: unknown;
+            } | null;
+        };
         /** StudyAnalysis */
         StudyAnalysis: {
             /** Schema Version */
@@ -2567,6 +2655,8 @@ export type ScaleAnalysis = components['schemas']['ScaleAnalysis'];
 export type ScaleLabel = components['schemas']['ScaleLabel'];
 export type SessionDocument = components['schemas']['SessionDocument'];
 export type Step = components['schemas']['Step'];
+export type StimulusKind = components['schemas']['StimulusKind'];
+export type StimulusOut = components['schemas']['StimulusOut'];
 export type StudyAnalysis = components['schemas']['StudyAnalysis'];
 export type StudyCreate = components['schemas']['StudyCreate'];
 export type StudyDetail = components['schemas']['StudyDetail'];
@@ -5332,7 +5422,7 @@ export interface operations {
             };
         };
     };
-    get_clip_clips__domain___variant___trajectory_id__mp4_get: {
+    get_clip_clips__domain___variant___trajectory_id___extension__get: {
         parameters: {
             query?: {
                 /** @description the participant's key */
@@ -5350,6 +5440,8 @@ export interface operations {
                 domain: string;
                 variant: string;
                 trajectory_id: number;
+                /** @description the media type's extension */
+                extension: string;
             };
             cookie?: never;
         };
@@ -5361,7 +5453,15 @@ export interface operations {
                     [name: string]: unknown;
                 };
                 content: {
+                    "audio/mpeg": unknown;
+                    "audio/ogg": unknown;
+                    "audio/wav": unknown;
+                    "audio/webm": unknown;
+                    "image/jpeg": unknown;
+                    "image/png": unknown;
+                    "image/webp": unknown;
                     "video/mp4": unknown;
+                    "video/webm": unknown;
                 };
             };
             /** @description partial content */
@@ -5496,6 +5596,7 @@ export const outcomeValues: ReadonlyArray<FlattenedDeepRequired<components>["sch
 export const participantSourceValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ParticipantSource"]> = ["researcher", "join", "enrol"];
 export const playKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["PlayKind"]> = ["candidate", "favorite", "predicted_best"];
 export const stepValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Step"]> = ["device_check", "consent", "instructions", "comprehension", "ranking", "questionnaire", "block_ranking", "survey", "done"];
+export const stimulusKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["StimulusKind"]> = ["video", "image", "audio", "live"];
 export const surveyItemOutKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["SurveyItemOut"]["kind"]> = ["single", "multiple", "number", "text"];
 export const viewEventKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ViewEventKind"]> = ["play", "pause", "seek", "ended"];
 export const zeroMethodValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ZeroMethod"]> = ["wilcox", "pratt"];

@@ -348,7 +348,12 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
       return;
     }
     const replacing = favorite !== null;
-    setFavorite({ candidate_id: c.id, trajectory_id: c.trajectory_id, clip_url: c.clip_url });
+    setFavorite({
+      candidate_id: c.id,
+      trajectory_id: c.trajectory_id,
+      clip_url: c.clip_url,
+      stimulus: c.stimulus,
+    });
     ctx.outbox.push(`the favorite ${label}`, () => ctx.api.setFavorite(candidateId));
     announce(`${label} is now your favorite${replacing ? ", replacing the previous one" : ""}.`);
   };

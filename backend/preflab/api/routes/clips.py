@@ -1,10 +1,12 @@
-"""Robot clips: ``GET /clips/{domain}/{variant}/{trajectory_id}.mp4?p=...&exp=...&sig=...``.
+"""Clips and media: ``GET /clips/{domain}/{variant}/{trajectory_id}.{ext}?p=...&exp=...&sig=...``.
 
 Only through a link the session document (or the predicted-best answer) gave
-the participant, or with a researcher token (see ``services.clips``). Served
-with HTTP range requests (browsers seek in videos with them) and a private
-cache lifetime as long as the link's; nothing in the answer says when the
-clip was rendered.
+the participant, or with a researcher token (see ``services.clips``). A
+domain's items are either clips rendered on first request (``.mp4``) or media
+files copied in with the domain (video, image or audio, with their own
+extension); both are served with their media type, HTTP range requests
+(browsers seek in video and audio with them) and a private cache lifetime as
+long as the link's; nothing in the answer says when a clip was rendered.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from fastapi.responses import FileResponse
 from starlette.concurrency import run_in_threadpool
 
 from preflab.api.deps import ContextDep, bearer_token
+from preflab.domains import MEDIA_TYPES
 from preflab.errors import ClipFailed, ClipNotReady, NotFound
 from preflab.services.clips import authorize_clip, clip_path
 
@@ -33,12 +36,15 @@ router = APIRouter(tags=["clips"])
 # Private: a shared cache must not hand one participant's link to someone else.
 CACHE_CONTROL = "private, max-age=3600, immutable"
 
+_MEDIA_TYPES = sorted({t for types in MEDIA_TYPES.values() for t in types.values()})
+_EXTENSIONS = "|".join(sorted({e for types in MEDIA_TYPES.values() for e in types}))
+
 
 @router.get(
-    "/clips/{domain}/{variant}/{trajectory_id}.mp4",
+    "/clips/{domain}/{variant}/{trajectory_id}.{extension}",
     response_class=FileResponse,
     responses={
-        200: {"content": {"video/mp4": {}}},
+        200: {"content": {media_type: {} for media_type in _MEDIA_TYPES}},
         206: {"description": "partial content"},
         403: {"description": "no valid link signature (or researcher token), or it expired"},
         404: {"description": "no such clip"},
@@ -50,6 +56,9 @@ async def get_clip(
     domain: Annotated[str, Path(max_length=64)],
     variant: Annotated[str, Path(max_length=64)],
     trajectory_id: Annotated[int, Path(ge=0, le=2**31 - 1)],
+    extension: Annotated[
+        str, Path(pattern=f"^({_EXTENSIONS})$", description="the media type's extension")
+    ],
     ctx: ContextDep,
     p: Annotated[str | None, Query(max_length=64, description="the participant's key")] = None,
     exp: Annotated[int | None, Query(ge=0, le=2**40, description="expiry, Unix time")] = None,
@@ -58,7 +67,7 @@ async def get_clip(
         str | None, Header(description="Bearer <researcher token>, instead of a signed link")
     ] = None,
 ) -> FileResponse:
-    """The rendered clip of one trajectory (rendered on first request).
+    """One item's clip (rendered on first request) or media file.
 
     Renders a clip a participant waits for ahead of prefetches, and those
     ahead of researchers' requests. A clip not rendered yet is waited for up
@@ -70,24 +79,32 @@ async def get_clip(
     priority = await run_in_threadpool(
         authorize_clip,
         ctx=ctx,
-        path=clip_path(domain, variant, trajectory_id),
+        path=clip_path(domain, variant, trajectory_id, extension),
         key=p,
         expires=exp,
         signature=sig,
         researcher_token=bearer_token(authorization),
         now=time.time(),
     )
-    if ctx.clips is None:
-        raise NotFound("this server has no clip service (robot clips are disabled)")
     if domain not in ctx.domains.names():
         raise NotFound(f"no domain {domain!r}")
     d = ctx.domains.get(domain)
-    if not d.has_clips:
-        raise NotFound(f"domain {domain!r} has no clips")
-    if variant not in d.variants:
+    media_type = d.mime_type
+    if media_type is None or extension != d.media_extension:
+        raise NotFound(f"domain {domain!r} has no .{extension} media")
+    if not d.accepts_variant(variant):
         raise NotFound(f"domain {domain!r} has no variant {variant!r}")
     if not 0 <= trajectory_id < d.n_items:
         raise NotFound(f"domain {domain!r} has no trajectory {trajectory_id}")
+    if d.has_media_files:
+        path = d.media_file(trajectory_id)
+        try:
+            stat = await run_in_threadpool(os.stat, path)
+        except FileNotFoundError:
+            raise NotFound(f"the media file of {domain}/{trajectory_id} is missing") from None
+        return _file_response(path, stat, media_type, etag=f"{d.fingerprint}-{trajectory_id}")
+    if ctx.clips is None:
+        raise NotFound("this server has no clip service (robot clips are disabled)")
     name = f"{domain}/{variant}/{trajectory_id}"
     try:
         path, pending = await run_in_threadpool(
@@ -113,14 +130,20 @@ async def get_clip(
             raise ClipFailed(
                 f"rendering clip {name} failed ({type(exc).__name__}); ask again to retry"
             ) from None
-    # FileResponse answers Range requests itself (206 + Content-Range, 416 if unsatisfiable).
     stat = await run_in_threadpool(os.stat, path)
+    # The rendered clip's file name is its content hash, a validator that says nothing else.
+    return _file_response(path, stat, media_type, etag=path.stem[:32])
+
+
+def _file_response(
+    path: os.PathLike[str], stat: os.stat_result, media_type: str, *, etag: str
+) -> FileResponse:
+    # FileResponse answers Range requests itself (206 + Content-Range, 416 if unsatisfiable).
     response = FileResponse(
-        path, media_type="video/mp4", headers={"Cache-Control": CACHE_CONTROL}, stat_result=stat
+        path, media_type=media_type, headers={"Cache-Control": CACHE_CONTROL}, stat_result=stat
     )
     # Its Last-Modified (and the ETag built from it) would say when the clip was
-    # first rendered, i.e. when someone was first shown it; the file's name is
-    # its content hash, a validator that says nothing else.
+    # first rendered, i.e. when someone was first shown it.
     del response.headers["last-modified"]
-    response.headers["etag"] = f'"{path.stem[:32]}"'
+    response.headers["etag"] = f'"{etag}"'
     return response

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictStr, StringConstraints
 
@@ -16,7 +16,7 @@ from preflab.api.schemas.common import (
     PlayCount,
     TrajectoryId,
 )
-from preflab.enums import ClientEventKind, Outcome, PlayKind, Step, ViewEventKind
+from preflab.enums import ClientEventKind, Outcome, PlayKind, Step, StimulusKind, ViewEventKind
 
 # A clip link as the session document gives it (/clips/...?p=...&exp=...&sig=...), never a
 # full URL; stored without its query (the signature is a short-lived secret).
@@ -79,10 +79,38 @@ class TrialInfo(_Out):
     )
 
 
+class StimulusOut(_Out):
+    """What the participant is shown for one item: a media file, or a live drawing."""
+
+    kind: StimulusKind
+    url: str | None = Field(
+        description="signed link of the media file (video, image, audio); null for live"
+    )
+    mime_type: str | None = Field(description="the media file's type, e.g. audio/wav")
+    renderer: str | None = Field(
+        description="live only: the front-end renderer module that draws it, e.g. pylips-face"
+    )
+    parameters: list[float] | None = Field(
+        description="live only: the item's parameters the renderer draws it from"
+    )
+    parameter_names: list[str] | None = Field(
+        description="live only: what each parameter is, in order"
+    )
+    renderer_options: dict[str, Any] | None = Field(
+        description="live only: what the domain's items share (e.g. a face's fixed colours)",
+    )
+
+
 class CandidateOut(_Out):
     id: str = Field(description="opaque candidate id, used in rankings, plays and favorites")
     trajectory_id: int = Field(description="row of the domain's feature matrix")
-    clip_url: str | None = Field(description="the clip of this item; null without clips")
+    clip_url: str | None = Field(
+        description="the video clip of this item (equal to stimulus.url for video); null "
+        "for other kinds and without clips"
+    )
+    stimulus: StimulusOut | None = Field(
+        description="what is shown for this item; null when the domain has none"
+    )
 
 
 class QueryOut(_Out):
@@ -100,6 +128,7 @@ class FavoriteOut(_Out):
     candidate_id: str | None
     trajectory_id: int
     clip_url: str | None
+    stimulus: StimulusOut | None
 
 
 class QuestionnaireItem(_Out):
@@ -325,6 +354,7 @@ class FavoriteIn(_In):
 class PredictedBestOut(_Out):
     trajectory_id: int
     clip_url: str | None
+    stimulus: StimulusOut | None
 
 
 class QuestionnaireIn(_In):

@@ -17,7 +17,14 @@ from pydantic import (
 )
 
 from preflab.api.schemas.common import Label, Name
-from preflab.enums import Correction, EnrolmentStatus, Outcome, ParticipantSource, ZeroMethod
+from preflab.enums import (
+    Correction,
+    EnrolmentStatus,
+    Outcome,
+    ParticipantSource,
+    StimulusKind,
+    ZeroMethod,
+)
 from preflab.services.export import TABLE_NAMES
 
 # A table of the study export, listed in the OpenAPI document as an enum of the
@@ -227,6 +234,16 @@ class DomainPublic(_Out):
     variants: list[str]
     synthetic: bool
     has_clips: bool
+    stimulus_kind: StimulusKind | None = Field(
+        description="what participants are shown per item; null for domains without (synthetic)"
+    )
+    live_renderer: str | None = Field(description="live domains: the front-end renderer")
+    inspector_url: str | None = Field(
+        description="the domain's 3-D inspector (viser, for MuJoCo domains); null without one"
+    )
+    inspector_command: str | None = Field(
+        description="the command that starts the inspector behind inspector_url"
+    )
     description: str
     source: str
     fingerprint: str

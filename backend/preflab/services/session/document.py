@@ -219,6 +219,9 @@ def _add_query(ctx: ServerContext, snap: Snapshot, trial: Trial, doc: SessionDoc
                 clip_url=ctx.clip_url(
                     domain, trial.variant, c.trajectory_id, token=snap.participant.token
                 ),
+                stimulus=ctx.stimulus(
+                    domain, trial.variant, c.trajectory_id, token=snap.participant.token
+                ),
             )
             for c in snap.candidates
         ],
@@ -228,6 +231,9 @@ def _add_query(ctx: ServerContext, snap: Snapshot, trial: Trial, doc: SessionDoc
             candidate_id=trial.favorite_candidate_id,
             trajectory_id=trial.favorite_trajectory_id,
             clip_url=ctx.clip_url(
+                domain, trial.variant, trial.favorite_trajectory_id, token=snap.participant.token
+            ),
+            stimulus=ctx.stimulus(
                 domain, trial.variant, trial.favorite_trajectory_id, token=snap.participant.token
             ),
         )

@@ -138,6 +138,9 @@ def view_predicted_best(*, ctx: ServerContext, token: str) -> PredictedBestOut:
             clip_url=ctx.clip_url(
                 domain, trial.variant, trial.predicted_best, token=snap.participant.token
             ),
+            stimulus=ctx.stimulus(
+                domain, trial.variant, trial.predicted_best, token=snap.participant.token
+            ),
         )
         return answer, True
 
