@@ -38,32 +38,10 @@ def build_domain(
         raise ValueError(f"n={n} is too small to learn a {robot.latent_dim}-D representation")
     timings: dict[str, float] = {}
     started = time.perf_counter()
-    extra: dict[str, Any]
-    if robot.name == "jaco-handover":
-        from preflab_robots.jaco import dataset as jaco_dataset
-
-        jaco = jaco_dataset.generate(n, seed=seed, progress=progress)
-        trajectories, parameters = jaco.trajectories, jaco.parameters
-        extra = {
-            "generation": {**jaco.report.as_dict(), "version": GENERATOR_VERSION},
-            "parameter_names": list(jaco_dataset.PARAMETER_NAMES),
-            "parameter_ranges": {k: list(v) for k, v in jaco_dataset.PARAMETER_RANGES.items()},
-            "home_pose": [float(q) for q in jaco.home],
-            "joint_ranges": _jaco_ranges(),
-        }
-    else:
-        from preflab_robots.blossom import dataset as blossom_dataset
-        from preflab_robots.blossom import kinematics
-
-        blossom = blossom_dataset.generate(n, seed=seed, progress=progress)
-        trajectories, parameters = blossom.trajectories, blossom.parameters
-        extra = {
-            "generation": {**blossom.report, "version": GENERATOR_VERSION},
-            "parameter_names": list(blossom_dataset.PARAMETER_NAMES),
-            "named_poses": {k: list(v) for k, v in blossom_dataset.NAMED_POSES.items()},
-            "rest_pose": [float(v) for v in kinematics.REST_MOTORS_DEG],
-            "joint_ranges": kinematics.motor_ranges().tolist(),
-        }
+    generated = robot.generate(n, seed=seed, progress=progress)
+    trajectories, parameters = generated.trajectories, generated.parameters
+    extra: dict[str, Any] = dict(generated.metadata)
+    extra["generation"] = {**extra["generation"], "version": GENERATOR_VERSION}
     timings["generate_s"] = time.perf_counter() - started
 
     started = time.perf_counter()
@@ -91,6 +69,10 @@ def build_domain(
         "seed": int(seed),
         "representation": rep.info,
         # What the study shows for an item: a clip rendered by preflab_robots.clips.
+        "stimulus_kind": "video",
+        # The plug-in (entry point preflab.domains) whose renderer draws the clips.
+        "clip_renderer": robot.name,
+        "inspector": "viser",
         "stimulus": {"kind": "video", "renderer": "preflab_robots.clips", "source": "trajectories"},
         **extra,
     }
@@ -102,14 +84,3 @@ def build_domain(
     )
     path = domain_file.write(domain_file.path_for(out_dir, robot.name), built)
     return BuildResult(path=path, domain=built, seconds=timings)
-
-
-def _jaco_ranges() -> list[list[float | None]]:
-    """Joint ranges of the arm model (None for the continuous joints)."""
-    from preflab_robots.jaco import scene
-
-    jaco = scene.load(scene.VARIANTS[0])
-    return [
-        [float(lo), float(hi)] if limited else [None, None]
-        for (lo, hi), limited in zip(jaco.ranges, jaco.limited, strict=True)
-    ]

@@ -20,6 +20,10 @@ clips are rendered in the background, usually before the participant clicks.
   moves it up.
 - An id that is not in the domain raises :class:`KeyError` (the server's
   404); ids are never used as file-system paths.
+- What draws a domain's clips is the plug-in its file names
+  (``metadata["clip_renderer"]``, else the file's name; see
+  :mod:`preflab.domains.plugins`): JACO, Blossom, an imported MuJoCo model,
+  Lunar Lander or a lab's own renderer, all found the same way.
 """
 
 from __future__ import annotations
@@ -38,7 +42,8 @@ from typing import Any
 
 import numpy as np
 
-from preflab_robots import RENDERER_VERSION, robots
+from preflab.domains import plugins as domain_plugins
+from preflab_robots import RENDERER_VERSION
 from preflab_robots import domain as domain_file
 from preflab_robots.render import RenderSettings
 
@@ -64,7 +69,8 @@ class _Render:
 
     domain: str
     variant: str
-    trajectory: np.ndarray
+    item: dict[str, np.ndarray]
+    loaded: _Loaded
     priority: int
     future: Future[dict[str, float]]
     started: bool = False
@@ -72,9 +78,14 @@ class _Render:
 
 @dataclass(frozen=True)
 class _Loaded:
-    trajectories: np.ndarray
+    arrays: dict[str, np.ndarray]  # the per-item arrays the clips are drawn from
+    n_items: int
     variants: tuple[str, ...]
     stamp: tuple[float, int]  # mtime and size of the file it was read from
+    renderer: str  # the plug-in's "module:function" clip-source factory
+    clip_arrays: tuple[str, ...]
+    metadata: dict[str, Any]
+    folder: str
 
 
 class ClipService:
@@ -107,13 +118,14 @@ class ClipService:
         self._order = itertools.count()
         self._running = 0
         self._domains: dict[str, _Loaded] = {}
+        self._plugins: dict[str, domain_plugins.DomainPlugin] | None = None
         self._pool: ProcessPoolExecutor | None = None
         self._closed = False
 
     # -- lookup -------------------------------------------------------------
 
     def _domain(self, name: str) -> _Loaded:
-        if not isinstance(name, str) or not _NAME.match(name) or name not in robots.names():
+        if not isinstance(name, str) or not _NAME.match(name):
             raise KeyError(f"no clips for domain {name!r}")
         path = domain_file.path_for(self.domains_dir, name)
         try:
@@ -125,9 +137,32 @@ class ClipService:
             loaded = self._domains.get(name)
         if loaded is None or loaded.stamp != stamp:
             domain = domain_file.read(path)
-            if domain.trajectories is None or not domain.metadata.get("has_clips"):
-                raise KeyError(f"domain {name!r} has no clips")
-            loaded = _Loaded(domain.trajectories, tuple(domain.variants), stamp)
+            meta = domain.metadata
+            if not meta.get("has_clips") or meta.get("media") is not None:
+                raise KeyError(f"domain {name!r} has no clips to render")
+            if self._plugins is None:
+                self._plugins = domain_plugins.discover()
+            plugin = domain_plugins.clip_plugin(self._plugins, meta)
+            arrays = {}
+            for key in plugin.clip_arrays:
+                array = {
+                    "trajectories": domain.trajectories,
+                    "parameters": domain.parameters,
+                }.get(key, domain.extras.get(key))
+                if array is None:
+                    raise KeyError(f"domain {name!r} lacks {key!r}, which its clips are drawn from")
+                arrays[key] = array
+            assert plugin.clip_renderer is not None
+            loaded = _Loaded(
+                arrays=arrays,
+                n_items=domain.n_items,
+                variants=tuple(domain.variants),
+                stamp=stamp,
+                renderer=plugin.clip_renderer,
+                clip_arrays=plugin.clip_arrays,
+                metadata=meta,
+                folder=str(path.parent),
+            )
             with self._lock:
                 self._domains[name] = loaded
         return loaded
@@ -145,23 +180,39 @@ class ClipService:
             raise KeyError(f"trajectory id {index} is outside 0..{n - 1}")
         return index
 
-    def _job(self, domain: str, variant: str, trajectory_id: int | str) -> tuple[Path, np.ndarray]:
+    def _job(
+        self, domain: str, variant: str, trajectory_id: int | str
+    ) -> tuple[Path, dict[str, np.ndarray], _Loaded]:
         loaded = self._domain(domain)
-        if variant not in loaded.variants:
+        # A domain without variants draws every item the same whatever the task label.
+        if loaded.variants and variant not in loaded.variants:
             raise KeyError(f"domain {domain!r} has no variant {variant!r}")
-        index = self._index(trajectory_id, len(loaded.trajectories))
-        trajectory = np.ascontiguousarray(loaded.trajectories[index], dtype=np.float64)
-        return self._path(domain, variant, trajectory), trajectory
+        index = self._index(trajectory_id, loaded.n_items)
+        item = {key: np.ascontiguousarray(a[index]) for key, a in loaded.arrays.items()}
+        return self._path(domain, variant, item, loaded), item, loaded
 
-    def _path(self, domain: str, variant: str, trajectory: np.ndarray) -> Path:
-        key = {
+    def _path(
+        self, domain: str, variant: str, item: dict[str, np.ndarray], loaded: _Loaded
+    ) -> Path:
+        key: dict[str, Any] = {
             "renderer": RENDERER_VERSION,
             "domain": domain,
             "variant": variant,
             "settings": self.settings.as_dict(),
-            "states": hashlib.sha256(trajectory.tobytes()).hexdigest(),
-            "shape": list(trajectory.shape),
         }
+        if loaded.clip_arrays == ("trajectories",):
+            # The robots' key as it has always been, so their cached clips stay valid.
+            trajectory = np.ascontiguousarray(item["trajectories"], dtype=np.float64)
+            key["states"] = hashlib.sha256(trajectory.tobytes()).hexdigest()
+            key["shape"] = list(trajectory.shape)
+        else:
+            key["items"] = {
+                name: [hashlib.sha256(a.tobytes()).hexdigest(), a.dtype.str, list(a.shape)]
+                for name, a in sorted(item.items())
+            }
+        model = (loaded.metadata.get("mjcf") or {}).get("sha256")
+        if model:
+            key["model"] = model  # a re-imported model re-renders
         digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
         return self.cache_dir / domain / f"{digest}.mp4"
 
@@ -183,7 +234,13 @@ class ClipService:
         return self._pool
 
     def _submit(
-        self, domain: str, variant: str, path: Path, trajectory: np.ndarray, priority: int
+        self,
+        domain: str,
+        variant: str,
+        path: Path,
+        item: dict[str, np.ndarray],
+        loaded: _Loaded,
+        priority: int,
     ) -> Future[dict[str, float]]:
         """The render of ``path``, queued if needed. Call with the lock held."""
         render = self._inflight.get(path)
@@ -193,7 +250,7 @@ class ClipService:
                 heapq.heappush(self._queue, (priority, next(self._order), path))
             return render.future
         self._executor()  # refuses work once closed
-        render = _Render(domain, variant, trajectory, priority, Future())
+        render = _Render(domain, variant, item, loaded, priority, Future())
         self._inflight[path] = render
         self.stats.renders_submitted += 1
         heapq.heappush(self._queue, (priority, next(self._order), path))
@@ -212,9 +269,12 @@ class ClipService:
                 _render_job,
                 render.domain,
                 render.variant,
-                render.trajectory,
+                render.item,
                 self.settings.as_dict(),
                 str(path),
+                render.loaded.renderer,
+                render.loaded.metadata,
+                render.loaded.folder,
             )
             try:
                 job = self._executor().submit(*args)
@@ -267,7 +327,7 @@ class ClipService:
         Returns at once; the file exists when the render has finished. Raises
         :class:`KeyError` for an unknown domain, variant or trajectory id.
         """
-        path, trajectory = self._job(domain, variant, trajectory_id)
+        path, item, loaded = self._job(domain, variant, trajectory_id)
         if path.is_file():
             with self._lock:
                 self.stats.cache_hits += 1
@@ -276,7 +336,7 @@ class ClipService:
             if path.is_file():  # finished while we waited for the lock
                 self.stats.cache_hits += 1
                 return path, None
-            return path, self._submit(domain, variant, path, trajectory, priority)
+            return path, self._submit(domain, variant, path, item, loaded, priority)
 
     def prefetch(
         self, domain: str, variant: str, trajectory_ids: Any, *, priority: int = LIVE
@@ -287,9 +347,9 @@ class ClipService:
         """
         jobs = [self._job(domain, variant, t) for t in trajectory_ids]
         with self._lock:
-            for path, trajectory in jobs:
+            for path, item, loaded in jobs:
                 if not path.is_file():
-                    self._submit(domain, variant, path, trajectory, priority)
+                    self._submit(domain, variant, path, item, loaded, priority)
 
     def close(self) -> None:
         """Stop the worker processes (queued renders are dropped, running ones finish)."""
@@ -313,7 +373,8 @@ class ClipService:
 
 # -- worker side ------------------------------------------------------------
 
-_renderer: Any = None
+# Clip sources of this worker, by (factory, domain, metadata): scenes and GL contexts are kept.
+_sources: dict[tuple[str, str, str], Any] = {}
 
 
 def lower_priority() -> str:
@@ -347,25 +408,40 @@ def _worker_init() -> None:
 
 
 def _render_job(
-    domain: str, variant: str, trajectory: np.ndarray, settings: dict[str, Any], path: str
+    domain: str,
+    variant: str,
+    item: dict[str, np.ndarray],
+    settings: dict[str, Any],
+    path: str,
+    renderer: str,
+    metadata: dict[str, Any],
+    folder: str,
 ) -> dict[str, float]:
     """Render one clip in a worker; a lock file makes concurrent processes render it once."""
     import fcntl
+    import time
 
-    from preflab_robots.render import ClipRenderer
+    from preflab_robots.render import RenderTiming, encode_mp4
 
-    global _renderer
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     with open(target.with_name(f".{target.name}.lock"), "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if target.is_file():
             return {"cached": 1.0}
-        if _renderer is None:
-            _renderer = ClipRenderer()
-        timing = _renderer.render_clip(
-            robots.get(domain), variant, trajectory, target, RenderSettings(**settings)
-        )
+        started = time.perf_counter()
+        key = (renderer, domain, json.dumps(metadata, sort_keys=True))
+        source = _sources.get(key)
+        if source is None:
+            factory = domain_plugins.load_clip_renderer(
+                domain_plugins.DomainPlugin(name=domain, clip_renderer=renderer)
+            )
+            source = _sources[key] = factory(metadata, Path(folder))
+        render_settings = RenderSettings(**settings)
+        timing = RenderTiming()
+        frames = source.frames(variant, item, render_settings)
+        timing.setup_s = time.perf_counter() - started
+        encode_mp4(frames, target, settings=render_settings, timing=timing)
     return {
         "frames": float(timing.frames),
         "render_s": timing.render_s,

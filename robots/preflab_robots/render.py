@@ -52,6 +52,13 @@ class RenderSettings:
         return asdict(self)
 
 
+@dataclass(frozen=True)
+class ModelCamera:
+    """A camera the MuJoCo model defines itself (``<camera>``), by its index in the model."""
+
+    camera_id: int
+
+
 @dataclass
 class RenderTiming:
     """Wall-clock seconds spent drawing frames and waiting for the encoder."""
@@ -100,11 +107,15 @@ class FrameRenderer:
         self._option = mujoco.MjvOption()
         self._perturb = mujoco.MjvPerturb()
         self._camera = mujoco.MjvCamera()
-        self._camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-        self._camera.lookat[:] = camera.lookat
-        self._camera.distance = camera.distance
-        self._camera.azimuth = camera.azimuth
-        self._camera.elevation = camera.elevation
+        if isinstance(camera, ModelCamera):
+            self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            self._camera.fixedcamid = camera.camera_id
+        else:
+            self._camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+            self._camera.lookat[:] = camera.lookat
+            self._camera.distance = camera.distance
+            self._camera.azimuth = camera.azimuth
+            self._camera.elevation = camera.elevation
         self._rect = mujoco.MjrRect(0, 0, width, height)
         self._buffer = np.empty((height, width, 3), dtype=np.uint8)
 

@@ -28,6 +28,15 @@ class Scene:
 
 
 @dataclass(frozen=True)
+class Generated:
+    """A robot's generated dataset: trajectories, sampled parameters, facts for the metadata."""
+
+    trajectories: np.ndarray
+    parameters: np.ndarray | None
+    metadata: dict[str, Any]
+
+
+@dataclass(frozen=True)
 class RobotDomain:
     name: str
     robot: str
@@ -41,28 +50,84 @@ class RobotDomain:
     default_n: int
     latent_dim: int
     camera: CameraView
+    # (variant, quality) -> the compiled scene; the robot's own module builds it.
+    scene_loader: Callable[[str, str], Scene]
+    # (n, seed, progress) -> the dataset; the robot's own generator.
+    generator: Callable[[int, int, Callable[[int], None] | None], Generated]
 
     def load_scene(self, variant: str, *, quality: str = "default") -> Scene:
         if variant not in self.variants:
             raise KeyError(f"{self.name} has no variant {variant!r}")
-        if self.name == "jaco-handover":
-            from preflab_robots.jaco import scene as jaco_scene
+        return self.scene_loader(variant, quality)
 
-            jaco = jaco_scene.load(variant, quality=quality)
-            return Scene(jaco.model, jaco.data, self.camera, None, jaco.set_arm)
-        from preflab_robots.blossom import scene as blossom_scene
-
-        blossom = blossom_scene.load(variant, quality=quality)
-        return Scene(
-            blossom.model,
-            blossom.data,
-            self.camera,
-            blossom_scene.label(variant),
-            blossom.set_motors,
-        )
+    def generate(
+        self, n: int, *, seed: int, progress: Callable[[int], None] | None = None
+    ) -> Generated:
+        return self.generator(n, seed, progress)
 
 
-def _jaco() -> RobotDomain:
+def _jaco_scene(variant: str, quality: str) -> Scene:
+    from preflab_robots.jaco import scene as jaco_scene
+
+    jaco = jaco_scene.load(variant, quality=quality)
+    return Scene(jaco.model, jaco.data, jaco_scene.CAMERA, None, jaco.set_arm)
+
+
+def _jaco_generate(n: int, seed: int, progress: Callable[[int], None] | None) -> Generated:
+    from preflab_robots.jaco import dataset as jaco_dataset
+    from preflab_robots.jaco import scene
+
+    jaco = jaco_dataset.generate(n, seed=seed, progress=progress)
+    arm = scene.load(scene.VARIANTS[0])
+    ranges = [
+        [float(lo), float(hi)] if limited else [None, None]
+        for (lo, hi), limited in zip(arm.ranges, arm.limited, strict=True)
+    ]
+    return Generated(
+        jaco.trajectories,
+        jaco.parameters,
+        {
+            "generation": jaco.report.as_dict(),
+            "parameter_names": list(jaco_dataset.PARAMETER_NAMES),
+            "parameter_ranges": {k: list(v) for k, v in jaco_dataset.PARAMETER_RANGES.items()},
+            "home_pose": [float(q) for q in jaco.home],
+            "joint_ranges": ranges,
+        },
+    )
+
+
+def _blossom_scene(variant: str, quality: str) -> Scene:
+    from preflab_robots.blossom import scene as blossom_scene
+
+    blossom = blossom_scene.load(variant, quality=quality)
+    return Scene(
+        blossom.model,
+        blossom.data,
+        blossom_scene.CAMERA,
+        blossom_scene.label(variant),
+        blossom.set_motors,
+    )
+
+
+def _blossom_generate(n: int, seed: int, progress: Callable[[int], None] | None) -> Generated:
+    from preflab_robots.blossom import dataset as blossom_dataset
+    from preflab_robots.blossom import kinematics
+
+    blossom = blossom_dataset.generate(n, seed=seed, progress=progress)
+    return Generated(
+        blossom.trajectories,
+        blossom.parameters,
+        {
+            "generation": dict(blossom.report),
+            "parameter_names": list(blossom_dataset.PARAMETER_NAMES),
+            "named_poses": {k: list(v) for k, v in blossom_dataset.NAMED_POSES.items()},
+            "rest_pose": [float(v) for v in kinematics.REST_MOTORS_DEG],
+            "joint_ranges": kinematics.motor_ranges().tolist(),
+        },
+    )
+
+
+def jaco() -> RobotDomain:
     from preflab_robots.jaco import scene
 
     return RobotDomain(
@@ -81,10 +146,12 @@ def _jaco() -> RobotDomain:
         default_n=1000,
         latent_dim=4,
         camera=scene.CAMERA,
+        scene_loader=_jaco_scene,
+        generator=_jaco_generate,
     )
 
 
-def _blossom() -> RobotDomain:
+def blossom() -> RobotDomain:
     from preflab_robots.blossom import kinematics, scene
 
     return RobotDomain(
@@ -104,10 +171,12 @@ def _blossom() -> RobotDomain:
         default_n=1500,
         latent_dim=6,
         camera=scene.CAMERA,
+        scene_loader=_blossom_scene,
+        generator=_blossom_generate,
     )
 
 
-_FACTORIES = {"jaco-handover": _jaco, "blossom-gesture": _blossom}
+_FACTORIES = {"jaco-handover": jaco, "blossom-gesture": blossom}
 ALIASES = {"jaco": "jaco-handover", "blossom": "blossom-gesture"}
 
 

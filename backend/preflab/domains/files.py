@@ -95,21 +95,7 @@ def read_domain_file(path: Path) -> Domain:
         raise DomainError(f"{path}: metadata variants must be a list of strings")
     check_stimulus_metadata(metadata, str(path))
     live = metadata.get("stimulus_kind") == StimulusKind.live
-    if live:
-        if parameters is None or parameters.ndim != 2 or len(parameters) != n:
-            shape = None if parameters is None else parameters.shape
-            raise DomainError(
-                f"{path}: a live domain needs a parameters array with one row per item "
-                f"({n}), got {shape}"
-            )
-        if parameters.dtype.kind not in "iuf" or not np.all(np.isfinite(parameters)):
-            raise DomainError(f"{path}: live parameters must be finite numbers")
-        names = (metadata.get("live") or {}).get("parameter_names")
-        if names is not None and len(names) != parameters.shape[1]:
-            raise DomainError(
-                f"{path}: live.parameter_names names {len(names)} parameters but the "
-                f"parameters array has {parameters.shape[1]} columns"
-            )
+    check_live_parameters(metadata, parameters, str(path))
     media_dir = None
     if metadata.get("media") is not None:
         media_dir = path.parent / str(metadata["media"]["directory"])
@@ -122,6 +108,27 @@ def read_domain_file(path: Path) -> Domain:
         parameters=parameters.astype(np.float64) if live and parameters is not None else None,
         media_dir=media_dir,
     )
+
+
+def check_live_parameters(metadata: dict[str, Any], parameters: Any, where: str) -> None:
+    """A live domain has finite parameters, one row per item, named if names are given."""
+    if metadata.get("stimulus_kind") != StimulusKind.live:
+        return
+    n = int(metadata["n_items"])
+    if parameters is None or parameters.ndim != 2 or len(parameters) != n:
+        shape = None if parameters is None else parameters.shape
+        raise DomainError(
+            f"{where}: a live domain needs a parameters array with one row per item "
+            f"({n}), got {shape}"
+        )
+    if parameters.dtype.kind not in "iuf" or not np.all(np.isfinite(parameters)):
+        raise DomainError(f"{where}: live parameters must be finite numbers")
+    names = (metadata.get("live") or {}).get("parameter_names")
+    if names is not None and len(names) != parameters.shape[1]:
+        raise DomainError(
+            f"{where}: live.parameter_names names {len(names)} parameters but the "
+            f"parameters array has {parameters.shape[1]} columns"
+        )
 
 
 def check_media_files(metadata: dict[str, Any], media_dir: Path, where: str) -> None:

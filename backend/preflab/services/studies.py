@@ -308,7 +308,7 @@ def get_study_protocol(*, ctx: ServerContext, study_id: int) -> tuple[str, str]:
 
 
 def _domain_public(ctx: ServerContext, domain: Domain) -> dict[str, Any]:
-    inspector = domain.inspector == "viser"
+    inspector = ctx.domains.inspector_of(domain) == "viser"
     return {
         "name": domain.name,
         "dim": domain.dim,
