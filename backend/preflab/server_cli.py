@@ -103,7 +103,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     padd.set_defaults(handler=_add_participants)
 
-    domains = subparsers.add_parser("domains", help="list domains, build or write domain files")
+    domains = subparsers.add_parser(
+        "domains", help="list domains, build, import or write domain files"
+    )
     domains_sub = domains.add_subparsers(dest="domains_command", metavar="ACTION", required=True)
     domains_sub.add_parser("list", help="list registered domains").set_defaults(
         handler=_domains_list
@@ -119,7 +121,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     synth.set_defaults(handler=_domains_synthetic)
     # The builders live with the robots (heavy, optional imports); looked up by name like
     # the other command modules in preflab.cli.
-    importlib.import_module("preflab_robots.cli").add_domain_build(domains_sub)
+    robots_cli = importlib.import_module("preflab_robots.cli")
+    robots_cli.add_domain_build(domains_sub)
+    robots_cli.add_domain_import(domains_sub)
 
     openapi = subparsers.add_parser(
         "openapi",

@@ -59,6 +59,100 @@ def add_domain_build(domains_sub: Any) -> None:
     dbuild.set_defaults(handler=_domains_build)
 
 
+def add_domain_import(domains_sub: Any) -> None:
+    """Add ``import`` to the ``preflab domains`` group: a lab's recordings or MuJoCo model."""
+    from preflab_robots.representation import DEFAULT_SCALING, SCALINGS
+
+    imp = domains_sub.add_parser(
+        "import",
+        help="import a lab's own recordings (--features, --media) or MuJoCo model "
+        "(--trajectories, --mjcf, --joints) as a domain",
+        description="Recordings: --features FILE --media DIR [--kind] [--ids FILE]; media are "
+        "matched to items by file name <item_id>.<ext>. A MuJoCo model: --trajectories FILE "
+        "--mjcf MODEL.xml --joints a,b,c --duration S [--camera ... | --camera-name NAME]. "
+        "Every problem is listed at once and nothing is registered unless there is none. "
+        "See docs/own-robot.md.",
+    )
+    imp.add_argument("name", help="the new domain's name (lower-case letters, digits, - _)")
+    imp.add_argument("--features", type=Path, help="one row per item: .npy, .csv or .parquet")
+    imp.add_argument("--media", type=Path, help="folder of <item_id>.<ext> media files")
+    imp.add_argument("--kind", choices=("video", "image", "audio"), help="default: by extension")
+    imp.add_argument("--ids", type=Path, help="item ids, one per line (default: row numbers)")
+    imp.add_argument("--trajectories", type=Path, help=".npy (items, states, joints)")
+    imp.add_argument("--mjcf", type=Path, help="the MuJoCo model's XML (its folder is copied)")
+    imp.add_argument("--joints", help="comma-separated model joints, one per trajectory column")
+    imp.add_argument("--duration", type=float, help="seconds each trajectory lasts (MuJoCo)")
+    imp.add_argument(
+        "--interpolation", choices=("linear", "cubic"), default="linear",
+        help="how states are joined in clips (default linear)",
+    )  # fmt: skip
+    imp.add_argument("--camera", help="free camera x,y,z,distance,azimuth,elevation (MuJoCo)")
+    imp.add_argument("--camera-name", help="a <camera> of the model (default: its first)")
+    imp.add_argument(
+        "--represent", choices=("pca", "autoencoder"),
+        help="learn a --dim D representation from raw features (or trajectories)",
+    )  # fmt: skip
+    imp.add_argument("--dim", type=int, help="the representation's dimension")
+    imp.add_argument("--scaling", choices=SCALINGS, default=DEFAULT_SCALING)
+    imp.add_argument("--seed", type=int, default=0, help="the representation's training seed")
+    imp.add_argument("--description", default="", help="what researchers see about the domain")
+    imp.add_argument("--replace", action="store_true", help="replace a domain of this name")
+    imp.add_argument(
+        "--out", type=Path, default=None,
+        help="the domains folder (default $PREFLAB_DOMAINS_DIR or var/domains)",
+    )  # fmt: skip
+    imp.set_defaults(handler=_domains_import)
+
+
+def _domains_import(args: argparse.Namespace) -> int:
+    import os
+
+    from preflab_robots import importer
+
+    out = args.out or Path(os.environ.get("PREFLAB_DOMAINS_DIR") or DEFAULT_DOMAINS_DIR)
+    recordings = args.features is not None and args.media is not None
+    model = args.trajectories is not None or args.mjcf is not None
+    if recordings == model or (model and (args.trajectories is None or args.mjcf is None)):
+        return _error(
+            "give either --features FILE --media DIR (recordings) or --trajectories FILE "
+            "--mjcf MODEL.xml --joints ... (a MuJoCo model)"
+        )
+    try:
+        if recordings:
+            done = importer.import_recordings(
+                args.name, features=args.features, media=args.media, domains_dir=out,
+                kind=args.kind, ids=args.ids, represent=args.represent, dim=args.dim,
+                seed=args.seed, scaling=args.scaling, description=args.description,
+                replace=args.replace,
+            )  # fmt: skip
+        else:
+            if not args.joints:
+                return _error("--joints names the model's joints, one per trajectory column")
+            if args.duration is None:
+                return _error("--duration gives the seconds each trajectory lasts")
+            camera = importer.Camera.parse(args.camera) if args.camera else None
+            represent = args.represent or (None if args.features else "pca")
+            done = importer.import_mujoco(
+                args.name, trajectories=args.trajectories, mjcf=args.mjcf,
+                joints=[j.strip() for j in args.joints.split(",") if j.strip()],
+                domains_dir=out, duration_s=args.duration, camera=camera,
+                camera_name=args.camera_name, interpolation=args.interpolation,
+                features=args.features, ids=args.ids, represent=represent,
+                dim=args.dim if args.dim is not None else (None if args.features else 4),
+                seed=args.seed, scaling=args.scaling, description=args.description,
+                replace=args.replace,
+            )  # fmt: skip
+    except (importer.DomainImportError, ValueError) as error:
+        return _error(str(error))
+    meta = done.metadata
+    print(
+        f"{args.name}: {meta['n_items']} {meta['stimulus_kind']} items, "
+        f"{meta['representation']['kind']} {meta['dim']}-D features -> {done.path} "
+        f"(files in {done.media_dir}); restart the study server to register it"
+    )
+    return 0
+
+
 def register(subparsers: Any) -> None:
     from preflab_robots.representation import DEFAULT_SCALING, SCALINGS
 
