@@ -188,7 +188,8 @@ class ClipService:
         if loaded.variants and variant not in loaded.variants:
             raise KeyError(f"domain {domain!r} has no variant {variant!r}")
         index = self._index(trajectory_id, loaded.n_items)
-        item = {key: np.ascontiguousarray(a[index]) for key, a in loaded.arrays.items()}
+        # np.array keeps a 0-d row 0-d (np.ascontiguousarray would make it 1-d).
+        item = {key: np.array(a[index], order="C") for key, a in loaded.arrays.items()}
         return self._path(domain, variant, item, loaded), item, loaded
 
     def _path(

@@ -36,7 +36,7 @@ NAMES = ("lunar-lander", "driving", "robot-face", "robot-voice")
 STIMULUS = {
     "lunar-lander": "video",
     "driving": "video",
-    "robot-face": "image",
+    "robot-face": "live",
     "robot-voice": "audio",
 }
 
@@ -54,7 +54,11 @@ def test_domain_file_follows_the_contract(rq2_dir: Path, name: str) -> None:
     served = read_domain_file(path)  # exactly as the study server registers it
     n = SMALL_N[name]
     assert served.name == name and served.dim == 4 and served.n_items == n
-    assert not served.has_clips and served.variants == [] and not served.synthetic
+    assert served.variants == [] and not served.synthetic
+    # A study domain: clips (lander, driving), audio files (voice) or a live face.
+    assert served.stimulus_kind == STIMULUS[name]
+    assert served.has_clips == (name != "robot-face")
+    assert served.has_media_files == (name == "robot-voice")
     built = domain_file.read(path)
     meta = built.metadata
     assert meta["seed"] == SEED and meta["format_version"] == domain_file.FORMAT_VERSION
@@ -262,3 +266,70 @@ def test_build_command_shows_progress_and_names_bad_input(tmp_path: Path) -> Non
     )
     assert unknown.returncode == 2 and "invalid choice: 'mars-rover'" in unknown.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["robot-face.npz"]
+
+
+@pytest.mark.parametrize(
+    ("name", "renderer"), [("lunar-lander", "lunar-lander"), ("driving", "driving")]
+)
+def test_lander_and_driving_clips_render_through_their_plugins(
+    rq2_dir: Path, tmp_path: Path, name: str, renderer: str
+) -> None:
+    from preflab_robots.clips import ClipService
+    from preflab_robots.render import RenderSettings, ffmpeg_exe
+
+    built = domain_file.read(rq2_dir / f"{name}.npz")
+    assert built.metadata["clip_renderer"] == renderer
+    # The two most different items (QD elites can differ in a last action alone).
+    t = built.trajectories
+    gaps = np.abs(t[:, None] - t[None]).max(axis=(2, 3))
+    pair = [int(i) for i in np.unravel_index(gaps.argmax(), gaps.shape)]
+    settings = RenderSettings(width=96, height=64, fps=10)
+    with ClipService(cache_dir=tmp_path, domains_dir=rq2_dir, settings=settings) as service:
+        clips = [service.clip_path(name, "any-task", i) for i in pair]
+    frames = [
+        np.frombuffer(
+            subprocess.run(
+                [ffmpeg_exe(), "-v", "error", "-i", str(c), "-f", "rawvideo",
+                 "-pix_fmt", "rgb24", "-"],
+                capture_output=True, check=True,
+            ).stdout,
+            dtype=np.uint8,
+        ).reshape(-1, 64, 96, 3)
+        for c in clips
+    ]  # fmt: skip
+    if name == "driving":
+        assert all(len(f) == 200 // 3 + 1 for f in frames)  # 200 states at 30 Hz -> 10 fps
+    for f in frames:
+        assert len(f) >= 5
+        assert np.abs(f[0].astype(int) - f[-1].astype(int)).mean() > 0.5  # something moves
+    assert clips[0].read_bytes() != clips[1].read_bytes()
+
+
+def test_voices_are_served_as_audio_and_faces_carry_their_live_parameters(rq2_dir: Path) -> None:
+    voices = read_domain_file(rq2_dir / "robot-voice.npz")
+    assert voices.mime_type == "audio/wav" and voices.media_extension == "wav"
+    assert voices.media_file(3).name == "00003.wav" and voices.media_file(3).is_file()
+    faces = read_domain_file(rq2_dir / "robot-face.npz")
+    built = domain_file.read(rq2_dir / "robot-face.npz")
+    assert faces.live_renderer == "pylips-face"
+    assert faces.live_parameter_names == built.metadata["parameter_names"]
+    assert faces.live_parameters(5) == pytest.approx(list(built.parameters[5]))
+    assert faces.live_options is not None
+    assert faces.live_options["fixed_parameters"] == built.metadata["stimulus"]["fixed_parameters"]
+
+
+def test_the_rq2_online_protocol_validates_on_the_four_domains(
+    rq2_dir: Path, tmp_path: Path, sqlite_database_url: str
+) -> None:
+    from factories import REPO, Researcher, app_client, make_settings
+
+    # Study creation runs a short simulated trial of every algorithm on every block's domain.
+    settings = make_settings(sqlite_database_url, tmp_path, domains_dir=rq2_dir)
+    with app_client(settings) as client:
+        researcher = Researcher(client)
+        protocol = (REPO / "study_protocols" / "rq2-online.yaml").read_text()
+        study = researcher.create_study(protocol)
+        assert study["protocol_name"] == "rq2-online"
+        listed = {d["name"]: d for d in researcher.get("/api/v1/domains").json()}
+        assert {name: listed[name]["stimulus_kind"] for name in NAMES} == STIMULUS
+        assert listed["robot-face"]["live_renderer"] == "pylips-face"

@@ -76,6 +76,13 @@ def test_the_online_protocol_is_ready_for_prolific() -> None:
     assert p.completion.redirect_url and "{code}" in p.completion.redirect_url
 
 
+def test_the_rq2_online_protocol_runs_the_four_rq2_domains() -> None:
+    p = load_protocol_file(PROTOCOLS / "rq2-online.yaml").protocol
+    assert [b.domain for b in p.blocks] == ["lunar-lander", "driving", "robot-face", "robot-voice"]
+    assert all(b.algorithms == ["cmaes-ig", "cmaes", "infogain"] for b in p.blocks)
+    assert p.n_trials == 12 and p.device_check is not None and p.device_check.test_clip
+
+
 def test_quick_pilot_protocol() -> None:
     p = load_protocol_file(PROTOCOLS / "quick-pilot.yaml").protocol
     assert len(p.blocks) == 1 and p.blocks[0].n_trials == 2

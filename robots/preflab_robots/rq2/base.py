@@ -112,7 +112,7 @@ def finish(
         "n_items": len(features),
         "variants": [],
         "synthetic": False,
-        "has_clips": False,  # no clip renderer yet: see metadata["stimulus"]
+        "has_clips": False,  # a domain with clips or media says so in its own metadata
         "seed": int(seed),
         "representation": rep,
         "frame_rate": None,
@@ -121,10 +121,20 @@ def finish(
         **meta,
     }
     if generated.sidecar:
-        metadata["stimulus"] = {
-            **metadata["stimulus"],
-            "files": _write_sidecar(sidecar_dir(out_dir, name), generated.sidecar),
-        }
+        files = _write_sidecar(sidecar_dir(out_dir, name), generated.sidecar)
+        metadata["stimulus"] = {**metadata["stimulus"], "files": files}
+        if metadata.get("stimulus_kind") in ("video", "image", "audio"):
+            # The per-item files are what the study serves (see preflab.domains.stimuli).
+            names = sorted(generated.sidecar)
+            extension = names[0].rsplit(".", 1)[-1]
+            width = len(names[0].rsplit(".", 1)[0])
+            metadata["media"] = {
+                "directory": files["directory"],
+                "file_pattern": f"{{id:0{width}d}}.{extension}",
+                "extension": extension,
+                "count": files["count"],
+                "sha256": files["sha256"],
+            }
     built = domain_file.Domain(
         features=features.astype(np.float64),
         trajectories=generated.trajectories,

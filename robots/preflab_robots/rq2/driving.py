@@ -192,9 +192,13 @@ def generate(n_items: int, *, seed: int, jobs: int = 1, progress: Progress) -> G
             "other_start": list(OTHER_START),
             "dt_s": DT,
         },
+        # Clips: both cars drawn top-down (the driving plug-in).
+        "has_clips": True,
+        "stimulus_kind": "video",
+        "clip_renderer": "driving",
         "stimulus": {
             "kind": "video",
-            "renderer": None,
+            "renderer": "preflab_robots.rq2.clips:driving_clips",
             "source": (
                 "trajectories[i]: both cars' (x, y, heading, speed) at 30 Hz on the road in "
                 "metadata.scene, drawn top-down; extras.actions[i] holds the robot's (ω, a)"

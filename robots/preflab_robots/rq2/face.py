@@ -116,8 +116,12 @@ def generate(n_items: int, *, seed: int, jobs: int = 1, progress: Progress) -> G
         },
         "parameter_names": names,
         "parameter_ranges": {n: list(bounds[n]) for n in names},
+        # Drawn live in the browser by PyLips' own face code (the pylips-face renderer).
+        "stimulus_kind": "live",
+        "live_renderer": "pylips-face",
+        "live": {"parameter_names": names, "options": {"fixed_parameters": defaults}},
         "stimulus": {
-            "kind": "image",
+            "kind": "live",
             "renderer": "pylips",
             "pylips_version": version,
             "fixed_parameters": defaults,

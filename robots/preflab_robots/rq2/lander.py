@@ -370,9 +370,13 @@ def generate(
         },
         "parameter_names": [f"W[{i},{j}]" for i in range(N_OBS) for j in range(N_ACTIONS)]
         + [f"b[{j}]" for j in range(N_ACTIONS)],
+        # Clips: the recorded actions replayed in gymnasium (the lunar-lander plug-in).
+        "has_clips": True,
+        "stimulus_kind": "video",
+        "clip_renderer": "lunar-lander",
         "stimulus": {
             "kind": "video",
-            "renderer": None,
+            "renderer": "preflab_robots.rq2.clips:lander_clips",
             "source": (
                 f"replay: gymnasium.make({ENV_ID!r}, render_mode='rgb_array'), "
                 "reset(seed=generation.env_seed), then step extras.actions[i, :extras.lengths[i]] "

@@ -160,6 +160,8 @@ def generate(n_items: int, *, seed: int, jobs: int = 1, progress: Progress) -> G
             "speech_seconds_range": [float(speech_s.min()), float(speech_s.max())],
         },
         "parameter_names": list(PARAMETER_NAMES),
+        "has_clips": True,
+        "stimulus_kind": "audio",
         "stimulus": {
             "kind": "audio",
             "renderer": None,
