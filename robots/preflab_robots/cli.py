@@ -200,7 +200,9 @@ def register(subparsers: Any) -> None:
     clips = subparsers.add_parser("clips", help="manage the rendered video clips")
     clips_sub = clips.add_subparsers(dest="clips_command", metavar="ACTION", required=True)
     pre = clips_sub.add_parser("prerender", help="render clips into the cache ahead of a study")
-    pre.add_argument("--domain", required=True, help="jaco-handover or blossom-gesture")
+    pre.add_argument(
+        "--domain", required=True, help="a domain with rendered clips, e.g. jaco-handover"
+    )
     pre.add_argument("--variant", default="all", help="one variant, or 'all' (default)")
     pre.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     pre.add_argument(
@@ -215,7 +217,9 @@ def register(subparsers: Any) -> None:
     inspect = subparsers.add_parser(
         "inspect", help="3-D inspector of a robot domain in the browser (viser)"
     )
-    inspect.add_argument("domain", help="jaco-handover or blossom-gesture")
+    inspect.add_argument(
+        "domain", help="a domain with a MuJoCo scene: jaco-handover, blossom-gesture, an import"
+    )
     inspect.add_argument("--port", type=int, default=8080)
     inspect.add_argument("--host", default="127.0.0.1")
     inspect.add_argument("--variant", default=None, help="scene variant (default: the first)")
@@ -396,43 +400,46 @@ def _prerender(args: argparse.Namespace) -> int:
     from preflab_robots.clips import ClipService
     from preflab_robots.render import RenderSettings
 
+    name = robots.ALIASES.get(args.domain, args.domain)
     try:
-        robot = robots.get(args.domain)
         width, height = (int(v) for v in args.size.lower().split("x"))
         settings = RenderSettings(width=width, height=height, quality=args.quality)
-        loaded = domain_file.read(
-            domain_file.path_for(args.domains_dir, robot.name), trajectories=False
-        )
+        loaded = domain_file.read(domain_file.path_for(args.domains_dir, name), trajectories=False)
         ids = parse_ids(args.ids, loaded.n_items)
     except (KeyError, ValueError) as error:
         return _error(str(error).strip("'\""))
     if args.jobs < 1:
         return _error("--jobs must be at least 1")
-    variants = loaded.variants if args.variant == "all" else [args.variant]
-    unknown = [v for v in variants if v not in loaded.variants]
+    if not loaded.metadata.get("has_clips") or "media" in loaded.metadata:
+        return _error(f"{name} has no clips to render (its items are media files or drawn live)")
+    if not loaded.variants:
+        variants = [""]  # its clips are the same under every task label
+    else:
+        variants = loaded.variants if args.variant == "all" else [args.variant]
+    unknown = [v for v in variants if loaded.variants and v not in loaded.variants]
     if unknown:
-        return _error(f"{robot.name} has no variant {unknown[0]!r} ({', '.join(loaded.variants)})")
+        return _error(f"{name} has no variant {unknown[0]!r} ({', '.join(loaded.variants)})")
     started = time.perf_counter()
     with ClipService(
         cache_dir=args.cache_dir, domains_dir=args.domains_dir, jobs=args.jobs, settings=settings
     ) as service:
         total = len(ids) * len(variants)
-        with tqdm(total=total, desc=f"{robot.name} clips", unit="clip", file=sys.stderr) as bar:
+        with tqdm(total=total, desc=f"{name} clips", unit="clip", file=sys.stderr) as bar:
             # Keep a bounded window in flight so the progress bar tracks real completions.
             window = 4 * args.jobs
             pending = [(v, i) for v in variants for i in ids]
             for start in range(0, len(pending), window):
                 chunk = pending[start : start + window]
                 for variant in {v for v, _ in chunk}:
-                    service.prefetch(robot.name, variant, [i for v, i in chunk if v == variant])
+                    service.prefetch(name, variant, [i for v, i in chunk if v == variant])
                 for variant, i in chunk:
-                    service.clip_path(robot.name, variant, i)
+                    service.clip_path(name, variant, i)
                     bar.update(1)
         stats = service.stats
     elapsed = time.perf_counter() - started
     print(
         f"{total} clips in {elapsed:.1f} s: {stats.renders_finished} rendered, "
-        f"{stats.cache_hits} already cached -> {args.cache_dir / robot.name}"
+        f"{stats.cache_hits} already cached -> {args.cache_dir / name}"
     )
     return 0
 

@@ -198,7 +198,8 @@ class ClipService:
         key: dict[str, Any] = {
             "renderer": RENDERER_VERSION,
             "domain": domain,
-            "variant": variant,
+            # Without variants the clip is the same whatever the task label it is asked under.
+            "variant": variant if loaded.variants else "",
             "settings": self.settings.as_dict(),
         }
         if loaded.clip_arrays == ("trajectories",):

@@ -41,6 +41,35 @@ PREDICTED_COLOUR = (220, 20, 160)
 SELECTED_COLOUR = (230, 30, 30)
 
 
+def scene_domain(loaded: domain_file.Domain, domains_dir: Path) -> Any:
+    """What poses the domain's MuJoCo scene: an imported model, or the robot its plug-in names."""
+    meta = loaded.metadata
+    if "mjcf" in meta:
+        from preflab_robots.mjcf import MjcfScene
+
+        return MjcfScene.from_metadata(meta, domains_dir)
+    name = str(meta.get("clip_renderer") or meta["name"])
+    try:
+        return robots.get(name)
+    except KeyError:
+        raise ValueError(f"domain {meta['name']!r} has no MuJoCo scene to inspect") from None
+
+
+def layout_view(scene: Any) -> Any:
+    """The free view the layout is placed for: the clip camera, or one framing the model."""
+    from preflab_robots.jaco.scene import CameraView
+
+    if isinstance(scene.camera, CameraView):
+        return scene.camera
+    stat = scene.model.stat  # a model's own camera: look at the model from its front
+    return CameraView(
+        lookat=tuple(float(v) for v in stat.center),
+        distance=2.5 * float(stat.extent),
+        azimuth=90.0,
+        elevation=-20.0,
+    )
+
+
 class OverlayUnavailable(RuntimeError):
     """The study overlay was asked for but cannot be read."""
 
@@ -252,11 +281,12 @@ def start(
 
     from preflab_robots.trajectory import interpolate
 
-    robot = robots.get(domain)
-    loaded = domain_file.read(domain_file.path_for(domains_dir, robot.name))
-    assert loaded.trajectories is not None
-    variant = variant or loaded.variants[0]
-    if variant not in loaded.variants:
+    loaded = domain_file.read(domain_file.path_for(domains_dir, robots.ALIASES.get(domain, domain)))
+    robot = scene_domain(loaded, Path(domains_dir))
+    if loaded.trajectories is None:
+        raise ValueError(f"{robot.name} has no joint trajectories to show")
+    variant = variant or (loaded.variants[0] if loaded.variants else "")
+    if loaded.variants and variant not in loaded.variants:
         raise ValueError(f"{robot.name} has no variant {variant!r} ({', '.join(loaded.variants)})")
     overlay: list[OverlayQuery] = []
     if study_id is not None and participant_id is not None:
@@ -290,7 +320,7 @@ def start(
 
     features = loaded.features
     n, d = features.shape
-    cam = robot.camera
+    cam = layout_view(scene)
     # The scatter stands to the right of the robot as the clip camera sees it.
     az, el = np.deg2rad(cam.azimuth), np.deg2rad(cam.elevation)
     forward = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])

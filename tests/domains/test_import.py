@@ -301,12 +301,27 @@ def test_a_lab_mujoco_model_is_imported_and_rendered_by_prefLabs_renderer(
     with ClipService(cache_dir=tmp_path / "clips", domains_dir=domains, settings=settings) as s:
         first = s.clip_path("lab-arm", "any-task", 0)
         other = s.clip_path("lab-arm", "any-task", 1)
+        # No variants: the same clip under every task label, rendered once.
+        assert s.clip_path("lab-arm", "another-task", 0) == first
+        assert s.stats.renders_finished == 2
     assert first.stat().st_size > 0 and first.read_bytes() != other.read_bytes()
     frames = subprocess.run(
         [ffmpeg(), "-v", "error", "-i", str(first), "-f", "rawvideo", "-pix_fmt", "rgb24", "-"],
         capture_output=True, check=True,
     ).stdout  # fmt: skip
     assert len(frames) == 20 * 64 * 48 * 3  # 2 s at 10 fps, from the model's own camera
+
+    # The dashboard links it to the 3-D inspector, which shows the imported model.
+    from preflab.domains import DomainRegistry
+    from preflab_robots import domain as domain_file
+    from preflab_robots import inspector
+
+    registry = DomainRegistry(domains)
+    assert registry.inspector_of(registry.get("lab-arm")) == "viser"
+    loaded = domain_file.read(domains / "lab-arm.npz")
+    scene = inspector.scene_domain(loaded, domains).load_scene("")
+    assert len(inspector.scene_meshes(scene.model)) >= 3
+    assert inspector.layout_view(scene).distance > 0
 
 
 def test_mujoco_import_checks_joint_ranges_and_the_camera(tmp_path: Path) -> None:
