@@ -526,8 +526,8 @@ def _domains_list(args: argparse.Namespace) -> int:
 
     registry = DomainRegistry(_settings().domains_dir)
     for d in registry.all():
-        clips = "clips" if d.has_clips else "no clips"
-        print(f"{d.name:<24} {d.n_items:>6} x {d.dim:<3} {clips:<9} {d.source}")
+        kind = d.stimulus_kind or "no stimuli"
+        print(f"{d.name:<24} {d.n_items:>6} x {d.dim:<3} {kind:<10} {d.source}")
     return 0
 
 
