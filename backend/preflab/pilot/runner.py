@@ -31,7 +31,16 @@ from preflab.pilot.http import Http, LatencyLog, PilotError, Reply, Stopped
 from preflab.pilot.persona import FinishPolicy, Noise, Persona
 
 SESSION = "/api/v1/session"
-CLIP_ENDPOINT = "GET /clips/{domain}/{variant}/{trajectory_id}.mp4"
+CLIP_ENDPOINT = "GET /clips/{domain}/{variant}/{trajectory_id}.{ext}"
+
+
+def media_url(item: dict[str, Any]) -> str | None:
+    """The signed media link of a candidate, favorite or predicted best (any stimulus kind)."""
+    stimulus = item.get("stimulus") or {}
+    url = stimulus.get("url") or item.get("clip_url")
+    return str(url) if url else None
+
+
 # How long a simulated person keeps asking for a clip that is still rendering
 # (the front end's limit too) before the pilot counts it as an error.
 CLIP_RENDER_WAIT_S = 180.0
@@ -467,19 +476,19 @@ class _Person:
         counts: dict[str, int] = {}
         for position in self.persona.plays(mem, shown):
             cid = cands[position]["id"]
-            await self.play({"candidate_id": cid, "kind": "candidate"}, cands[position]["clip_url"])
+            await self.play({"candidate_id": cid, "kind": "candidate"}, media_url(cands[position]))
             counts[cid] = counts.get(cid, 0) + 1
         if doc["favorite"] is not None and self.persona.replays_favorite():
             fav = doc["favorite"]
             await self.play(
-                {"trajectory_id": fav["trajectory_id"], "kind": "favorite"}, fav["clip_url"]
+                {"trajectory_id": fav["trajectory_id"], "kind": "favorite"}, media_url(fav)
             )
         if self.persona.views_predicted_best(trial["iteration"]):
             best = await self.call("GET", f"{SESSION}/predicted-best")
             self.rec.predicted_best_views += 1
             await self.play(
                 {"trajectory_id": best["trajectory_id"], "kind": "predicted_best"},
-                best["clip_url"],
+                media_url(best),
             )
 
         order = self.persona.rank(mem, shown)
