@@ -73,8 +73,11 @@ class Settings(BaseSettings):
         description="Comma-separated host names whose Host header may start participant links "
         "when public_url is not set (outside development mode)",
     )
+    # About 0.5 MB per trial with the shipped protocols' belief (2,000 particles, d = 6),
+    # 2.5 MB with 10,000 particles; a trial not held here is decoded from the database
+    # (a few milliseconds), so this bounds memory, not correctness.
     optimizer_cache_size: int = Field(
-        default=64, ge=0, description="Live optimizer states kept in memory per process (0 = none)"
+        default=512, ge=0, description="Live optimizer states kept in memory per process (0 = none)"
     )
     max_body_bytes: int = Field(
         default=1024 * 1024, ge=1024, description="Request body limit in bytes (413 above it)"
