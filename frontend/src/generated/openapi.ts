@@ -143,7 +143,8 @@ export interface paths {
          *     Resending the same ``client_event_id`` returns the same answer and changes
          *     nothing. A ``query_id`` that is not the pending query gives 409 with the
          *     current session document. The ``Server-Timing`` header says where the time
-         *     went (lock wait, read, optimizer, write).
+         *     went: the lock wait, the read, the optimizer step in its parts (decode, tell,
+         *     estimate, ask, encode), the write, and the whole answer (app).
          */
         post: operations["submit_ranking_api_v1_session_rankings_post"];
         delete?: never;

@@ -215,6 +215,9 @@ def _block_ranking_trial(
             clip_url=ctx.clip_url(
                 domain, trial.variant, trial.favorite_trajectory_id, token=snap.participant.token
             ),
+            stimulus=ctx.stimulus(
+                domain, trial.variant, trial.favorite_trajectory_id, token=snap.participant.token
+            ),
         )
     return BlockRankingTrial(
         id=trial.id,
