@@ -103,7 +103,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     padd.set_defaults(handler=_add_participants)
 
-    domains = subparsers.add_parser("domains", help="list domains, build or write domain files")
+    domains = subparsers.add_parser(
+        "domains", help="list domains, build, import or write domain files"
+    )
     domains_sub = domains.add_subparsers(dest="domains_command", metavar="ACTION", required=True)
     domains_sub.add_parser("list", help="list registered domains").set_defaults(
         handler=_domains_list
@@ -119,7 +121,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     synth.set_defaults(handler=_domains_synthetic)
     # The builders live with the robots (heavy, optional imports); looked up by name like
     # the other command modules in preflab.cli.
-    importlib.import_module("preflab_robots.cli").add_domain_build(domains_sub)
+    robots_cli = importlib.import_module("preflab_robots.cli")
+    robots_cli.add_domain_build(domains_sub)
+    robots_cli.add_domain_import(domains_sub)
 
     openapi = subparsers.add_parser(
         "openapi",
@@ -522,8 +526,8 @@ def _domains_list(args: argparse.Namespace) -> int:
 
     registry = DomainRegistry(_settings().domains_dir)
     for d in registry.all():
-        clips = "clips" if d.has_clips else "no clips"
-        print(f"{d.name:<24} {d.n_items:>6} x {d.dim:<3} {clips:<9} {d.source}")
+        kind = d.stimulus_kind or "no stimuli"
+        print(f"{d.name:<24} {d.n_items:>6} x {d.dim:<3} {kind:<10} {d.source}")
     return 0
 
 

@@ -58,6 +58,11 @@ class Settings(BaseSettings):
         description="Seconds a clip link of a session document stays valid at least "
         "(at most 1.5 times as long)",
     )
+    inspector_url: str = Field(
+        default="http://127.0.0.1:8080/",
+        description="Where `preflab inspect DOMAIN` serves its 3-D inspector (its default port); "
+        "the dashboard links MuJoCo domains there",
+    )
     public_url: str | None = Field(
         default=None,
         description="Base URL put in participant links (default: the request's own origin, "
@@ -68,8 +73,11 @@ class Settings(BaseSettings):
         description="Comma-separated host names whose Host header may start participant links "
         "when public_url is not set (outside development mode)",
     )
+    # About 0.5 MB per trial with the shipped protocols' belief (2,000 particles, d = 6),
+    # 2.5 MB with 10,000 particles; a trial not held here is decoded from the database
+    # (a few milliseconds), so this bounds memory, not correctness.
     optimizer_cache_size: int = Field(
-        default=64, ge=0, description="Live optimizer states kept in memory per process (0 = none)"
+        default=512, ge=0, description="Live optimizer states kept in memory per process (0 = none)"
     )
     max_body_bytes: int = Field(
         default=1024 * 1024, ge=1024, description="Request body limit in bytes (413 above it)"
