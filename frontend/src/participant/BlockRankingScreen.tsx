@@ -227,7 +227,7 @@ function TrialReminder({ trial }: { trial: BlockRankingTrial }) {
         {" · "}
         <span data-testid="trial-favorite">
           {trial.favorite
-            ? trial.favorite.clip_url
+            ? trial.favorite.clip_url || trial.favorite.stimulus
               ? "you kept a favorite"
               : `your favorite: ${syntheticName(trial.favorite.trajectory_id)}`
             : "no favorite kept"}
