@@ -62,18 +62,21 @@ instructions:
 
 optimizer:
   k: 3               # three candidates per query (paper: K = 3 in the user study)
-  n_particles: 10000 # belief particles (paper's study code: 10,000)
+  n_particles: 2000  # belief particles (paper's study code: 10,000; see below)
   rationality: 10.0  # Plackett-Luce rationality beta (paper: 10)
   sigma: 0.5         # initial CMA-ES step size (paper's default)
   n_samples: 200     # CMA-ES-IG draws per query (paper: 200)
   bounds: [-1.0, 1.0]
-  # Plain importance weighting, as in the paper's study code: the belief never
-  # resamples. At d = 4 and 6 after 10 rankings it estimates omega as well as
-  # the core's resample-and-move default (mean alignment 0.976 vs 0.976 at
-  # d = 4, 0.933 vs 0.937 at d = 6; 8 noise-free simulated users, CMA-ES-IG,
-  # 1500-item domains; tests/services/test_belief_settings.py) while a ranking
-  # submit costs a third (docs/server.md).
-  ess_threshold: 0.0
+  # Resample and move the particles (3 Metropolis-Hastings steps) whenever the
+  # effective sample size halves. The paper's study code kept 10,000 particles
+  # under plain importance weighting, whose weights end up on a few dozen of
+  # them; 2,000 moved particles estimate omega as well (100 simulated users,
+  # 30 rankings, d = 4 and 6: alignment AUC within 0.002 of it for CMA-ES-IG
+  # and CMA-ES, and 0.026 better for Infogain at d = 6; benchmarks/results/
+  # belief.md) at a fraction of the cost per ranking (benchmarks/results/
+  # overhead.md).
+  ess_threshold: 0.5
+  mh_steps: 3
 
 trials:
   min_iterations: 6

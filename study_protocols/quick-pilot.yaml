@@ -24,9 +24,10 @@ instructions:
 
 optimizer:
   k: 3
-  n_particles: 10000
+  n_particles: 2000
   rationality: 10.0
-  ess_threshold: 0.0   # plain importance weighting, as in the paper's study code
+  ess_threshold: 0.5   # resample-move, as the shipped study protocols (see their comment)
+  mh_steps: 3
 
 trials:
   min_iterations: 2

@@ -62,12 +62,14 @@ instructions:
 
 optimizer:
   k: 3
-  n_particles: 10000
+  n_particles: 2000
   rationality: 10.0
   sigma: 0.5
   n_samples: 200
   bounds: [-1.0, 1.0]
-  ess_threshold: 0.0
+  # Resample-move, as in the shipped user-study protocols (see their comment).
+  ess_threshold: 0.5
+  mh_steps: 3
 
 trials:
   min_iterations: 4

@@ -44,7 +44,8 @@ def test_dennler2025_protocol_is_the_papers_study(file: str, domains: list[str])
         assert block.algorithms == ["cmaes-ig", "cmaes", "infogain"]
         assert [v.name for v in block.variants] == variants
         assert all(v.prompt for v in block.variants)
-    assert (p.optimizer.k, p.optimizer.n_particles, p.optimizer.rationality) == (3, 10_000, 10.0)
+    assert (p.optimizer.k, p.optimizer.n_particles, p.optimizer.rationality) == (3, 2000, 10.0)
+    assert (p.optimizer.ess_threshold, p.optimizer.mh_steps) == (0.5, 3)
     assert (p.trials.min_iterations, p.trials.max_iterations) == (6, 10)
     assert p.counterbalancing.method == "balanced_latin_square"
     q = p.questionnaire

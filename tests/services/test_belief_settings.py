@@ -1,13 +1,19 @@
-"""The study protocols' belief setting: plain importance weighting at the study's sizes.
+"""The study protocols' belief: 2,000 particles, resampled and moved, at the study's sizes.
 
-The shipped protocols set ``ess_threshold: 0`` (never resample, as the paper's
-study code did). This checks the claim their comment makes: at d = 4 and 6,
-after 10 rankings of CMA-ES-IG queries on a 1500-item domain, the posterior
-mean is as well aligned with the user's true weights as with the core's
-resample-and-move default, although the weights concentrate on few particles.
+The shipped protocols set ``n_particles: 2000, ess_threshold: 0.5, mh_steps: 3``
+(resample and move the particles when the effective sample size halves)
+instead of the paper's study code's 10,000 particles under plain importance
+weighting, whose weights concentrate on a few dozen particles. This checks the
+claim their comment makes at the study's size (10 rankings of CMA-ES-IG
+queries on a 1500-item domain, d = 4 and 6): the posterior mean is as well
+aligned with the user's true weights as under 10,000 importance weights, and
+the weights stay spread over far more particles. The full comparison (100
+users, 30 rankings, every algorithm) is ``benchmarks/belief_compare.py``.
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,18 +25,18 @@ from preflab.protocols.schema import Optimizer
 
 USERS = 8
 RANKINGS = 10
+SHIPPED = {"n_particles": 2000, "ess_threshold": 0.5, "mh_steps": 3}
+PAPER = {"n_particles": 10_000, "ess_threshold": 0.0}
 
 
-def _alignment_and_ess(dim: int, ess_threshold: float) -> tuple[float, float]:
+def _alignment_and_ess(dim: int, belief_settings: dict[str, float]) -> tuple[float, float]:
     features = synthetic_domain(dim).features
     alignments, ess = [], []
     for user in range(USERS):
         rng = np.random.default_rng(user)
         omega = rng.standard_normal(dim)
         omega /= np.linalg.norm(omega)
-        belief = ParticleBelief(
-            dim=dim, n_particles=10_000, rationality=10.0, seed=user, ess_threshold=ess_threshold
-        )
+        belief = ParticleBelief(dim=dim, rationality=10.0, seed=user, **belief_settings)
         generator = make_generator("cmaes-ig", dim=dim, k=3, seed=user)
         for _ in range(RANKINGS):
             shown = features[project_to_dataset(generator.ask(belief), features)]
@@ -39,28 +45,29 @@ def _alignment_and_ess(dim: int, ess_threshold: float) -> tuple[float, float]:
             belief.update(shown, ranking)
         mean = belief.mean()
         alignments.append(float(mean @ omega / np.linalg.norm(mean)))
-        ess.append(belief.ess())
+        ess.append(belief.ess() / belief.n_particles)
     return float(np.mean(alignments)), float(np.median(ess))
 
 
 @pytest.mark.parametrize("dim", [4, 6])
-def test_plain_importance_weighting_estimates_as_well_at_study_sizes(dim: int) -> None:
-    plain_alignment, plain_ess = _alignment_and_ess(dim, 0.0)
-    moved_alignment, moved_ess = _alignment_and_ess(dim, 0.5)
-    assert plain_alignment > 0.9
-    assert abs(plain_alignment - moved_alignment) < 0.02
-    # The price: the weights sit on far fewer particles (but still dozens).
-    assert 20 < plain_ess < moved_ess / 10
+def test_the_shipped_belief_estimates_as_well_as_ten_thousand_importance_weights(dim: int) -> None:
+    paper_alignment, paper_ess = _alignment_and_ess(dim, PAPER)
+    shipped_alignment, shipped_ess = _alignment_and_ess(dim, SHIPPED)
+    assert paper_alignment > 0.9
+    assert shipped_alignment > paper_alignment - 0.02
+    # What the moves buy: the weights are spread over a far larger share of the particles.
+    assert shipped_ess > 10 * paper_ess
 
 
 def test_the_shipped_study_protocols_use_it() -> None:
-    from pathlib import Path
-
     folder = Path(__file__).resolve().parents[2] / "study_protocols"
     for name in (
         "dennler2025-handover-gesture.yaml",
         "dennler2025-handover-gesture-synthetic.yaml",
+        "dennler2025-online.yaml",
         "quick-pilot.yaml",
+        "rq2-online.yaml",
     ):
         optimizer: Optimizer = load_protocol_file(folder / name).protocol.optimizer
-        assert optimizer.ess_threshold == 0.0, name
+        settings = {key: getattr(optimizer, key) for key in SHIPPED}
+        assert settings == SHIPPED, name
