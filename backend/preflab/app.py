@@ -84,9 +84,10 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        # Listing the studies reads the database: on the background thread, not the loop.
+        context.in_background(context.prerender_open_studies, "pre-rendering the studies' clips")
         yield
-        if context.clips is not None:
-            context.clips.close()
+        context.close()
         db.dispose()
 
     app = FastAPI(

@@ -47,6 +47,11 @@ class Settings(BaseSettings):
     )
     clip_cache_dir: Path = Field(default=Path("var/clips"), description="Rendered clip cache")
     clip_jobs: int = Field(default=2, ge=1, description="Clip rendering worker processes")
+    clip_prerender: bool = Field(
+        default=True,
+        description="Render the clips of every open study in the background at idle priority "
+        "(only while no other render waits), so a study's clips come from the cache",
+    )
     clip_wait_s: float = Field(
         default=20.0,
         gt=0,

@@ -18,6 +18,13 @@ clips are rendered in the background, usually before the participant clicks.
   (1), which goes ahead of background work (2); within a priority, first
   come first served. Asking again for a queued clip at a higher priority
   moves it up.
+- Below all of these, :meth:`ClipService.prerender` fills the cache with a
+  study's clips at idle priority (3): an idle render starts only when no
+  other render is queued, and idle renders never hold every worker (one
+  stays free while ``jobs`` > 1), so a query's clips asked for meanwhile
+  start at once instead of waiting behind a domain's thousands of renders.
+  The backlog is taken round-robin over what was asked for (each domain and
+  variant in turn) and holds no render until one starts.
 - An id that is not in the domain raises :class:`KeyError` (the server's
   404); ids are never used as file-system paths.
 """
@@ -30,6 +37,8 @@ import itertools
 import json
 import re
 import threading
+from collections import deque
+from collections.abc import Iterable
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -44,7 +53,7 @@ from preflab_robots.render import RenderSettings
 
 _ID = re.compile(r"^[0-9]{1,9}$")
 # Priorities of a render: lower goes first.
-WAITING, LIVE, BACKGROUND = 0, 1, 2
+WAITING, LIVE, BACKGROUND, IDLE = 0, 1, 2, 3
 _NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
 
 
@@ -56,6 +65,7 @@ class ClipStats:
     renders_submitted: int = 0
     renders_finished: int = 0
     renders_failed: int = 0
+    prerenders_started: int = 0
 
 
 @dataclass
@@ -68,6 +78,16 @@ class _Render:
     priority: int
     future: Future[dict[str, float]]
     started: bool = False
+    idle: bool = False  # started from the pre-render backlog
+
+
+@dataclass
+class _Backlog:
+    """Clips of one domain and variant still to pre-render (uncached when asked for)."""
+
+    domain: str
+    variant: str
+    jobs: deque[tuple[Path, np.ndarray]]
 
 
 @dataclass(frozen=True)
@@ -106,6 +126,8 @@ class ClipService:
         self._queue: list[tuple[int, int, Path]] = []  # heap of (priority, order, path)
         self._order = itertools.count()
         self._running = 0
+        self._running_idle = 0
+        self._backlog: deque[_Backlog] = deque()
         self._domains: dict[str, _Loaded] = {}
         self._pool: ProcessPoolExecutor | None = None
         self._closed = False
@@ -201,35 +223,60 @@ class ClipService:
         return render.future
 
     def _start_next(self) -> None:
-        """Hand queued renders to the pool, best priority first, up to ``jobs`` at once.
-        Call with the lock held."""
+        """Hand queued renders to the pool, best priority first, up to ``jobs`` at once;
+        then, with workers to spare, pre-renders from the backlog. Call with the lock held."""
         while self._running < self.jobs and self._queue:
             priority, _, path = heapq.heappop(self._queue)
             render = self._inflight.get(path)
             if render is None or render.started or render.priority != priority:
                 continue  # an entry left behind when the render moved up
-            args = (
-                _render_job,
-                render.domain,
-                render.variant,
-                render.trajectory,
-                self.settings.as_dict(),
-                str(path),
-            )
-            try:
-                job = self._executor().submit(*args)
-            except BrokenProcessPool:
-                # A worker died (e.g. the GL driver crashed); start a fresh pool once.
-                self._pool = None
-                job = self._executor().submit(*args)
-            render.started = True
-            self._running += 1
-            job.add_done_callback(lambda f, p=path: self._finished(p, f))
+            self._launch(path, render)
+        # One worker stays free for the clips of a query (unless there is only one).
+        idle_cap = max(1, self.jobs - 1)
+        while (
+            self._backlog
+            and not self._queue
+            and self._running < self.jobs
+            and self._running_idle < idle_cap
+        ):
+            backlog = self._backlog.popleft()
+            path, trajectory = backlog.jobs.popleft()
+            if backlog.jobs:
+                self._backlog.append(backlog)  # round-robin over domains and variants
+            if path in self._inflight or path.is_file():
+                continue
+            render = _Render(backlog.domain, backlog.variant, trajectory, IDLE, Future(), idle=True)
+            self._inflight[path] = render
+            self.stats.prerenders_started += 1
+            self._running_idle += 1
+            self._launch(path, render)
+
+    def _launch(self, path: Path, render: _Render) -> None:
+        """Start ``render`` in the pool. Call with the lock held."""
+        args = (
+            _render_job,
+            render.domain,
+            render.variant,
+            render.trajectory,
+            self.settings.as_dict(),
+            str(path),
+        )
+        try:
+            job = self._executor().submit(*args)
+        except BrokenProcessPool:
+            # A worker died (e.g. the GL driver crashed); start a fresh pool once.
+            self._pool = None
+            job = self._executor().submit(*args)
+        render.started = True
+        self._running += 1
+        job.add_done_callback(lambda f, p=path: self._finished(p, f))
 
     def _finished(self, path: Path, job: Future[Any]) -> None:
         with self._lock:
             self._running -= 1
             render = self._inflight.pop(path, None)
+            if render is not None and render.idle:
+                self._running_idle -= 1
             failed = job.cancelled() or job.exception() is not None
             if failed:
                 self.stats.renders_failed += 1
@@ -291,10 +338,41 @@ class ClipService:
                 if not path.is_file():
                     self._submit(domain, variant, path, trajectory, priority)
 
+    def prerender(self, domain: str, variant: str, trajectory_ids: Iterable[int | str]) -> int:
+        """Render these clips at idle priority, in this order, while nothing else waits.
+
+        Returns how many were not cached (and are now in the backlog). Every
+        id is checked first, so a bad one (KeyError) queues nothing.
+        """
+        loaded = self._domain(domain)
+        if variant not in loaded.variants:
+            raise KeyError(f"domain {domain!r} has no variant {variant!r}")
+        n = len(loaded.trajectories)
+        indices = [self._index(t, n) for t in trajectory_ids]
+        jobs: deque[tuple[Path, np.ndarray]] = deque()
+        for index in indices:
+            trajectory = np.ascontiguousarray(loaded.trajectories[index], dtype=np.float64)
+            path = self._path(domain, variant, trajectory)
+            if not path.is_file():
+                jobs.append((path, trajectory))
+        queued = len(jobs)
+        if queued:
+            with self._lock:
+                self._executor()  # refuses work once closed
+                self._backlog.append(_Backlog(domain, variant, jobs))
+                self._start_next()
+        return queued
+
+    def prerender_pending(self) -> int:
+        """How many clips the pre-render backlog still holds (some may have been cached since)."""
+        with self._lock:
+            return sum(len(b.jobs) for b in self._backlog)
+
     def close(self) -> None:
         """Stop the worker processes (queued renders are dropped, running ones finish)."""
         with self._lock:
             self._closed = True
+            self._backlog.clear()
             pool, self._pool = self._pool, None
             queued = [path for path, render in self._inflight.items() if not render.started]
             dropped = [self._inflight.pop(path).future for path in queued]

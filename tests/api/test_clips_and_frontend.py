@@ -34,6 +34,7 @@ class FileClips:
         self.n_items = n_items
         self.variants = variants
         self.prefetched: list[tuple[str, str, list[int]]] = []
+        self.prerendered: list[tuple[str, str, list[int]]] = []
         self.rendered: list[tuple[int, int]] = []  # (trajectory id, priority) asked to render
         self.closed = False
 
@@ -55,6 +56,10 @@ class FileClips:
     def prefetch(self, domain: str, variant: str, trajectory_ids, *, priority: int) -> None:
         assert priority == 1  # a query just shown: ahead of anything but awaited clips
         self.prefetched.append((domain, variant, list(trajectory_ids)))
+
+    def prerender(self, domain: str, variant: str, trajectory_ids) -> int:
+        self.prerendered.append((domain, variant, list(trajectory_ids)))
+        return len(self.prerendered[-1][2])
 
     def close(self) -> None:
         self.closed = True
@@ -115,20 +120,61 @@ def test_clip_urls_and_prefetch_follow_the_queries(clips_client) -> None:
     (created,) = researcher.add_participants(study["id"], count=1)
     p = start_participant(client, created["token"])
     p.consent()
+    # The first query's clips are queued while the participant reads the instructions.
+    client.app.state.context.background_done()
+    assert len(provider.prefetched) == 1
     p.instructions_done()
     variant = p.doc["trial"]["variant"]
     for c in p.doc["query"]["candidates"]:
         assert c["clip_url"].startswith(f"/clips/toy-clips/{variant}/{c['trajectory_id']}.mp4?p=")
     shown = [c["trajectory_id"] for c in p.doc["query"]["candidates"]]
-    assert provider.prefetched == [("toy-clips", variant, shown)]
+    # Forecast before the trial started, then queued again (a no-op for a real service) by it.
+    assert provider.prefetched == [("toy-clips", variant, shown)] * 2
     p.favorite(0)
     assert p.doc["favorite"]["clip_url"].startswith(f"/clips/toy-clips/{variant}/")
     p.rank()
     shown = [c["trajectory_id"] for c in p.doc["query"]["candidates"]]
     assert provider.prefetched[-1] == ("toy-clips", variant, shown)
-    assert len(provider.prefetched) == 2
+    assert len(provider.prefetched) == 3
     best = p.view_predicted_best()
     assert best["clip_url"].startswith(f"/clips/toy-clips/{variant}/{best['trajectory_id']}.mp4?")
+
+
+def test_a_new_study_prerenders_its_clips_from_the_centre_out(clips_client) -> None:
+    client, provider = clips_client
+    ctx = client.app.state.context
+    ctx.background_done()
+    assert provider.prerendered == []  # no study yet
+    Researcher(client).create_study(TOY_PROTOCOL)
+    ctx.background_done()
+    features = ctx.domains.get("toy-clips").features
+    order = [int(i) for i in np.argsort(np.linalg.norm(features, axis=1), kind="stable")]
+    assert provider.prerendered == [("toy-clips", "red", order), ("toy-clips", "blue", order)]
+    assert np.linalg.norm(features[order[0]]) <= np.linalg.norm(features[order[-1]])
+
+
+def test_the_next_trials_first_clips_are_queued_during_its_questionnaire(clips_client) -> None:
+    client, provider = clips_client
+    researcher = Researcher(client)
+    study = researcher.create_study(
+        TOY_PROTOCOL.replace(
+            "min_iterations: 1, max_iterations: 3", "min_iterations: 1, max_iterations: 1"
+        )
+        + "questionnaire: {title: Q, prompt: P, scale: {min: 0, max: 4}, "
+        "items: [{id: q1, construct: EOU, text: Easy.}]}\n"
+    )
+    (created,) = researcher.add_participants(study["id"], count=1)
+    p = start_participant(client, created["token"])
+    p.consent()
+    p.instructions_done()
+    p.rank()  # the trial's only ranking: on to its questionnaire
+    assert p.doc["step"] == "questionnaire"
+    client.app.state.context.background_done()
+    forecast = provider.prefetched[-1]
+    p.answer_questionnaire()
+    assert p.doc["step"] == "ranking" and p.doc["trial"]["index"] == 1
+    shown = [c["trajectory_id"] for c in p.doc["query"]["candidates"]]
+    assert forecast == ("toy-clips", p.doc["trial"]["variant"], shown)
 
 
 class SlowClips(FileClips):

@@ -349,6 +349,9 @@ class _CacheClips:
     def prefetch(self, domain: str, variant: str, trajectory_ids: Any, *, priority: int) -> None:
         pass
 
+    def prerender(self, domain: str, variant: str, trajectory_ids: Any) -> int:
+        return 0
+
     def close(self) -> None:
         pass
 

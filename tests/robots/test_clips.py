@@ -205,3 +205,51 @@ def test_a_clip_someone_waits_for_renders_before_queued_background_work(
             time.sleep(0.1)
     assert sorted(finished) == [3, 10, 11, 12, 13, 14, 15]
     assert s.stats.renders_submitted == 9 and s.stats.renders_failed == 0
+
+
+def test_prerendering_keeps_a_worker_free_for_a_querys_clips(
+    domains_dir: Path, tmp_path: Path
+) -> None:
+    with ClipService(cache_dir=tmp_path / "clips", domains_dir=domains_dir, jobs=2) as s:
+        assert s.prerender("blossom-gesture", "happy", range(10, 16)) == 6
+        # One pre-render at a time on two workers: the other stays free.
+        assert s._running == 1 and s._running_idle == 1
+        _, live = s.render_clip("blossom-gesture", "happy", 3, priority=1)
+        assert live is not None
+        assert s._running == 2  # started at once, not behind the backlog
+        live.result(timeout=120)
+        deadline = time.monotonic() + 120
+        while (s.prerender_pending() or s._running) and time.monotonic() < deadline:
+            assert s._running_idle <= 1
+            time.sleep(0.05)
+        assert s.stats.prerenders_started == 6 and s.stats.renders_failed == 0
+        for i in range(10, 16):
+            assert s._job("blossom-gesture", "happy", i)[0].is_file()
+        # Everything cached: nothing to do; a bad id queues nothing.
+        assert s.prerender("blossom-gesture", "happy", [10, 3]) == 0
+        with pytest.raises(KeyError):
+            s.prerender("blossom-gesture", "happy", [17, 10_000])
+        assert s.prerender_pending() == 0
+
+
+def test_prerendering_starts_only_when_no_other_render_is_queued(
+    domains_dir: Path, tmp_path: Path
+) -> None:
+    finished: list[int] = []
+    with ClipService(cache_dir=tmp_path / "clips", domains_dir=domains_dir, jobs=1) as s:
+        _, first = s.render_clip("blossom-gesture", "sad", 30, priority=2)
+        assert first is not None
+        assert s.prerender("blossom-gesture", "sad", [31, 32]) == 2
+        assert s._running == 1 and s._running_idle == 0  # the worker is busy
+        s.prefetch("blossom-gesture", "sad", [33, 34], priority=1)
+        for i in (33, 34):
+            _, f = s.render_clip("blossom-gesture", "sad", i, priority=1)
+            assert f is not None
+            f.add_done_callback(lambda _, i=i: finished.append(i))
+        first.result(timeout=120)
+        deadline = time.monotonic() + 120
+        while (s.prerender_pending() or s._running) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert finished == [33, 34]
+        assert s.stats.prerenders_started == 2
+        assert all(s._job("blossom-gesture", "sad", i)[0].is_file() for i in (31, 32))

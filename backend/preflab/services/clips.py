@@ -47,6 +47,7 @@ class RenderPriority(IntEnum):
     waiting = 0  # a participant's browser is waiting for this clip now
     live = 1  # a clip of a query just shown (prefetch)
     background = 2  # a researcher's request
+    idle = 3  # pre-rendering a study's clips while nothing else waits (ClipProvider.prerender)
 
 
 class ClipProvider(Protocol):
@@ -68,6 +69,11 @@ class ClipProvider(Protocol):
         self, domain: str, variant: str, trajectory_ids: Sequence[int], *, priority: int
     ) -> None:
         """Queue rendering and return at once."""
+        ...
+
+    def prerender(self, domain: str, variant: str, trajectory_ids: Sequence[int]) -> int:
+        """Render these clips, in this order, at idle priority: only while no other render
+        waits, never on every worker at once. Returns how many were not cached yet."""
         ...
 
     def close(self) -> None: ...

@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 import time
 import weakref
-from collections.abc import Iterator
+from collections import OrderedDict
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
+import numpy as np
 from sqlalchemy.orm import Session
 
 from preflab.algorithms.registry import protocol_options
@@ -63,6 +67,10 @@ class ServerContext:
     locks: ParticipantLocks = field(default_factory=ParticipantLocks)
     _protocols: dict[int, Protocol] = field(default_factory=dict)
     _studies: dict[int, Study] = field(default_factory=dict)
+    # Trials whose first query's clips this process has queued (services.session.warm).
+    _forecast: OrderedDict[str, None] = field(default_factory=OrderedDict)
+    _forecast_lock: threading.Lock = field(default_factory=threading.Lock)
+    _background: ThreadPoolExecutor | None = None
 
     def study(self, s: Session, study_id: int) -> Study:
         """A study row, read once per process: what sessions use of it never changes."""
@@ -123,3 +131,85 @@ class ServerContext:
             self.clips.prefetch(domain.name, variant, trajectory_ids, priority=RenderPriority.live)
         except Exception:  # a failed prefetch only means the clip renders on request
             log.exception("clip prefetch failed for %s/%s %s", domain.name, variant, trajectory_ids)
+
+    def first_query_unseen(self, trial_id: str) -> bool:
+        """True once per trial and process: whether its first query's clips are still to queue."""
+        with self._forecast_lock:
+            if trial_id in self._forecast:
+                return False
+            self._forecast[trial_id] = None
+            while len(self._forecast) > 10_000:
+                self._forecast.popitem(last=False)
+            return True
+
+    def in_background(self, work: Callable[[], None], what: str) -> None:
+        """Run ``work`` on the process's one background thread (errors are logged, not raised):
+        for what a request starts but need not wait for."""
+
+        def run() -> None:
+            try:
+                work()
+            except Exception:
+                log.exception("background work failed: %s", what)
+
+        with self._forecast_lock:
+            if self._background is None:
+                self._background = ThreadPoolExecutor(1, thread_name_prefix="preflab-background")
+            executor = self._background
+        with contextlib.suppress(RuntimeError):  # shut down: the server is stopping
+            executor.submit(run)
+
+    def background_done(self, timeout: float = 60.0) -> None:
+        """Wait until the background work queued so far has run (for tests and benchmarks)."""
+        done = threading.Event()
+        self.in_background(done.set, "a marker")
+        done.wait(timeout)
+
+    def prerender_study(self, study: Study) -> int:
+        """Queue every clip of the study's domains and variants at idle priority.
+
+        Items nearest the centre of the representation space come first: every
+        query algorithm starts its search there (CMA-ES from mean 0, the others
+        from the prior's mean), so they are the likeliest early candidates.
+        Returns how many clips were not cached yet.
+        """
+        if self.clips is None or not self.settings.clip_prerender:
+            return 0
+        queued = 0
+        for block in self.protocol_of(study).blocks:
+            try:
+                domain = self.domain_of(study, block.domain)
+            except Exception:  # a missing or changed domain is reported when it is used
+                continue
+            if not domain.has_clips:
+                continue
+            order = np.argsort(np.linalg.norm(domain.features, axis=1), kind="stable")
+            ids = [int(i) for i in order]
+            for variant in block.variants:
+                try:
+                    queued += self.clips.prerender(domain.name, variant.name, ids)
+                except Exception:  # pre-rendering is only ahead of time: a clip renders on request
+                    log.exception("pre-rendering %s/%s failed", domain.name, variant.name)
+        return queued
+
+    def prerender_open_studies(self) -> None:
+        """Pre-render the clips of every study that is not archived (at server start)."""
+        from sqlalchemy import select
+
+        if self.clips is None or not self.settings.clip_prerender:
+            return
+        with self.db.read() as s:
+            ids = list(s.scalars(select(Study.id).where(Study.archived_at.is_(None))))
+            studies = [self.study(s, i) for i in ids]
+        queued = sum(self.prerender_study(study) for study in studies)
+        if queued:
+            log.info("pre-rendering %d clips of %d studies at idle priority", queued, len(ids))
+
+    def close(self) -> None:
+        """Stop the background thread (queued work is dropped) and the clip service."""
+        with self._forecast_lock:
+            executor, self._background = self._background, None
+        if executor is not None:
+            executor.shutdown(wait=True, cancel_futures=True)
+        if self.clips is not None:
+            self.clips.close()

@@ -216,7 +216,17 @@ def create_study(
         )
         s.add(study)
         s.flush()
-        return _study_public(ctx, s, study)
+        public = _study_public(ctx, s, study)
+    # Once a study exists its clips will be asked for: render them while nothing else waits.
+    study_id = int(public["id"])
+
+    def prerender() -> None:
+        with ctx.db.read() as s:
+            study = ctx.study(s, study_id)
+        ctx.prerender_study(study)
+
+    ctx.in_background(prerender, f"pre-rendering the clips of study {study_id}")
+    return public
 
 
 def _study_public(ctx: ServerContext, s: Session, study: Study) -> dict[str, Any]:

@@ -48,13 +48,17 @@ from preflab.services.session.engine import (
 from preflab.services.session.flow import Action
 from preflab.services.session.snapshot import Snapshot, read_snapshot
 from preflab.services.session.store import load_state_parts, shown_item_sets
+from preflab.services.session.warm import warm_first_query
 
 T = TypeVar("T")
 
 
 def get_session(*, ctx: ServerContext, token: str) -> SessionDocument:
     with ctx.db.read() as s:
-        return build_document(ctx, read_snapshot(s, ctx, token=token))
+        snap = read_snapshot(s, ctx, token=token)
+        doc = build_document(ctx, snap)
+    warm_first_query(ctx, snap)
+    return doc
 
 
 def give_consent(*, ctx: ServerContext, token: str, agree: bool) -> SessionDocument:

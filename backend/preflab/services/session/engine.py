@@ -46,6 +46,7 @@ from preflab.services.session.document import build_document
 from preflab.services.session.flow import Action, Transition, refusal
 from preflab.services.session.snapshot import Snapshot, read_snapshot
 from preflab.services.session.store import add_query, write_parts
+from preflab.services.session.warm import warm_first_query
 
 
 @dataclass
@@ -344,6 +345,8 @@ def run_action(
             finally:
                 clock.lap("write")
             plan.after_commit()
+            # Consent given, a trial's questionnaire reached: the next trial's first clips.
+            warm_first_query(ctx, snap)
             return doc
     raise ConcurrentUpdate(
         "this session is being changed by another request at the same time; try again"
