@@ -16,6 +16,9 @@ from pathlib import Path
 from typing import Any
 
 DEMO_STUDY_NAME = "Demo: quick pilot (synthetic domain)"
+# The demo with clips (study_protocols/robot-demo.yaml), when the robot domains are built.
+DEMO_ROBOTS_NAME = "Demo: two robots (JACO handover, Blossom gesture)"
+DEMO_ROBOT_DOMAINS = ("jaco-handover", "blossom-gesture")
 DEMO_LABELS = ("demo-1", "demo-2", "demo-3")
 DEV_TOKEN_FILE = Path("var/dev-admin-token")
 
@@ -34,7 +37,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     serve.add_argument(
         "--demo",
         action="store_true",
-        help="ensure a demo study (quick-pilot on a synthetic domain) and print its links",
+        help="ensure a demo study (two robots with clips when their domains are built, else "
+        "quick-pilot on a synthetic domain) and print its links",
     )
     serve.add_argument("--log-level", default="info")
     serve.set_defaults(handler=_serve)
@@ -264,21 +268,43 @@ def _ensure_demo(ctx: Any, base: str) -> None:
     from preflab.db.models import Study
     from preflab.services import participants, studies
 
-    with ctx.db.read() as s:
-        study_id = s.scalar(
-            select(Study.id).where(Study.name == DEMO_STUDY_NAME).order_by(Study.id)
-        )
-    if study_id is None:
-        study_id = studies.create_study(ctx=ctx, protocol="quick-pilot", name=DEMO_STUDY_NAME)["id"]
-        print(f"Created demo study {study_id} (quick-pilot on synthetic-d6)")
+    robots, missing = _demo_robots(ctx)
+    if robots:
+        name, protocol, what = DEMO_ROBOTS_NAME, "robot-demo", "robot-demo with clips"
     else:
-        print(f"Demo study {study_id} (quick-pilot on synthetic-d6)")
+        name, protocol, what = DEMO_STUDY_NAME, "quick-pilot", "quick-pilot on synthetic-d6"
+        print(f"note: the demo runs on a synthetic domain without clips ({missing})")
+    with ctx.db.read() as s:
+        study_id = s.scalar(select(Study.id).where(Study.name == name).order_by(Study.id))
+    if study_id is None:
+        study_id = studies.create_study(ctx=ctx, protocol=protocol, name=name)["id"]
+        print(f"Created demo study {study_id} ({what})")
+    else:
+        print(f"Demo study {study_id} ({what})")
     people = participants.create_participants(
         ctx=ctx, study_id=study_id, labels=list(DEMO_LABELS), base_url=base
     )
     print("Participant links:")
     for p in people:
         print(f"  {p['label']}: {p['url']}")
+
+
+def _demo_robots(ctx: Any) -> tuple[bool, str]:
+    """Whether the robot demo can run here (its domains built, clips on), else why not."""
+    import importlib.util
+
+    if not ctx.settings.clips_enabled:
+        return False, "clips are off (PREFLAB_CLIPS_ENABLED)"
+    if importlib.util.find_spec("preflab_robots") is None:
+        return False, "the robots package is not installed"
+    names = ctx.domains.names()
+    absent = [d for d in DEMO_ROBOT_DOMAINS if d not in names or not ctx.domains.get(d).has_clips]
+    if absent:
+        return False, (
+            f"{' and '.join(absent)} not built in {ctx.settings.domains_dir}; "
+            "`preflab robots build --domain all` builds them"
+        )
+    return True, ""
 
 
 def _redacted(url: str) -> str:

@@ -101,3 +101,45 @@ def test_the_papers_study_runs_on_the_robot_domains_with_clips(
             assert len(states) == 50 and len(states[0]) in (4, 6)  # Blossom motors / JACO joints
         unshown = next(i for i in items if i["shown"] == "false")
         assert unshown["trajectory"] == "" and json.loads(unshown["features"])
+
+
+def test_the_demo_is_a_robot_study_whose_first_clips_render_during_consent(
+    robot_domains: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from preflab.server_cli import DEMO_ROBOTS_NAME, _ensure_demo
+
+    settings = make_settings(
+        sqlite_url(tmp_path / "preflab.db"),
+        tmp_path,
+        domains_dir=robot_domains,
+        clips_enabled=True,
+        clip_cache_dir=tmp_path / "clips",
+    )
+    with app_client(settings) as client:
+        ctx = client.app.state.context
+        _ensure_demo(ctx, "http://127.0.0.1:8000")
+        out = capsys.readouterr().out
+        assert "Created demo study 1 (robot-demo with clips)" in out
+        (study,) = Researcher(client).get("/api/v1/studies").json()
+        assert study["name"] == DEMO_ROBOTS_NAME
+        token = re.search(r"demo-1: \S+/p/(\S+)", out).group(1)
+        p = start_participant(client, token)
+        assert p.doc["step"] == "consent"
+        # The first query's clips render while the participant is on the consent page.
+        ctx.background_done()
+        assert ctx.clips.stats.renders_submitted == 3
+        p.consent()
+        doc = p.instructions_done()
+        assert doc["trial"]["domain"] in {"jaco-handover", "blossom-gesture"}
+        # They were the trial's first query: its start asked for nothing new.
+        assert ctx.clips.stats.renders_submitted == 3
+        paths = [
+            ctx.clips._job(doc["trial"]["domain"], doc["trial"]["variant"], c["trajectory_id"])[0]
+            for c in doc["query"]["candidates"]
+        ]
+        deadline = time.monotonic() + 180
+        while not all(path.is_file() for path in paths) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert all(path.is_file() for path in paths)
+        # Behind them, the study's clips pre-render at idle priority.
+        assert ctx.clips.stats.prerenders_started >= 1

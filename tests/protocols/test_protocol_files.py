@@ -76,6 +76,16 @@ def test_the_online_protocol_is_ready_for_prolific() -> None:
     assert p.completion.redirect_url and "{code}" in p.completion.redirect_url
 
 
+def test_the_robot_demo_is_two_short_trials_with_clips() -> None:
+    p = load_protocol_file(PROTOCOLS / "robot-demo.yaml").protocol
+    assert [(b.domain, [v.name for v in b.variants]) for b in p.blocks] == [
+        ("jaco-handover", ["cup"]),
+        ("blossom-gesture", ["happy"]),
+    ]
+    assert p.n_trials == 2
+    assert (p.trials.min_iterations, p.trials.max_iterations) == (2, 3)
+
+
 def test_quick_pilot_protocol() -> None:
     p = load_protocol_file(PROTOCOLS / "quick-pilot.yaml").protocol
     assert len(p.blocks) == 1 and p.blocks[0].n_trials == 2

@@ -225,7 +225,8 @@ def create_study(
             study = ctx.study(s, study_id)
         ctx.prerender_study(study)
 
-    ctx.in_background(prerender, f"pre-rendering the clips of study {study_id}")
+    if ctx.clips is not None and ctx.settings.clip_prerender:
+        ctx.in_background(prerender, f"pre-rendering the clips of study {study_id}")
     return public
 
 
