@@ -35,6 +35,7 @@ class FileClips:
         self.variants = variants
         self.prefetched: list[tuple[str, str, list[int]]] = []
         self.prerendered: list[tuple[str, str, list[int]]] = []
+        self.priorities: list[int] = []
         self.rendered: list[tuple[int, int]] = []  # (trajectory id, priority) asked to render
         self.closed = False
 
@@ -54,8 +55,11 @@ class FileClips:
         return self.clip_path(domain, variant, trajectory_id), None
 
     def prefetch(self, domain: str, variant: str, trajectory_ids, *, priority: int) -> None:
-        assert priority == 1  # a query just shown: ahead of anything but awaited clips
+        # A query just shown (1): ahead of anything but awaited clips; the next trial's first
+        # query forecast from a ranking screen (2) after the current trial's queries.
+        assert priority in (1, 2)
         self.prefetched.append((domain, variant, list(trajectory_ids)))
+        self.priorities.append(priority)
 
     def prerender(self, domain: str, variant: str, trajectory_ids) -> int:
         self.prerendered.append((domain, variant, list(trajectory_ids)))
@@ -115,27 +119,38 @@ def clips_client(tmp_path: Path, sqlite_database_url: str):
 
 def test_clip_urls_and_prefetch_follow_the_queries(clips_client) -> None:
     client, provider = clips_client
+    ctx = client.app.state.context
     researcher = Researcher(client)
     study = researcher.create_study(TOY_PROTOCOL)
     (created,) = researcher.add_participants(study["id"], count=1)
     p = start_participant(client, created["token"])
+    assert p.doc["prefetch_urls"] == []  # the forecast has only just started
     p.consent()
-    # The first query's clips are queued while the participant reads the instructions.
-    client.app.state.context.background_done()
-    assert len(provider.prefetched) == 1
+    # The first query's clips are queued while the participant reads the instructions,
+    # and the browser is given their links to fetch ahead.
+    ctx.background_done()
+    assert len(provider.prefetched) == 1 and provider.priorities == [1]
+    ahead = p.session()["prefetch_urls"]
+    assert len(ahead) == 3
     p.instructions_done()
     variant = p.doc["trial"]["variant"]
     for c in p.doc["query"]["candidates"]:
         assert c["clip_url"].startswith(f"/clips/toy-clips/{variant}/{c['trajectory_id']}.mp4?p=")
+    assert [c["clip_url"] for c in p.doc["query"]["candidates"]] == ahead
     shown = [c["trajectory_id"] for c in p.doc["query"]["candidates"]]
     # Forecast before the trial started, then queued again (a no-op for a real service) by it.
-    assert provider.prefetched == [("toy-clips", variant, shown)] * 2
+    assert provider.prefetched[:2] == [("toy-clips", variant, shown)] * 2
+    # With one ranking this trial may end: the next trial's first clips are queued behind.
+    ctx.background_done()
+    assert provider.priorities == [1, 1, 2]
     p.favorite(0)
     assert p.doc["favorite"]["clip_url"].startswith(f"/clips/toy-clips/{variant}/")
+    nxt = p.session()["prefetch_urls"]
+    assert len(nxt) == 3 and nxt != ahead
     p.rank()
     shown = [c["trajectory_id"] for c in p.doc["query"]["candidates"]]
     assert provider.prefetched[-1] == ("toy-clips", variant, shown)
-    assert len(provider.prefetched) == 3
+    assert provider.priorities == [1, 1, 2, 1]
     best = p.view_predicted_best()
     assert best["clip_url"].startswith(f"/clips/toy-clips/{variant}/{best['trajectory_id']}.mp4?")
 
@@ -171,6 +186,7 @@ def test_the_next_trials_first_clips_are_queued_during_its_questionnaire(clips_c
     assert p.doc["step"] == "questionnaire"
     client.app.state.context.background_done()
     forecast = provider.prefetched[-1]
+    assert provider.priorities[-1] == 1  # from the questionnaire on, a live render
     p.answer_questionnaire()
     assert p.doc["step"] == "ranking" and p.doc["trial"]["index"] == 1
     shown = [c["trajectory_id"] for c in p.doc["query"]["candidates"]]

@@ -60,6 +60,12 @@ class ParticipantLocks:
 
 
 @dataclass
+class _Forecast:
+    items: list[int] | None  # None while the forecast runs
+    priority: int  # the render priority its clips are (to be) queued at
+
+
+@dataclass
 class ServerContext:
     settings: Settings
     db: Database
@@ -69,8 +75,8 @@ class ServerContext:
     locks: ParticipantLocks = field(default_factory=ParticipantLocks)
     _protocols: dict[int, Protocol] = field(default_factory=dict)
     _studies: dict[int, Study] = field(default_factory=dict)
-    # Trials whose first query's clips this process has queued (services.session.warm).
-    _forecast: OrderedDict[str, None] = field(default_factory=OrderedDict)
+    # Trial id -> its first query as forecast by this process (services.session.warm).
+    _forecast: OrderedDict[str, _Forecast] = field(default_factory=OrderedDict)
     _forecast_lock: threading.Lock = field(default_factory=threading.Lock)
     _background: ThreadPoolExecutor | None = None
 
@@ -169,24 +175,49 @@ class ServerContext:
             renderer_options=None,
         )
 
-    def prefetch(self, domain: Domain, variant: str, trajectory_ids: list[int]) -> None:
+    def prefetch(
+        self,
+        domain: Domain,
+        variant: str,
+        trajectory_ids: list[int],
+        priority: RenderPriority = RenderPriority.live,
+    ) -> None:
         """Queue the clips of a query just shown, ahead of anything but clips someone awaits."""
         if self.clips is None or not domain.has_clips or domain.has_media_files:
             return
         try:
-            self.clips.prefetch(domain.name, variant, trajectory_ids, priority=RenderPriority.live)
+            self.clips.prefetch(domain.name, variant, trajectory_ids, priority=priority)
         except Exception:  # a failed prefetch only means the clip renders on request
             log.exception("clip prefetch failed for %s/%s %s", domain.name, variant, trajectory_ids)
 
-    def first_query_unseen(self, trial_id: str) -> bool:
-        """True once per trial and process: whether its first query's clips are still to queue."""
+    def claim_forecast(self, trial_id: str, priority: int) -> tuple[bool, list[int] | None]:
+        """Whether this trial's first query is still to forecast (once per trial and process),
+        and its items when they were queued at a lower priority than ``priority`` before (to
+        queue again at this one)."""
         with self._forecast_lock:
-            if trial_id in self._forecast:
-                return False
-            self._forecast[trial_id] = None
-            while len(self._forecast) > 10_000:
-                self._forecast.popitem(last=False)
-            return True
+            known = self._forecast.get(trial_id)
+            if known is None:
+                self._forecast[trial_id] = _Forecast(None, priority)
+                while len(self._forecast) > 10_000:
+                    self._forecast.popitem(last=False)
+                return True, None
+            if priority >= known.priority:
+                return False, None
+            known.priority = priority  # a forecast still running queues at this one
+            return False, known.items
+
+    def store_forecast(self, trial_id: str, items: list[int]) -> int:
+        """Keep a trial's forecast items; the priority to queue them at."""
+        with self._forecast_lock:
+            known = self._forecast.setdefault(trial_id, _Forecast(None, RenderPriority.live))
+            known.items = list(items)
+            return known.priority
+
+    def forecast(self, trial_id: str) -> list[int] | None:
+        """The forecast items of a trial's first query, once computed here."""
+        with self._forecast_lock:
+            known = self._forecast.get(trial_id)
+            return None if known is None else known.items
 
     def in_background(self, work: Callable[[], None], what: str) -> None:
         """Run ``work`` on the process's one background thread (errors are logged, not raised):
@@ -227,8 +258,8 @@ class ServerContext:
                 domain = self.domain_of(study, block.domain)
             except Exception:  # a missing or changed domain is reported when it is used
                 continue
-            if not domain.has_clips:
-                continue
+            if not domain.has_clips or domain.has_media_files:
+                continue  # nothing to render
             order = np.argsort(np.linalg.norm(domain.features, axis=1), kind="stable")
             ids = [int(i) for i in order]
             for variant in block.variants:

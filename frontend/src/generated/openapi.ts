@@ -2074,6 +2074,11 @@ export interface components {
             comprehension: components["schemas"]["ComprehensionOut"] | null;
             survey: components["schemas"]["SurveyOut"] | null;
             progress: components["schemas"]["Progress"];
+            /**
+             * Prefetch Urls
+             * @description clip links a coming screen will show (the next trial's first query, once known): fetch them ahead, after the clips of this screen
+             */
+            prefetch_urls?: string[];
         };
         /**
          * Step

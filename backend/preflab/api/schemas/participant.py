@@ -252,6 +252,11 @@ class SessionDocument(_Out):
     comprehension: ComprehensionOut | None
     survey: SurveyOut | None
     progress: Progress
+    prefetch_urls: list[str] = Field(
+        default_factory=list,
+        description="clip links a coming screen will show (the next trial's first query, once "
+        "known): fetch them ahead, after the clips of this screen",
+    )
 
 
 class ErrorBody(BaseModel):

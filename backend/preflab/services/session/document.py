@@ -41,6 +41,7 @@ from preflab.protocols.online import OutcomePage
 from preflab.protocols.schema import Item
 from preflab.services.context import ServerContext
 from preflab.services.session.snapshot import Snapshot
+from preflab.services.session.warm import prefetch_urls
 
 
 def build_document(ctx: ServerContext, snap: Snapshot) -> SessionDocument:
@@ -108,6 +109,7 @@ def build_document(ctx: ServerContext, snap: Snapshot) -> SessionDocument:
                     for t in snap.block_trials(trial.block_position)
                 ],
             )
+    doc.prefetch_urls = prefetch_urls(ctx, snap)
     return doc
 
 

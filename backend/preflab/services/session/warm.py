@@ -5,13 +5,17 @@ A trial's first query depends only on its algorithm, seed and domain (a fresh
 optimizer asks it), so it is known before the trial starts. While the
 participant reads the consent and the instructions (or answers a trial's
 questionnaire before the next one), the server computes that query exactly as
-``engine.TrialStart`` will and queues its clips at ``live`` priority, so
+``engine.TrialStart`` will and queues its clips at ``live`` priority
+(``background`` while the current trial's own queries may still come), so
 they are rendered (and the browser can fetch them) by the time the ranking
 screen opens. Nothing is stored: the trial start computes the query again,
 and the forecast only decides which clips are warm.
 
 The forecast runs on the context's background thread, never in the request,
-and once per trial and process.
+and once per trial and process. Once it is known, the session document lists
+the clips' links (``prefetch_urls``) so the browser fetches them ahead too:
+on the consent and instructions pages, at a questionnaire, and on the
+ranking screen of a trial the participant may finish.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import logging
 
 from preflab.db.models import Trial
 from preflab.enums import Step, TrialStatus
+from preflab.services.clips import RenderPriority
 from preflab.services.context import ServerContext
 from preflab.services.optimizer import TrialOptimizer
 from preflab.services.session.snapshot import Snapshot
@@ -35,7 +40,8 @@ BETWEEN_TRIALS = frozenset({Step.questionnaire, Step.block_ranking})
 
 
 def upcoming_trial(snap: Snapshot) -> Trial | None:
-    """The trial the participant will start next, if they are not inside one now."""
+    """The trial the participant will start next: before the trials, between two, or on the
+    ranking screen once the current trial may end with the next submit or finish."""
     if snap.expired or snap.archived or not snap.trials:
         return None
     step = snap.step
@@ -45,6 +51,10 @@ def upcoming_trial(snap: Snapshot) -> Trial | None:
         position = 0 if snap.trials[0].status == TrialStatus.pending else None
     elif step in BETWEEN_TRIALS:
         position = snap.participant.trial_position + 1
+    elif step == Step.ranking:
+        current = snap.trials[snap.participant.trial_position]
+        if current.iterations + 1 >= snap.protocol.trials.min_iterations:
+            position = snap.participant.trial_position + 1
     if position is None or position >= len(snap.trials):
         return None
     trial = snap.trials[position]
@@ -52,18 +62,28 @@ def upcoming_trial(snap: Snapshot) -> Trial | None:
 
 
 def warm_first_query(ctx: ServerContext, snap: Snapshot) -> None:
-    """Queue the clips of the next trial's first query (on the background thread)."""
+    """Queue the clips of the next trial's first query (forecast on the background thread)."""
     trial = upcoming_trial(snap)
-    if trial is None or ctx.clips is None or not ctx.first_query_unseen(trial.id):
+    if trial is None:
         return
     try:
         domain = ctx.domain_of(snap.study, trial.domain)
     except Exception:  # a missing or changed domain is reported when the trial starts
         return
-    if not domain.has_clips:
+    # Rendered clips are rendered ahead; media files copied in (images, recordings) are
+    # only fetched ahead by the browser (prefetch_urls); live items need neither.
+    rendered = ctx.clips is not None and domain.has_clips and not domain.has_media_files
+    if not (rendered or domain.has_media_files):
+        return
+    # From the ranking screen, the current trial's next queries come first.
+    priority = RenderPriority.background if snap.step == Step.ranking else RenderPriority.live
+    compute, requeue = ctx.claim_forecast(trial.id, priority)
+    if requeue is not None:
+        ctx.prefetch(domain, trial.variant, requeue, priority)
+    if not compute:
         return
     protocol = snap.protocol
-    algorithm, seed, variant = trial.algorithm, trial.seed, trial.variant
+    trial_id, algorithm, seed, variant = trial.id, trial.algorithm, trial.seed, trial.variant
 
     def forecast() -> None:
         # As TrialStart.compute: a fresh optimizer from the seed, its estimate, then its ask.
@@ -72,6 +92,24 @@ def warm_first_query(ctx: ServerContext, snap: Snapshot) -> None:
         )
         opt.estimate(domain.features)
         _, items = opt.ask(domain.features)
-        ctx.prefetch(domain, variant, items)
+        ctx.prefetch(domain, variant, items, RenderPriority(ctx.store_forecast(trial_id, items)))
 
     ctx.in_background(forecast, f"the first query of trial {trial.id}")
+
+
+def prefetch_urls(ctx: ServerContext, snap: Snapshot) -> list[str]:
+    """The media links of the next trial's first query, once forecast (else empty)."""
+    trial = upcoming_trial(snap)
+    if trial is None:
+        return []
+    items = ctx.forecast(trial.id)
+    if not items:
+        return []
+    try:
+        domain = ctx.domain_of(snap.study, trial.domain)
+    except Exception:
+        return []
+    urls = [
+        ctx.media_url(domain, trial.variant, item, token=snap.participant.token) for item in items
+    ]
+    return [url for url in urls if url is not None]
