@@ -25,6 +25,7 @@ from preflab.api.middleware import (
 from preflab.api.routes import clips, join, participant, researcher
 from preflab.api.routes.docs import mount_api_docs
 from preflab.api.routes.frontend import mount_frontend
+from preflab.api.routes.vendor import mount_vendor
 from preflab.api.schemas.participant import ErrorBody
 from preflab.api.schemas.researcher import Health
 from preflab.db.engine import Database
@@ -128,6 +129,7 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
         limit=settings.join_limit, window_s=settings.join_window_s
     )
     mount_api_docs(app, mode=settings.api_docs_mode, dist=settings.frontend_dist)
+    mount_vendor(app)
     mount_frontend(app, settings.frontend_dist, dev=settings.dev)
     app.add_middleware(InternalErrors)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)

@@ -132,6 +132,11 @@ def test_clip_urls_and_prefetch_follow_the_queries(clips_client) -> None:
     assert len(provider.prefetched) == 1 and provider.priorities == [1]
     ahead = p.session()["prefetch_urls"]
     assert len(ahead) == 3
+    # Fetched ahead, a clip renders behind those someone waits for; on the screen, first.
+    first = int(ahead[0].split("?")[0].rsplit("/", 1)[1].split(".")[0])
+    assert client.get(ahead[0] + "&ahead=true").status_code == 200
+    assert client.get(ahead[0]).status_code == 200
+    assert provider.rendered[-2:] == [(first, 1), (first, 0)]
     p.instructions_done()
     variant = p.doc["trial"]["variant"]
     for c in p.doc["query"]["candidates"]:
@@ -544,3 +549,21 @@ def test_a_clip_failure_report_stores_the_clip_without_its_signature(clips_clien
     assert p.post("/api/v1/session/client-events", body).status_code == 201  # a resend
     (row,) = researcher.export_rows(study_id, "client_events")
     assert row["clip_url"] == link.partition("?")[0]
+
+
+def test_pylips_face_code_is_served_from_the_installed_package(clips_client) -> None:
+    import importlib.util
+
+    client, _ = clips_client
+    spec = importlib.util.find_spec("pylips")
+    assert spec is not None and spec.submodule_search_locations
+    package = Path(next(iter(spec.submodule_search_locations)))
+    r = client.get("/vendor/pylips/canvasFace.js")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/javascript")
+    assert r.content == (package / "face" / "static" / "js" / "canvasFace.js").read_bytes()
+    assert "function draw_face" in r.text
+    licence = client.get("/vendor/pylips/LICENSE")
+    assert licence.status_code == 200 and "MIT License" in licence.text
+    # Only the named files: nothing else of the package, nothing outside it.
+    for name in ("facecontrol.js", "..%2F__init__.py", "FacePresets.py"):
+        assert client.get(f"/vendor/pylips/{name}").status_code == 404

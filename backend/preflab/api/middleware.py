@@ -204,8 +204,9 @@ def _headers_for(path: str) -> list[tuple[bytes, bytes]]:
             (b"x-frame-options", b"DENY"),
             (b"cache-control", b"no-store"),
         ]
-    if path == "/p" or path.startswith("/p/"):
-        # The dashboard (same origin) may show a participant's page in a frame.
+    if path == "/p" or path.startswith("/p/") or path == "/pylips-face.html":
+        # The dashboard (same origin) may show a participant's page in a frame, and the
+        # participant's page frames the robot face (the pylips-face live renderer).
         return [
             *common,
             (b"content-security-policy", _PAGE_POLICY.format(ancestors="'self'").encode()),

@@ -39,6 +39,35 @@ async function settle(store: ClipStore, urls: string[]): Promise<void> {
 }
 
 describe("ClipStore", () => {
+  it("fetches clips ahead behind the others, telling the server, until they are needed", async () => {
+    const asked: string[] = [];
+    const held: Array<() => void> = [];
+    const { store } = makeStore(
+      (url) =>
+        new Promise((resolve) => {
+          asked.push(url);
+          held.push(() => resolve(streamResponse([new Uint8Array(10)])));
+        }),
+    );
+    // Two at a time: the next trial's clips wait behind the current ones.
+    store.preload(["/clips/n1.mp4?sig=1", "/clips/n2.mp4?sig=1"], { ahead: true });
+    store.preload(["/clips/c1.mp4?sig=1", "/clips/c2.mp4?sig=1", "/clips/c3.mp4?sig=1"]);
+    expect(asked).toEqual(["/clips/n1.mp4?sig=1&ahead=true", "/clips/n2.mp4?sig=1&ahead=true"]);
+    held.splice(0).forEach((go) => go());
+    await settle(store, ["/clips/n1.mp4?sig=1", "/clips/n2.mp4?sig=1"]);
+    expect(asked.slice(2)).toEqual(["/clips/c1.mp4?sig=1", "/clips/c2.mp4?sig=1"]);
+    // A clip fetched ahead that is needed now moves to the front and is asked for plainly.
+    store.preload(["/clips/n3.mp4?sig=1", "/clips/n4.mp4?sig=1"], { ahead: true });
+    store.preload(["/clips/n4.mp4?sig=1"]);
+    held.splice(0).forEach((go) => go());
+    await new Promise((r) => setTimeout(r, 5));
+    expect(asked.slice(4)).toEqual(["/clips/n4.mp4?sig=1", "/clips/c3.mp4?sig=1"]);
+    held.splice(0).forEach((go) => go());
+    await new Promise((r) => setTimeout(r, 5));
+    expect(asked.slice(6)).toEqual(["/clips/n3.mp4?sig=1&ahead=true"]);
+    held.splice(0).forEach((go) => go());
+  });
+
   it("loads a clip completely into a blob and reports progress on the way", async () => {
     const seen: string[] = [];
     const { store, created } = makeStore(async () =>

@@ -5,7 +5,13 @@
  * candidate can be ranked only once its clip is really there.
  *
  * The store is a small observable (for React's useSyncExternalStore): one
- * entry per clip URL with its state and byte progress.
+ * entry per clip URL with its state and byte progress. It holds any media
+ * file the same way (video, image, audio).
+ *
+ * Clips fetched ahead of the screen that shows them (`preload(urls, {ahead:
+ * true})`, the session document's `prefetch_urls`) queue behind the others
+ * and tell the server so (`ahead=true`), which renders them behind the clips
+ * someone is waiting for.
  */
 import type { Fetch } from "../api";
 
@@ -91,6 +97,7 @@ export class ClipStore {
   private readonly listeners = new Set<() => void>();
   private readonly waiting: string[] = [];
   private readonly controllers = new Map<string, AbortController>();
+  private readonly ahead = new Set<string>();
   private active = 0;
   private version = 0;
   private readonly fetchFn: Fetch;
@@ -132,11 +139,31 @@ export class ClipStore {
   }
 
   /** Queue clips for loading; ones already loaded or loading are left alone. */
-  preload(urls: readonly (string | null | undefined)[]): void {
+  preload(urls: readonly (string | null | undefined)[], options: { ahead?: boolean } = {}): void {
     for (const url of urls) {
-      if (!url || this.states.has(url)) continue;
+      if (!url) continue;
+      if (this.states.has(url)) {
+        // Needed now: a clip fetched ahead is asked for as such from here on, and goes to
+        // the front if it is still waiting.
+        if (!options.ahead && this.ahead.delete(url)) {
+          const i = this.waiting.indexOf(url);
+          if (i >= 0) {
+            this.waiting.splice(i, 1);
+            this.waiting.unshift(url);
+          }
+        }
+        continue;
+      }
       this.set(url, { status: "loading", loaded_bytes: 0, total_bytes: null });
-      this.waiting.push(url);
+      if (options.ahead) {
+        this.ahead.add(url);
+        this.waiting.push(url);
+      } else {
+        // Ahead of any clip fetched ahead that is still waiting.
+        const firstAhead = this.waiting.findIndex((u) => this.ahead.has(u));
+        if (firstAhead < 0) this.waiting.push(url);
+        else this.waiting.splice(firstAhead, 0, url);
+      }
     }
     this.pump();
   }
@@ -157,6 +184,7 @@ export class ClipStore {
       this.controllers.get(url)?.abort();
       if (state.status === "loaded") this.revokeObjectUrl(state.object_url);
       this.states.delete(url);
+      this.ahead.delete(url);
       const i = this.waiting.indexOf(url);
       if (i >= 0) this.waiting.splice(i, 1);
     }
@@ -182,12 +210,15 @@ export class ClipStore {
       // A clip the server is still rendering comes back 503 with Retry-After:
       // ask again as told (the state stays "Preparing clip") until it is there.
       let waited = 0;
-      let response = await this.fetchFn(url, { signal: controller.signal });
+      const target = this.ahead.has(url) ? `${url}${url.includes("?") ? "&" : "?"}ahead=true` : url;
+      let response = await this.fetchFn(target, { signal: controller.signal });
       while (response.status === 503 && waited < this.maxRenderWaitMs) {
         const pause = retryAfterMs(response.headers.get("Retry-After"));
         await this.sleep(pause, controller.signal);
         waited += pause;
-        response = await this.fetchFn(url, { signal: controller.signal });
+        // Needed now (the screen showing it has come): asked for as such.
+        const again = this.ahead.has(url) ? target : url;
+        response = await this.fetchFn(again, { signal: controller.signal });
       }
       if (response.status === 503) throw new Error("the clip is still being prepared (HTTP 503)");
       if (response.status === 403) {
@@ -224,6 +255,8 @@ export class ClipStore {
       if (!this.states.has(url)) return; // released while loading
       const blob = new Blob(chunks as BlobPart[], { type });
       this.set(url, { status: "loaded", object_url: this.createObjectUrl(blob), bytes: loaded });
+      // For the browser benchmark (benchmarks/clips_ready.py): when each file was in.
+      performance.mark("preflab:clip-loaded", { detail: { url } });
     } catch (error) {
       if (controller.signal.aborted || !this.states.has(url)) return;
       const message =

@@ -152,6 +152,40 @@ describe("full-view gating", () => {
     expect(submitHint({ ...base, sending: true })).toBe("Sending…");
   });
 
+  it("says it for each stimulus kind", () => {
+    const base = {
+      filled: 3,
+      slots: 3,
+      allReady: true,
+      unwatched: ["Candidate A"],
+      sending: false,
+    };
+    expect(submitHint({ ...base, kind: "audio" })).toBe(
+      "Listen to 1 more recording to the end to submit (Candidate A).",
+    );
+    expect(submitHint({ ...base, kind: "image", unwatched: ["Candidate A", "Candidate B"] })).toBe(
+      "View 2 more images to submit (Candidate A and Candidate B).",
+    );
+    expect(submitHint({ ...base, unwatched: [], allReady: false, kind: "audio" })).toBe(
+      "Waiting for every recording to load.",
+    );
+  });
+
+  it("counts an item by its stimulus, whatever its kind", () => {
+    const image = { kind: "image" as const, url: "/clips/d/v/1.png", mime_type: "image/png" };
+    const live = { kind: "live" as const, url: null, mime_type: null, renderer: "pylips-face" };
+    expect(
+      unwatchedCandidates(
+        [
+          { id: "c1", clip_url: null, stimulus: image },
+          { id: "c2", clip_url: null, stimulus: live },
+          { id: "c3", clip_url: null, stimulus: null },
+        ],
+        ["c1"],
+      ),
+    ).toEqual(["c2"]);
+  });
+
   it("lists labels as a sentence", () => {
     expect(listLabels([])).toBe("");
     expect(listLabels(["A"])).toBe("A");

@@ -1,7 +1,9 @@
 /**
  * Viewing records: how much of each clip was watched, and whether every
  * candidate of a query has been watched to the end (the protocol's
- * `require_full_view`).
+ * `require_full_view`). Audio is listened to the same way (an `<audio>`
+ * element's `played`); an image or a live drawing is viewed in full once
+ * shown (the viewer reports it as played and ended at once).
  *
  * A `<video>` element's `played` TimeRanges say which parts of the clip it
  * has played. The watched fraction of an item is the union of everything
@@ -59,6 +61,8 @@ export function watchedFraction(intervals: readonly Interval[], durationS: numbe
   }
   return Math.min(1, Math.max(0, covered / durationS));
 }
+
+import { type Shown, type StimulusKind, stimulusOf } from "./stimulus";
 
 /** The key of an item's viewing record: what the clip was of, and which one. */
 export function viewKey(
@@ -119,14 +123,28 @@ export function markEnded(state: ViewingState, candidateId: string): ViewingStat
  * The candidates still to be watched to the end before the ranking can be
  * submitted, in the query's order. Only an `ended` of the candidate itself
  * counts (its copy in the Favorite box or the predicted best do not); items
- * without a clip have nothing to watch.
+ * without a stimulus have nothing to watch.
  */
 export function unwatchedCandidates(
-  candidates: readonly { id: string; clip_url: string | null }[],
+  candidates: readonly (Shown & { id: string })[],
   ended: readonly string[],
 ): string[] {
   const done = new Set(ended);
-  return candidates.filter((c) => c.clip_url !== null && !done.has(c.id)).map((c) => c.id);
+  return candidates.filter((c) => stimulusOf(c) !== null && !done.has(c.id)).map((c) => c.id);
+}
+
+/** What still needs doing to `n` items of a kind: "watch 2 more clips to the end". */
+export function toWatch(n: number, kind: StimulusKind = "video"): string {
+  switch (kind) {
+    case "audio":
+      return `listen to ${n === 1 ? "1 more recording" : `${n} more recordings`} to the end`;
+    case "image":
+      return `view ${n === 1 ? "1 more image" : `${n} more images`}`;
+    case "live":
+      return `view ${n === 1 ? "1 more candidate" : `${n} more candidates`}`;
+    default:
+      return `watch ${n === 1 ? "1 more clip" : `${n} more clips`} to the end`;
+  }
 }
 
 /** "B", "B and C", "A, B and C" (or "A, B or C"). */
@@ -143,6 +161,8 @@ export function submitHint(state: {
   /** Labels of the candidates still to be watched to the end (empty when not required). */
   unwatched: readonly string[];
   sending: boolean;
+  /** The query's stimulus kind (video when absent). */
+  kind?: StimulusKind;
 }): string {
   if (state.sending) return "Sending…";
   // Each need as [what to do, its detail].
@@ -152,15 +172,17 @@ export function submitHint(state: {
   }
   const n = state.unwatched.length;
   if (n > 0) {
-    needs.push([
-      `watch ${n === 1 ? "1 more clip" : `${n} more clips`} to the end`,
-      listLabels(state.unwatched),
-    ]);
+    needs.push([toWatch(n, state.kind), listLabels(state.unwatched)]);
   }
   const [first, second] = needs;
   if (first && second) {
     return `To submit, ${first[0]} (${first[1]}) and ${second[0]} (${second[1]}).`;
   }
   if (first) return `${first[0][0]?.toUpperCase()}${first[0].slice(1)} to submit (${first[1]}).`;
-  return state.allReady ? "Ready to submit." : "Waiting for every clip to load.";
+  if (state.allReady) return "Ready to submit.";
+  return state.kind === "audio"
+    ? "Waiting for every recording to load."
+    : state.kind === "image"
+      ? "Waiting for every image to load."
+      : "Waiting for every clip to load.";
 }

@@ -8,6 +8,7 @@ import { useCallback, useEffect, useLayoutEffect, useMemo, useRef, useState } fr
 import { type ClientEventIn, ParticipantApi, type SessionDocument } from "../api";
 import { useAnnounce } from "../components/LiveRegion";
 import { ClipStore } from "../lib/clips";
+import { mediaUrlOf } from "../lib/stimulus";
 import { uuid4 } from "../lib/draft";
 import { Outbox, retryUntilAnswered } from "../lib/retry";
 import { type ParticipantContext, describeError } from "./context";
@@ -127,14 +128,20 @@ export function ParticipantApp({ token }: { token: string }) {
   }, [key, step]);
 
   useEffect(() => {
-    // Clips of earlier queries are no longer needed once the study moves on.
+    // Clips of earlier queries are no longer needed once the study moves on; those of the
+    // next trial's first query are fetched while the participant reads or answers.
     if (!doc) return;
+    const ahead = doc.prefetch_urls ?? [];
     const keep = [
-      ...(doc.query?.candidates.map((c) => c.clip_url) ?? []),
-      doc.favorite?.clip_url ?? null,
+      ...(doc.query?.candidates.map(mediaUrlOf) ?? []),
+      mediaUrlOf(doc.favorite),
       doc.device_check?.test_clip_url ?? null,
+      ...ahead,
     ];
-    if (doc.step !== "ranking") clips.release(keep);
+    if (doc.step !== "ranking") {
+      clips.release(keep);
+      clips.preload(ahead, { ahead: true });
+    }
   }, [doc, clips]);
 
   // One context object for the app's life: screens key their effects on it.

@@ -9,6 +9,11 @@
  * ended with the watched fraction) are sent as they happen through the
  * outbox. When the query has `require_full_view`, Submit waits until every
  * candidate's clip has played to its end once.
+ *
+ * Every stimulus kind goes through the same paths (lib/stimulus.ts): a video,
+ * image or audio file is preloaded and must be loaded before its box can be
+ * ranked; a live item is drawn by its renderer and can be ranked at once.
+ * Enter or Space on a focused box plays (or shows) it.
  */
 import { useCallback, useEffect, useMemo, useRef, useState, useSyncExternalStore } from "react";
 import type {
@@ -28,8 +33,10 @@ import {
   type ViewerItem,
   type ViewReport,
   syntheticName,
+  viewerUrl,
 } from "../components/Viewer";
 import { describeProgress, progressFraction } from "../lib/clips";
+import { isTimed, mediaUrlOf, nounOf, stimulusOf, verbOf } from "../lib/stimulus";
 import { type Draft, type PendingSubmit, loadDraft, prune, saveDraft, uuid4 } from "../lib/draft";
 import {
   type BoardState,
@@ -119,19 +126,27 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
     [],
   );
 
+  useEffect(() => {
+    performance.mark("preflab:query-shown", { detail: { query_id: query.id } });
+  }, [query.id]);
+
   // Re-render on clip progress.
   useSyncExternalStore(ctx.clips.subscribe, ctx.clips.getVersion);
 
-  // Preload every clip of the query (and the favorite) as soon as the query arrives.
+  // Preload every clip of the query (and the favorite) as soon as the query arrives, then
+  // those of the next trial's first query once the server knows them.
   useEffect(() => {
-    const urls = [...query.candidates.map((c) => c.clip_url), doc.favorite?.clip_url ?? null];
-    ctx.clips.release(urls);
+    const urls = [...query.candidates.map(mediaUrlOf), mediaUrlOf(doc.favorite)];
+    const ahead = doc.prefetch_urls ?? [];
+    ctx.clips.release([...urls, ...ahead]);
     ctx.clips.preload(urls);
+    ctx.clips.preload(ahead, { ahead: true });
     prune(ctx.storage, ctx.token, screenId);
-  }, [ctx, query, doc.favorite, screenId]);
+  }, [ctx, query, doc.favorite, doc.prefetch_urls, screenId]);
 
   useEffect(() => {
-    if (favorite?.clip_url) ctx.clips.preload([favorite.clip_url]);
+    const url = mediaUrlOf(favorite);
+    if (url) ctx.clips.preload([url]);
   }, [ctx, favorite]);
 
   /** The screen as a reload must find it, with the submit that is not yet acknowledged. */
@@ -154,11 +169,18 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
     return () => window.removeEventListener("pagehide", save);
   }, [ctx, screenId, draftOf, pending]);
 
-  const clipOf = (c: { clip_url: string | null }) =>
-    c.clip_url ? ctx.clips.get(c.clip_url) : undefined;
-  const isReady = (c: CandidateOut): boolean =>
-    c.clip_url === null || ctx.clips.isLoaded(c.clip_url);
+  const clipOf = (c: CandidateOut) => {
+    const url = mediaUrlOf(c);
+    return url ? ctx.clips.get(url) : undefined;
+  };
+  const isReady = (c: CandidateOut): boolean => {
+    const url = mediaUrlOf(c);
+    return url === null || ctx.clips.isLoaded(url);
+  };
   const allReady = query.candidates.every(isReady);
+  // One domain per trial: every candidate is of the same kind.
+  const kind = stimulusOf(query.candidates[0])?.kind;
+  const noun = nounOf(kind);
   const unwatched = query.require_full_view
     ? unwatchedCandidates(query.candidates, viewing.ended)
     : [];
@@ -178,8 +200,8 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
           data: { "data-trajectory-id": c.trajectory_id },
           blockedReason:
             state?.status === "error"
-              ? `${label}'s clip failed to load; use its Try again button.`
-              : `${label}'s clip is still loading; it can be ranked once it has loaded.`,
+              ? `${label}'s ${noun} failed to load; use its Try again button.`
+              : `${label}'s ${noun} is still loading; it can be ranked once it has loaded.`,
           badge: isFavorite ? (
             <span className="fav-badge" aria-label="(your favorite)" title="Your favorite">
               ★
@@ -193,17 +215,18 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
             />
           ),
           footer:
-            state?.status === "error" && c.clip_url ? (
+            state?.status === "error" && mediaUrlOf(c) ? (
               <button
                 type="button"
                 className="retry"
                 data-testid="retry-clip"
                 onClick={() => {
-                  if (c.clip_url) ctx.clips.retry(c.clip_url);
-                  announce(`Loading ${label}'s clip again.`);
+                  const url = mediaUrlOf(c);
+                  if (url) ctx.clips.retry(url);
+                  announce(`Loading ${label}'s ${noun} again.`);
                 }}
               >
-                Try loading the clip again
+                Try loading the {noun} again
               </button>
             ) : undefined,
         },
@@ -220,7 +243,10 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
         item.kind === "candidate" && item.candidate_id !== null
           ? viewKey("candidate", item.candidate_id)
           : viewKey(item.kind, item.trajectory_id);
-      const added = addPlayed(viewingNow.current, key, r.played, r.duration_s);
+      // An image or live drawing on screen is seen whole.
+      const added = r.whole
+        ? { state: viewingNow.current, fraction: 1 }
+        : addPlayed(viewingNow.current, key, r.played, r.duration_s);
       let next = added.state;
       if (r.kind === "ended" && item.kind === "candidate" && item.candidate_id !== null) {
         next = markEnded(next, item.candidate_id);
@@ -275,6 +301,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
     if (!c) return;
     const label = labels.get(candidateId) as string;
     const state = clipOf(c);
+    const stimulus = stimulusOf(c);
     setPlays((p) => ({ ...p, [candidateId]: (p[candidateId] ?? 0) + 1 }));
     play(
       {
@@ -282,14 +309,14 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
         title: label,
         candidate_id: c.id,
         trajectory_id: c.trajectory_id,
-        clip_url: c.clip_url,
+        stimulus,
       },
       { candidate_id: candidateId, kind: "candidate" },
       `the play of ${label}`,
-      c.clip_url === null
+      stimulus === null
         ? `Showing ${label}: ${syntheticName(c.trajectory_id)}.`
-        : state?.status === "loaded"
-          ? `Playing ${label}.`
+        : mediaUrlOf(c) === null || state?.status === "loaded"
+          ? `${verbOf(stimulus.kind)} ${label}.`
           : `${label}: ${describeProgress(state)}.`,
     );
   };
@@ -302,12 +329,12 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
         title: "Your favorite",
         candidate_id: null,
         trajectory_id: favorite.trajectory_id,
-        clip_url: favorite.clip_url,
+        stimulus: stimulusOf(favorite),
       },
       { trajectory_id: favorite.trajectory_id, kind: "favorite" },
       "the play of the favorite",
-      favorite.clip_url
-        ? "Playing your favorite."
+      stimulusOf(favorite)
+        ? `${verbOf(stimulusOf(favorite)?.kind)} your favorite.`
         : `Showing your favorite: ${syntheticName(favorite.trajectory_id)}.`,
     );
   };
@@ -317,19 +344,20 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
     announce("Loading the predicted best.");
     try {
       const best = await ctx.send(() => ctx.api.predictedBest());
-      if (best.clip_url) ctx.clips.preload([best.clip_url]);
+      const bestUrl = mediaUrlOf(best);
+      if (bestUrl) ctx.clips.preload([bestUrl]);
       play(
         {
           kind: "predicted_best",
           title: "Predicted best",
           candidate_id: null,
           trajectory_id: best.trajectory_id,
-          clip_url: best.clip_url,
+          stimulus: stimulusOf(best),
         },
         { trajectory_id: best.trajectory_id, kind: "predicted_best" },
         "the predicted-best view",
-        best.clip_url
-          ? "Playing the predicted best."
+        stimulusOf(best)
+          ? `${verbOf(stimulusOf(best)?.kind)} the predicted best.`
           : `Predicted best: ${syntheticName(best.trajectory_id)}.`,
       );
     } catch (e) {
@@ -405,6 +433,10 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
         await ctx.outbox.idle();
         const request: RankingIn = { query_id: query.id, ...body };
         const next = await ctx.send(() => ctx.api.submitRanking(request));
+        // For the browser benchmark (benchmarks/clips_ready.py): time to the next clips.
+        performance.mark("preflab:ranking-acknowledged", {
+          detail: { query_id: next.query?.id ?? null },
+        });
         prune(ctx.storage, ctx.token, null);
         announce(
           next.step === "ranking"
@@ -471,11 +503,13 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
     allReady,
     unwatched: unwatched.map((id) => labels.get(id) ?? id),
     sending: busy === "submit",
+    kind,
   });
   const favoriteMatch = favorite
     ? query.candidates.findIndex((c) => c.trajectory_id === favorite.trajectory_id)
     : -1;
-  const viewerClip = viewer?.clip_url ? ctx.clips.get(viewer.clip_url) : undefined;
+  const viewerMedia = viewerUrl(viewer);
+  const viewerClip = viewerMedia ? ctx.clips.get(viewerMedia) : undefined;
   const helpId = `help-${query.id}`;
   const position = trial.iteration + 1;
 
@@ -562,7 +596,9 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
                     {favoriteMatch >= 0
                       ? `Same as ${candidateLabel(favoriteMatch)}`
                       : "From an earlier query"}
-                    {favorite.clip_url === null && <> · {syntheticName(favorite.trajectory_id)}</>}
+                    {stimulusOf(favorite) === null && (
+                      <> · {syntheticName(favorite.trajectory_id)}</>
+                    )}
                   </span>
                   <button type="button" data-testid="play-favorite" onClick={playFavorite}>
                     ▶ Play favorite
@@ -668,26 +704,54 @@ function CandidateStatus({
   /** Whether the clip has played to its end (null: the protocol does not ask). */
   watched: boolean | null;
 }) {
-  if (candidate.clip_url === null) {
+  const stimulus = stimulusOf(candidate);
+  if (stimulus === null) {
     return <span className="box-detail">{syntheticName(candidate.trajectory_id)}</span>;
   }
-  const state = ctx.clips.get(candidate.clip_url);
-  if (state?.status === "loaded") {
+  const timed = isTimed(stimulus.kind);
+  const url = mediaUrlOf(candidate);
+  const state = url ? ctx.clips.get(url) : undefined;
+  if (url === null || state?.status === "loaded") {
+    const what =
+      stimulus.kind === "audio"
+        ? "Recording"
+        : stimulus.kind === "image"
+          ? "Image"
+          : stimulus.kind === "live"
+            ? "Face"
+            : "Clip";
     if (watched === true) {
       return (
         <span className="box-detail ready" data-testid="clip-watched">
-          ✓ Watched to the end
+          {timed
+            ? stimulus.kind === "audio"
+              ? "✓ Listened to the end"
+              : "✓ Watched to the end"
+            : "✓ Seen"}
         </span>
       );
     }
-    return watched === false ? (
-      <span className="box-detail">Clip ready · not yet watched to the end</span>
-    ) : (
-      <span className="box-detail ready">Clip ready</span>
-    );
+    if (watched === false) {
+      return (
+        <span className="box-detail">
+          {what} ready ·{" "}
+          {timed
+            ? stimulus.kind === "audio"
+              ? "not yet heard to the end"
+              : "not yet watched to the end"
+            : "not yet seen"}
+        </span>
+      );
+    }
+    return <span className="box-detail ready">{what} ready</span>;
   }
   if (state?.status === "error") {
-    return <span className="box-detail failed">Clip failed to load: {state.message}</span>;
+    return (
+      <span className="box-detail failed">
+        {stimulus.kind === "audio" ? "Recording" : stimulus.kind === "image" ? "Image" : "Clip"}{" "}
+        failed to load: {state.message}
+      </span>
+    );
   }
   const fraction = progressFraction(state);
   return (

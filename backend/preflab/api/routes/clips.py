@@ -24,7 +24,7 @@ from starlette.concurrency import run_in_threadpool
 from preflab.api.deps import ContextDep, bearer_token
 from preflab.domains import MEDIA_TYPES
 from preflab.errors import ClipFailed, ClipNotReady, NotFound
-from preflab.services.clips import authorize_clip, clip_path
+from preflab.services.clips import RenderPriority, authorize_clip, clip_path
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +63,13 @@ async def get_clip(
     p: Annotated[str | None, Query(max_length=64, description="the participant's key")] = None,
     exp: Annotated[int | None, Query(ge=0, le=2**40, description="expiry, Unix time")] = None,
     sig: Annotated[str | None, Query(max_length=64, description="the link's signature")] = None,
+    ahead: Annotated[
+        bool,
+        Query(
+            description="fetched ahead of the screen that shows it (the session document's "
+            "prefetch_urls): rendered behind the clips someone waits for"
+        ),
+    ] = False,
     authorization: Annotated[
         str | None, Header(description="Bearer <researcher token>, instead of a signed link")
     ] = None,
@@ -86,6 +93,8 @@ async def get_clip(
         researcher_token=bearer_token(authorization),
         now=time.time(),
     )
+    if ahead:
+        priority = max(priority, RenderPriority.live)
     if domain not in ctx.domains.names():
         raise NotFound(f"no domain {domain!r}")
     d = ctx.domains.get(domain)
