@@ -254,9 +254,10 @@ export class ClipStore {
       if (loaded === 0) throw new Error("the clip is empty");
       if (!this.states.has(url)) return; // released while loading
       const blob = new Blob(chunks as BlobPart[], { type });
-      this.set(url, { status: "loaded", object_url: this.createObjectUrl(blob), bytes: loaded });
+      const objectUrl = this.createObjectUrl(blob);
+      this.set(url, { status: "loaded", object_url: objectUrl, bytes: loaded });
       // For the browser benchmark (benchmarks/clips_ready.py): when each file was in.
-      performance.mark("preflab:clip-loaded", { detail: { url } });
+      performance.mark("preflab:clip-loaded", { detail: { url, object_url: objectUrl } });
     } catch (error) {
       if (controller.signal.aborted || !this.states.has(url)) return;
       const message =
