@@ -158,6 +158,9 @@ class RankingStep:
         self.mean, self.best = opt.estimate(self.domain.features)
         if not self.is_last:
             self.next_points, self.next_items = opt.ask(self.domain.features, shown=self.shown)
+            # Queued now, not after the write: the clips start rendering while the ranking
+            # is stored (were the store to fail, a few renders would be spent for nothing).
+            self.ctx.prefetch(self.domain, self.trial.variant, self.next_items)
         self.parts = split_parts(opt.state_dicts())
         self.optimizer = opt
 
@@ -216,7 +219,6 @@ class RankingStep:
         self.ctx.optimizers.put(
             self.trial.id, CachedOptimizer(self.state_version, self.optimizer, self.parts)
         )
-        self.ctx.prefetch(self.domain, self.trial.variant, self.next_items)
 
 
 @dataclass
