@@ -5436,6 +5436,8 @@ export interface operations {
                 exp?: number | null;
                 /** @description the link's signature */
                 sig?: string | null;
+                /** @description fetched ahead of the screen that shows it (the session document's prefetch_urls): rendered behind the clips someone waits for */
+                ahead?: boolean;
             };
             header?: {
                 /** @description Bearer <researcher token>, instead of a signed link */
