@@ -34,6 +34,8 @@ class FileClips:
         self.n_items = n_items
         self.variants = variants
         self.prefetched: list[tuple[str, str, list[int]]] = []
+        self.prerendered: list[tuple[str, str, list[int]]] = []
+        self.priorities: list[int] = []
         self.rendered: list[tuple[int, int]] = []  # (trajectory id, priority) asked to render
         self.closed = False
 
@@ -53,8 +55,15 @@ class FileClips:
         return self.clip_path(domain, variant, trajectory_id), None
 
     def prefetch(self, domain: str, variant: str, trajectory_ids, *, priority: int) -> None:
-        assert priority == 1  # a query just shown: ahead of anything but awaited clips
+        # A query just shown (1): ahead of anything but awaited clips; the next trial's first
+        # query forecast from a ranking screen (2) after the current trial's queries.
+        assert priority in (1, 2)
         self.prefetched.append((domain, variant, list(trajectory_ids)))
+        self.priorities.append(priority)
+
+    def prerender(self, domain: str, variant: str, trajectory_ids) -> int:
+        self.prerendered.append((domain, variant, list(trajectory_ids)))
+        return len(self.prerendered[-1][2])
 
     def close(self) -> None:
         self.closed = True
@@ -110,25 +119,83 @@ def clips_client(tmp_path: Path, sqlite_database_url: str):
 
 def test_clip_urls_and_prefetch_follow_the_queries(clips_client) -> None:
     client, provider = clips_client
+    ctx = client.app.state.context
     researcher = Researcher(client)
     study = researcher.create_study(TOY_PROTOCOL)
     (created,) = researcher.add_participants(study["id"], count=1)
     p = start_participant(client, created["token"])
+    assert p.doc["prefetch_urls"] == []  # the forecast has only just started
     p.consent()
+    # The first query's clips are queued while the participant reads the instructions,
+    # and the browser is given their links to fetch ahead.
+    ctx.background_done()
+    assert len(provider.prefetched) == 1 and provider.priorities == [1]
+    ahead = p.session()["prefetch_urls"]
+    assert len(ahead) == 3
+    # Fetched ahead, a clip renders behind those someone waits for; on the screen, first.
+    first = int(ahead[0].split("?")[0].rsplit("/", 1)[1].split(".")[0])
+    assert client.get(ahead[0] + "&ahead=true").status_code == 200
+    assert client.get(ahead[0]).status_code == 200
+    assert provider.rendered[-2:] == [(first, 1), (first, 0)]
     p.instructions_done()
     variant = p.doc["trial"]["variant"]
     for c in p.doc["query"]["candidates"]:
         assert c["clip_url"].startswith(f"/clips/toy-clips/{variant}/{c['trajectory_id']}.mp4?p=")
+    assert [c["clip_url"] for c in p.doc["query"]["candidates"]] == ahead
     shown = [c["trajectory_id"] for c in p.doc["query"]["candidates"]]
-    assert provider.prefetched == [("toy-clips", variant, shown)]
+    # Forecast before the trial started, then queued again (a no-op for a real service) by it.
+    assert provider.prefetched[:2] == [("toy-clips", variant, shown)] * 2
+    # With one ranking this trial may end: the next trial's first clips are queued behind.
+    ctx.background_done()
+    assert provider.priorities == [1, 1, 2]
     p.favorite(0)
     assert p.doc["favorite"]["clip_url"].startswith(f"/clips/toy-clips/{variant}/")
+    nxt = p.session()["prefetch_urls"]
+    assert len(nxt) == 3 and nxt != ahead
     p.rank()
     shown = [c["trajectory_id"] for c in p.doc["query"]["candidates"]]
     assert provider.prefetched[-1] == ("toy-clips", variant, shown)
-    assert len(provider.prefetched) == 2
+    assert provider.priorities == [1, 1, 2, 1]
     best = p.view_predicted_best()
     assert best["clip_url"].startswith(f"/clips/toy-clips/{variant}/{best['trajectory_id']}.mp4?")
+
+
+def test_a_new_study_prerenders_its_clips_from_the_centre_out(clips_client) -> None:
+    client, provider = clips_client
+    ctx = client.app.state.context
+    ctx.background_done()
+    assert provider.prerendered == []  # no study yet
+    Researcher(client).create_study(TOY_PROTOCOL)
+    ctx.background_done()
+    features = ctx.domains.get("toy-clips").features
+    order = [int(i) for i in np.argsort(np.linalg.norm(features, axis=1), kind="stable")]
+    assert provider.prerendered == [("toy-clips", "red", order), ("toy-clips", "blue", order)]
+    assert np.linalg.norm(features[order[0]]) <= np.linalg.norm(features[order[-1]])
+
+
+def test_the_next_trials_first_clips_are_queued_during_its_questionnaire(clips_client) -> None:
+    client, provider = clips_client
+    researcher = Researcher(client)
+    study = researcher.create_study(
+        TOY_PROTOCOL.replace(
+            "min_iterations: 1, max_iterations: 3", "min_iterations: 1, max_iterations: 1"
+        )
+        + "questionnaire: {title: Q, prompt: P, scale: {min: 0, max: 4}, "
+        "items: [{id: q1, construct: EOU, text: Easy.}]}\n"
+    )
+    (created,) = researcher.add_participants(study["id"], count=1)
+    p = start_participant(client, created["token"])
+    p.consent()
+    p.instructions_done()
+    p.rank()  # the trial's only ranking: on to its questionnaire
+    assert p.doc["step"] == "questionnaire"
+    client.app.state.context.background_done()
+    forecast = provider.prefetched[-1]
+    assert provider.priorities[-1] == 1  # from the questionnaire on, a live render
+    p.answer_questionnaire()
+    assert p.doc["step"] == "ranking" and p.doc["trial"]["index"] == 1
+    shown = [c["trajectory_id"] for c in p.doc["query"]["candidates"]]
+    assert forecast == ("toy-clips", p.doc["trial"]["variant"], shown)
 
 
 class SlowClips(FileClips):
@@ -482,3 +549,21 @@ def test_a_clip_failure_report_stores_the_clip_without_its_signature(clips_clien
     assert p.post("/api/v1/session/client-events", body).status_code == 201  # a resend
     (row,) = researcher.export_rows(study_id, "client_events")
     assert row["clip_url"] == link.partition("?")[0]
+
+
+def test_pylips_face_code_is_served_from_the_installed_package(clips_client) -> None:
+    import importlib.util
+
+    client, _ = clips_client
+    spec = importlib.util.find_spec("pylips")
+    assert spec is not None and spec.submodule_search_locations
+    package = Path(next(iter(spec.submodule_search_locations)))
+    r = client.get("/vendor/pylips/canvasFace.js")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/javascript")
+    assert r.content == (package / "face" / "static" / "js" / "canvasFace.js").read_bytes()
+    assert "function draw_face" in r.text
+    licence = client.get("/vendor/pylips/LICENSE")
+    assert licence.status_code == 200 and "MIT License" in licence.text
+    # Only the named files: nothing else of the package, nothing outside it.
+    for name in ("facecontrol.js", "..%2F__init__.py", "FacePresets.py"):
+        assert client.get(f"/vendor/pylips/{name}").status_code == 404

@@ -2100,6 +2100,11 @@ export interface components {
             comprehension: components["schemas"]["ComprehensionOut"] | null;
             survey: components["schemas"]["SurveyOut"] | null;
             progress: components["schemas"]["Progress"];
+            /**
+             * Prefetch Urls
+             * @description clip links a coming screen will show (the next trial's first query, once known): fetch them ahead, after the clips of this screen
+             */
+            prefetch_urls?: string[];
         };
         /**
          * Step
@@ -5479,6 +5484,8 @@ export interface operations {
                 exp?: number | null;
                 /** @description the link's signature */
                 sig?: string | null;
+                /** @description fetched ahead of the screen that shows it (the session document's prefetch_urls): rendered behind the clips someone waits for */
+                ahead?: boolean;
             };
             header?: {
                 /** @description Bearer <researcher token>, instead of a signed link */

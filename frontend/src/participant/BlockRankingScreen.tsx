@@ -7,11 +7,12 @@
  */
 import { useEffect, useMemo, useState, useSyncExternalStore } from "react";
 import type { BlockRankingTrial, SessionDocument } from "../api";
-import { Viewer, type ViewerItem, syntheticName } from "../components/Viewer";
+import { Viewer, type ViewerItem, syntheticName, viewerUrl } from "../components/Viewer";
 import { DragBoard } from "../components/dnd";
 import { useAnnounce } from "../components/LiveRegion";
 import { type BoardItem, RankBoardView, applyDrop } from "../components/RankBoardView";
 import { loadDraft, prune, saveDraft } from "../lib/draft";
+import { mediaUrlOf } from "../lib/stimulus";
 import {
   type BoardState,
   filledCount,
@@ -44,8 +45,13 @@ export function BlockRankingScreen({
 
   // The favorites' clips load at once, so "Play its favorite" plays without waiting.
   useEffect(() => {
-    ctx.clips.preload(trials.map((t) => t.favorite?.clip_url ?? null));
+    ctx.clips.preload(trials.map((t) => mediaUrlOf(t.favorite)));
   }, [ctx, trials]);
+
+  const viewerClipOf = (item: ViewerItem) => {
+    const url = viewerUrl(item);
+    return url ? ctx.clips.get(url) : undefined;
+  };
 
   const playFavorite = (t: BlockRankingTrial): void => {
     if (!t.favorite) return;
@@ -54,7 +60,7 @@ export function BlockRankingScreen({
       title: `${t.label}: your favorite`,
       candidate_id: null,
       trajectory_id: t.favorite?.trajectory_id as number,
-      clip_url: t.favorite?.clip_url ?? null,
+      stimulus: t.favorite?.stimulus ?? null,
       play_count: (v?.play_count ?? 0) + 1,
     }));
     announce(`Playing the favorite of ${t.label}.`);
@@ -95,7 +101,7 @@ export function BlockRankingScreen({
         rankable: true,
         detail: <TrialReminder trial={t} />,
         footer:
-          t.favorite?.clip_url && !busy ? (
+          t.favorite?.stimulus && !busy ? (
             <button
               type="button"
               className="play-favorite"
@@ -144,7 +150,7 @@ export function BlockRankingScreen({
         <div className="block-viewer">
           <Viewer
             item={viewer}
-            clip={viewer.clip_url ? ctx.clips.get(viewer.clip_url) : undefined}
+            clip={viewerClipOf(viewer)}
             onRetry={(url) => ctx.clips.retry(url)}
           />
         </div>

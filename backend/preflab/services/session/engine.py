@@ -46,6 +46,7 @@ from preflab.services.session.document import build_document
 from preflab.services.session.flow import Action, Transition, refusal
 from preflab.services.session.snapshot import Snapshot, read_snapshot
 from preflab.services.session.store import add_query, write_parts
+from preflab.services.session.warm import warm_first_query
 
 # Marks the end of a phase of an action's work, for the Server-Timing header.
 Lap = Callable[[str], None]
@@ -165,6 +166,9 @@ class RankingStep:
         lap("estimate")
         if not self.is_last:
             self.next_points, self.next_items = opt.ask(self.domain.features, shown=self.shown)
+            # Queued now, not after the write: the clips start rendering while the ranking
+            # is stored (were the store to fail, a few renders would be spent for nothing).
+            self.ctx.prefetch(self.domain, self.trial.variant, self.next_items)
         lap("ask")
         self.parts = split_parts(opt.state_dicts())
         self.optimizer = opt
@@ -231,7 +235,6 @@ class RankingStep:
                 [*self.shown, list(self.next_items)],
             ),
         )
-        self.ctx.prefetch(self.domain, self.trial.variant, self.next_items)
 
 
 @dataclass
@@ -360,6 +363,8 @@ def run_action(
             finally:
                 clock.lap("write")
             plan.after_commit()
+            # Consent given, a trial's questionnaire reached: the next trial's first clips.
+            warm_first_query(ctx, snap)
             return doc
     raise ConcurrentUpdate(
         "this session is being changed by another request at the same time; try again"
