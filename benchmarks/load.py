@@ -3,7 +3,7 @@
 For each database and each participant count, starts ``preflab serve`` on a
 fresh database, creates a study of one CMA-ES-IG trial of 10 rankings on the
 Blossom gesture domain, with the optimizer settings of the shipped study
-protocol (k = 3, 10,000 belief particles, its belief setting; ``--belief
+protocol (k = 3, its particles and belief setting; ``--belief
 resample-move`` for the core's default), and runs ``preflab pilot`` with
 every participant at once: each plays the candidates, picks favorites, looks
 at the predicted best and ranks, pausing before each action like a person
@@ -48,6 +48,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import subprocess
 import sys
 import tempfile
@@ -92,7 +93,8 @@ def optimizer_settings(args: argparse.Namespace) -> dict[str, Any]:
     import yaml
 
     settings = dict(yaml.safe_load(STUDY_PROTOCOL.read_text(encoding="utf-8"))["optimizer"])
-    settings["n_particles"] = args.n_particles
+    if args.n_particles is not None:
+        settings["n_particles"] = args.n_particles
     if args.belief == "resample-move":
         settings.pop("ess_threshold", None)
         settings.pop("mh_steps", None)
@@ -132,6 +134,11 @@ def cpu_seconds(match: Any) -> float:
         if match(int(fields[2]), name):  # field 5 of stat: the process group
             total += int(fields[11]) + int(fields[12])  # utime, stime
     return total / tick
+
+
+def _own_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
 
 
 def verify(server: Any, study_id: int) -> str:
@@ -226,12 +233,14 @@ def one_run(
             def in_postgres(group: int, name: str) -> bool:
                 return name == "postgres"
 
-            cpu_before = cpu_seconds(in_server), cpu_seconds(in_postgres)
+            cpu_before = cpu_seconds(in_server), cpu_seconds(in_postgres), _own_cpu()
             started = time.perf_counter()
             result = PilotRun(config).run()
             wall = time.perf_counter() - started
             cpu_server = cpu_seconds(in_server) - cpu_before[0]
             cpu_db = cpu_seconds(in_postgres) - cpu_before[1] if kind == "postgres" else 0.0
+            # The simulated people run on the same cores: what they cost is not the server's.
+            cpu_client = _own_cpu() - cpu_before[2]
             summary = summarise(result)
             replayed = verify(server, config.study_id)
     table = {row["endpoint"]: row for row in summary["latency"]}
@@ -267,6 +276,7 @@ def one_run(
         "pace_s": wall * n / max(acked, 1),
         "cpu_ms_per_request": 1000 * cpu_server / max(requests, 1),
         "db_cpu_ms_per_request": 1000 * cpu_db / max(requests, 1),
+        "client_cores": cpu_client / wall,
         "wall_s": wall,
         "verify": replayed,
         "exactly_once": summary["data_check"]["ok"]
@@ -285,7 +295,8 @@ COLUMNS = [
     ("p95", "{:.1f}"), ("p99", "{:.1f}"), ("max", "{:.1f}"), ("server_p50", "{:.1f}"),
     ("server_p95", "{:.1f}"), ("other_p95", "{:.1f}"),
     ("rankings_per_s", "{:.1f}"), ("requests_per_s", "{:.1f}"), ("pace_s", "{:.1f}"),
-    ("cpu_ms_per_request", "{:.2f}"), ("db_cpu_ms_per_request", "{:.2f}"), ("wall_s", "{:.0f}"),
+    ("cpu_ms_per_request", "{:.2f}"), ("db_cpu_ms_per_request", "{:.2f}"),
+    ("client_cores", "{:.2f}"), ("wall_s", "{:.0f}"),
     ("exactly_once", "{}"), ("verify", "{}"), ("load", "{}"),
 ]  # fmt: skip
 HEADERS = [
@@ -293,6 +304,7 @@ HEADERS = [
     "ranking p50 ms", "ranking p95 ms", "ranking p99 ms", "ranking max ms",
     "in server p50 ms", "in server p95 ms", "other requests p95 ms", "rankings/s",
     "requests/s", "s per ranking", "server CPU ms / request", "PostgreSQL CPU ms / request",
+    "simulated people's client, cores",
     "wall s", "every ranking once", "verify (trials replayed exactly)", "load avg before / after",
 ]  # fmt: skip
 
@@ -337,7 +349,9 @@ def main() -> int:
     )
     parser.add_argument("--iterations", type=int, default=10, help="rankings per participant")
     parser.add_argument("--algorithm", default="cmaes-ig")
-    parser.add_argument("--n-particles", type=int, default=10_000)
+    parser.add_argument(
+        "--n-particles", type=int, default=None, help="default: the study protocol's"
+    )
     parser.add_argument(
         "--belief",
         choices=("study", "resample-move"),
