@@ -27,6 +27,8 @@ from e2e_helpers import (
     STEP_TIMEOUT_MS,
     consent_and_instructions_by_mouse,
     current_query,
+    finish_trial_by_keyboard,
+    finish_trial_by_mouse,
     rank_by_keyboard,
     rank_by_mouse,
     tab_to,
@@ -291,7 +293,7 @@ def test_image_audio_video_and_live_candidates_in_one_study(
         _watch_all(page, kind, ids, keyboard=keyboard)
         # Everything watched: only the ranking is missing.
         expect(page.get_by_test_id("submit-hint")).to_have_text(
-            "Fill every position to submit (0 of 3 filled)."
+            "Fill every rank to submit (0 of 3 filled)."
         )
         screenshot(page, f"stimulus-{kind}")
         order = _by_label(page, ids)
@@ -304,10 +306,9 @@ def test_image_audio_video_and_live_candidates_in_one_study(
         _favorite_and_predicted_best(page, kind, keyboard=keyboard)
         second, _ = current_query(page)
         if keyboard:
-            tab_to(page, '[data-testid="finish-trial"]')
-            page.keyboard.press("Enter")
+            finish_trial_by_keyboard(page)
         else:
-            page.get_by_test_id("finish-trial").click()
+            finish_trial_by_mouse(page)
         wait_new_query(page, second)
     wait_step(page, "done")
     assert sorted(seen) == sorted(KINDS)
