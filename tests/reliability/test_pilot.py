@@ -80,7 +80,9 @@ def test_pilot_command_runs_a_study_and_the_export_holds_it(server: str, tmp_pat
     rankings_row = next(
         r for r in summary["latency"] if r["endpoint"] == "POST /api/v1/session/rankings"
     )
-    assert {"read", "optimizer", "write"} <= set(rankings_row["server_phase_p50_ms"])
+    # The server's phases of a ranking, the optimizer step in its parts, and the whole.
+    phases = {"read", "decode", "tell", "estimate", "ask", "encode", "write", "app"}
+    assert phases <= set(rankings_row["server_phase_p50_ms"])
     assert 0.0 < rankings_row["server_p50_ms"] <= rankings_row["max_ms"]
 
     # The export holds them like real participants, flagged as simulated.

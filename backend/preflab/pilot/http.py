@@ -78,7 +78,9 @@ class LatencyLog:
         if not phases:
             return {}
         names = list(dict.fromkeys(name for p in phases for name in p))
-        totals = np.array([sum(p.values()) for p in phases])
+        # "app" is the whole answer's time, the phases are parts of it (older servers
+        # send the phases only).
+        totals = np.array([p["app"] if "app" in p else sum(p.values()) for p in phases])
         return {
             "server_p50_ms": float(np.percentile(totals, 50)),
             "server_p95_ms": float(np.percentile(totals, 95)),
