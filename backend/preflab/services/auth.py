@@ -9,13 +9,14 @@ import itertools
 import secrets
 import threading
 from collections import OrderedDict, deque
+from datetime import datetime
 from typing import Any
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from preflab.db.engine import Database
-from preflab.db.models import AdminToken, Participant
+from preflab.db.models import AdminToken, Participant, Study
 from preflab.db.types import utcnow
 from preflab.errors import ConfigurationError, NotFound, Unauthorized
 from preflab.settings import Settings
@@ -182,6 +183,23 @@ def find_participant(s: Session, token: str) -> Participant:
     about how close a guess was), then compared in constant time.
     """
     participant = s.scalar(select(Participant).where(Participant.token_hash == hash_token(token)))
+    return _checked(participant, token)
+
+
+def find_participant_and_archive(s: Session, token: str) -> tuple[Participant, datetime | None]:
+    """:func:`find_participant`, with when its study was archived (None: it is not), read
+    fresh in the same statement (archiving happens while sessions go on, possibly
+    through another server process)."""
+    row = s.execute(
+        select(Participant, Study.archived_at)
+        .join(Study, Study.id == Participant.study_id)
+        .where(Participant.token_hash == hash_token(token))
+    ).first()
+    participant, archived_at = (None, None) if row is None else row.tuple()
+    return _checked(participant, token), archived_at
+
+
+def _checked(participant: Participant | None, token: str) -> Participant:
     if participant is None or not hmac.compare_digest(participant.token, token):
         raise Unauthorized("unknown participant token; use the link you were given")
     return participant

@@ -393,13 +393,19 @@ def conflict(
     return cls(message, extra=build_document(ctx, snap).model_dump(mode="json", by_alias=True))
 
 
-def resume(participant: Participant) -> None:
-    """A participant marked timed out who acts again is active again (the protocol allows
-    it, or the action would have been refused as the session being over)."""
+def resumed(participant: Participant) -> dict[str, Any]:
+    """What acting again changes: a participant marked timed out who acts again is active
+    again (the protocol allows it, or the action would have been refused as the session
+    being over)."""
     if participant.outcome == Outcome.timed_out and participant.step != Step.done:
-        participant.outcome = None
-        participant.outcome_at = None
-        participant.outcome_reason = None
+        return {"outcome": None, "outcome_at": None, "outcome_reason": None}
+    return {}
+
+
+def resume(participant: Participant) -> None:
+    """Apply :func:`resumed` to the loaded row."""
+    for name, value in resumed(participant).items():
+        setattr(participant, name, value)
 
 
 def require_allowed(ctx: ServerContext, snap: Snapshot, action: Action) -> None:

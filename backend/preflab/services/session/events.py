@@ -5,10 +5,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from datetime import datetime
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
-from sqlalchemy import func, insert, select
+from sqlalchemy import Table, func, insert, select, update
 from sqlalchemy.orm import Session
+from sqlalchemy.orm.attributes import set_committed_value
 
 from preflab.api.schemas.participant import (
     ClientEventOut,
@@ -19,6 +20,7 @@ from preflab.api.schemas.participant import (
 from preflab.db.models import (
     Candidate,
     ClientEvent,
+    Participant,
     PlayEvent,
     PredictedBestView,
     Query,
@@ -36,7 +38,7 @@ from preflab.errors import (
 )
 from preflab.services.context import ServerContext
 from preflab.services.session.document import predicted_best_available
-from preflab.services.session.engine import conflict, require_allowed, resume
+from preflab.services.session.engine import conflict, require_allowed, resumed
 from preflab.services.session.flow import Action
 from preflab.services.session.snapshot import Snapshot, read_snapshot
 
@@ -66,18 +68,34 @@ def record_event(
         now = utcnow()
         answer, stored = write(s, snap, now)
         if stored:
-            snap.participant.last_seen_at = now
-            resume(snap.participant)
+            _touch(s, snap.participant, now)
         return answer
+
+
+def _touch(s: Session, participant: Participant, now: datetime) -> None:
+    """Mark the participant seen now (and active again if it had timed out).
+
+    One plain UPDATE, with the loaded row told the stored values: the unit of
+    work's flush of this one changed row was the largest single cost of an
+    event after the reads.
+    """
+    changes: dict[str, Any] = {"last_seen_at": now, **resumed(participant)}
+    table = cast(Table, Participant.__table__)
+    s.connection().execute(update(table).where(table.c.id == participant.id), changes)
+    for name, value in changes.items():
+        set_committed_value(participant, name, value)
 
 
 def _append(s: Session, row: type[Any], values: dict[str, Any]) -> int:
     """Insert one event row and return its id.
 
-    A plain statement, not the unit of work: an event row is never changed
-    again, and a flush of a new object was a fifth of an event's server time.
+    A plain statement on the table, neither the unit of work nor the ORM's
+    bulk insert: an event row is never changed again, and a flush of a new
+    object was a fifth of an event's server time.
     """
-    return int(s.execute(insert(row).values(**values).returning(row.id)).scalar_one())
+    table = row.__table__
+    statement = insert(table).values(**values).returning(table.c.id)
+    return int(s.connection().execute(statement).scalar_one())
 
 
 _EVENT_NAMES = {PlayEvent: "clip plays", ClientEvent: "browser reports", ViewEvent: "view events"}
@@ -96,12 +114,34 @@ def _within_limit(
     queries with every clip played 5 times is 900 plays, and about four view
     events per play); without them one client could fill the database with rows.
     """
-    stored = s.scalar(select(func.count(row.id)).where(row.participant_id == snap.participant.id))
+    table = row.__table__
+    stored = s.connection().scalar(
+        select(func.count(table.c.id)).where(table.c.participant_id == snap.participant.id)
+    )
     if (stored or 0) >= limit:
         what = _EVENT_NAMES[row]
         raise conflict(
             ctx, snap, EventLimit, f"the study stores at most {limit} {what} per participant"
         )
+
+
+E = TypeVar("E", ClientEvent, ViewEvent)
+
+
+def _resent(s: Session, row: type[E], snap: Snapshot, client_event_id: str) -> E | None:
+    """The stored event this ``client_event_id`` already names, if any.
+
+    Looked up by id with a plain statement first: a resend is rare, and an ORM
+    query of the whole row on every event cost more than the check itself.
+    """
+    table = row.__table__
+    found = s.connection().scalar(
+        select(table.c.id).where(
+            table.c.participant_id == snap.participant.id,
+            table.c.client_event_id == client_event_id,
+        )
+    )
+    return None if found is None else s.get(row, found)
 
 
 def _fields(schema: type[Any], values: dict[str, Any]) -> dict[str, Any]:
@@ -138,14 +178,16 @@ def view_predicted_best(*, ctx: ServerContext, token: str) -> PredictedBestOut:
             )
         assert trial.predicted_best is not None
         domain = ctx.domain_of(snap.study, trial.domain)
-        s.add(
-            PredictedBestView(
-                participant_id=snap.participant.id,
-                trial_id=trial.id,
-                iteration=trial.iterations,
-                trajectory_id=trial.predicted_best,
-                created_at=now,
-            )
+        _append(
+            s,
+            PredictedBestView,
+            {
+                "participant_id": snap.participant.id,
+                "trial_id": trial.id,
+                "iteration": trial.iterations,
+                "trajectory_id": trial.predicted_best,
+                "created_at": now,
+            },
         )
         answer = PredictedBestOut(
             trajectory_id=trial.predicted_best,
@@ -280,12 +322,7 @@ def log_client_event(
         clip_url = clip_url.partition("?")[0]  # the clip, not its link's signature
 
     def write(s: Session, snap: Snapshot, now: datetime) -> tuple[ClientEventOut, bool]:
-        event = s.scalar(
-            select(ClientEvent).where(
-                ClientEvent.participant_id == snap.participant.id,
-                ClientEvent.client_event_id == client_event_id,
-            )
-        )
+        event = _resent(s, ClientEvent, snap, client_event_id)
         stored = event is None
         if event is not None:
             if (event.kind, event.message, event.clip_url) != (kind, message, clip_url):
@@ -355,12 +392,7 @@ def log_view(
         raise InvalidInput("send exactly one of candidate_id and trajectory_id")
 
     def write(s: Session, snap: Snapshot, now: datetime) -> tuple[ViewEventOut, bool]:
-        event = s.scalar(
-            select(ViewEvent).where(
-                ViewEvent.participant_id == snap.participant.id,
-                ViewEvent.client_event_id == client_event_id,
-            )
-        )
+        event = _resent(s, ViewEvent, snap, client_event_id)
         stored = event is None
         if event is None:
             trial = snap.current_trial()

@@ -22,7 +22,7 @@ from preflab.db.types import utcnow
 from preflab.enums import Outcome, QueryStatus, Step
 from preflab.protocols import Protocol
 from preflab.services.activity import effective_outcome
-from preflab.services.auth import find_participant
+from preflab.services.auth import find_participant_and_archive
 from preflab.services.context import ServerContext
 from preflab.services.session.flow import TRIAL_STEPS
 
@@ -85,11 +85,9 @@ class Snapshot:
 
 def read_snapshot(s: Session, ctx: ServerContext, *, token: str) -> Snapshot:
     """The participant with this link token and everything its current step shows."""
-    participant = find_participant(s, token)
+    # The archive mark is read fresh, not from the study cached in the process.
+    participant, archived_at = find_participant_and_archive(s, token)
     study = ctx.study(s, participant.study_id)
-    # Read fresh, not from the study cached in the process: archiving happens while
-    # sessions go on, possibly through another server process.
-    archived = s.scalar(select(Study.archived_at).where(Study.id == study.id)) is not None
     trials = list(
         s.scalars(
             select(Trial).where(Trial.participant_id == participant.id).order_by(Trial.position)
@@ -99,15 +97,17 @@ def read_snapshot(s: Session, ctx: ServerContext, *, token: str) -> Snapshot:
     candidates: list[Candidate] = []
     if participant.step == Step.ranking:
         trial = trials[participant.trial_position]
-        query = s.scalar(
-            select(Query).where(Query.trial_id == trial.id, Query.status == QueryStatus.pending)
-        )
-        assert query is not None, f"trial {trial.id} is active without a pending query"
-        candidates = list(
-            s.scalars(
-                select(Candidate).where(Candidate.query_id == query.id).order_by(Candidate.position)
-            )
-        )
+        # The pending query and its candidates in one statement (one round trip fewer
+        # on every request at the ranking step).
+        rows = s.execute(
+            select(Query, Candidate)
+            .join(Candidate, Candidate.query_id == Query.id)
+            .where(Query.trial_id == trial.id, Query.status == QueryStatus.pending)
+            .order_by(Candidate.position)
+        ).all()
+        assert rows, f"trial {trial.id} is active without a pending query"
+        query = rows[0][0]
+        candidates = [candidate for _, candidate in rows]
     attempts: list[ComprehensionAttempt] = []
     if participant.step == Step.comprehension:
         attempts = list(
@@ -134,5 +134,5 @@ def read_snapshot(s: Session, ctx: ServerContext, *, token: str) -> Snapshot:
         candidates,
         comprehension_attempts=attempts,
         last_device_check=last_check,
-        archived=archived,
+        archived=archived_at is not None,
     )
