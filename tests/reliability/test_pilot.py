@@ -153,7 +153,7 @@ def test_pilot_refuses_bad_arguments_clearly(
 def test_pilot_against_no_server_says_so() -> None:
     done = _pilot("--url", "http://127.0.0.1:9", "--study", "1", "--participants", "1")
     assert done.returncode == 2
-    assert "ConnectError" in done.stderr
+    assert "cannot reach the server at http://127.0.0.1:9" in done.stderr
 
 
 def test_the_simulated_person_is_seeded_and_follows_its_hidden_reward() -> None:

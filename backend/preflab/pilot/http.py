@@ -8,13 +8,14 @@ browser or a lab's own client would use them.
 from __future__ import annotations
 
 import asyncio
+import json as json_module
 import threading
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
 from typing import Any
 
-import httpx
+import aiohttp
 import numpy as np
 
 # Answers that mean "the server is not there right now" (a restart, a proxy
@@ -127,11 +128,17 @@ class Reply:
 
 
 class Http:
-    """An ``httpx.AsyncClient`` that times every request and retries across outages.
+    """An ``aiohttp`` client session that times every request and retries across outages.
 
     ``retry_for`` seconds: how long one request keeps being resent (same body:
     the participant API makes that safe, rankings by their client_event_id)
     after connection failures or 502/503/504. 0 disables retries.
+
+    aiohttp rather than httpx: with hundreds of simulated people at once,
+    httpx's connection pool walked every connection on each request, and the
+    pilot then spent more CPU per request than the server it measures, on the
+    same cores (``benchmarks/load.py`` reports the pilot's share).
+    Create it inside the running event loop.
     """
 
     def __init__(
@@ -144,18 +151,19 @@ class Http:
         stop: threading.Event,
         latencies: LatencyLog,
     ) -> None:
-        limits = httpx.Limits(
-            max_connections=concurrency + 4, max_keepalive_connections=concurrency
-        )
-        self.client = httpx.AsyncClient(
-            base_url=base_url.rstrip("/"), timeout=timeout, limits=limits
+        self.base_url = base_url.rstrip("/")
+        self.session = aiohttp.ClientSession(
+            connector=aiohttp.TCPConnector(limit=concurrency + 4, limit_per_host=0),
+            timeout=aiohttp.ClientTimeout(total=timeout),
+            # Cookies are the server's business with a browser; the pilot sends tokens.
+            cookie_jar=aiohttp.DummyCookieJar(),
         )
         self.retry_for = retry_for
         self.stop = stop
         self.latencies = latencies
 
     async def close(self) -> None:
-        await self.client.aclose()
+        await self.session.close()
 
     async def request(
         self,
@@ -170,48 +178,54 @@ class Http:
         deadline = time.monotonic() + self.retry_for
         delay = 0.1
         retried = False
+        url = path if path.startswith(("http://", "https://")) else self.base_url + path
         while True:
             if self.stop.is_set():
                 raise Stopped()
             started = time.perf_counter()
             try:
-                response = await self.client.request(method, path, headers=headers, json=json)
-            except httpx.TransportError as exc:
+                async with self.session.request(
+                    method, url, headers=headers, json=json, allow_redirects=False
+                ) as response:
+                    raw = await response.read()
+                    elapsed = time.perf_counter() - started
+                    status = response.status
+                    kind = response.headers.get("content-type", "")
+                    timing = response.headers.get("server-timing")
+            except (TimeoutError, aiohttp.ClientError) as exc:
                 self.latencies.transport_errors[endpoint] += 1
                 # One immediate resend is always allowed, as browsers do: the usual cause
                 # is a kept-alive connection the server closed just as it was reused.
                 if (retried or not _is_connection_error(exc)) and (
                     time.monotonic() + delay > deadline
                 ):
-                    raise PilotError(f"{endpoint}: {type(exc).__name__}: {exc}") from exc
+                    if isinstance(exc, aiohttp.ClientConnectorError):
+                        what = f"cannot reach the server at {self.base_url}"
+                    else:
+                        what = type(exc).__name__
+                    raise PilotError(f"{endpoint}: {what}: {exc or 'timed out'}") from exc
             else:
-                elapsed = time.perf_counter() - started
-                self.latencies.add(
-                    endpoint,
-                    elapsed,
-                    response.status_code,
-                    response.headers.get("server-timing"),
-                )
-                if response.status_code not in RETRYABLE_STATUS or (
-                    time.monotonic() + delay > deadline
-                ):
-                    return Reply(response.status_code, _body(response), retried)
+                self.latencies.add(endpoint, elapsed, status, timing)
+                if status not in RETRYABLE_STATUS or (time.monotonic() + delay > deadline):
+                    return Reply(status, _body(kind, raw), retried)
             retried = True
             await asyncio.sleep(delay)
             delay = min(delay * 2, 2.0)
 
 
-def _is_connection_error(exc: httpx.TransportError) -> bool:
-    return isinstance(exc, httpx.NetworkError | httpx.RemoteProtocolError)
+def _is_connection_error(exc: BaseException) -> bool:
+    """The connection failed or was dropped (a timeout is not one: the server may be busy)."""
+    return isinstance(exc, aiohttp.ClientConnectionError) and not isinstance(
+        exc, aiohttp.ServerTimeoutError
+    )
 
 
-def _body(response: httpx.Response) -> Any:
-    kind = response.headers.get("content-type", "")
+def _body(kind: str, raw: bytes) -> Any:
     if kind.startswith("application/json"):
         try:
-            return response.json()
+            return json_module.loads(raw)
         except ValueError:
-            return response.text
+            return raw.decode("utf-8", "replace")
     if kind.startswith("text/"):
-        return response.text
-    return response.content  # a clip: only its arrival matters
+        return raw.decode("utf-8", "replace")
+    return raw  # a clip: only its arrival matters
