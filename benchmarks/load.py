@@ -222,6 +222,7 @@ def one_run(
                 arrival_s=args.arrival_s,
                 seed=args.seed,
                 fetch_clips=args.clips,
+                batch_views=args.views == "batched",
                 into_study=True,
             )
             assert server.process is not None
@@ -370,6 +371,13 @@ def main() -> int:
     )
     parser.add_argument("--watch-s", type=float, default=None, help="seconds each clip is watched")
     parser.add_argument(
+        "--views",
+        choices=("batched", "single"),
+        default="batched",
+        help="viewing records in batches, as the participant app sends them, or one request "
+        "each (as it did before)",
+    )
+    parser.add_argument(
         "--sweep",
         action="store_true",
         help="stop a database's runs at the first count that misses the target; report the knee",
@@ -420,6 +428,11 @@ def main() -> int:
             f"arrivals over {args.arrival_s:g} s), "
             if real
             else f"all participants at once, pauses {args.think_ms:g} ms, "
+        )
+        + (
+            "viewing records in batches as the participant app sends them, "
+            if args.views == "batched"
+            else "each viewing record in its own request, "
         )
         + (
             f"clips on (rendered on first request, {CLIP_JOBS} render processes at SCHED_IDLE, "

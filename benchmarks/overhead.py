@@ -172,6 +172,9 @@ def summarise(algorithm: str, cache: str, timings: list[dict[str, float]]) -> di
     }
 
 
+VIEWS_PER_BATCH = 6
+
+
 def endpoint_costs(server_pgid: int, client: Client, token: str, n: int) -> list[dict[str, Any]]:
     """Server CPU and round trip per request for the participant's frequent requests."""
     doc = client.call(token, "GET", SESSION).json()
@@ -181,22 +184,29 @@ def endpoint_costs(server_pgid: int, client: Client, token: str, n: int) -> list
     doc = client.call(token, "POST", f"{SESSION}/rankings", body).json()
     cid = doc["query"]["candidates"][0]["id"]
     qid = doc["query"]["id"]
+
+    def view() -> dict[str, Any]:
+        return {
+            "client_event_id": str(uuid.uuid4()),
+            "clip_kind": "candidate",
+            "candidate_id": cid,
+            "query_id": qid,
+            "kind": "ended",
+            "position_s": 5.0,
+            "watched_fraction": 1.0,
+        }
+
     requests: list[tuple[str, str, str, Any]] = [
         ("GET /session", "GET", SESSION, None),
         ("POST /plays", "POST", f"{SESSION}/plays", {"candidate_id": cid, "kind": "candidate"}),
+        ("POST /views", "POST", f"{SESSION}/views", view),
+        # A ranking's viewing records as the participant app sends them: a start and an end
+        # for each of the three clips, in one request.
         (
-            "POST /views",
+            f"POST /views/batch ({VIEWS_PER_BATCH} records)",
             "POST",
-            f"{SESSION}/views",
-            lambda: {
-                "client_event_id": str(uuid.uuid4()),
-                "clip_kind": "candidate",
-                "candidate_id": cid,
-                "query_id": qid,
-                "kind": "ended",
-                "position_s": 5.0,
-                "watched_fraction": 1.0,
-            },
+            f"{SESSION}/views/batch",
+            lambda: {"events": [view() for _ in range(VIEWS_PER_BATCH)]},
         ),
         ("GET /predicted-best", "GET", f"{SESSION}/predicted-best", None),
     ]

@@ -33,8 +33,8 @@ import {
   type StudySummary,
   type SurveyIn,
   type Timeline,
+  type ViewBatchOut,
   type ViewEventIn,
-  type ViewEventOut,
   type WithdrawalOut,
   type WithdrawIn,
 } from "./generated/openapi";
@@ -206,6 +206,8 @@ interface RequestOptions {
   body?: unknown;
   headers: Record<string, string>;
   signal?: AbortSignal;
+  /** Let the request outlive the page (sent as the page is hidden or unloaded). */
+  keepalive?: boolean;
 }
 
 async function request(fetchFn: Fetch, path: string, options: RequestOptions): Promise<Response> {
@@ -216,6 +218,7 @@ async function request(fetchFn: Fetch, path: string, options: RequestOptions): P
     init.body = JSON.stringify(options.body);
   }
   if (options.signal) init.signal = options.signal;
+  if (options.keepalive) init.keepalive = true;
   let response: Response;
   try {
     response = await fetchFn(path, init);
@@ -274,6 +277,19 @@ export class ParticipantApi {
     return json(this.fetchFn, path, { method: "POST", body: body[0] ?? {}, headers: this.headers });
   }
 
+  /** A POST that outlives the page: it still arrives when sent as the page is hidden. */
+  private postKeepalive<P extends PathWith<"post">>(
+    path: P,
+    ...body: BodyArgs<P, "post">
+  ): Promise<Answer<P, "post">> {
+    return json(this.fetchFn, path, {
+      method: "POST",
+      body: body[0] ?? {},
+      headers: this.headers,
+      keepalive: true,
+    });
+  }
+
   session(): Promise<SessionDocument> {
     return this.get("/api/v1/session");
   }
@@ -298,9 +314,13 @@ export class ParticipantApi {
     return this.post("/api/v1/session/client-events", event);
   }
 
-  /** A viewing record of the clip player; its `client_event_id` makes a resend harmless. */
-  logView(event: ViewEventIn): Promise<ViewEventOut> {
-    return this.post("/api/v1/session/views", event);
+  /**
+   * Viewing records of the clip player, held together (lib/retry.ts's `EventBatch`) and
+   * stored in one transaction. Each record's `client_event_id` makes a resend harmless.
+   * Sent with `keepalive`, so a batch sent as the page is hidden still arrives.
+   */
+  logViews(events: ViewEventIn[]): Promise<ViewBatchOut> {
+    return this.postKeepalive("/api/v1/session/views/batch", { events });
   }
 
   /** What the device screen found; the server decides (and says why not). */

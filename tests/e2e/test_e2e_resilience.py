@@ -367,3 +367,4 @@ def test_an_unknown_link_says_so(page: Page, server: Server) -> None:
     page.goto(f"{server.url}/p/not-a-real-token")
     wait_step(page, "error")
     expect(page.get_by_role("alert")).to_contain_text("This study link is not valid")
+

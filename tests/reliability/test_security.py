@@ -210,6 +210,15 @@ def test_one_participant_can_never_read_or_change_another(client: Any) -> None:
          {"client_event_id": str(uuid.uuid4()), "query_id": vq["id"], "clip_kind": "candidate",
           "candidate_id": vc[0], "kind": "play", "position_s": 0.0, "watched_fraction": 0.0},
          {409}),
+        # In a batch: the victim's candidate refuses the whole batch, the attacker's own too.
+        ("POST", f"{SESSION}/views/batch", a,
+         {"events": [
+             {"client_event_id": str(uuid.uuid4()), "clip_kind": "candidate",
+              "candidate_id": a.doc["query"]["candidates"][0]["id"], "kind": "play",
+              "position_s": 0.0, "watched_fraction": 0.0},
+             {"client_event_id": str(uuid.uuid4()), "clip_kind": "candidate",
+              "candidate_id": vc[0], "kind": "ended", "position_s": 1.0,
+              "watched_fraction": 1.0}]}, {422}),
         ("POST", f"{SESSION}/device-check", a,
          {"viewport_width": 1400, "viewport_height": 900, "pointer": ["mouse"],
           "can_play": True}, {409}),

@@ -73,6 +73,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="download every clip before playing it, as a browser does (renders on demand)",
     )
     p.add_argument(
+        "--views-one-by-one",
+        action="store_true",
+        help="send each viewing record alone instead of in batches as the participant app does",
+    )
+    p.add_argument(
         "--public-link",
         action="store_true",
         help="arrive as a panel's people do: enrol each person through the public-link path "
@@ -126,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
             retry_for=args.retry_for,
             timeout=args.timeout,
             fetch_clips=args.fetch_clips,
+            batch_views=not args.views_one_by_one,
             public_link=args.public_link,
             abandon=args.abandon,
             fail_checks=args.fail_checks,

@@ -195,7 +195,9 @@ def find_participant_and_archive(s: Session, token: str) -> tuple[Participant, d
         .join(Study, Study.id == Participant.study_id)
         .where(Participant.token_hash == hash_token(token))
     ).first()
-    participant, archived_at = (None, None) if row is None else row.tuple()
+    if row is None:
+        return _checked(None, token), None
+    participant, archived_at = row
     return _checked(participant, token), archived_at
 
 

@@ -213,6 +213,28 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/v1/session/views/batch": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Log Views
+         * @description Record several viewing records in one transaction (the participant app holds them for
+         *     a few seconds and sends them together). One bad record refuses the batch, named by its
+         *     index; resent records are stored once.
+         */
+        post: operations["log_views_api_v1_session_views_batch_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/v1/session/favorite": {
         parameters: {
             query?: never;
@@ -2515,6 +2537,22 @@ export interface components {
              */
             can_view_predicted_best: boolean;
         };
+        /** ViewBatchIn */
+        ViewBatchIn: {
+            /**
+             * Events
+             * @description viewing records in the order they happened; stored together or not at all
+             */
+            events: components["schemas"]["ViewEventIn"][];
+        };
+        /** ViewBatchOut */
+        ViewBatchOut: {
+            /**
+             * Events
+             * @description the stored records, in the order sent
+             */
+            events: components["schemas"]["ViewEventOut"][];
+        };
         /** ViewEventIn */
         ViewEventIn: {
             /**
@@ -2721,6 +2759,8 @@ export type SurveyOut = components['schemas']['SurveyOut'];
 export type Timeline = components['schemas']['Timeline'];
 export type TimelineEvent = components['schemas']['TimelineEvent'];
 export type TrialInfo = components['schemas']['TrialInfo'];
+export type ViewBatchIn = components['schemas']['ViewBatchIn'];
+export type ViewBatchOut = components['schemas']['ViewBatchOut'];
 export type ViewEventIn = components['schemas']['ViewEventIn'];
 export type ViewEventKind = components['schemas']['ViewEventKind'];
 export type ViewEventOut = components['schemas']['ViewEventOut'];
@@ -3392,6 +3432,78 @@ export interface operations {
                 };
                 content: {
                     "application/json": components["schemas"]["ViewEventOut"];
+                };
+            };
+            /** @description the body is not valid JSON */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description missing or unknown participant token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description not possible at this step; the body carries the current session document */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ConflictBody"];
+                };
+            };
+            /** @description the body exceeds the size limit */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+            /** @description the request names the problem */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorBody"];
+                };
+            };
+        };
+    };
+    log_views_api_v1_session_views_batch_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description the token from the participant's link (/p/<token>) */
+                "x-participant-token"?: string | null;
+            };
+            path?: never;
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["ViewBatchIn"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            201: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ViewBatchOut"];
                 };
             };
             /** @description the body is not valid JSON */

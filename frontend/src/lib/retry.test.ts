@@ -1,6 +1,6 @@
 import { describe, expect, it, vi } from "vitest";
 import { ApiError, NetworkError } from "../api";
-import { Outbox, backoffDelay, retryUntilAnswered } from "./retry";
+import { EventBatch, Outbox, backoffDelay, retryUntilAnswered } from "./retry";
 
 const instant = {
   sleep: () => Promise.resolve(),
@@ -126,5 +126,101 @@ describe("Outbox", () => {
 
   it("is idle at once when nothing is queued", async () => {
     await expect(new Outbox(instant).idle()).resolves.toBeUndefined();
+  });
+});
+
+describe("EventBatch", () => {
+  /** A batch on a hand-driven clock: `fire()` runs the pending timer, if any. */
+  function manual(maxItems = 3) {
+    const outbox = new Outbox(instant);
+    const sent: number[][] = [];
+    let pendingTimer: (() => void) | null = null;
+    let delay = 0;
+    const batch = new EventBatch<number>(outbox, {
+      label: (items) => `${items.length} records`,
+      send: async (items) => {
+        sent.push(items);
+      },
+      maxItems,
+      maxDelayMs: 10_000,
+      setTimer: (run, ms) => {
+        pendingTimer = run;
+        delay = ms;
+        return run;
+      },
+      clearTimer: (t) => {
+        if (pendingTimer === t) pendingTimer = null;
+      },
+    });
+    const fire = (): void => {
+      const run = pendingTimer;
+      pendingTimer = null;
+      run?.();
+    };
+    return { outbox, batch, sent, fire, timerSet: () => pendingTimer !== null, delay: () => delay };
+  }
+
+  it("holds events and sends them as one request when the delay is up", async () => {
+    const { outbox, batch, sent, fire, timerSet, delay } = manual();
+    batch.add(1);
+    batch.add(2);
+    expect(sent).toEqual([]);
+    expect(batch.pending).toBe(2);
+    expect(timerSet()).toBe(true);
+    expect(delay()).toBe(10_000);
+    fire();
+    await outbox.idle();
+    expect(sent).toEqual([[1, 2]]);
+    expect(batch.pending).toBe(0);
+  });
+
+  it("sends at once when full, and starts a new delay for what follows", async () => {
+    const { outbox, batch, sent, timerSet } = manual(3);
+    [1, 2, 3, 4].forEach((n) => batch.add(n));
+    expect(timerSet()).toBe(true); // for the 4th
+    await Promise.resolve();
+    expect(sent[0]).toEqual([1, 2, 3]);
+    await outbox.idle(); // waiting for the outbox sends what is held
+    expect(sent).toEqual([[1, 2, 3], [4]]);
+    expect(timerSet()).toBe(false);
+  });
+
+  it("keeps its place among the outbox's other events", async () => {
+    const { outbox, batch, sent } = manual();
+    const order: string[] = [];
+    batch.add(1);
+    outbox.push("play", async () => {
+      order.push(`play after ${sent.length} batches`);
+    });
+    outbox.flushHeld();
+    outbox.push("favorite", async () => {
+      order.push(`favorite after ${sent.length} batches`);
+    });
+    await outbox.idle();
+    expect(order).toEqual(["play after 0 batches", "favorite after 1 batches"]);
+    expect(sent).toEqual([[1]]);
+  });
+
+  it("resends a batch through an outage, and sends nothing when nothing is held", async () => {
+    const outbox = new Outbox(instant);
+    const attempts: number[][] = [];
+    const batch = new EventBatch<number>(outbox, {
+      label: () => "records",
+      send: async (items) => {
+        attempts.push(items);
+        if (attempts.length === 1) throw new NetworkError("down");
+      },
+      setTimer: () => null,
+      clearTimer: () => undefined,
+    });
+    await outbox.idle();
+    expect(attempts).toEqual([]);
+    batch.add(7);
+    batch.add(8);
+    await outbox.idle();
+    expect(attempts).toEqual([
+      [7, 8],
+      [7, 8],
+    ]);
   });
 });

@@ -102,9 +102,12 @@ export async function retryUntilAnswered<T>(
  * A first-in-first-out queue of fire-and-forget events (plays, favorite
  * changes): each is sent in order and resent through outages; an event the
  * server rejects is reported and dropped so it cannot block the ones behind.
+ * Events held in an `EventBatch` join the queue when their batch is sent, and
+ * at the latest when something waits for the outbox to be idle.
  */
 export class Outbox {
   private readonly queue: Array<{ send: () => Promise<unknown>; label: string }> = [];
+  private readonly batches: Array<{ flush: () => void }> = [];
   private running = false;
   private idleWaiters: Array<() => void> = [];
 
@@ -121,8 +124,19 @@ export class Outbox {
     void this.drain();
   }
 
-  /** Resolves when everything queued so far has been sent (or rejected). */
+  /** Hold events in `batch` until it is flushed; `idle()` flushes it first. */
+  holdIn(batch: { flush: () => void }): void {
+    this.batches.push(batch);
+  }
+
+  /** Send every held batch now (the page is being hidden, or a step is about to move on). */
+  flushHeld(): void {
+    this.batches.forEach((b) => b.flush());
+  }
+
+  /** Resolves when everything queued or held so far has been sent (or rejected). */
   idle(): Promise<void> {
+    this.flushHeld();
     if (!this.running && this.queue.length === 0) return Promise.resolve();
     return new Promise((resolve) => this.idleWaiters.push(resolve));
   }
@@ -149,5 +163,72 @@ export class Outbox {
         waiters.forEach((w) => w());
       }
     }
+  }
+}
+
+export interface EventBatchOptions<T> {
+  /** What the outbox calls the batch in a report, e.g. "3 viewing records". */
+  label: (items: T[]) => string;
+  /** Send the held events as one request. */
+  send: (items: T[]) => Promise<unknown>;
+  /** Send at once when this many are held. */
+  maxItems?: number;
+  /** Send at the latest this long after the first event was held. */
+  maxDelayMs?: number;
+  /** Injectable for tests. */
+  setTimer?: (run: () => void, ms: number) => unknown;
+  clearTimer?: (timer: unknown) => void;
+}
+
+/**
+ * Events that can wait a few seconds (the clip player's viewing records),
+ * held and sent through the outbox as one request: when `maxItems` are held,
+ * `maxDelayMs` after the first, or when the outbox is asked to go idle
+ * (before a submit, so they reach the server before the step moves on).
+ * Sent one by one, every clip watched made three requests (its play, the
+ * player's start and its end); held, a ranking's records make one, in the
+ * order they happened. The page calls `Outbox.flushHeld()` as it is hidden,
+ * and the batch is sent with `keepalive`, so it outlives the page.
+ */
+export class EventBatch<T> {
+  private held: T[] = [];
+  private timer: unknown = null;
+  private readonly maxItems: number;
+  private readonly maxDelayMs: number;
+  private readonly setTimer: (run: () => void, ms: number) => unknown;
+  private readonly clearTimer: (timer: unknown) => void;
+
+  constructor(
+    private readonly outbox: Outbox,
+    private readonly options: EventBatchOptions<T>,
+  ) {
+    this.maxItems = options.maxItems ?? 16;
+    this.maxDelayMs = options.maxDelayMs ?? 10_000;
+    this.setTimer = options.setTimer ?? ((run, ms) => setTimeout(run, ms));
+    this.clearTimer =
+      options.clearTimer ?? ((t) => clearTimeout(t as ReturnType<typeof setTimeout>));
+    outbox.holdIn(this);
+  }
+
+  get pending(): number {
+    return this.held.length;
+  }
+
+  add(item: T): void {
+    this.held.push(item);
+    if (this.held.length >= this.maxItems) this.flush();
+    else if (this.timer === null) this.timer = this.setTimer(() => this.flush(), this.maxDelayMs);
+  }
+
+  /** Queue what is held as one request (nothing when nothing is held). */
+  flush(): void {
+    if (this.timer !== null) {
+      this.clearTimer(this.timer);
+      this.timer = null;
+    }
+    if (this.held.length === 0) return;
+    const items = this.held;
+    this.held = [];
+    this.outbox.push(this.options.label(items), () => this.options.send(items));
   }
 }

@@ -5,13 +5,13 @@
  * localStorage restores what was on it).
  */
 import { useCallback, useEffect, useLayoutEffect, useMemo, useRef, useState } from "react";
-import { type ClientEventIn, ParticipantApi, type SessionDocument } from "../api";
+import { type ClientEventIn, ParticipantApi, type SessionDocument, type ViewEventIn } from "../api";
 import { useAnnounce } from "../components/LiveRegion";
 import { ClipStore } from "../lib/clips";
 import { pageTitle } from "../lib/pageTitle";
 import { mediaUrlOf } from "../lib/stimulus";
 import { uuid4 } from "../lib/draft";
-import { Outbox, retryUntilAnswered } from "../lib/retry";
+import { EventBatch, Outbox, retryUntilAnswered } from "../lib/retry";
 import { type ParticipantContext, describeError } from "./context";
 import { BlockRankingScreen } from "./BlockRankingScreen";
 import { ComprehensionScreen } from "./ComprehensionScreen";
@@ -64,6 +64,30 @@ export function ParticipantApp({ token }: { token: string }) {
       }),
     [hooks],
   );
+  // The player's viewing records wait a few seconds and go together (one request, not one per
+  // record); anything waiting for the outbox, such as a submit, sends them first.
+  const views = useMemo(
+    () =>
+      new EventBatch<ViewEventIn>(outbox, {
+        label: (records) => `${records.length} viewing record${records.length === 1 ? "" : "s"}`,
+        send: (records) => api.logViews(records),
+      }),
+    [api, outbox],
+  );
+  // A page being hidden (another tab, a closed window, a reload) may not come back: what is
+  // held goes now, as a request that outlives the page.
+  useEffect(() => {
+    const hidden = (): void => {
+      if (document.visibilityState === "hidden") outbox.flushHeld();
+    };
+    const leaving = (): void => outbox.flushHeld();
+    document.addEventListener("visibilitychange", hidden);
+    window.addEventListener("pagehide", leaving);
+    return () => {
+      document.removeEventListener("visibilitychange", hidden);
+      window.removeEventListener("pagehide", leaving);
+    };
+  }, [outbox]);
   // The clip store outlives renders; it asks for a fresh document through this ref.
   const refreshRef = useRef<() => void>(() => undefined);
   const clips = useMemo(
@@ -152,8 +176,18 @@ export function ParticipantApp({ token }: { token: string }) {
 
   // One context object for the app's life: screens key their effects on it.
   const ctx = useMemo<ParticipantContext>(
-    () => ({ api, token, clips, outbox, storage: window.localStorage, send, setDoc, refresh }),
-    [api, token, clips, outbox, send, setDoc, refresh],
+    () => ({
+      api,
+      token,
+      clips,
+      outbox,
+      views,
+      storage: window.localStorage,
+      send,
+      setDoc,
+      refresh,
+    }),
+    [api, token, clips, outbox, views, send, setDoc, refresh],
   );
 
   if (fatal) {

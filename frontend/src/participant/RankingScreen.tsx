@@ -9,9 +9,10 @@
  * Produces one ranking per query: `{query_id, ranking (most preferred first),
  * client_event_id, plays, elapsed_ms, timing}`, `timing` being the moments of
  * the query on this page's performance.now() clock. Plays, favorite changes,
- * predicted-best views and the viewer's viewing records (play, pause, seek,
- * ended with the watched fraction) are sent as they happen through the
- * outbox. When the query has `require_full_view`, Submit waits until every
+ * predicted-best views are sent as they happen through the outbox; the
+ * viewer's viewing records (play, pause, seek, ended with the watched
+ * fraction) are held a few seconds and sent together, and always before the
+ * submit. When the query has `require_full_view`, Submit waits until every
  * candidate's clip has played to its end once.
  *
  * Every stimulus kind goes through the same paths (lib/stimulus.ts): a video,
@@ -250,7 +251,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
     }),
   );
 
-  /** Record what the player did, and send it (in order, resent through outages). */
+  /** Record what the player did; the records go in batches (in order, resent through outages). */
   const recordView = useCallback(
     (r: ViewReport): void => {
       if (!recording.current) return;
@@ -282,9 +283,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
         watched_fraction: round(added.fraction),
         client_time_ms: round(Math.max(0, r.client_time_ms)),
       };
-      ctx.outbox.push(`a viewing record (${r.kind} of ${item.title})`, () =>
-        ctx.api.logView(event),
-      );
+      ctx.views.add(event);
     },
     [ctx],
   );

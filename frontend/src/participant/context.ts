@@ -1,19 +1,22 @@
 /**
  * What every participant screen gets from the app shell: the API, a way to
- * send a request through outages, the event outbox, the clip store, and the
- * session document setter. Screens are like jsPsych plugins: each shows one
- * step of the session document and produces one answer.
+ * send a request through outages, the event outbox (and its batch of viewing
+ * records), the clip store, and the session document setter. Screens are like
+ * jsPsych plugins: each shows one step of the session document and produces
+ * one answer.
  */
-import { ApiError, type ParticipantApi, type SessionDocument } from "../api";
+import { ApiError, type ParticipantApi, type SessionDocument, type ViewEventIn } from "../api";
 import type { ClipStore } from "../lib/clips";
 import type { KeyValueStore } from "../lib/draft";
-import type { Outbox } from "../lib/retry";
+import type { EventBatch, Outbox } from "../lib/retry";
 
 export interface ParticipantContext {
   api: ParticipantApi;
   token: string;
   clips: ClipStore;
   outbox: Outbox;
+  /** The clip player's viewing records, held a few seconds and sent together. */
+  views: EventBatch<ViewEventIn>;
   storage: KeyValueStore;
   /** Send a request, retrying through lost connections (the banner shows meanwhile). */
   send: <T>(attempt: () => Promise<T>) => Promise<T>;

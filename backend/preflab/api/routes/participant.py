@@ -29,6 +29,8 @@ from preflab.api.schemas.participant import (
     RankingIn,
     SessionDocument,
     SurveyIn,
+    ViewBatchIn,
+    ViewBatchOut,
     ViewEventIn,
     ViewEventOut,
 )
@@ -150,6 +152,15 @@ def log_client_event(body: ClientEventIn, ctx: ContextDep, token: ParticipantTok
 def log_view(body: ViewEventIn, ctx: ContextDep, token: ParticipantToken) -> Response:
     """Record a clip player event (play, pause, seek, ended) with the share watched so far."""
     return answer(session.log_view(ctx=ctx, token=token, **body.model_dump()), status_code=201)
+
+
+@router.post("/views/batch", response_model=ViewBatchOut, status_code=201)
+def log_views(body: ViewBatchIn, ctx: ContextDep, token: ParticipantToken) -> Response:
+    """Record several viewing records in one transaction (the participant app holds them for
+    a few seconds and sends them together). One bad record refuses the batch, named by its
+    index; resent records are stored once."""
+    events = [event.model_dump() for event in body.events]
+    return answer(session.log_views(ctx=ctx, token=token, events=events), status_code=201)
 
 
 @router.post("/favorite", response_model=SessionDocument)

@@ -448,3 +448,18 @@ class ViewEventOut(_Out):
     iteration: int
     watched_fraction: float
     created_at: datetime
+
+
+VIEW_BATCH_MAX = 64  # records per batch; the participant app sends at most 16 at a time
+
+
+class ViewBatchIn(_In):
+    events: list[ViewEventIn] = Field(
+        min_length=1,
+        max_length=VIEW_BATCH_MAX,
+        description="viewing records in the order they happened; stored together or not at all",
+    )
+
+
+class ViewBatchOut(_Out):
+    events: list[ViewEventOut] = Field(description="the stored records, in the order sent")

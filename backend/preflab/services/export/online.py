@@ -47,7 +47,11 @@ ONLINE_TABLES: tuple[Table, ...] = (
                 "The browser's monotonic clock at the event (performance.now(), ms since the "
                 "page loaded; comparable within one page load only).",
             ),
-            attr("created_at", "When the server stored the event (UTC)."),
+            attr(
+                "created_at",
+                "When the server stored the event (UTC). The participant app sends its "
+                "records in batches, up to 10 s after they happened: client_time_ms orders them.",
+            ),
         ),
     ),
     Table(

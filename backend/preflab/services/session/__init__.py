@@ -25,6 +25,7 @@ from preflab.services.session.events import (
     log_client_event,
     log_play,
     log_view,
+    log_views,
     view_predicted_best,
 )
 
@@ -40,6 +41,7 @@ __all__ = [
     "log_client_event",
     "log_play",
     "log_view",
+    "log_views",
     "rank_block",
     "set_favorite",
     "submit_ranking",

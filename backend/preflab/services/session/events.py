@@ -3,7 +3,7 @@ client reports. They share :func:`record_event`."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from datetime import datetime
 from typing import Any, TypeVar, cast
 
@@ -15,6 +15,7 @@ from preflab.api.schemas.participant import (
     ClientEventOut,
     PlayOut,
     PredictedBestOut,
+    ViewBatchOut,
     ViewEventOut,
 )
 from preflab.db.models import (
@@ -72,6 +73,11 @@ def record_event(
         return answer
 
 
+def _table(row: type[Any]) -> Table:
+    """The table an event model is stored in, for the plain statements below."""
+    return cast(Table, row.__table__)
+
+
 def _touch(s: Session, participant: Participant, now: datetime) -> None:
     """Mark the participant seen now (and active again if it had timed out).
 
@@ -80,7 +86,7 @@ def _touch(s: Session, participant: Participant, now: datetime) -> None:
     event after the reads.
     """
     changes: dict[str, Any] = {"last_seen_at": now, **resumed(participant)}
-    table = cast(Table, Participant.__table__)
+    table = _table(Participant)
     s.connection().execute(update(table).where(table.c.id == participant.id), changes)
     for name, value in changes.items():
         set_committed_value(participant, name, value)
@@ -93,7 +99,7 @@ def _append(s: Session, row: type[Any], values: dict[str, Any]) -> int:
     bulk insert: an event row is never changed again, and a flush of a new
     object was a fifth of an event's server time.
     """
-    table = row.__table__
+    table = _table(row)
     statement = insert(table).values(**values).returning(table.c.id)
     return int(s.connection().execute(statement).scalar_one())
 
@@ -107,18 +113,20 @@ def _within_limit(
     snap: Snapshot,
     row: type[PlayEvent | ClientEvent | ViewEvent],
     limit: int,
+    *,
+    adding: int = 1,
 ) -> None:
-    """Refuse (409) an event beyond the number stored per participant.
+    """Refuse (409) events (``adding`` of them) beyond the number stored per participant.
 
     A real participant stays far below the limits (a study of 6 trials of 10
     queries with every clip played 5 times is 900 plays, and about four view
     events per play); without them one client could fill the database with rows.
     """
-    table = row.__table__
+    table = _table(row)
     stored = s.connection().scalar(
         select(func.count(table.c.id)).where(table.c.participant_id == snap.participant.id)
     )
-    if (stored or 0) >= limit:
+    if (stored or 0) + adding > limit:
         what = _EVENT_NAMES[row]
         raise conflict(
             ctx, snap, EventLimit, f"the study stores at most {limit} {what} per participant"
@@ -134,7 +142,7 @@ def _resent(s: Session, row: type[E], snap: Snapshot, client_event_id: str) -> E
     Looked up by id with a plain statement first: a resend is rare, and an ORM
     query of the whole row on every event cost more than the check itself.
     """
-    table = row.__table__
+    table = _table(row)
     found = s.connection().scalar(
         select(table.c.id).where(
             table.c.participant_id == snap.participant.id,
@@ -149,7 +157,9 @@ def _fields(schema: type[Any], values: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in values.items() if k in schema.model_fields}
 
 
-def require_pending(ctx: ServerContext, snap: Snapshot, query_id: str | None) -> None:
+def require_pending(
+    ctx: ServerContext, snap: Snapshot, query_id: str | None, *, where: str = ""
+) -> None:
     """An event that names its query must name the pending one (a late event from another
     tab, or from before a submit, would otherwise be stored against the next query)."""
     if query_id is not None and (snap.query is None or snap.query.id != query_id):
@@ -158,8 +168,8 @@ def require_pending(ctx: ServerContext, snap: Snapshot, query_id: str | None) ->
             ctx,
             snap,
             StaleQuery,
-            f"query {query_id!r} is not the pending query (that is {pending!r}); the event "
-            "was not stored",
+            f"{where}query {query_id!r} is not the pending query (that is {pending!r}); "
+            "the event was not stored",
         )
 
 
@@ -363,61 +373,152 @@ def log_client_event(
     return record_event(ctx, token, Action.log_client_event, write)
 
 
-def log_view(
-    *,
-    ctx: ServerContext,
-    token: str,
-    client_event_id: str,
-    clip_kind: str,
-    kind: str,
-    position_s: float,
-    watched_fraction: float,
-    candidate_id: str | None = None,
-    trajectory_id: int | None = None,
-    duration_s: float | None = None,
-    client_time_ms: float | None = None,
-    query_id: str | None = None,
-) -> ViewEventOut:
+def log_view(*, ctx: ServerContext, token: str, **event: Any) -> ViewEventOut:
     """Record what the clip player saw (play, pause, seek, ended) and how much was watched.
 
     The clip is named as in a play (a candidate, the favorite, the predicted
     best) and checked against what was shown; a resend with the same
     ``client_event_id`` is stored once.
     """
-    if clip_kind not in values(PlayKind):
-        raise InvalidInput(f"clip_kind must be one of {list(values(PlayKind))}, got {clip_kind!r}")
-    if kind not in values(ViewEventKind):
-        raise InvalidInput(f"kind must be one of {list(values(ViewEventKind))}, got {kind!r}")
-    if (candidate_id is None) == (trajectory_id is None):
-        raise InvalidInput("send exactly one of candidate_id and trajectory_id")
+    _check_view(event, where="")
 
     def write(s: Session, snap: Snapshot, now: datetime) -> tuple[ViewEventOut, bool]:
-        event = _resent(s, ViewEvent, snap, client_event_id)
-        stored = event is None
-        if event is None:
-            trial = snap.current_trial()
-            require_pending(ctx, snap, query_id)
-            assert snap.query is not None
-            played_candidate, played = _played_item(s, snap, clip_kind, candidate_id, trajectory_id)
-            _within_limit(ctx, s, snap, ViewEvent, ctx.settings.max_view_events_per_participant)
-            values: dict[str, Any] = {
-                "participant_id": snap.participant.id,
-                "client_event_id": client_event_id,
-                "trial_id": trial.id,
-                "query_id": snap.query.id,
-                "iteration": trial.iterations,
-                "clip_kind": clip_kind,
-                "candidate_id": played_candidate,
-                "trajectory_id": played,
-                "kind": kind,
-                "position_s": position_s,
-                "duration_s": duration_s,
-                "watched_fraction": watched_fraction,
-                "client_time_ms": client_time_ms,
-                "created_at": now,
-            }
-            event_id = _append(s, ViewEvent, values)
-            return ViewEventOut(id=event_id, **_fields(ViewEventOut, values)), True
-        return ViewEventOut.model_validate(event, from_attributes=True), stored
+        answers, stored = _store_views(ctx, s, snap, [event], now, numbered=False)
+        return answers[0], stored > 0
 
     return record_event(ctx, token, Action.log_view, write)
+
+
+def log_views(*, ctx: ServerContext, token: str, events: Sequence[dict[str, Any]]) -> ViewBatchOut:
+    """Record several viewing records at once, in one transaction, answered in their order.
+
+    The browser holds the player's records for a few seconds and sends them
+    together (and before any step that moves the session on), so a ranking
+    costs one request for its viewing records instead of one per record. Each
+    record is checked as a single one is; one bad record refuses the whole
+    batch, naming it by its index, so the browser never stores half of what it
+    sent. Records already stored (a resent batch) are answered as stored.
+    """
+    if not events:
+        raise InvalidInput("events: send at least one viewing record")
+    for i, event in enumerate(events):
+        _check_view(event, where=f"events[{i}]: ")
+
+    def write(s: Session, snap: Snapshot, now: datetime) -> tuple[ViewBatchOut, bool]:
+        answers, stored = _store_views(ctx, s, snap, events, now, numbered=True)
+        return ViewBatchOut(events=answers), stored > 0
+
+    return record_event(ctx, token, Action.log_view, write)
+
+
+def _check_view(event: Mapping[str, Any], *, where: str) -> None:
+    """What a viewing record must be before anything is read: known kinds, one clip named."""
+    clip_kind, kind = event.get("clip_kind"), event.get("kind")
+    if clip_kind not in values(PlayKind):
+        raise InvalidInput(
+            f"{where}clip_kind must be one of {list(values(PlayKind))}, got {clip_kind!r}"
+        )
+    if kind not in values(ViewEventKind):
+        raise InvalidInput(
+            f"{where}kind must be one of {list(values(ViewEventKind))}, got {kind!r}"
+        )
+    if (event.get("candidate_id") is None) == (event.get("trajectory_id") is None):
+        raise InvalidInput(f"{where}send exactly one of candidate_id and trajectory_id")
+
+
+_VIEW_FIELDS = (
+    "client_event_id",
+    "clip_kind",
+    "kind",
+    "position_s",
+    "duration_s",
+    "watched_fraction",
+    "client_time_ms",
+)
+
+
+def _store_views(
+    ctx: ServerContext,
+    s: Session,
+    snap: Snapshot,
+    events: Sequence[Mapping[str, Any]],
+    now: datetime,
+    *,
+    numbered: bool,
+) -> tuple[list[ViewEventOut], int]:
+    """Store the viewing records not stored before; their answers in order, and how many
+    were new.
+
+    One statement finds the records already stored (by ``client_event_id``),
+    one counts the participant's records against the limit, and one inserts
+    the new ones. ``numbered`` names a bad record by its index in the batch.
+    """
+    table = _table(ViewEvent)
+    ids = [str(e["client_event_id"]) for e in events]
+    found = s.connection().execute(
+        select(table.c.client_event_id, table.c.id).where(
+            table.c.participant_id == snap.participant.id,
+            table.c.client_event_id.in_(set(ids)),
+        )
+    )
+    earlier: dict[str, int] = {event_id: row_id for event_id, row_id in found}
+    new: dict[str, dict[str, Any]] = {}
+    sent: dict[str, Mapping[str, Any]] = {}
+    for i, event in enumerate(events):
+        where = f"events[{i}]: " if numbered else ""
+        event_id = ids[i]
+        if event_id in earlier:
+            continue
+        if event_id in sent:
+            if _view_fields(sent[event_id]) != _view_fields(event):
+                raise InvalidInput(
+                    f"{where}client_event_id {event_id!r} is used by another record of this "
+                    "batch for a different event; send a new id for a new event"
+                )
+            continue
+        trial = snap.current_trial()
+        require_pending(ctx, snap, event.get("query_id"), where=where)
+        assert snap.query is not None
+        try:
+            candidate, played = _played_item(
+                s, snap, event["clip_kind"], event.get("candidate_id"), event.get("trajectory_id")
+            )
+        except InvalidInput as exc:
+            raise InvalidInput(f"{where}{exc}") from None
+        sent[event_id] = event
+        new[event_id] = {
+            **{name: event.get(name) for name in _VIEW_FIELDS},
+            "participant_id": snap.participant.id,
+            "trial_id": trial.id,
+            "query_id": snap.query.id,
+            "iteration": trial.iterations,
+            "candidate_id": candidate,
+            "trajectory_id": played,
+            "created_at": now,
+        }
+    if new:
+        _within_limit(
+            ctx, s, snap, ViewEvent, ctx.settings.max_view_events_per_participant, adding=len(new)
+        )
+        rows = list(new.values())
+        statement = insert(table).returning(table.c.id, sort_by_parameter_order=True)
+        stored_ids = s.connection().execute(statement, rows).scalars().all()
+        answers_new = {
+            row["client_event_id"]: ViewEventOut(id=int(i), **_fields(ViewEventOut, row))
+            for row, i in zip(rows, stored_ids, strict=True)
+        }
+    else:
+        answers_new = {}
+    answers: list[ViewEventOut] = []
+    for event_id in ids:
+        if event_id in answers_new:
+            answers.append(answers_new[event_id])
+        else:
+            stored = s.get(ViewEvent, earlier[event_id])
+            answers.append(ViewEventOut.model_validate(stored, from_attributes=True))
+    return answers, len(new)
+
+
+def _view_fields(event: Mapping[str, Any]) -> tuple[Any, ...]:
+    """What makes two records with one ``client_event_id`` the same event."""
+    return tuple(event.get(name) for name in (*_VIEW_FIELDS, "candidate_id", "trajectory_id"))
