@@ -222,7 +222,7 @@ def one_run(
                 arrival_s=args.arrival_s,
                 seed=args.seed,
                 fetch_clips=args.clips,
-                batch_views=args.views == "batched",
+                batch_events=args.events == "batched",
                 into_study=True,
             )
             assert server.process is not None
@@ -371,11 +371,11 @@ def main() -> int:
     )
     parser.add_argument("--watch-s", type=float, default=None, help="seconds each clip is watched")
     parser.add_argument(
-        "--views",
+        "--events",
         choices=("batched", "single"),
         default="batched",
-        help="viewing records in batches, as the participant app sends them, or one request "
-        "each (as it did before)",
+        help="plays and viewing records in batches, as the participant app sends them, or "
+        "one request each (as it did before)",
     )
     parser.add_argument(
         "--sweep",
@@ -430,9 +430,9 @@ def main() -> int:
             else f"all participants at once, pauses {args.think_ms:g} ms, "
         )
         + (
-            "viewing records in batches as the participant app sends them, "
-            if args.views == "batched"
-            else "each viewing record in its own request, "
+            "plays and viewing records in batches as the participant app sends them, "
+            if args.events == "batched"
+            else "each play and viewing record in its own request, "
         )
         + (
             f"clips on (rendered on first request, {CLIP_JOBS} render processes at SCHED_IDLE, "

@@ -58,13 +58,37 @@ describe("ParticipantApi", () => {
     });
   });
 
+  it("sends held plays and viewing records as one batch that outlives the page", async () => {
+    const { calls, fetchFn } = recorder(() => json({ plays: [], views: [] }, 201));
+    const api = new ParticipantApi("t", fetchFn);
+    const view = {
+      client_event_id: "v1",
+      clip_kind: "candidate" as const,
+      candidate_id: "c1",
+      kind: "ended" as const,
+      position_s: 5,
+      watched_fraction: 1,
+    };
+    const play = { client_event_id: "p1", candidate_id: "c1", kind: "candidate" as const };
+    await api.logEvents([{ play }, { view }, { play: { ...play, client_event_id: "p2" } }]);
+    const [call] = calls;
+    expect(call?.url).toBe("/api/v1/session/events");
+    expect(call?.init?.keepalive).toBe(true);
+    expect(JSON.parse(String(call?.init?.body))).toEqual({
+      plays: [play, { ...play, client_event_id: "p2" }],
+      views: [view],
+    });
+  });
+
   it("uses the fixed paths of API v1", async () => {
     const { calls, fetchFn } = recorder(() => json({}));
     const api = new ParticipantApi("t", fetchFn);
     await api.session();
     await api.consent(true);
     await api.instructionsDone();
-    await api.logPlay({ candidate_id: "c1", kind: "candidate" });
+    await api.logEvents([
+      { play: { client_event_id: "p1", candidate_id: "c1", kind: "candidate" } },
+    ]);
     await api.setFavorite("c2");
     await api.predictedBest();
     await api.finishTrial();
@@ -74,7 +98,7 @@ describe("ParticipantApi", () => {
       "GET /api/v1/session",
       "POST /api/v1/session/consent",
       "POST /api/v1/session/instructions/done",
-      "POST /api/v1/session/plays",
+      "POST /api/v1/session/events",
       "POST /api/v1/session/favorite",
       "GET /api/v1/session/predicted-best",
       "POST /api/v1/session/finish-trial",

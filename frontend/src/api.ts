@@ -12,6 +12,7 @@ import {
   type ClientEventOut,
   type DeviceCheckIn,
   type DomainPublic,
+  type EventBatchOut,
   type Enrolment,
   type EnrolmentStatus,
   type Exclusion,
@@ -19,7 +20,6 @@ import {
   type ParticipantsCreate,
   type paths,
   type PlayIn,
-  type PlayOut,
   type PredictedBestOut,
   type ProtocolFile,
   type ProtocolIn,
@@ -33,7 +33,6 @@ import {
   type StudySummary,
   type SurveyIn,
   type Timeline,
-  type ViewBatchOut,
   type ViewEventIn,
   type WithdrawalOut,
   type WithdrawIn,
@@ -52,6 +51,9 @@ export type PlayKind = PlayIn["kind"];
 
 /** A play names its item by candidate id or by trajectory id (the server needs one). */
 export type PlayEvent = PlayIn & ({ candidate_id: string } | { trajectory_id: number });
+
+/** An event of the clip player the participant app holds and sends in batches. */
+export type ClipEvent = { play: PlayIn & { client_event_id: string } } | { view: ViewEventIn };
 
 /** The tables of the study export, in the export's order. */
 export const EXPORT_TABLES = exportTableValues;
@@ -306,21 +308,23 @@ export class ParticipantApi {
     return this.post("/api/v1/session/rankings", body);
   }
 
-  logPlay(event: PlayEvent): Promise<PlayOut> {
-    return this.post("/api/v1/session/plays", event);
-  }
-
   logClientEvent(event: ClientEventIn): Promise<ClientEventOut> {
     return this.post("/api/v1/session/client-events", event);
   }
 
   /**
-   * Viewing records of the clip player, held together (lib/retry.ts's `EventBatch`) and
-   * stored in one transaction. Each record's `client_event_id` makes a resend harmless.
-   * Sent with `keepalive`, so a batch sent as the page is hidden still arrives.
+   * Plays and viewing records held together (lib/retry.ts's `EventBatch`) and stored in
+   * one transaction. Each event's `client_event_id` makes a resend harmless. Sent with
+   * `keepalive`, so a batch sent as the page is hidden still arrives.
    */
-  logViews(events: ViewEventIn[]): Promise<ViewBatchOut> {
-    return this.postKeepalive("/api/v1/session/views/batch", { events });
+  logEvents(events: ClipEvent[]): Promise<EventBatchOut> {
+    const plays: PlayIn[] = [];
+    const views: ViewEventIn[] = [];
+    for (const e of events) {
+      if ("play" in e) plays.push(e.play);
+      else views.push(e.view);
+    }
+    return this.postKeepalive("/api/v1/session/events", { plays, views });
   }
 
   /** What the device screen found; the server decides (and says why not). */

@@ -175,9 +175,11 @@ def test_an_online_participant_from_the_panel_link_to_the_completion_code(
     posts: list[str] = []  # the participant API's POSTs, in the order the page sent them
     page.on(
         "request",
-        lambda r: posts.append(r.url.rsplit("/api/v1/session", 1)[-1])
-        if r.method == "POST" and "/api/v1/session/" in r.url
-        else None,
+        lambda r: (
+            posts.append(r.url.rsplit("/api/v1/session", 1)[-1])
+            if r.method == "POST" and "/api/v1/session/" in r.url
+            else None
+        ),
     )
     page.goto(link)
     assert re.search(r"/p/[^/]+$", page.url), page.url
@@ -257,8 +259,8 @@ def test_an_online_participant_from_the_panel_link_to_the_completion_code(
     page.get_by_test_id("play-favorite").click()
     expect(page.get_by_test_id("viewer")).to_have_attribute("data-kind", "favorite")
     _wait_clip_ended(page)
-    # The favorite's viewing records are held (a batch waits up to 10 s); a reload now sends
-    # them as the page goes, and the reloaded page shows the same query.
+    # The favorite's play and viewing records are held (a batch waits up to 10 s); a reload
+    # now sends them as the page goes, and the reloaded page shows the same query.
     page.reload()
     wait_step(page, "ranking")
     assert current_query(page)[0] == query_id2
@@ -346,10 +348,10 @@ def test_an_online_participant_from_the_panel_link_to_the_completion_code(
         assert "attention_failed" not in p["quality_flags"]
         assert "comprehension_failed" in p["quality_flags"]
         _check_export(admin, study_id, p["id"], {query_id: ordered, query_id2: ordered2})
-        # Viewing records went in batches, never one request each.
-        n_views = len(_table(admin, study_id, "views"))
-    assert "/views" not in posts
-    assert 0 < posts.count("/views/batch") < n_views / 2, (posts, n_views)
+        # Plays and viewing records went in batches, never one request each.
+        n_events = len(_table(admin, study_id, "views")) + len(_table(admin, study_id, "plays"))
+    assert "/views" not in posts and "/plays" not in posts
+    assert 0 < posts.count("/events") < n_events / 3, (posts, n_events)
 
 
 def _check_export(

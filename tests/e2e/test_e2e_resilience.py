@@ -122,7 +122,13 @@ def test_predicted_best_plays_the_servers_item_and_is_logged(
     with server.admin() as admin:
         views = csv_rows(admin.get(f"/api/v1/studies/{study.id}/export/predicted_best.csv").text)
         rankings = csv_rows(admin.get(f"/api/v1/studies/{study.id}/export/rankings.csv").text)
-        plays = csv_rows(admin.get(f"/api/v1/studies/{study.id}/export/plays.csv").text)
+        # The play is held with the viewing records and sent within 10 s (or with the next
+        # submit), so it is waited for.
+        for _ in range(150):
+            plays = csv_rows(admin.get(f"/api/v1/studies/{study.id}/export/plays.csv").text)
+            if plays:
+                break
+            page.wait_for_timeout(100)
     assert len(views) == 1
     # The item shown is the one the belief after the first ranking predicts.
     assert viewer.get_attribute("data-trajectory-id") == views[0]["trajectory_id"]
@@ -367,4 +373,3 @@ def test_an_unknown_link_says_so(page: Page, server: Server) -> None:
     page.goto(f"{server.url}/p/not-a-real-token")
     wait_step(page, "error")
     expect(page.get_by_role("alert")).to_contain_text("This study link is not valid")
-

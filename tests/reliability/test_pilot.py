@@ -93,11 +93,12 @@ def test_pilot_command_runs_a_study_and_the_export_holds_it(server: str, tmp_pat
     assert len(researcher.export_rows(study["id"], "rankings")) == 3 * n_rankings
     assert len(researcher.export_rows(study["id"], "questionnaire")) == 6 * 2 * 2
     assert len(researcher.export_rows(study["id"], "block_rankings")) == 6 * 2
-    # Each play's start and end records arrive, sent in batches as the participant app does.
+    # Each play and its start and end records arrive, sent in batches as the app does.
     plays = researcher.export_rows(study["id"], "plays")
     assert plays and len(researcher.export_rows(study["id"], "views")) == 2 * len(plays)
-    assert "| POST /api/v1/session/views/batch |" in text
+    assert "| POST /api/v1/session/events |" in text
     assert "| POST /api/v1/session/views |" not in text
+    assert "| POST /api/v1/session/plays |" not in text
 
     # Real participants are not flagged.
     researcher.add_participants(study["id"], labels=["P001"])

@@ -190,6 +190,9 @@ def test_one_participant_can_never_read_or_change_another(client: Any) -> None:
          {"query_id": a.doc["query"]["id"], "ranking": vc, "client_event_id": str(uuid.uuid4())},
          {422}),
         ("POST", f"{SESSION}/plays", a, {"candidate_id": vc[0], "kind": "candidate"}, {422}),
+        ("POST", f"{SESSION}/events", a,
+         {"plays": [{"client_event_id": str(uuid.uuid4()), "kind": "candidate",
+                     "candidate_id": vc[0]}]}, {422}),
         ("POST", f"{SESSION}/plays", a,
          {"trajectory_id": vq["candidates"][0]["trajectory_id"], "kind": "favorite"}, {422}),
         ("POST", f"{SESSION}/favorite", a, {"candidate_id": vc[1]}, {422}),
@@ -211,8 +214,10 @@ def test_one_participant_can_never_read_or_change_another(client: Any) -> None:
           "candidate_id": vc[0], "kind": "play", "position_s": 0.0, "watched_fraction": 0.0},
          {409}),
         # In a batch: the victim's candidate refuses the whole batch, the attacker's own too.
-        ("POST", f"{SESSION}/views/batch", a,
-         {"events": [
+        ("POST", f"{SESSION}/events", a,
+         {"plays": [{"client_event_id": str(uuid.uuid4()), "kind": "candidate",
+                     "candidate_id": a.doc["query"]["candidates"][0]["id"]}],
+          "views": [
              {"client_event_id": str(uuid.uuid4()), "clip_kind": "candidate",
               "candidate_id": a.doc["query"]["candidates"][0]["id"], "kind": "play",
               "position_s": 0.0, "watched_fraction": 0.0},

@@ -324,10 +324,16 @@ class Withdrawal(Base):
 
 class PlayEvent(Base):
     __tablename__ = "play_events"
-    __table_args__ = (one_of("kind", PlayKind, name="kind"),)
+    __table_args__ = (
+        UniqueConstraint("participant_id", "client_event_id"),
+        one_of("kind", PlayKind, name="kind"),
+    )
 
     id: Mapped[int] = mapped_column(primary_key=True)
     participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    # The client's id, so a resent batch stores a play once (None: a play sent alone by a
+    # client that names none; each such request is a new play).
+    client_event_id: Mapped[str | None] = mapped_column(String(100))
     trial_id: Mapped[str] = mapped_column(ForeignKey("trials.id"), index=True)
     query_id: Mapped[str | None] = mapped_column(String(24))
     iteration: Mapped[int]

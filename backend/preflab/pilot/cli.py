@@ -73,9 +73,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="download every clip before playing it, as a browser does (renders on demand)",
     )
     p.add_argument(
-        "--views-one-by-one",
+        "--events-one-by-one",
         action="store_true",
-        help="send each viewing record alone instead of in batches as the participant app does",
+        help="send each play and viewing record alone instead of in batches as the "
+        "participant app does",
     )
     p.add_argument(
         "--public-link",
@@ -131,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
             retry_for=args.retry_for,
             timeout=args.timeout,
             fetch_clips=args.fetch_clips,
-            batch_views=not args.views_one_by_one,
+            batch_events=not args.events_one_by_one,
             public_link=args.public_link,
             abandon=args.abandon,
             fail_checks=args.fail_checks,

@@ -59,10 +59,10 @@ CREATE_CHUNK = 200
 # A participant whose requests keep failing stops after this many errors.
 MAX_ERRORS_PER_PARTICIPANT = 5
 
-# The participant app's batch of viewing records (frontend/src/lib/retry.ts, EventBatch):
-# sent when this many are held, or this long after the first.
-VIEW_BATCH_SIZE = 16
-VIEW_BATCH_DELAY_S = 10.0
+# The participant app's batch of plays and viewing records (frontend/src/lib/retry.ts,
+# EventBatch): sent when this many are held, or this long after the first.
+EVENT_BATCH_SIZE = 16
+EVENT_BATCH_DELAY_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -87,10 +87,10 @@ class PilotConfig:
     retry_for: float = 0.0
     timeout: float = 120.0
     fetch_clips: bool = False  # download each clip before "watching" it, as a browser does
-    # Send the player's viewing records in batches, as the participant app does (held up to
-    # VIEW_BATCH_DELAY_S, VIEW_BATCH_SIZE at most, and always before a step moves on);
-    # False sends each record alone, as the app did before batches.
-    batch_views: bool = True
+    # Send plays and the player's viewing records in batches, as the participant app does
+    # (held up to EVENT_BATCH_DELAY_S, EVENT_BATCH_SIZE at most, and always before a step
+    # moves on); False sends each event alone, as the app did before batches.
+    batch_events: bool = True
     # Arrive as a panel's people do, through the public-link path (the enrol endpoint with
     # an external id per person), each when their walk starts, instead of pre-made links.
     public_link: bool = False
@@ -424,7 +424,7 @@ class _Person:
         self.pace = pace
         self.headers = {"X-Participant-Token": rec.token}
         self.acknowledged = False  # whether the latest session call was answered with 200
-        self.held_views: list[dict[str, Any]] = []  # viewing records not sent yet
+        self.held: dict[str, list[dict[str, Any]]] = {"plays": [], "views": []}  # not sent yet
         self.held_since = 0.0  # when the first of them was held (time.monotonic())
 
     async def walk(self) -> None:
@@ -564,7 +564,7 @@ class _Person:
                 )
             if reply.status != 200:
                 self.fail("GET", clip_url, reply)
-        await self.call("POST", f"{SESSION}/plays", body, expect=201)
+        await self.record("plays", {"client_event_id": str(uuid.uuid4()), **body})
         self.rec.plays += 1
         # The player's records of that viewing: it started, and it ran to the end.
         for kind, fraction in (("play", 0.0), ("ended", 1.0)):
@@ -578,27 +578,33 @@ class _Person:
                 "watched_fraction": fraction,
                 **{k: body[k] for k in ("candidate_id", "trajectory_id") if k in body},
             }
-            await self.record_view(view)
+            await self.record("views", view)
 
-    async def record_view(self, view: dict[str, Any]) -> None:
-        """Send a viewing record as the participant app does: held in a batch, or alone."""
-        if not self.cfg.batch_views:
-            await self.call("POST", f"{SESSION}/views", view, expect=201)
+    async def record(self, kind: str, event: dict[str, Any]) -> None:
+        """Send a play or viewing record as the participant app does: held in a batch, or
+        (without ``batch_events``) alone. The person's pause comes before each either way,
+        so both ways run at the same pace."""
+        await self.think()
+        if not self.cfg.batch_events:
+            path = f"{SESSION}/{kind}"
+            reply = await self.http.request("POST", path, headers=self.headers, json=event)
+            if reply.status != 201:
+                self.fail("POST", path, reply)
             return
-        if not self.held_views:
+        if not any(self.held.values()):
             self.held_since = time.monotonic()
-        self.held_views.append(view)
-        full = len(self.held_views) >= VIEW_BATCH_SIZE
-        if full or time.monotonic() - self.held_since >= VIEW_BATCH_DELAY_S:
-            await self.send_views()
+        self.held[kind].append(event)
+        full = sum(map(len, self.held.values())) >= EVENT_BATCH_SIZE
+        if full or time.monotonic() - self.held_since >= EVENT_BATCH_DELAY_S:
+            await self.send_events()
 
-    async def send_views(self) -> None:
-        """Send the held viewing records as one request (the app sends them without a pause)."""
-        if not self.held_views:
+    async def send_events(self) -> None:
+        """Send the held events as one request (the app sends them without a pause)."""
+        if not any(self.held.values()):
             return
-        events, self.held_views = self.held_views, []
-        path = f"{SESSION}/views/batch"
-        reply = await self.http.request("POST", path, headers=self.headers, json={"events": events})
+        batch, self.held = self.held, {"plays": [], "views": []}
+        path = f"{SESSION}/events"
+        reply = await self.http.request("POST", path, headers=self.headers, json=batch)
         if reply.status != 201:
             self.fail("POST", path, reply)
 
@@ -626,11 +632,11 @@ class _Person:
         """A request answered with the session document; 409s resynchronise to their document."""
         if mutating:
             if self.stop_after is not None and self.steps_taken >= self.stop_after:
-                await self.send_views()  # the app sends what it holds as the page closes
+                await self.send_events()  # the app sends what it holds as the page closes
                 raise _Abandoned
             self.steps_taken += 1
             await self.think()
-            await self.send_views()  # what the step moves on from goes first
+            await self.send_events()  # what the step moves on from goes first
             self.rec.in_flight = (path, body)
         self.acknowledged = False
         reply = await self.http.request(method, path, headers=self.headers, json=body)

@@ -213,7 +213,7 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
-    "/api/v1/session/views/batch": {
+    "/api/v1/session/events": {
         parameters: {
             query?: never;
             header?: never;
@@ -223,12 +223,12 @@ export interface paths {
         get?: never;
         put?: never;
         /**
-         * Log Views
-         * @description Record several viewing records in one transaction (the participant app holds them for
-         *     a few seconds and sends them together). One bad record refuses the batch, named by its
-         *     index; resent records are stored once.
+         * Log Events
+         * @description Store plays and viewing records together, in one transaction (the participant app
+         *     holds them for a few seconds and sends them as one request). One bad event refuses the
+         *     batch, named by its list and index; resent events are stored once.
          */
-        post: operations["log_views_api_v1_session_views_batch_post"];
+        post: operations["log_events_api_v1_session_events_post"];
         delete?: never;
         options?: never;
         head?: never;
@@ -1544,6 +1544,32 @@ export interface components {
             /** Code */
             code: string;
         };
+        /** EventBatchIn */
+        EventBatchIn: {
+            /**
+             * Plays
+             * @description clip plays in the order they happened, each with its client_event_id
+             */
+            plays?: components["schemas"]["PlayIn"][];
+            /**
+             * Views
+             * @description viewing records in the order they happened
+             */
+            views?: components["schemas"]["ViewEventIn"][];
+        };
+        /** EventBatchOut */
+        EventBatchOut: {
+            /**
+             * Plays
+             * @description the stored plays, in the order sent
+             */
+            plays: components["schemas"]["PlayOut"][];
+            /**
+             * Views
+             * @description the stored viewing records, in the order sent
+             */
+            views: components["schemas"]["ViewEventOut"][];
+        };
         /** ExcludedParticipant */
         ExcludedParticipant: {
             /** Participant Id */
@@ -1814,6 +1840,11 @@ export interface components {
         };
         /** PlayIn */
         PlayIn: {
+            /**
+             * Client Event Id
+             * @description the client's id; a resend is stored once (needed in a batch; without one every request is a new play)
+             */
+            client_event_id?: string | null;
             kind: components["schemas"]["PlayKind"];
             /** Candidate Id */
             candidate_id?: string | null;
@@ -2537,22 +2568,6 @@ export interface components {
              */
             can_view_predicted_best: boolean;
         };
-        /** ViewBatchIn */
-        ViewBatchIn: {
-            /**
-             * Events
-             * @description viewing records in the order they happened; stored together or not at all
-             */
-            events: components["schemas"]["ViewEventIn"][];
-        };
-        /** ViewBatchOut */
-        ViewBatchOut: {
-            /**
-             * Events
-             * @description the stored records, in the order sent
-             */
-            events: components["schemas"]["ViewEventOut"][];
-        };
         /** ViewEventIn */
         ViewEventIn: {
             /**
@@ -2707,6 +2722,8 @@ export type Enrolment = components['schemas']['Enrolment'];
 export type EnrolmentIn = components['schemas']['EnrolmentIn'];
 export type EnrolmentStatus = components['schemas']['EnrolmentStatus'];
 export type ErrorBody = components['schemas']['ErrorBody'];
+export type EventBatchIn = components['schemas']['EventBatchIn'];
+export type EventBatchOut = components['schemas']['EventBatchOut'];
 export type ExcludedParticipant = components['schemas']['ExcludedParticipant'];
 export type Exclusion = components['schemas']['Exclusion'];
 export type ExclusionIn = components['schemas']['ExclusionIn'];
@@ -2759,8 +2776,6 @@ export type SurveyOut = components['schemas']['SurveyOut'];
 export type Timeline = components['schemas']['Timeline'];
 export type TimelineEvent = components['schemas']['TimelineEvent'];
 export type TrialInfo = components['schemas']['TrialInfo'];
-export type ViewBatchIn = components['schemas']['ViewBatchIn'];
-export type ViewBatchOut = components['schemas']['ViewBatchOut'];
 export type ViewEventIn = components['schemas']['ViewEventIn'];
 export type ViewEventKind = components['schemas']['ViewEventKind'];
 export type ViewEventOut = components['schemas']['ViewEventOut'];
@@ -3481,7 +3496,7 @@ export interface operations {
             };
         };
     };
-    log_views_api_v1_session_views_batch_post: {
+    log_events_api_v1_session_events_post: {
         parameters: {
             query?: never;
             header?: {
@@ -3493,7 +3508,7 @@ export interface operations {
         };
         requestBody: {
             content: {
-                "application/json": components["schemas"]["ViewBatchIn"];
+                "application/json": components["schemas"]["EventBatchIn"];
             };
         };
         responses: {
@@ -3503,7 +3518,7 @@ export interface operations {
                     [name: string]: unknown;
                 };
                 content: {
-                    "application/json": components["schemas"]["ViewBatchOut"];
+                    "application/json": components["schemas"]["EventBatchOut"];
                 };
             };
             /** @description the body is not valid JSON */

@@ -185,19 +185,15 @@ describe("EventBatch", () => {
     expect(timerSet()).toBe(false);
   });
 
-  it("keeps its place among the outbox's other events", async () => {
+  it("goes before any event pushed after it, in the order they happened", async () => {
     const { outbox, batch, sent } = manual();
     const order: string[] = [];
     batch.add(1);
-    outbox.push("play", async () => {
-      order.push(`play after ${sent.length} batches`);
-    });
-    outbox.flushHeld();
     outbox.push("favorite", async () => {
       order.push(`favorite after ${sent.length} batches`);
     });
     await outbox.idle();
-    expect(order).toEqual(["play after 0 batches", "favorite after 1 batches"]);
+    expect(order).toEqual(["favorite after 1 batches"]);
     expect(sent).toEqual([[1]]);
   });
 

@@ -102,8 +102,9 @@ export async function retryUntilAnswered<T>(
  * A first-in-first-out queue of fire-and-forget events (plays, favorite
  * changes): each is sent in order and resent through outages; an event the
  * server rejects is reported and dropped so it cannot block the ones behind.
- * Events held in an `EventBatch` join the queue when their batch is sent, and
- * at the latest when something waits for the outbox to be idle.
+ * Events held in an `EventBatch` join the queue when their batch is sent, at
+ * the latest when another event is pushed or something waits for the outbox
+ * to be idle, so the server sees events in the order they happened.
  */
 export class Outbox {
   private readonly queue: Array<{ send: () => Promise<unknown>; label: string }> = [];
@@ -119,7 +120,14 @@ export class Outbox {
     return this.queue.length;
   }
 
+  /** Queue an event after everything held so far (which is queued first, keeping order). */
   push(label: string, send: () => Promise<unknown>): void {
+    this.flushHeld();
+    this.enqueue(label, send);
+  }
+
+  /** Queue an event as it is: what a batch uses to queue itself. */
+  enqueue(label: string, send: () => Promise<unknown>): void {
     this.queue.push({ send, label });
     void this.drain();
   }
@@ -181,13 +189,13 @@ export interface EventBatchOptions<T> {
 }
 
 /**
- * Events that can wait a few seconds (the clip player's viewing records),
- * held and sent through the outbox as one request: when `maxItems` are held,
- * `maxDelayMs` after the first, or when the outbox is asked to go idle
- * (before a submit, so they reach the server before the step moves on).
- * Sent one by one, every clip watched made three requests (its play, the
- * player's start and its end); held, a ranking's records make one, in the
- * order they happened. The page calls `Outbox.flushHeld()` as it is hidden,
+ * Events that can wait a few seconds (plays and the clip player's viewing
+ * records), held and sent through the outbox as one request: when
+ * `maxItems` are held, `maxDelayMs` after the first, when another event is
+ * pushed to the outbox, or when the outbox is asked to go idle (before a
+ * submit, so they reach the server before the step moves on). Sent one by
+ * one, every clip watched made three requests (its play, the player's start
+ * and its end); held, a ranking's make one, in the order they happened. The page calls `Outbox.flushHeld()` as it is hidden,
  * and the batch is sent with `keepalive`, so it outlives the page.
  */
 export class EventBatch<T> {
@@ -229,6 +237,6 @@ export class EventBatch<T> {
     if (this.held.length === 0) return;
     const items = this.held;
     this.held = [];
-    this.outbox.push(this.options.label(items), () => this.options.send(items));
+    this.outbox.enqueue(this.options.label(items), () => this.options.send(items));
   }
 }

@@ -5,7 +5,7 @@
  * localStorage restores what was on it).
  */
 import { useCallback, useEffect, useLayoutEffect, useMemo, useRef, useState } from "react";
-import { type ClientEventIn, ParticipantApi, type SessionDocument, type ViewEventIn } from "../api";
+import { type ClientEventIn, type ClipEvent, ParticipantApi, type SessionDocument } from "../api";
 import { useAnnounce } from "../components/LiveRegion";
 import { ClipStore } from "../lib/clips";
 import { pageTitle } from "../lib/pageTitle";
@@ -20,6 +20,17 @@ import { ConsentScreen, DoneScreen, InstructionsScreen } from "./PageScreens";
 import { QuestionnaireScreen } from "./QuestionnaireScreen";
 import { RankingScreen } from "./RankingScreen";
 import { SurveyScreen } from "./SurveyScreen";
+
+/** What the outbox calls a batch in a report: "2 plays and 4 viewing records". */
+export function describeBatch(batch: ClipEvent[]): string {
+  const plays = batch.filter((e) => "play" in e).length;
+  const views = batch.length - plays;
+  const parts = [
+    plays > 0 ? `${plays} play${plays === 1 ? "" : "s"}` : "",
+    views > 0 ? `${views} viewing record${views === 1 ? "" : "s"}` : "",
+  ];
+  return parts.filter(Boolean).join(" and ");
+}
 
 function screenKey(doc: SessionDocument): string {
   switch (doc.step) {
@@ -64,13 +75,13 @@ export function ParticipantApp({ token }: { token: string }) {
       }),
     [hooks],
   );
-  // The player's viewing records wait a few seconds and go together (one request, not one per
-  // record); anything waiting for the outbox, such as a submit, sends them first.
-  const views = useMemo(
+  // Plays and the player's viewing records wait a few seconds and go together (one request,
+  // not one per event); anything waiting for the outbox, such as a submit, sends them first.
+  const events = useMemo(
     () =>
-      new EventBatch<ViewEventIn>(outbox, {
-        label: (records) => `${records.length} viewing record${records.length === 1 ? "" : "s"}`,
-        send: (records) => api.logViews(records),
+      new EventBatch<ClipEvent>(outbox, {
+        label: describeBatch,
+        send: (batch) => api.logEvents(batch),
       }),
     [api, outbox],
   );
@@ -181,13 +192,13 @@ export function ParticipantApp({ token }: { token: string }) {
       token,
       clips,
       outbox,
-      views,
+      events,
       storage: window.localStorage,
       send,
       setDoc,
       refresh,
     }),
-    [api, token, clips, outbox, views, send, setDoc, refresh],
+    [api, token, clips, outbox, events, send, setDoc, refresh],
   );
 
   if (fatal) {

@@ -8,10 +8,10 @@
  *
  * Produces one ranking per query: `{query_id, ranking (most preferred first),
  * client_event_id, plays, elapsed_ms, timing}`, `timing` being the moments of
- * the query on this page's performance.now() clock. Plays, favorite changes,
- * predicted-best views are sent as they happen through the outbox; the
- * viewer's viewing records (play, pause, seek, ended with the watched
- * fraction) are held a few seconds and sent together, and always before the
+ * the query on this page's performance.now() clock. Favorite changes and
+ * predicted-best views are sent as they happen (through the outbox); plays
+ * and the viewer's viewing records (play, pause, seek, ended with the watched
+ * fraction) are held a few seconds and sent together, always before the
  * submit. When the query has `require_full_view`, Submit waits until every
  * candidate's clip has played to its end once.
  *
@@ -283,7 +283,7 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
         watched_fraction: round(added.fraction),
         client_time_ms: round(Math.max(0, r.client_time_ms)),
       };
-      ctx.views.add(event);
+      ctx.events.add({ view: event });
     },
     [ctx],
   );
@@ -296,19 +296,18 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
 
   /**
    * Show an item in the viewer (from the start, even if it is there already),
-   * log the play through the outbox as `what`, and say so.
+   * log the play (held with the viewing records, sent together), and say so.
    */
   const play = (
     shown: Omit<ViewerItem, "play_count">,
     event: PlayEvent,
-    what: string,
     announcement: string,
   ): void => {
     playSerial.current += 1;
     if (firstPlayAt.current === null) firstPlayAt.current = performance.now();
     setViewerLoading(null);
     setViewer({ ...shown, play_count: playSerial.current });
-    ctx.outbox.push(what, () => ctx.api.logPlay(event));
+    ctx.events.add({ play: { ...event, client_event_id: uuid4() } });
     announce(announcement);
   };
 
@@ -328,7 +327,6 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
         stimulus,
       },
       { candidate_id: candidateId, kind: "candidate" },
-      `the play of ${label}`,
       stimulus === null
         ? `Showing ${label}: ${syntheticName(c.trajectory_id)}.`
         : mediaUrlOf(c) === null || state?.status === "loaded"
@@ -348,7 +346,6 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
         stimulus: stimulusOf(favorite),
       },
       { trajectory_id: favorite.trajectory_id, kind: "favorite" },
-      "the play of the favorite",
       stimulusOf(favorite)
         ? `${verbOf(stimulusOf(favorite)?.kind)} your favorite.`
         : `Showing your favorite: ${syntheticName(favorite.trajectory_id)}.`,
@@ -371,7 +368,6 @@ function RankingBoard({ doc, ctx }: { doc: SessionDocument; ctx: ParticipantCont
           stimulus: stimulusOf(best),
         },
         { trajectory_id: best.trajectory_id, kind: "predicted_best" },
-        "the predicted-best view",
         stimulusOf(best)
           ? `${verbOf(stimulusOf(best)?.kind)} the predicted best.`
           : `Predicted best: ${syntheticName(best.trajectory_id)}.`,

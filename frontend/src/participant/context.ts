@@ -1,11 +1,11 @@
 /**
  * What every participant screen gets from the app shell: the API, a way to
- * send a request through outages, the event outbox (and its batch of viewing
- * records), the clip store, and the session document setter. Screens are like
+ * send a request through outages, the event outbox (and its batch of plays and
+ * viewing records), the clip store, and the session document setter. Screens are like
  * jsPsych plugins: each shows one step of the session document and produces
  * one answer.
  */
-import { ApiError, type ParticipantApi, type SessionDocument, type ViewEventIn } from "../api";
+import { ApiError, type ClipEvent, type ParticipantApi, type SessionDocument } from "../api";
 import type { ClipStore } from "../lib/clips";
 import type { KeyValueStore } from "../lib/draft";
 import type { EventBatch, Outbox } from "../lib/retry";
@@ -15,8 +15,8 @@ export interface ParticipantContext {
   token: string;
   clips: ClipStore;
   outbox: Outbox;
-  /** The clip player's viewing records, held a few seconds and sent together. */
-  views: EventBatch<ViewEventIn>;
+  /** Plays and the clip player's viewing records, held a few seconds and sent together. */
+  events: EventBatch<ClipEvent>;
   storage: KeyValueStore;
   /** Send a request, retrying through lost connections (the banner shows meanwhile). */
   send: <T>(attempt: () => Promise<T>) => Promise<T>;

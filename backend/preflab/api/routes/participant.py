@@ -21,6 +21,8 @@ from preflab.api.schemas.participant import (
     ConsentIn,
     DeviceCheckIn,
     ErrorBody,
+    EventBatchIn,
+    EventBatchOut,
     FavoriteIn,
     PlayIn,
     PlayOut,
@@ -29,8 +31,6 @@ from preflab.api.schemas.participant import (
     RankingIn,
     SessionDocument,
     SurveyIn,
-    ViewBatchIn,
-    ViewBatchOut,
     ViewEventIn,
     ViewEventOut,
 )
@@ -119,17 +119,7 @@ def submit_ranking(body: RankingIn, ctx: ContextDep, token: ParticipantToken) ->
 @router.post("/plays", response_model=PlayOut, status_code=201)
 def log_play(body: PlayIn, ctx: ContextDep, token: ParticipantToken) -> Response:
     """Log that a clip was played: a candidate, the favorite or the predicted best."""
-    return answer(
-        session.log_play(
-            ctx=ctx,
-            token=token,
-            kind=body.kind,
-            candidate_id=body.candidate_id,
-            trajectory_id=body.trajectory_id,
-            query_id=body.query_id,
-        ),
-        status_code=201,
-    )
+    return answer(session.log_play(ctx=ctx, token=token, **body.model_dump()), status_code=201)
 
 
 @router.post("/client-events", response_model=ClientEventOut, status_code=201)
@@ -154,13 +144,20 @@ def log_view(body: ViewEventIn, ctx: ContextDep, token: ParticipantToken) -> Res
     return answer(session.log_view(ctx=ctx, token=token, **body.model_dump()), status_code=201)
 
 
-@router.post("/views/batch", response_model=ViewBatchOut, status_code=201)
-def log_views(body: ViewBatchIn, ctx: ContextDep, token: ParticipantToken) -> Response:
-    """Record several viewing records in one transaction (the participant app holds them for
-    a few seconds and sends them together). One bad record refuses the batch, named by its
-    index; resent records are stored once."""
-    events = [event.model_dump() for event in body.events]
-    return answer(session.log_views(ctx=ctx, token=token, events=events), status_code=201)
+@router.post("/events", response_model=EventBatchOut, status_code=201)
+def log_events(body: EventBatchIn, ctx: ContextDep, token: ParticipantToken) -> Response:
+    """Store plays and viewing records together, in one transaction (the participant app
+    holds them for a few seconds and sends them as one request). One bad event refuses the
+    batch, named by its list and index; resent events are stored once."""
+    return answer(
+        session.log_events(
+            ctx=ctx,
+            token=token,
+            plays=[play.model_dump() for play in body.plays],
+            views=[view.model_dump() for view in body.views],
+        ),
+        status_code=201,
+    )
 
 
 @router.post("/favorite", response_model=SessionDocument)

@@ -324,6 +324,11 @@ QUERY_ID_DESCRIPTION = (
 
 
 class PlayIn(_In):
+    client_event_id: EventId | None = Field(
+        default=None,
+        description="the client's id; a resend is stored once (needed in a batch; without "
+        "one every request is a new play)",
+    )
     kind: PlayKind
     candidate_id: Id | None = None
     trajectory_id: TrajectoryId | None = None
@@ -450,16 +455,22 @@ class ViewEventOut(_Out):
     created_at: datetime
 
 
-VIEW_BATCH_MAX = 64  # records per batch; the participant app sends at most 16 at a time
+EVENT_BATCH_MAX = 64  # of each kind; the participant app sends at most 16 events at a time
 
 
-class ViewBatchIn(_In):
-    events: list[ViewEventIn] = Field(
-        min_length=1,
-        max_length=VIEW_BATCH_MAX,
-        description="viewing records in the order they happened; stored together or not at all",
+class EventBatchIn(_In):
+    plays: list[PlayIn] = Field(
+        default_factory=list,
+        max_length=EVENT_BATCH_MAX,
+        description="clip plays in the order they happened, each with its client_event_id",
+    )
+    views: list[ViewEventIn] = Field(
+        default_factory=list,
+        max_length=EVENT_BATCH_MAX,
+        description="viewing records in the order they happened",
     )
 
 
-class ViewBatchOut(_Out):
-    events: list[ViewEventOut] = Field(description="the stored records, in the order sent")
+class EventBatchOut(_Out):
+    plays: list[PlayOut] = Field(description="the stored plays, in the order sent")
+    views: list[ViewEventOut] = Field(description="the stored viewing records, in the order sent")

@@ -23,9 +23,9 @@ from preflab.services.session.actions import (
 from preflab.services.session.checks import answer_comprehension, answer_survey, check_device
 from preflab.services.session.events import (
     log_client_event,
+    log_events,
     log_play,
     log_view,
-    log_views,
     view_predicted_best,
 )
 
@@ -39,9 +39,9 @@ __all__ = [
     "get_session",
     "give_consent",
     "log_client_event",
+    "log_events",
     "log_play",
     "log_view",
-    "log_views",
     "rank_block",
     "set_favorite",
     "submit_ranking",

@@ -4,6 +4,7 @@ client reports. They share :func:`record_event`."""
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from datetime import datetime
 from typing import Any, TypeVar, cast
 
@@ -13,9 +14,9 @@ from sqlalchemy.orm.attributes import set_committed_value
 
 from preflab.api.schemas.participant import (
     ClientEventOut,
+    EventBatchOut,
     PlayOut,
     PredictedBestOut,
-    ViewBatchOut,
     ViewEventOut,
 )
 from preflab.db.models import (
@@ -133,23 +134,20 @@ def _within_limit(
         )
 
 
-E = TypeVar("E", ClientEvent, ViewEvent)
-
-
-def _resent(s: Session, row: type[E], snap: Snapshot, client_event_id: str) -> E | None:
-    """The stored event this ``client_event_id`` already names, if any.
+def _resent(s: Session, snap: Snapshot, client_event_id: str) -> ClientEvent | None:
+    """The stored browser report this ``client_event_id`` already names, if any.
 
     Looked up by id with a plain statement first: a resend is rare, and an ORM
     query of the whole row on every event cost more than the check itself.
     """
-    table = _table(row)
+    table = _table(ClientEvent)
     found = s.connection().scalar(
         select(table.c.id).where(
             table.c.participant_id == snap.participant.id,
             table.c.client_event_id == client_event_id,
         )
     )
-    return None if found is None else s.get(row, found)
+    return None if found is None else s.get(ClientEvent, found)
 
 
 def _fields(schema: type[Any], values: dict[str, Any]) -> dict[str, Any]:
@@ -213,50 +211,17 @@ def view_predicted_best(*, ctx: ServerContext, token: str) -> PredictedBestOut:
     return record_event(ctx, token, Action.view_predicted_best, write)
 
 
-def log_play(
-    *,
-    ctx: ServerContext,
-    token: str,
-    kind: str,
-    candidate_id: str | None = None,
-    trajectory_id: int | None = None,
-    query_id: str | None = None,
-) -> PlayOut:
-    """Log that the participant played a clip (a candidate, the favorite or the predicted best)."""
-    if kind not in values(PlayKind):
-        raise InvalidInput(f"kind must be one of {list(values(PlayKind))}, got {kind!r}")
-    if (candidate_id is None) == (trajectory_id is None):
-        raise InvalidInput("send exactly one of candidate_id and trajectory_id")
+def log_play(*, ctx: ServerContext, token: str, **event: Any) -> PlayOut:
+    """Log that the participant played a clip (a candidate, the favorite or the predicted best).
+
+    With a ``client_event_id`` a resend is stored once; without one (the API's
+    first clients) every request is a new play.
+    """
+    _PLAYS.check(event, where="")
 
     def write(s: Session, snap: Snapshot, now: datetime) -> tuple[PlayOut, bool]:
-        trial = snap.current_trial()
-        require_pending(ctx, snap, query_id)
-        assert snap.query is not None
-        played_candidate, played = _played_item(s, snap, kind, candidate_id, trajectory_id)
-        _within_limit(ctx, s, snap, PlayEvent, ctx.settings.max_plays_per_participant)
-        event_id = _append(
-            s,
-            PlayEvent,
-            {
-                "participant_id": snap.participant.id,
-                "trial_id": trial.id,
-                "query_id": snap.query.id,
-                "iteration": trial.iterations,
-                "kind": kind,
-                "candidate_id": played_candidate,
-                "trajectory_id": played,
-                "created_at": now,
-            },
-        )
-        answer = PlayOut(
-            id=event_id,
-            kind=PlayKind(kind),
-            candidate_id=played_candidate,
-            trajectory_id=played,
-            iteration=trial.iterations,
-            created_at=now,
-        )
-        return answer, True
+        answers, stored = _PLAYS.store(ctx, s, snap, [event], now, numbered=False)
+        return cast(PlayOut, answers[0]), stored > 0
 
     return record_event(ctx, token, Action.log_play, write)
 
@@ -332,7 +297,7 @@ def log_client_event(
         clip_url = clip_url.partition("?")[0]  # the clip, not its link's signature
 
     def write(s: Session, snap: Snapshot, now: datetime) -> tuple[ClientEventOut, bool]:
-        event = _resent(s, ClientEvent, snap, client_event_id)
+        event = _resent(s, snap, client_event_id)
         stored = event is None
         if event is not None:
             if (event.kind, event.message, event.clip_url) != (kind, message, clip_url):
@@ -380,145 +345,202 @@ def log_view(*, ctx: ServerContext, token: str, **event: Any) -> ViewEventOut:
     best) and checked against what was shown; a resend with the same
     ``client_event_id`` is stored once.
     """
-    _check_view(event, where="")
+    _VIEWS.check(event, where="")
 
     def write(s: Session, snap: Snapshot, now: datetime) -> tuple[ViewEventOut, bool]:
-        answers, stored = _store_views(ctx, s, snap, [event], now, numbered=False)
-        return answers[0], stored > 0
+        answers, stored = _VIEWS.store(ctx, s, snap, [event], now, numbered=False)
+        return cast(ViewEventOut, answers[0]), stored > 0
 
     return record_event(ctx, token, Action.log_view, write)
 
 
-def log_views(*, ctx: ServerContext, token: str, events: Sequence[dict[str, Any]]) -> ViewBatchOut:
-    """Record several viewing records at once, in one transaction, answered in their order.
-
-    The browser holds the player's records for a few seconds and sends them
-    together (and before any step that moves the session on), so a ranking
-    costs one request for its viewing records instead of one per record. Each
-    record is checked as a single one is; one bad record refuses the whole
-    batch, naming it by its index, so the browser never stores half of what it
-    sent. Records already stored (a resent batch) are answered as stored.
-    """
-    if not events:
-        raise InvalidInput("events: send at least one viewing record")
-    for i, event in enumerate(events):
-        _check_view(event, where=f"events[{i}]: ")
-
-    def write(s: Session, snap: Snapshot, now: datetime) -> tuple[ViewBatchOut, bool]:
-        answers, stored = _store_views(ctx, s, snap, events, now, numbered=True)
-        return ViewBatchOut(events=answers), stored > 0
-
-    return record_event(ctx, token, Action.log_view, write)
-
-
-def _check_view(event: Mapping[str, Any], *, where: str) -> None:
-    """What a viewing record must be before anything is read: known kinds, one clip named."""
-    clip_kind, kind = event.get("clip_kind"), event.get("kind")
-    if clip_kind not in values(PlayKind):
-        raise InvalidInput(
-            f"{where}clip_kind must be one of {list(values(PlayKind))}, got {clip_kind!r}"
-        )
-    if kind not in values(ViewEventKind):
-        raise InvalidInput(
-            f"{where}kind must be one of {list(values(ViewEventKind))}, got {kind!r}"
-        )
-    if (event.get("candidate_id") is None) == (event.get("trajectory_id") is None):
-        raise InvalidInput(f"{where}send exactly one of candidate_id and trajectory_id")
-
-
-_VIEW_FIELDS = (
-    "client_event_id",
-    "clip_kind",
-    "kind",
-    "position_s",
-    "duration_s",
-    "watched_fraction",
-    "client_time_ms",
-)
-
-
-def _store_views(
-    ctx: ServerContext,
-    s: Session,
-    snap: Snapshot,
-    events: Sequence[Mapping[str, Any]],
-    now: datetime,
+def log_events(
     *,
-    numbered: bool,
-) -> tuple[list[ViewEventOut], int]:
-    """Store the viewing records not stored before; their answers in order, and how many
-    were new.
+    ctx: ServerContext,
+    token: str,
+    plays: Sequence[dict[str, Any]] = (),
+    views: Sequence[dict[str, Any]] = (),
+) -> EventBatchOut:
+    """Store a batch of plays and viewing records in one transaction, answered in order.
 
-    One statement finds the records already stored (by ``client_event_id``),
-    one counts the participant's records against the limit, and one inserts
-    the new ones. ``numbered`` names a bad record by its index in the batch.
+    The participant app holds these events for a few seconds and sends them
+    together (always before a step that moves the session on), so a ranking
+    costs one request for them instead of three per clip watched. Each event
+    is checked as a single one is; one bad event refuses the whole batch,
+    named by its list and index, so the browser never stores half of what it
+    sent. Events already stored (a resent batch) are answered as stored.
     """
-    table = _table(ViewEvent)
-    ids = [str(e["client_event_id"]) for e in events]
-    found = s.connection().execute(
-        select(table.c.client_event_id, table.c.id).where(
-            table.c.participant_id == snap.participant.id,
-            table.c.client_event_id.in_(set(ids)),
+    if not plays and not views:
+        raise InvalidInput("send at least one play or viewing record")
+    for i, play in enumerate(plays):
+        _PLAYS.check(play, where=f"plays[{i}]: ")
+        if play.get("client_event_id") is None:
+            raise InvalidInput(f"plays[{i}]: a play in a batch needs its client_event_id")
+    for i, view in enumerate(views):
+        _VIEWS.check(view, where=f"views[{i}]: ")
+
+    def write(s: Session, snap: Snapshot, now: datetime) -> tuple[EventBatchOut, bool]:
+        played, n_plays = _PLAYS.store(ctx, s, snap, plays, now, numbered=True)
+        viewed, n_views = _VIEWS.store(ctx, s, snap, views, now, numbered=True)
+        answer = EventBatchOut(
+            plays=[cast(PlayOut, a) for a in played],
+            views=[cast(ViewEventOut, a) for a in viewed],
         )
-    )
-    earlier: dict[str, int] = {event_id: row_id for event_id, row_id in found}
-    new: dict[str, dict[str, Any]] = {}
-    sent: dict[str, Mapping[str, Any]] = {}
-    for i, event in enumerate(events):
-        where = f"events[{i}]: " if numbered else ""
-        event_id = ids[i]
-        if event_id in earlier:
-            continue
-        if event_id in sent:
-            if _view_fields(sent[event_id]) != _view_fields(event):
-                raise InvalidInput(
-                    f"{where}client_event_id {event_id!r} is used by another record of this "
-                    "batch for a different event; send a new id for a new event"
-                )
-            continue
-        trial = snap.current_trial()
-        require_pending(ctx, snap, event.get("query_id"), where=where)
-        assert snap.query is not None
-        try:
-            candidate, played = _played_item(
-                s, snap, event["clip_kind"], event.get("candidate_id"), event.get("trajectory_id")
+        return answer, n_plays + n_views > 0
+
+    return record_event(ctx, token, Action.log_view if views else Action.log_play, write)
+
+
+@dataclass(frozen=True)
+class _ClipEvents:
+    """How one kind of clip event (a play, a viewing record) is checked and stored."""
+
+    row: type[PlayEvent | ViewEvent]
+    answer: type[PlayOut | ViewEventOut]
+    name: str  # as a batch names its list: "plays", "views"
+    clip_kind: str  # the field naming what was played
+    fields: tuple[str, ...]  # stored as sent
+    kinds: tuple[str, ...] = ()  # the values of "kind", when it is not the clip kind
+
+    def check(self, event: Mapping[str, Any], *, where: str) -> None:
+        """What an event must be before anything is read: known kinds, one clip named."""
+        clip_kind = event.get(self.clip_kind)
+        if clip_kind not in values(PlayKind):
+            raise InvalidInput(
+                f"{where}{self.clip_kind} must be one of {list(values(PlayKind))}, "
+                f"got {clip_kind!r}"
             )
-        except InvalidInput as exc:
-            raise InvalidInput(f"{where}{exc}") from None
-        sent[event_id] = event
-        new[event_id] = {
-            **{name: event.get(name) for name in _VIEW_FIELDS},
-            "participant_id": snap.participant.id,
-            "trial_id": trial.id,
-            "query_id": snap.query.id,
-            "iteration": trial.iterations,
-            "candidate_id": candidate,
-            "trajectory_id": played,
-            "created_at": now,
-        }
-    if new:
-        _within_limit(
-            ctx, s, snap, ViewEvent, ctx.settings.max_view_events_per_participant, adding=len(new)
+        if self.kinds and event.get("kind") not in self.kinds:
+            raise InvalidInput(
+                f"{where}kind must be one of {list(self.kinds)}, got {event.get('kind')!r}"
+            )
+        if (event.get("candidate_id") is None) == (event.get("trajectory_id") is None):
+            raise InvalidInput(f"{where}send exactly one of candidate_id and trajectory_id")
+
+    def limit(self, ctx: ServerContext) -> int:
+        if self.row is PlayEvent:
+            return ctx.settings.max_plays_per_participant
+        return ctx.settings.max_view_events_per_participant
+
+    def store(
+        self,
+        ctx: ServerContext,
+        s: Session,
+        snap: Snapshot,
+        events: Sequence[Mapping[str, Any]],
+        now: datetime,
+        *,
+        numbered: bool,
+    ) -> tuple[list[PlayOut | ViewEventOut], int]:
+        """Store the events not stored before; their answers in order, and how many were new.
+
+        One statement finds the events already stored (by ``client_event_id``),
+        one counts the participant's events against the limit, and one inserts
+        the new ones. ``numbered`` names a bad event by its place in the batch.
+        """
+        if not events:
+            return [], 0
+        table = _table(self.row)
+        ids = [e.get("client_event_id") for e in events]
+        named = {str(i) for i in ids if i is not None}
+        earlier: dict[str, int] = {}
+        if named:
+            found = s.connection().execute(
+                select(table.c.client_event_id, table.c.id).where(
+                    table.c.participant_id == snap.participant.id,
+                    table.c.client_event_id.in_(named),
+                )
+            )
+            earlier = {event_id: row_id for event_id, row_id in found}
+        rows: list[dict[str, Any]] = []
+        sent: dict[str, Mapping[str, Any]] = {}
+        for i, (event, event_id) in enumerate(zip(events, ids, strict=True)):
+            where = f"{self.name}[{i}]: " if numbered else ""
+            if event_id is not None and event_id in earlier:
+                continue
+            if event_id is not None and event_id in sent:
+                if self._same(sent[event_id]) != self._same(event):
+                    raise InvalidInput(
+                        f"{where}client_event_id {event_id!r} is used by another event of "
+                        "this batch for a different event; send a new id for a new event"
+                    )
+                continue
+            trial = snap.current_trial()
+            require_pending(ctx, snap, event.get("query_id"), where=where)
+            assert snap.query is not None
+            try:
+                candidate, played = _played_item(
+                    s,
+                    snap,
+                    event[self.clip_kind],
+                    event.get("candidate_id"),
+                    event.get("trajectory_id"),
+                )
+            except InvalidInput as exc:
+                raise InvalidInput(f"{where}{exc}") from None
+            if event_id is not None:
+                sent[event_id] = event
+            rows.append(
+                {
+                    **{name: event.get(name) for name in self.fields},
+                    "participant_id": snap.participant.id,
+                    "trial_id": trial.id,
+                    "query_id": snap.query.id,
+                    "iteration": trial.iterations,
+                    "candidate_id": candidate,
+                    "trajectory_id": played,
+                    "created_at": now,
+                }
+            )
+        new: list[PlayOut | ViewEventOut] = []
+        if rows:
+            _within_limit(ctx, s, snap, self.row, self.limit(ctx), adding=len(rows))
+            statement = insert(table).returning(table.c.id, sort_by_parameter_order=True)
+            stored_ids = s.connection().execute(statement, rows).scalars().all()
+            new = [
+                self.answer(id=int(i), **_fields(self.answer, row))
+                for row, i in zip(rows, stored_ids, strict=True)
+            ]
+        by_id = {row["client_event_id"]: a for row, a in zip(rows, new, strict=True)}
+        answers: list[PlayOut | ViewEventOut] = []
+        unnamed = iter(
+            a for row, a in zip(rows, new, strict=True) if row["client_event_id"] is None
         )
-        rows = list(new.values())
-        statement = insert(table).returning(table.c.id, sort_by_parameter_order=True)
-        stored_ids = s.connection().execute(statement, rows).scalars().all()
-        answers_new = {
-            row["client_event_id"]: ViewEventOut(id=int(i), **_fields(ViewEventOut, row))
-            for row, i in zip(rows, stored_ids, strict=True)
-        }
-    else:
-        answers_new = {}
-    answers: list[ViewEventOut] = []
-    for event_id in ids:
-        if event_id in answers_new:
-            answers.append(answers_new[event_id])
-        else:
-            stored = s.get(ViewEvent, earlier[event_id])
-            answers.append(ViewEventOut.model_validate(stored, from_attributes=True))
-    return answers, len(new)
+        for event_id in ids:
+            if event_id is None:
+                answers.append(next(unnamed))
+            elif event_id in by_id:
+                answers.append(by_id[event_id])
+            else:
+                stored = s.get(self.row, earlier[event_id])
+                answers.append(self.answer.model_validate(stored, from_attributes=True))
+        return answers, len(rows)
+
+    def _same(self, event: Mapping[str, Any]) -> tuple[Any, ...]:
+        """What makes two events with one ``client_event_id`` the same event."""
+        return tuple(event.get(name) for name in (*self.fields, "candidate_id", "trajectory_id"))
 
 
-def _view_fields(event: Mapping[str, Any]) -> tuple[Any, ...]:
-    """What makes two records with one ``client_event_id`` the same event."""
-    return tuple(event.get(name) for name in (*_VIEW_FIELDS, "candidate_id", "trajectory_id"))
+_PLAYS = _ClipEvents(
+    row=PlayEvent,
+    answer=PlayOut,
+    name="plays",
+    clip_kind="kind",
+    fields=("client_event_id", "kind"),
+)
+_VIEWS = _ClipEvents(
+    row=ViewEvent,
+    answer=ViewEventOut,
+    name="views",
+    clip_kind="clip_kind",
+    fields=(
+        "client_event_id",
+        "clip_kind",
+        "kind",
+        "position_s",
+        "duration_s",
+        "watched_fraction",
+        "client_time_ms",
+    ),
+    kinds=tuple(values(ViewEventKind)),
+)
