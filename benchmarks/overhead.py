@@ -172,9 +172,6 @@ def summarise(algorithm: str, cache: str, timings: list[dict[str, float]]) -> di
     }
 
 
-VIEWS_PER_BATCH = 6
-
-
 def endpoint_costs(server_pgid: int, client: Client, token: str, n: int) -> list[dict[str, Any]]:
     """Server CPU and round trip per request for the participant's frequent requests."""
     doc = client.call(token, "GET", SESSION).json()
@@ -200,13 +197,19 @@ def endpoint_costs(server_pgid: int, client: Client, token: str, n: int) -> list
         ("GET /session", "GET", SESSION, None),
         ("POST /plays", "POST", f"{SESSION}/plays", {"candidate_id": cid, "kind": "candidate"}),
         ("POST /views", "POST", f"{SESSION}/views", view),
-        # A ranking's viewing records as the participant app sends them: a start and an end
-        # for each of the three clips, in one request.
+        # A ranking's clip events as the participant app sends them: three plays, and a
+        # start and an end record for each, in one request.
         (
-            f"POST /views/batch ({VIEWS_PER_BATCH} records)",
+            "POST /events (3 plays, 6 records)",
             "POST",
-            f"{SESSION}/views/batch",
-            lambda: {"events": [view() for _ in range(VIEWS_PER_BATCH)]},
+            f"{SESSION}/events",
+            lambda: {
+                "plays": [
+                    {"client_event_id": str(uuid.uuid4()), "candidate_id": cid, "kind": "candidate"}
+                    for _ in range(3)
+                ],
+                "views": [view() for _ in range(6)],
+            },
         ),
         ("GET /predicted-best", "GET", f"{SESSION}/predicted-best", None),
     ]
