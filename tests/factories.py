@@ -359,8 +359,13 @@ class Participant:
 
     def favorite(self, position: int) -> dict[str, Any]:
         cand = self.doc["query"]["candidates"][position]
+        before = (self.doc.get("favorite") or {}).get("trajectory_id")
+        trial_id = self.doc["trial"]["id"]
         doc = self._ok(self.post("/api/v1/session/favorite", {"candidate_id": cand["id"]}))
-        self.favorites.append((self.doc["trial"]["id"], cand["id"], cand["trajectory_id"]))
+        # Choosing the item that is already the favorite (a later query may show it again)
+        # changes nothing, and the server logs nothing.
+        if cand["trajectory_id"] != before:
+            self.favorites.append((trial_id, cand["id"], cand["trajectory_id"]))
         return doc
 
     def view_predicted_best(self) -> dict[str, Any]:
