@@ -204,17 +204,20 @@ def _expect_shown(page: Page, kind: str, what: str, trajectory_id: int | None = 
         lo_hi = _face_bounds()
         expected = [lo + (0.1 + 0.8 * tid / (N - 1)) * (hi - lo) for lo, hi in lo_hi]
         assert drawn == pytest.approx(expected, rel=1e-9)
-        # PyLips drew it: the left eye's white is where its parameters put it.
-        left_eye = frame.evaluate(
-            """() => {
+        # PyLips drew it: the left eye's white is where its parameters put it. The face is
+        # painted on an animation frame after it is ready, so the pixel is waited for.
+        left_eye = """() => {
                 const c = document.querySelector('canvas');
                 const x = c.width / 2 - params.eye_separation / 2;
                 const y = c.height / 2 - params.eye_height;
                 return Array.from(c.getContext('2d').getImageData(x - params.iris_size / 2 - 4,
                     y, 1, 1).data);
             }"""
+        background = [0xD7, 0xE4, 0xF5]
+        frame.wait_for_function(
+            f"() => ({left_eye})().slice(0, 3).join() !== {background!r}.join()", timeout=10_000
         )
-        assert left_eye[:3] != [0xD7, 0xE4, 0xF5], left_eye  # not the background
+        assert frame.evaluate(left_eye)[:3] != background  # not the background
 
 
 def _face_bounds() -> list[tuple[float, float]]:
