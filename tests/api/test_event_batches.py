@@ -4,6 +4,8 @@ resends are stored once; the per-participant limits count the whole batch."""
 from __future__ import annotations
 
 import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -133,12 +135,19 @@ def test_one_bad_record_refuses_the_batch_and_names_it(client) -> None:
     assert len(researcher.export_rows(study["id"], "views")) == 1
 
 
-def test_the_limit_counts_the_whole_batch(tmp_path: Path) -> None:
-    settings = make_settings(
-        f"sqlite:///{tmp_path / 'limit.db'}", tmp_path, max_view_events_per_participant=3
-    )
-    with app_client(settings) as c:
-        researcher, study, p = _started(c)
+@contextmanager
+def _started_with(database_url: str, tmp_path: Path, **limits: int) -> Iterator[Any]:
+    """A participant at its first query, on an app with these per-participant limits."""
+    with app_client(make_settings(database_url, tmp_path, **limits)) as c:
+        yield _started(c)
+
+
+def test_the_limit_counts_the_whole_batch(fresh_database_url: str, tmp_path: Path) -> None:
+    with _started_with(fresh_database_url, tmp_path, max_view_events_per_participant=3) as (
+        researcher,
+        study,
+        p,
+    ):
         cid = p.doc["query"]["candidates"][0]["id"]
         first = [_record(cid, "play", 0.0), _record(cid, "ended", 1.0)]
         assert p.post(BATCH, {"views": first}).status_code == 201
@@ -204,12 +213,12 @@ def test_a_bad_play_refuses_the_batch_with_its_records(client) -> None:
     assert researcher.export_rows(study["id"], "views") == []
 
 
-def test_the_play_limit_counts_the_whole_batch(tmp_path: Path) -> None:
-    settings = make_settings(
-        f"sqlite:///{tmp_path / 'plays.db'}", tmp_path, max_plays_per_participant=2
-    )
-    with app_client(settings) as c:
-        researcher, study, p = _started(c)
+def test_the_play_limit_counts_the_whole_batch(fresh_database_url: str, tmp_path: Path) -> None:
+    with _started_with(fresh_database_url, tmp_path, max_plays_per_participant=2) as (
+        researcher,
+        study,
+        p,
+    ):
         cid = p.doc["query"]["candidates"][0]["id"]
         over = p.post(BATCH, {"plays": [_play(cid) for _ in range(3)]})
         assert over.status_code == 409 and over.json()["code"] == "event_limit"

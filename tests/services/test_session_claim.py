@@ -18,7 +18,7 @@ from factories import Researcher, app_client, make_settings, protocol_yaml, star
 
 from preflab.errors import StaleQuery
 from preflab.services import session
-from preflab.services.session import engine
+from preflab.services.session import engine, events
 
 
 def _ranked(doc, order):
@@ -99,3 +99,48 @@ def test_a_step_computed_from_an_old_snapshot_is_never_stored(
 
         (report,) = verify_study(ctx=ctx_a, study_id=study["id"])
         assert report["match"], report["problems"]
+
+
+def test_an_event_read_before_a_ranking_is_read_again_before_it_is_stored(
+    fresh_database_url: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """An event's snapshot is read outside its write transaction. A ranking stored in
+    between moves the session to the next query, so the event must be decided from the
+    new state: a play of the answered query is refused, not stored against it."""
+    settings = make_settings(fresh_database_url, tmp_path)
+    with app_client(settings) as client:
+        researcher = Researcher(client)
+        study = researcher.create_study(protocol_yaml(max_iterations=10))
+        (created,) = researcher.add_participants(study["id"], count=1)
+        p = start_participant(client, created["token"])
+        p.consent()
+        doc = p.instructions_done()
+        ctx = client.app.state.context
+        real_read = events.read_snapshot
+        reads: list[str] = []
+
+        def read_then_rank(s, ctx_, *, token):
+            snap = real_read(s, ctx_, token=token)
+            reads.append(snap.query.id if snap.query is not None else "")
+            if len(reads) == 1:  # the ranking lands between the event's read and its write
+                session.submit_ranking(
+                    ctx=ctx,
+                    token=token,
+                    query_id=doc["query"]["id"],
+                    ranking=_ranked(doc, [0, 1, 2]),
+                    client_event_id=str(uuid.uuid4()),
+                )
+            return snap
+
+        monkeypatch.setattr(events, "read_snapshot", read_then_rank)
+        play = {
+            "client_event_id": str(uuid.uuid4()),
+            "kind": "candidate",
+            "candidate_id": doc["query"]["candidates"][0]["id"],
+            "query_id": doc["query"]["id"],
+        }
+        with pytest.raises(StaleQuery) as refused:
+            session.log_events(ctx=ctx, token=created["token"], plays=[play])
+        assert reads[0] == doc["query"]["id"] and reads[1] != reads[0]
+        assert refused.value.extra["query"]["id"] == reads[1]
+        assert researcher.export_rows(study["id"], "plays") == []

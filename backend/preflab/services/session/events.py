@@ -26,11 +26,13 @@ from preflab.db.models import (
     PlayEvent,
     PredictedBestView,
     Query,
+    Study,
     ViewEvent,
 )
 from preflab.db.types import utcnow
 from preflab.enums import ClientEventKind, PlayKind, Step, ViewEventKind, values
 from preflab.errors import (
+    ConcurrentUpdate,
     Conflict,
     EventLimit,
     InvalidInput,
@@ -53,25 +55,54 @@ def record_event(
     action: Action,
     write: Callable[[Session, Snapshot, datetime], tuple[T, bool]],
 ) -> T:
-    """Append an event row for the participant in one write transaction.
+    """Append an event row for the participant in one short write transaction.
 
-    Events that only append a row (a play, a predicted-best view, a client
-    report) skip the version claim of ``engine.run_action``: they change
-    nothing a plan is decided from (step, trial, query, optimizer state), so
-    they cannot make a concurrent ranking's snapshot stale, and claiming would
-    only make that ranking retry for nothing. They are read and written in one
-    write transaction, which orders them with every other change of the
-    participant. ``write`` returns the action's answer and whether it stored a
-    new row (a resent event does not count as a new action of the participant).
+    Events that only append a row (a play, a viewing record, a predicted-best
+    view, a client report) skip the version claim of ``engine.run_action``:
+    they change nothing a plan is decided from (step, trial, query, optimizer
+    state), so they cannot make a concurrent ranking's snapshot stale, and
+    claiming would only make that ranking retry for nothing.
+
+    The snapshot is read before the write transaction, which then proves it
+    current with one statement (:func:`_still_current`): every change a plan
+    is decided from bumps the participant's version, and archiving marks the
+    study. On SQLite only one transaction of the process writes at a time, and
+    with the reads inside it, event transactions held that lock for a quarter
+    of every second at 500 participants. If the snapshot went stale in between,
+    it is read again. ``write`` returns the action's answer and whether it
+    stored a new row (a resent event does not count as a new action of the
+    participant).
     """
-    with ctx.db.write() as s:
-        snap = read_snapshot(s, ctx, token=token)
-        require_allowed(ctx, snap, action)
-        now = utcnow()
-        answer, stored = write(s, snap, now)
-        if stored:
-            _touch(s, snap.participant, now)
-        return answer
+    for _ in range(ctx.settings.submit_retries):
+        with ctx.db.read() as s:
+            snap = read_snapshot(s, ctx, token=token)
+            require_allowed(ctx, snap, action)
+        with ctx.db.write() as s:
+            if not _still_current(s, snap):
+                continue
+            now = utcnow()
+            answer, stored = write(s, snap, now)
+            if stored:
+                _touch(s, snap.participant, now)
+            return answer
+    raise ConcurrentUpdate(
+        "this session is being changed by another request at the same time; try again"
+    )
+
+
+def _still_current(s: Session, snap: Snapshot) -> bool:
+    """Whether the participant is as the snapshot read it: same version, same archive mark."""
+    participants, studies = _table(Participant), _table(Study)
+    version, archived_at = (
+        s.connection()
+        .execute(
+            select(participants.c.version, studies.c.archived_at)
+            .join(studies, studies.c.id == participants.c.study_id)
+            .where(participants.c.id == snap.participant.id)
+        )
+        .one()
+    )
+    return version == snap.participant.version and (archived_at is not None) == snap.archived
 
 
 def _table(row: type[Any]) -> Table:
@@ -388,7 +419,7 @@ def log_events(
         )
         return answer, n_plays + n_views > 0
 
-    return record_event(ctx, token, Action.log_view if views else Action.log_play, write)
+    return record_event(ctx, token, Action.log_events, write)
 
 
 @dataclass(frozen=True)
@@ -453,17 +484,24 @@ class _ClipEvents:
             )
             earlier = {event_id: row_id for event_id, row_id in found}
         rows: list[dict[str, Any]] = []
-        sent: dict[str, Mapping[str, Any]] = {}
+        # Where each event's answer comes from: a new row (its index in ``rows``,
+        # shared by repeats of one id in the batch) or a row stored before (its id).
+        slots: list[tuple[bool, int]] = []
+        # client_event_id -> the index of its row in ``rows``, and the event as sent
+        first: dict[str, tuple[int, Mapping[str, Any]]] = {}
         for i, (event, event_id) in enumerate(zip(events, ids, strict=True)):
             where = f"{self.name}[{i}]: " if numbered else ""
-            if event_id is not None and event_id in earlier:
+            if event_id in earlier:
+                slots.append((False, earlier[event_id]))
                 continue
-            if event_id is not None and event_id in sent:
-                if self._same(sent[event_id]) != self._same(event):
+            if event_id in first:
+                index, sent = first[event_id]
+                if self._same(sent) != self._same(event):
                     raise InvalidInput(
                         f"{where}client_event_id {event_id!r} is used by another event of "
                         "this batch for a different event; send a new id for a new event"
                     )
+                slots.append((True, index))
                 continue
             trial = snap.current_trial()
             require_pending(ctx, snap, event.get("query_id"), where=where)
@@ -479,7 +517,8 @@ class _ClipEvents:
             except InvalidInput as exc:
                 raise InvalidInput(f"{where}{exc}") from None
             if event_id is not None:
-                sent[event_id] = event
+                first[event_id] = (len(rows), event)
+            slots.append((True, len(rows)))
             rows.append(
                 {
                     **{name: event.get(name) for name in self.fields},
@@ -501,19 +540,12 @@ class _ClipEvents:
                 self.answer(id=int(i), **_fields(self.answer, row))
                 for row, i in zip(rows, stored_ids, strict=True)
             ]
-        by_id = {row["client_event_id"]: a for row, a in zip(rows, new, strict=True)}
-        answers: list[PlayOut | ViewEventOut] = []
-        unnamed = iter(
-            a for row, a in zip(rows, new, strict=True) if row["client_event_id"] is None
-        )
-        for event_id in ids:
-            if event_id is None:
-                answers.append(next(unnamed))
-            elif event_id in by_id:
-                answers.append(by_id[event_id])
-            else:
-                stored = s.get(self.row, earlier[event_id])
-                answers.append(self.answer.model_validate(stored, from_attributes=True))
+        answers = [
+            new[index]
+            if is_new
+            else self.answer.model_validate(s.get(self.row, index), from_attributes=True)
+            for is_new, index in slots
+        ]
         return answers, len(rows)
 
     def _same(self, event: Mapping[str, Any]) -> tuple[Any, ...]:

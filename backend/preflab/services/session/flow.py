@@ -40,6 +40,7 @@ class Action(StrEnum):
     set_favorite = "set_favorite"
     log_play = "log_play"
     log_view = "log_view"
+    log_events = "log_events"
     view_predicted_best = "view_predicted_best"
     finish_trial = "finish_trial"
     answer_questionnaire = "answer_questionnaire"
@@ -64,6 +65,7 @@ RULES: dict[Action, Rule] = {
     Action.set_favorite: Rule(Step.ranking, "choosing a favorite"),
     Action.log_play: Rule(Step.ranking, "playing a clip"),
     Action.log_view: Rule(Step.ranking, "a viewing record"),
+    Action.log_events: Rule(Step.ranking, "clip plays and viewing records"),
     Action.view_predicted_best: Rule(Step.ranking, "viewing the predicted best"),
     Action.finish_trial: Rule(Step.ranking, "finishing a trial"),
     Action.answer_questionnaire: Rule(Step.questionnaire, "questionnaire answers"),
