@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from datetime import datetime
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
-from sqlalchemy import select
+from sqlalchemy import Table, insert, select
 from sqlalchemy.orm import Session
 
 from preflab.api.schemas.participant import (
@@ -219,6 +219,9 @@ def finish_trial(*, ctx: ServerContext, token: str) -> SessionDocument:
     return run_action(ctx, token, prepare)
 
 
+_INSERT_FAVORITE = insert(cast(Table, FavoriteEvent.__table__))
+
+
 def set_favorite(*, ctx: ServerContext, token: str, candidate_id: str | None) -> SessionDocument:
     def prepare(s: Session, snap: Snapshot) -> Plan | SessionDocument:
         require_allowed(ctx, snap, Action.set_favorite)
@@ -241,16 +244,19 @@ def set_favorite(*, ctx: ServerContext, token: str, candidate_id: str | None) ->
             assert snap.query is not None
             current.favorite_candidate_id = candidate_id
             current.favorite_trajectory_id = trajectory_id
-            s.add(
-                FavoriteEvent(
-                    participant_id=snap.participant.id,
-                    trial_id=current.id,
-                    query_id=snap.query.id,
-                    iteration=current.iterations,
-                    candidate_id=candidate_id,
-                    trajectory_id=trajectory_id,
-                    created_at=now,
-                )
+            # A plain insert, not the unit of work: the row is never changed again, and
+            # this runs inside the write transaction.
+            s.connection().execute(
+                _INSERT_FAVORITE,
+                {
+                    "participant_id": snap.participant.id,
+                    "trial_id": current.id,
+                    "query_id": snap.query.id,
+                    "iteration": current.iterations,
+                    "candidate_id": candidate_id,
+                    "trajectory_id": trajectory_id,
+                    "created_at": now,
+                },
             )
 
         return Plan(mutate=mutate)

@@ -26,10 +26,10 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
-from sqlalchemy import insert, update
+from sqlalchemy import Table, bindparam, insert, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -219,7 +219,7 @@ class RankingStep:
         """Store the ranking with the answer it gets (a resend is answered the same)."""
         assert self.row is not None
         answer = doc.model_dump(mode="json", by_alias=True)
-        s.connection().execute(insert(Ranking).values(**self.row, answer=answer))
+        s.connection().execute(_RANKING, {**self.row, "answer": answer})
 
     def after_commit(self) -> None:
         assert self.optimizer is not None
@@ -304,11 +304,29 @@ def plan_transition(
     return Plan(mutate=mutate, ranking=ranking, transition=transition, start=start)
 
 
+# Built once, executed with parameters: inside the write transaction (on SQLite, under
+# the process's one write lock) building a statement cost as much as running it.
+_participants = cast(Table, Participant.__table__)
+_CLAIM = (
+    update(_participants)
+    .where(
+        _participants.c.id == bindparam("claimed_id"),
+        _participants.c.version == bindparam("claimed_version"),
+    )
+    .values(version=bindparam("new_version"), last_seen_at=bindparam("now"))
+)
+_RANKING = insert(cast(Table, Ranking.__table__))
+
+
 def _claim(s: Session, participant_id: int, version: int, now: datetime) -> bool:
     result = s.connection().execute(
-        update(Participant)
-        .where(Participant.id == participant_id, Participant.version == version)
-        .values(version=version + 1, last_seen_at=now)
+        _CLAIM,
+        {
+            "claimed_id": participant_id,
+            "claimed_version": version,
+            "new_version": version + 1,
+            "now": now,
+        },
     )
     return result.rowcount == 1
 

@@ -6,9 +6,10 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime
+from functools import cache
 from typing import Any, TypeVar, cast
 
-from sqlalchemy import Table, func, insert, select, update
+from sqlalchemy import Insert, Select, Table, bindparam, func, insert, select, update
 from sqlalchemy.orm import Session
 from sqlalchemy.orm.attributes import set_committed_value
 
@@ -92,15 +93,8 @@ def record_event(
 
 def _still_current(s: Session, snap: Snapshot) -> bool:
     """Whether the participant is as the snapshot read it: same version, same archive mark."""
-    participants, studies = _table(Participant), _table(Study)
     version, archived_at = (
-        s.connection()
-        .execute(
-            select(participants.c.version, studies.c.archived_at)
-            .join(studies, studies.c.id == participants.c.study_id)
-            .where(participants.c.id == snap.participant.id)
-        )
-        .one()
+        s.connection().execute(_CURRENT, {"participant": snap.participant.id}).one()
     )
     return version == snap.participant.version and (archived_at is not None) == snap.archived
 
@@ -108,6 +102,41 @@ def _still_current(s: Session, snap: Snapshot) -> bool:
 def _table(row: type[Any]) -> Table:
     """The table an event model is stored in, for the plain statements below."""
     return cast(Table, row.__table__)
+
+
+# The statements of an event's write transaction are built once and executed with
+# parameters: on SQLite that transaction holds the process's one write lock, and
+# building a statement there cost about as much as running it.
+_participants, _studies = _table(Participant), _table(Study)
+_CURRENT = (
+    select(_participants.c.version, _studies.c.archived_at)
+    .join(_studies, _studies.c.id == _participants.c.study_id)
+    .where(_participants.c.id == bindparam("participant"))
+)
+
+
+@cache
+def _count(row: type[Any]) -> Select[tuple[int]]:
+    """The number of this participant's events of one kind (``participant`` a parameter)."""
+    table = _table(row)
+    return select(func.count(table.c.id)).where(table.c.participant_id == bindparam("participant"))
+
+
+@cache
+def _stored(row: type[Any]) -> Select[tuple[str, int]]:
+    """The (client_event_id, id) of this participant's stored events among ``ids``."""
+    table = _table(row)
+    return select(table.c.client_event_id, table.c.id).where(
+        table.c.participant_id == bindparam("participant"),
+        table.c.client_event_id.in_(bindparam("ids", expanding=True)),
+    )
+
+
+@cache
+def _insert(row: type[Any]) -> Insert:
+    """An insert of event rows returning their ids in the order given."""
+    table = _table(row)
+    return insert(table).returning(table.c.id, sort_by_parameter_order=True)
 
 
 def _touch(s: Session, participant: Participant, now: datetime) -> None:
@@ -131,9 +160,7 @@ def _append(s: Session, row: type[Any], values: dict[str, Any]) -> int:
     bulk insert: an event row is never changed again, and a flush of a new
     object was a fifth of an event's server time.
     """
-    table = _table(row)
-    statement = insert(table).values(**values).returning(table.c.id)
-    return int(s.connection().execute(statement).scalar_one())
+    return int(s.connection().execute(_insert(row), values).scalar_one())
 
 
 _EVENT_NAMES = {PlayEvent: "clip plays", ClientEvent: "browser reports", ViewEvent: "view events"}
@@ -154,10 +181,7 @@ def _within_limit(
     queries with every clip played 5 times is 900 plays, and about four view
     events per play); without them one client could fill the database with rows.
     """
-    table = _table(row)
-    stored = s.connection().scalar(
-        select(func.count(table.c.id)).where(table.c.participant_id == snap.participant.id)
-    )
+    stored = s.connection().scalar(_count(row), {"participant": snap.participant.id})
     if (stored or 0) + adding > limit:
         what = _EVENT_NAMES[row]
         raise conflict(
@@ -171,14 +195,11 @@ def _resent(s: Session, snap: Snapshot, client_event_id: str) -> ClientEvent | N
     Looked up by id with a plain statement first: a resend is rare, and an ORM
     query of the whole row on every event cost more than the check itself.
     """
-    table = _table(ClientEvent)
-    found = s.connection().scalar(
-        select(table.c.id).where(
-            table.c.participant_id == snap.participant.id,
-            table.c.client_event_id == client_event_id,
-        )
+    found = s.connection().execute(
+        _stored(ClientEvent), {"participant": snap.participant.id, "ids": [client_event_id]}
     )
-    return None if found is None else s.get(ClientEvent, found)
+    row = found.first()
+    return None if row is None else s.get(ClientEvent, row.id)
 
 
 def _fields(schema: type[Any], values: dict[str, Any]) -> dict[str, Any]:
@@ -471,16 +492,12 @@ class _ClipEvents:
         """
         if not events:
             return [], 0
-        table = _table(self.row)
         ids = [e.get("client_event_id") for e in events]
         named = {str(i) for i in ids if i is not None}
         earlier: dict[str, int] = {}
         if named:
             found = s.connection().execute(
-                select(table.c.client_event_id, table.c.id).where(
-                    table.c.participant_id == snap.participant.id,
-                    table.c.client_event_id.in_(named),
-                )
+                _stored(self.row), {"participant": snap.participant.id, "ids": sorted(named)}
             )
             earlier = {event_id: row_id for event_id, row_id in found}
         rows: list[dict[str, Any]] = []
@@ -534,8 +551,7 @@ class _ClipEvents:
         new: list[PlayOut | ViewEventOut] = []
         if rows:
             _within_limit(ctx, s, snap, self.row, self.limit(ctx), adding=len(rows))
-            statement = insert(table).returning(table.c.id, sort_by_parameter_order=True)
-            stored_ids = s.connection().execute(statement, rows).scalars().all()
+            stored_ids = s.connection().execute(_insert(self.row), rows).scalars().all()
             new = [
                 self.answer(id=int(i), **_fields(self.answer, row))
                 for row, i in zip(rows, stored_ids, strict=True)

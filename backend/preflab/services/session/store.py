@@ -9,15 +9,34 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from datetime import datetime
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
-from sqlalchemy import bindparam, delete, insert, select, update
+from sqlalchemy import Table, bindparam, delete, insert, select, update
 from sqlalchemy.orm import Session
 
 from preflab.db.models import Candidate, OptimizerStatePart, Query, new_candidate_id, new_query_id
 from preflab.enums import QueryStatus
 from preflab.services.optimizer import checksum
+
+# Built once and executed with parameters: building a statement with its values inside
+# the write transaction cost about as much as executing it.
+_INSERT_QUERY = insert(cast(Table, Query.__table__))
+_INSERT_CANDIDATES = insert(cast(Table, Candidate.__table__))
+_parts = cast(Table, OptimizerStatePart.__table__)
+_PART_VALUES = {
+    "digest": bindparam("digest"),
+    "data": bindparam("data"),
+    "updated_at": bindparam("updated_at"),
+}
+_UPDATE_PARTS = (
+    update(_parts)
+    .where(_parts.c.trial_id == bindparam("part_trial"), _parts.c.name == bindparam("part_name"))
+    .values(**_PART_VALUES)
+)
+_INSERT_PARTS = insert(_parts).values(
+    trial_id=bindparam("part_trial"), name=bindparam("part_name"), **_PART_VALUES
+)
 
 
 def add_query(
@@ -52,17 +71,18 @@ def add_query(
     ]
     connection = s.connection()
     connection.execute(
-        insert(Query).values(
-            id=query.id,
-            trial_id=trial_id,
-            iteration=iteration,
-            points=points,
-            status=QueryStatus.pending,
-            created_at=now,
-        )
+        _INSERT_QUERY,
+        {
+            "id": query.id,
+            "trial_id": trial_id,
+            "iteration": iteration,
+            "points": points,
+            "status": QueryStatus.pending,
+            "created_at": now,
+        },
     )
     connection.execute(
-        insert(Candidate),
+        _INSERT_CANDIDATES,
         [
             {
                 "id": c.id,
@@ -91,7 +111,6 @@ def write_parts(
     executemany, which psycopg pipelines): a ranking changes several parts,
     and on PostgreSQL each extra round trip was a measurable share of the write.
     """
-    part = OptimizerStatePart
     connection = s.connection()
     updates: list[dict[str, Any]] = []
     inserts: list[dict[str, Any]] = []
@@ -101,30 +120,14 @@ def write_parts(
         values = {"part_name": name, "digest": checksum(data), "data": data, "updated_at": now}
         (updates if name in old else inserts).append(values)
     if updates:
-        connection.execute(
-            update(part)
-            .where(part.trial_id == trial_id, part.name == bindparam("part_name"))
-            .values(
-                digest=bindparam("digest"),
-                data=bindparam("data"),
-                updated_at=bindparam("updated_at"),
-            ),
-            updates,
-        )
+        connection.execute(_UPDATE_PARTS, [{**u, "part_trial": trial_id} for u in updates])
     if inserts:
-        connection.execute(
-            insert(part).values(
-                trial_id=trial_id,
-                name=bindparam("part_name"),
-                digest=bindparam("digest"),
-                data=bindparam("data"),
-                updated_at=bindparam("updated_at"),
-            ),
-            inserts,
-        )
+        connection.execute(_INSERT_PARTS, [{**i, "part_trial": trial_id} for i in inserts])
     gone = [name for name in old if name not in parts]
     if gone:
-        connection.execute(delete(part).where(part.trial_id == trial_id, part.name.in_(gone)))
+        connection.execute(
+            delete(_parts).where(_parts.c.trial_id == trial_id, _parts.c.name.in_(gone))
+        )
 
 
 def load_state_parts(s: Session, trial_id: str) -> dict[str, bytes]:
