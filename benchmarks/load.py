@@ -119,7 +119,13 @@ def domains_dir(workdir: Path) -> tuple[Path, str]:
 
 
 def cpu_seconds(match: Any) -> float:
-    """User + system CPU of the live processes for which ``match(pgid, name)`` holds."""
+    """User + system CPU of the live processes for which ``match(pgid, name)`` holds, and of
+    their children that have exited and been waited for.
+
+    The children count because PostgreSQL's backends come and go: a connection
+    the pool opens beyond its size is closed when it is returned, and its
+    backend's CPU then lives on only in the postmaster's children's times.
+    """
     tick = os.sysconf("SC_CLK_TCK")
     total = 0
     for entry in os.listdir("/proc"):
@@ -132,8 +138,15 @@ def cpu_seconds(match: Any) -> float:
         name = stat[stat.index("(") + 1 : stat.rindex(")")]
         fields = stat[stat.rindex(")") + 2 :].split()
         if match(int(fields[2]), name):  # field 5 of stat: the process group
-            total += int(fields[11]) + int(fields[12])  # utime, stime
+            total += sum(int(x) for x in fields[11:15])  # utime, stime, cutime, cstime
     return total / tick
+
+
+def machine_busy_seconds() -> float:
+    """CPU seconds the whole machine has spent not idle since boot (all cores, /proc/stat)."""
+    fields = [int(x) for x in Path("/proc/stat").read_text().split("\n")[0].split()[1:]]
+    idle = fields[3] + fields[4]  # idle, iowait
+    return (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")
 
 
 def _own_cpu() -> float:
@@ -235,6 +248,7 @@ def one_run(
                 return name == "postgres"
 
             cpu_before = cpu_seconds(in_server), cpu_seconds(in_postgres), _own_cpu()
+            busy_before = machine_busy_seconds()
             started = time.perf_counter()
             result = PilotRun(config).run()
             wall = time.perf_counter() - started
@@ -242,6 +256,7 @@ def one_run(
             cpu_db = cpu_seconds(in_postgres) - cpu_before[1] if kind == "postgres" else 0.0
             # The simulated people run on the same cores: what they cost is not the server's.
             cpu_client = _own_cpu() - cpu_before[2]
+            machine_cores = (machine_busy_seconds() - busy_before) / wall
             summary = summarise(result)
             replayed = verify(server, config.study_id)
     table = {row["endpoint"]: row for row in summary["latency"]}
@@ -278,6 +293,9 @@ def one_run(
         "cpu_ms_per_request": 1000 * cpu_server / max(requests, 1),
         "db_cpu_ms_per_request": 1000 * cpu_db / max(requests, 1),
         "client_cores": cpu_client / wall,
+        # Everything the machine did in the run (server, database, the people, the rest):
+        # near the core count, the run was limited by CPU.
+        "machine_cores": machine_cores,
         "wall_s": wall,
         "verify": replayed,
         "exactly_once": summary["data_check"]["ok"]
@@ -297,7 +315,7 @@ COLUMNS = [
     ("server_p95", "{:.1f}"), ("other_p95", "{:.1f}"),
     ("rankings_per_s", "{:.1f}"), ("requests_per_s", "{:.1f}"), ("pace_s", "{:.1f}"),
     ("cpu_ms_per_request", "{:.2f}"), ("db_cpu_ms_per_request", "{:.2f}"),
-    ("client_cores", "{:.2f}"), ("wall_s", "{:.0f}"),
+    ("client_cores", "{:.2f}"), ("machine_cores", "{:.2f}"), ("wall_s", "{:.0f}"),
     ("exactly_once", "{}"), ("verify", "{}"), ("load", "{}"),
 ]  # fmt: skip
 HEADERS = [
@@ -305,7 +323,7 @@ HEADERS = [
     "ranking p50 ms", "ranking p95 ms", "ranking p99 ms", "ranking max ms",
     "in server p50 ms", "in server p95 ms", "other requests p95 ms", "rankings/s",
     "requests/s", "s per ranking", "server CPU ms / request", "PostgreSQL CPU ms / request",
-    "simulated people's client, cores",
+    "simulated people's client, cores", "machine busy, cores",
     "wall s", "every ranking once", "verify (trials replayed exactly)", "load avg before / after",
 ]  # fmt: skip
 
