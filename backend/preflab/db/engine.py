@@ -33,8 +33,12 @@ def make_engine(url: str, **kwargs: Any) -> Engine:
         _configure_sqlite(engine)
         return engine
     kwargs.setdefault("pool_pre_ping", True)
-    kwargs.setdefault("pool_size", 10)
-    kwargs.setdefault("max_overflow", 30)
+    # As many kept connections as request threads (anyio's 40), none beyond: an
+    # overflow connection is closed when it is returned, and at a burst each new one
+    # started a PostgreSQL backend again. At 1,000 participants with 2 workers a pool
+    # of 10 plus 30 overflow cost PostgreSQL 5.5 ms of CPU per request, this 3.5 ms.
+    kwargs.setdefault("pool_size", 40)
+    kwargs.setdefault("max_overflow", 0)
     return create_engine(url, **kwargs)
 
 
