@@ -1,4 +1,11 @@
-"""Dependencies shared by the routes."""
+"""Dependencies shared by the routes.
+
+Those that only look at the request are ``async``: FastAPI runs a plain
+``def`` dependency in the thread pool, one hop per dependency, and a
+participant request would otherwise make three hops (context, token, the
+route) where the route's own is the only one needed. Those that read the
+database stay plain functions, in the pool.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +18,7 @@ from preflab.services.auth import researcher_name, verify_researcher
 from preflab.services.context import ServerContext
 
 
-def get_context(request: Request) -> ServerContext:
+async def get_context(request: Request) -> ServerContext:
     context: ServerContext = request.app.state.context
     return context
 
@@ -19,7 +26,7 @@ def get_context(request: Request) -> ServerContext:
 ContextDep = Annotated[ServerContext, Depends(get_context)]
 
 
-def participant_token(
+async def participant_token(
     x_participant_token: Annotated[
         str | None,
         Header(description="the token from the participant's link (/p/<token>)"),
@@ -61,7 +68,7 @@ def researcher(
 ResearcherName = Annotated[str, Depends(researcher)]
 
 
-def base_url(request: Request, ctx: ContextDep) -> str:
+async def base_url(request: Request, ctx: ContextDep) -> str:
     """Where participant links point: the configured public URL, or this request's own origin
     when its host is trusted (or in development mode).
 
