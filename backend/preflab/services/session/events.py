@@ -116,16 +116,14 @@ _CURRENT = (
 
 
 @cache
-def _count(row: type[Any]) -> Select[tuple[int]]:
-    """The number of this participant's events of one kind (``participant`` a parameter)."""
-    table = _table(row)
+def _count(table: Table) -> Select[int]:
+    """The number of this participant's events in ``table`` (``participant`` a parameter)."""
     return select(func.count(table.c.id)).where(table.c.participant_id == bindparam("participant"))
 
 
 @cache
-def _stored(row: type[Any]) -> Select[tuple[str, int]]:
+def _stored(table: Table) -> Select[str, int]:
     """The (client_event_id, id) of this participant's stored events among ``ids``."""
-    table = _table(row)
     return select(table.c.client_event_id, table.c.id).where(
         table.c.participant_id == bindparam("participant"),
         table.c.client_event_id.in_(bindparam("ids", expanding=True)),
@@ -133,9 +131,8 @@ def _stored(row: type[Any]) -> Select[tuple[str, int]]:
 
 
 @cache
-def _insert(row: type[Any]) -> Insert:
+def _insert(table: Table) -> Insert:
     """An insert of event rows returning their ids in the order given."""
-    table = _table(row)
     return insert(table).returning(table.c.id, sort_by_parameter_order=True)
 
 
@@ -160,7 +157,7 @@ def _append(s: Session, row: type[Any], values: dict[str, Any]) -> int:
     bulk insert: an event row is never changed again, and a flush of a new
     object was a fifth of an event's server time.
     """
-    return int(s.connection().execute(_insert(row), values).scalar_one())
+    return int(s.connection().execute(_insert(_table(row)), values).scalar_one())
 
 
 _EVENT_NAMES = {PlayEvent: "clip plays", ClientEvent: "browser reports", ViewEvent: "view events"}
@@ -181,7 +178,7 @@ def _within_limit(
     queries with every clip played 5 times is 900 plays, and about four view
     events per play); without them one client could fill the database with rows.
     """
-    stored = s.connection().scalar(_count(row), {"participant": snap.participant.id})
+    stored = s.connection().scalar(_count(_table(row)), {"participant": snap.participant.id})
     if (stored or 0) + adding > limit:
         what = _EVENT_NAMES[row]
         raise conflict(
@@ -196,7 +193,7 @@ def _resent(s: Session, snap: Snapshot, client_event_id: str) -> ClientEvent | N
     query of the whole row on every event cost more than the check itself.
     """
     found = s.connection().execute(
-        _stored(ClientEvent), {"participant": snap.participant.id, "ids": [client_event_id]}
+        _stored(_table(ClientEvent)), {"participant": snap.participant.id, "ids": [client_event_id]}
     )
     row = found.first()
     return None if row is None else s.get(ClientEvent, row.id)
@@ -497,7 +494,8 @@ class _ClipEvents:
         earlier: dict[str, int] = {}
         if named:
             found = s.connection().execute(
-                _stored(self.row), {"participant": snap.participant.id, "ids": sorted(named)}
+                _stored(_table(self.row)),
+                {"participant": snap.participant.id, "ids": sorted(named)},
             )
             earlier = {event_id: row_id for event_id, row_id in found}
         rows: list[dict[str, Any]] = []
@@ -551,7 +549,7 @@ class _ClipEvents:
         new: list[PlayOut | ViewEventOut] = []
         if rows:
             _within_limit(ctx, s, snap, self.row, self.limit(ctx), adding=len(rows))
-            stored_ids = s.connection().execute(_insert(self.row), rows).scalars().all()
+            stored_ids = s.connection().execute(_insert(_table(self.row)), rows).scalars().all()
             new = [
                 self.answer(id=int(i), **_fields(self.answer, row))
                 for row, i in zip(rows, stored_ids, strict=True)

@@ -24,7 +24,7 @@ from preflab.services.optimizer import checksum
 _INSERT_QUERY = insert(cast(Table, Query.__table__))
 _INSERT_CANDIDATES = insert(cast(Table, Candidate.__table__))
 _parts = cast(Table, OptimizerStatePart.__table__)
-_PART_VALUES = {
+_PART_VALUES: dict[str, Any] = {
     "digest": bindparam("digest"),
     "data": bindparam("data"),
     "updated_at": bindparam("updated_at"),
