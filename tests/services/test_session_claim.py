@@ -21,6 +21,17 @@ from preflab.services import session
 from preflab.services.session import engine, events
 
 
+def _at_first_query(client):
+    """A study of one 10-ranking trial and a participant at its first query: the researcher,
+    the study, the participant as created, its session driver and its document."""
+    researcher = Researcher(client)
+    study = researcher.create_study(protocol_yaml(max_iterations=10))
+    (created,) = researcher.add_participants(study["id"], count=1)
+    p = start_participant(client, created["token"])
+    p.consent()
+    return researcher, study, created, p, p.instructions_done()
+
+
 def _ranked(doc, order):
     cands = doc["query"]["candidates"]
     return [cands[i]["id"] for i in order]
@@ -32,12 +43,7 @@ def test_a_step_computed_from_an_old_snapshot_is_never_stored(
 ) -> None:
     settings = make_settings(fresh_database_url, tmp_path)
     with app_client(settings) as a, app_client(settings) as b:
-        researcher = Researcher(a)
-        study = researcher.create_study(protocol_yaml(max_iterations=10))
-        (created,) = researcher.add_participants(study["id"], count=1)
-        p = start_participant(a, created["token"])
-        p.consent()
-        doc = p.instructions_done()
+        researcher, study, created, p, doc = _at_first_query(a)
         ctx_a, ctx_b = a.app.state.context, b.app.state.context
 
         computing = threading.Event()
@@ -109,12 +115,7 @@ def test_an_event_read_before_a_ranking_is_read_again_before_it_is_stored(
     new state: a play of the answered query is refused, not stored against it."""
     settings = make_settings(fresh_database_url, tmp_path)
     with app_client(settings) as client:
-        researcher = Researcher(client)
-        study = researcher.create_study(protocol_yaml(max_iterations=10))
-        (created,) = researcher.add_participants(study["id"], count=1)
-        p = start_participant(client, created["token"])
-        p.consent()
-        doc = p.instructions_done()
+        researcher, study, created, _, doc = _at_first_query(client)
         ctx = client.app.state.context
         real_read = events.read_snapshot
         reads: list[str] = []

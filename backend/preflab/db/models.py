@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from datetime import datetime
 from enum import StrEnum
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 from sqlalchemy import (
     JSON,
@@ -24,6 +24,7 @@ from sqlalchemy import (
     LargeBinary,
     MetaData,
     String,
+    Table,
     Text,
     UniqueConstraint,
     false,
@@ -62,6 +63,16 @@ class Base(DeclarativeBase):
         dict[str, Any]: JSON,
         list[Any]: JSON,
     }
+
+
+def table_of(model: type[Base]) -> Table:
+    """The table a model is stored in, for plain (Core) statements on it.
+
+    The session's hot paths insert and update with such statements, built
+    once: an event or ranking row is never changed again in its transaction,
+    and the unit of work cost more than the statement.
+    """
+    return cast(Table, model.__table__)
 
 
 def one_of(
@@ -510,4 +521,5 @@ __all__ = [
     "Trial",
     "ViewEvent",
     "Withdrawal",
+    "table_of",
 ]

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from datetime import datetime
-from typing import Any, TypeVar, cast
+from typing import Any, TypeVar
 
-from sqlalchemy import Table, insert, select
+from sqlalchemy import insert, select
 from sqlalchemy.orm import Session
 
 from preflab.api.schemas.participant import (
@@ -24,6 +24,7 @@ from preflab.db.models import (
     FavoriteEvent,
     QuestionnaireAnswer,
     Ranking,
+    table_of,
 )
 from preflab.enums import FinishReason, QueryStatus, TrialStatus
 from preflab.errors import (
@@ -219,7 +220,7 @@ def finish_trial(*, ctx: ServerContext, token: str) -> SessionDocument:
     return run_action(ctx, token, prepare)
 
 
-_INSERT_FAVORITE = insert(cast(Table, FavoriteEvent.__table__))
+_INSERT_FAVORITE = insert(table_of(FavoriteEvent))
 
 
 def set_favorite(*, ctx: ServerContext, token: str, candidate_id: str | None) -> SessionDocument:

@@ -26,15 +26,15 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
-from sqlalchemy import Table, bindparam, insert, update
+from sqlalchemy import bindparam, insert, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from preflab.api.schemas.participant import SessionDocument
-from preflab.db.models import Candidate, Participant, Query, Ranking, Trial
+from preflab.db.models import Candidate, Participant, Query, Ranking, Trial, table_of
 from preflab.db.types import utcnow
 from preflab.domains import Domain
 from preflab.enums import FinishReason, Outcome, QueryStatus, Step, TrialStatus
@@ -306,7 +306,7 @@ def plan_transition(
 
 # Built once, executed with parameters: inside the write transaction (on SQLite, under
 # the process's one write lock) building a statement cost as much as running it.
-_participants = cast(Table, Participant.__table__)
+_participants = table_of(Participant)
 _CLAIM = (
     update(_participants)
     .where(
@@ -315,7 +315,7 @@ _CLAIM = (
     )
     .values(version=bindparam("new_version"), last_seen_at=bindparam("now"))
 )
-_RANKING = insert(cast(Table, Ranking.__table__))
+_RANKING = insert(table_of(Ranking))
 
 
 def _claim(s: Session, participant_id: int, version: int, now: datetime) -> bool:
@@ -384,7 +384,12 @@ def run_action(
             # Consent given, a trial's questionnaire reached: the next trial's first clips.
             warm_first_query(ctx, snap)
             return doc
-    raise ConcurrentUpdate(
+    raise concurrent_update()
+
+
+def concurrent_update() -> ConcurrentUpdate:
+    """The error when a participant's state kept changing under every retry."""
+    return ConcurrentUpdate(
         "this session is being changed by another request at the same time; try again"
     )
 

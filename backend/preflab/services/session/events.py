@@ -29,11 +29,11 @@ from preflab.db.models import (
     Query,
     Study,
     ViewEvent,
+    table_of,
 )
 from preflab.db.types import utcnow
 from preflab.enums import ClientEventKind, PlayKind, Step, ViewEventKind, values
 from preflab.errors import (
-    ConcurrentUpdate,
     Conflict,
     EventLimit,
     InvalidInput,
@@ -43,7 +43,12 @@ from preflab.errors import (
 )
 from preflab.services.context import ServerContext
 from preflab.services.session.document import predicted_best_available
-from preflab.services.session.engine import conflict, require_allowed, resumed
+from preflab.services.session.engine import (
+    concurrent_update,
+    conflict,
+    require_allowed,
+    resumed,
+)
 from preflab.services.session.flow import Action
 from preflab.services.session.snapshot import Snapshot, read_snapshot
 
@@ -86,9 +91,7 @@ def record_event(
             if stored:
                 _touch(s, snap.participant, now)
             return answer
-    raise ConcurrentUpdate(
-        "this session is being changed by another request at the same time; try again"
-    )
+    raise concurrent_update()
 
 
 def _still_current(s: Session, snap: Snapshot) -> bool:
@@ -99,15 +102,10 @@ def _still_current(s: Session, snap: Snapshot) -> bool:
     return version == snap.participant.version and (archived_at is not None) == snap.archived
 
 
-def _table(row: type[Any]) -> Table:
-    """The table an event model is stored in, for the plain statements below."""
-    return cast(Table, row.__table__)
-
-
 # The statements of an event's write transaction are built once and executed with
 # parameters: on SQLite that transaction holds the process's one write lock, and
 # building a statement there cost about as much as running it.
-_participants, _studies = _table(Participant), _table(Study)
+_participants, _studies = table_of(Participant), table_of(Study)
 _CURRENT = (
     select(_participants.c.version, _studies.c.archived_at)
     .join(_studies, _studies.c.id == _participants.c.study_id)
@@ -144,7 +142,7 @@ def _touch(s: Session, participant: Participant, now: datetime) -> None:
     event after the reads.
     """
     changes: dict[str, Any] = {"last_seen_at": now, **resumed(participant)}
-    table = _table(Participant)
+    table = table_of(Participant)
     s.connection().execute(update(table).where(table.c.id == participant.id), changes)
     for name, value in changes.items():
         set_committed_value(participant, name, value)
@@ -157,7 +155,7 @@ def _append(s: Session, row: type[Any], values: dict[str, Any]) -> int:
     bulk insert: an event row is never changed again, and a flush of a new
     object was a fifth of an event's server time.
     """
-    return int(s.connection().execute(_insert(_table(row)), values).scalar_one())
+    return int(s.connection().execute(_insert(table_of(row)), values).scalar_one())
 
 
 _EVENT_NAMES = {PlayEvent: "clip plays", ClientEvent: "browser reports", ViewEvent: "view events"}
@@ -178,7 +176,7 @@ def _within_limit(
     queries with every clip played 5 times is 900 plays, and about four view
     events per play); without them one client could fill the database with rows.
     """
-    stored = s.connection().scalar(_count(_table(row)), {"participant": snap.participant.id})
+    stored = s.connection().scalar(_count(table_of(row)), {"participant": snap.participant.id})
     if (stored or 0) + adding > limit:
         what = _EVENT_NAMES[row]
         raise conflict(
@@ -193,7 +191,8 @@ def _resent(s: Session, snap: Snapshot, client_event_id: str) -> ClientEvent | N
     query of the whole row on every event cost more than the check itself.
     """
     found = s.connection().execute(
-        _stored(_table(ClientEvent)), {"participant": snap.participant.id, "ids": [client_event_id]}
+        _stored(table_of(ClientEvent)),
+        {"participant": snap.participant.id, "ids": [client_event_id]},
     )
     row = found.first()
     return None if row is None else s.get(ClientEvent, row.id)
@@ -494,7 +493,7 @@ class _ClipEvents:
         earlier: dict[str, int] = {}
         if named:
             found = s.connection().execute(
-                _stored(_table(self.row)),
+                _stored(table_of(self.row)),
                 {"participant": snap.participant.id, "ids": sorted(named)},
             )
             earlier = {event_id: row_id for event_id, row_id in found}
@@ -549,7 +548,7 @@ class _ClipEvents:
         new: list[PlayOut | ViewEventOut] = []
         if rows:
             _within_limit(ctx, s, snap, self.row, self.limit(ctx), adding=len(rows))
-            stored_ids = s.connection().execute(_insert(_table(self.row)), rows).scalars().all()
+            stored_ids = s.connection().execute(_insert(table_of(self.row)), rows).scalars().all()
             new = [
                 self.answer(id=int(i), **_fields(self.answer, row))
                 for row, i in zip(rows, stored_ids, strict=True)

@@ -9,21 +9,28 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from datetime import datetime
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
-from sqlalchemy import Table, bindparam, delete, insert, select, update
+from sqlalchemy import bindparam, delete, insert, select, update
 from sqlalchemy.orm import Session
 
-from preflab.db.models import Candidate, OptimizerStatePart, Query, new_candidate_id, new_query_id
+from preflab.db.models import (
+    Candidate,
+    OptimizerStatePart,
+    Query,
+    new_candidate_id,
+    new_query_id,
+    table_of,
+)
 from preflab.enums import QueryStatus
 from preflab.services.optimizer import checksum
 
 # Built once and executed with parameters: building a statement with its values inside
 # the write transaction cost about as much as executing it.
-_INSERT_QUERY = insert(cast(Table, Query.__table__))
-_INSERT_CANDIDATES = insert(cast(Table, Candidate.__table__))
-_parts = cast(Table, OptimizerStatePart.__table__)
+_INSERT_QUERY = insert(table_of(Query))
+_INSERT_CANDIDATES = insert(table_of(Candidate))
+_parts = table_of(OptimizerStatePart)
 _PART_VALUES: dict[str, Any] = {
     "digest": bindparam("digest"),
     "data": bindparam("data"),
