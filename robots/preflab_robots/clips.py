@@ -39,6 +39,7 @@ import hashlib
 import heapq
 import itertools
 import json
+import os
 import re
 import threading
 from collections import deque
@@ -83,6 +84,7 @@ class _Render:
     loaded: _Loaded
     priority: int
     future: Future[dict[str, float]]
+    order: int  # when it was first asked for: its place among renders of one priority
     started: bool = False
     idle: bool = False  # started from the pre-render backlog
 
@@ -255,6 +257,7 @@ class ClipService:
                 max_workers=self.jobs,
                 mp_context=multiprocessing.get_context("spawn"),
                 initializer=_worker_init,
+                initargs=(worker_threads(self.jobs, os.cpu_count() or 1),),
             )
         return self._pool
 
@@ -271,14 +274,17 @@ class ClipService:
         render = self._inflight.get(path)
         if render is not None:
             if not render.started and priority < render.priority:
+                # Moved up, it keeps its place in line: among the clips someone waits
+                # for, those of the query that was asked for first go first (a browser
+                # asking for its clips later does not send them behind newer queries').
                 render.priority = priority
-                heapq.heappush(self._queue, (priority, next(self._order), path))
+                heapq.heappush(self._queue, (priority, render.order, path))
             return render.future
         self._executor()  # refuses work once closed
-        render = _Render(domain, variant, item, loaded, priority, Future())
+        render = _Render(domain, variant, item, loaded, priority, Future(), next(self._order))
         self._inflight[path] = render
         self.stats.renders_submitted += 1
-        heapq.heappush(self._queue, (priority, next(self._order), path))
+        heapq.heappush(self._queue, (priority, render.order, path))
         self._start_next()
         return render.future
 
@@ -306,7 +312,14 @@ class ClipService:
             if path in self._inflight or path.is_file():
                 continue
             render = _Render(
-                backlog.domain, backlog.variant, item, backlog.loaded, IDLE, Future(), idle=True
+                backlog.domain,
+                backlog.variant,
+                item,
+                backlog.loaded,
+                IDLE,
+                Future(),
+                next(self._order),
+                idle=True,
             )
             self._inflight[path] = render
             self.stats.prerenders_started += 1
@@ -479,10 +492,26 @@ def lower_priority() -> str:
     return "unchanged"
 
 
-def _worker_init() -> None:
+def worker_threads(jobs: int, cores: int) -> int:
+    """Threads each of ``jobs`` render workers may add beside its own on ``cores`` cores.
+
+    The pool runs one clip per worker, so with as many workers as cores every
+    core is already drawing a clip; then llvmpipe's rasterizer threads and
+    x264's frame threads only add hand-offs (on 2 cores with 2 workers, about
+    10% fewer clips a second). With cores to spare they shorten each clip.
+    """
+    return max(0, cores // max(1, jobs) - 1)
+
+
+def _worker_init(threads: int) -> None:
     from preflab_robots.gl import configure_headless_gl
+    from preflab_robots.render import ENCODER_THREADS
 
     lower_priority()
+    # Before the GL context exists (llvmpipe reads it once); an explicit setting wins.
+    # 0 rasterizer threads: the worker's own thread draws.
+    os.environ.setdefault("LP_NUM_THREADS", str(threads))
+    os.environ.setdefault(ENCODER_THREADS, str(threads + 1))
     configure_headless_gl()
 
 

@@ -24,6 +24,8 @@ import numpy as np
 from preflab_robots.gl import headless_mujoco
 
 QUALITIES = ("default", "high")
+# The environment variable giving x264's thread count (see encode_mp4).
+ENCODER_THREADS = "PREFLAB_ENCODER_THREADS"
 
 
 @dataclass(frozen=True)
@@ -178,11 +180,15 @@ def encode_mp4(
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(f".{path.name}.{os.getpid()}.partial.mp4")
     preset = "medium" if settings.quality == "high" else "veryfast"
+    # x264's threads ("0": its own choice, about 1.5 per core). A clip-service worker
+    # sets one when the pool already keeps every core busy with a clip each (see
+    # ``preflab_robots.clips.worker_threads``); the encoded pixels do not depend on it.
+    threads = os.environ.get(ENCODER_THREADS, "0")
     command = [
         ffmpeg_exe(), "-y", "-nostdin", "-loglevel", "error",
         "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{settings.width}x{settings.height}",
         "-r", str(settings.fps), "-i", "-",
-        "-c:v", "libx264", "-preset", preset, "-crf", str(settings.crf),
+        "-c:v", "libx264", "-preset", preset, "-crf", str(settings.crf), "-threads", threads,
         # Main profile, level 3.1: plays on every browser and phone (iOS Safari included);
         # the index goes first so that playback starts before the file is complete.
         "-profile:v", "main", "-level", "3.1",

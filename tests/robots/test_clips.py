@@ -207,6 +207,37 @@ def test_a_clip_someone_waits_for_renders_before_queued_background_work(
     assert s.stats.renders_submitted == 9 and s.stats.renders_failed == 0
 
 
+def test_clips_waited_for_go_in_the_order_their_queries_were_asked_for(
+    domains_dir: Path, tmp_path: Path
+) -> None:
+    # Two participants' next queries are queued as they are created (A's first). B's
+    # browser then asks for its clips before A's does: A's query still goes first.
+    finished: list[int] = []
+    with ClipService(cache_dir=tmp_path / "clips", domains_dir=domains_dir, jobs=1) as s:
+        _, busy = s.render_clip("blossom-gesture", "happy", 34, priority=2)
+        assert busy is not None  # holds the one worker while the rest is queued
+        s.prefetch("blossom-gesture", "happy", [35, 36], priority=1)  # A's query
+        s.prefetch("blossom-gesture", "happy", [37, 38], priority=1)  # B's query
+        waits = []
+        for i in (37, 38, 35, 36):  # B's browser first, then A's
+            _, f = s.render_clip("blossom-gesture", "happy", i, priority=0)
+            assert f is not None
+            f.add_done_callback(lambda _, i=i: finished.append(i))
+            waits.append(f)
+        for f in waits:
+            f.result(timeout=120)
+    assert finished == [35, 36, 37, 38]
+
+
+def test_render_workers_add_threads_only_with_cores_to_spare() -> None:
+    from preflab_robots.clips import worker_threads
+
+    assert worker_threads(2, 2) == 0  # a clip per core already: draw in the worker's thread
+    assert worker_threads(4, 2) == 0
+    assert worker_threads(1, 2) == 1
+    assert worker_threads(2, 16) == 7
+
+
 def test_prerendering_keeps_a_worker_free_for_a_querys_clips(
     domains_dir: Path, tmp_path: Path
 ) -> None:
