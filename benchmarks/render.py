@@ -2,6 +2,15 @@
 
     .venv/bin/python benchmarks/render.py [--quality default|high] [--repeats 3]
         [--domains-dir var/domains] [--size 320x240]
+    .venv/bin/python benchmarks/render.py --throughput 40 [--jobs 2]
+
+``--throughput N`` measures the clip service instead: N distinct clips of
+each domain rendered by its pool of ``--jobs`` workers into an empty cache,
+as the server renders a cold study's clips, once with the threads the
+service gives each worker and once with llvmpipe's and x264's own thread
+counts. It prints clips per second and CPU seconds per clip (the workers and
+their ffmpeg processes); a cold study's participants can ask for at most that
+many new clips a second before its render queue grows.
 
 Renders in this process with a warm renderer (as a clip-service worker does
 after its first clip; the one-off scene compile and GL context set-up is
@@ -28,7 +37,11 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--size", default="320x240")
     parser.add_argument("--domains-dir", type=Path, default=Path("var/domains"))
+    parser.add_argument("--throughput", type=int, default=0, help="clips per domain and run")
+    parser.add_argument("--jobs", type=int, default=2, help="the clip service's workers")
     args = parser.parse_args()
+    if args.throughput:
+        return throughput(args)
 
     from preflab_robots import domain as domain_file
     from preflab_robots import robots
@@ -90,6 +103,82 @@ def main() -> int:
     print("render s: drawing frames and handing them to ffmpeg (which encodes alongside);")
     print("encode s: waiting for ffmpeg to finish after the last frame.")
     print("cpu s: CPU time of the renderer and ffmpeg together (llvmpipe uses both cores).")
+    return 0
+
+
+def _cpu_s(pid: int) -> float:
+    """CPU seconds of a process, its threads and the children it waited for (ffmpeg)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return sum(int(v) for v in fields[11:15]) / os.sysconf("SC_CLK_TCK")
+
+
+def _service_run(args: argparse.Namespace, name: str, ids: list[int], own: bool) -> tuple:
+    """One pool of workers rendering ``ids`` of ``name``: (clips/s, CPU s per clip)."""
+    import time
+
+    from preflab_robots import robots
+    from preflab_robots.clips import ClipService
+    from preflab_robots.render import ENCODER_THREADS
+
+    saved = {k: os.environ.get(k) for k in ("LP_NUM_THREADS", ENCODER_THREADS)}
+    if own:  # llvmpipe's default (a thread per core) and x264's own choice
+        os.environ["LP_NUM_THREADS"] = str(os.cpu_count() or 1)
+        os.environ[ENCODER_THREADS] = "0"
+    else:
+        for key in saved:
+            os.environ.pop(key, None)
+    try:
+        variant = robots.get(name).variants[0]
+        with tempfile.TemporaryDirectory(prefix="preflab-throughput-") as cache:
+            service = ClipService(cache_dir=cache, domains_dir=args.domains_dir, jobs=args.jobs)
+            with service:
+                # Each worker compiles its scene on its first clip: not counted.
+                warm = [service.render_clip(name, variant, i)[1] for i in ids[: args.jobs]]
+                for future in warm:
+                    assert future is not None
+                    future.result()
+                pids = list(service._pool._processes)  # type: ignore[union-attr]
+                cpu = sum(_cpu_s(p) for p in pids)
+                started = time.perf_counter()
+                futures = [service.render_clip(name, variant, i)[1] for i in ids[args.jobs :]]
+                for future in futures:
+                    assert future is not None
+                    future.result()
+                wall = time.perf_counter() - started
+                cpu = sum(_cpu_s(p) for p in pids) - cpu
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+    n = len(ids) - args.jobs
+    return n / wall, cpu / n
+
+
+def throughput(args: argparse.Namespace) -> int:
+    from preflab_robots import domain as domain_file
+    from preflab_robots import robots
+
+    print(
+        f"clip service, {args.jobs} workers, {os.cpu_count()} cores, load average "
+        f"{os.getloadavg()[0]:.2f}, {args.throughput} clips per run, default settings"
+    )
+    header = f"{'domain':<18} {'worker threads':<34} {'clips/s':>8} {'cpu s / clip':>13}"
+    print(header)
+    print("-" * len(header))
+    for name in robots.names():
+        path = domain_file.path_for(args.domains_dir, name)
+        if not path.is_file():
+            print(f"{name:<18} not built in {args.domains_dir} (make robot-domains)")
+            continue
+        n_items = domain_file.read(path).n_items
+        start = 0
+        for own, label in ((True, "llvmpipe's and x264's own"), (False, "the service's")):
+            ids = [(start + i) % n_items for i in range(args.throughput + args.jobs)]
+            start += len(ids)  # fresh clips for every run
+            rate, cpu = _service_run(args, name, ids, own)
+            print(f"{name:<18} {label:<34} {rate:>8.2f} {cpu:>13.3f}")
     return 0
 
 
