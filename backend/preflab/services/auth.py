@@ -12,7 +12,7 @@ from collections import OrderedDict, deque
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import func, select
+from sqlalchemy import bindparam, func, select
 from sqlalchemy.orm import Session
 
 from preflab.db.engine import Database
@@ -176,13 +176,23 @@ def verify_researcher(*, db: Database, settings: Settings, token: str | None) ->
         raise Unauthorized("the researcher token is not valid (unknown or revoked)")
 
 
+# Every participant request looks its participant up: built once, executed with the
+# token's hash (building a statement cost about as much as running it).
+_PARTICIPANT = select(Participant).where(Participant.token_hash == bindparam("token_hash"))
+_PARTICIPANT_AND_ARCHIVE = (
+    select(Participant, Study.archived_at)
+    .join(Study, Study.id == Participant.study_id)
+    .where(Participant.token_hash == bindparam("token_hash"))
+)
+
+
 def find_participant(s: Session, token: str) -> Participant:
     """The participant whose link token this is.
 
     Looked up by the token's hash (an index walk whose timing says nothing
     about how close a guess was), then compared in constant time.
     """
-    participant = s.scalar(select(Participant).where(Participant.token_hash == hash_token(token)))
+    participant = s.scalar(_PARTICIPANT, {"token_hash": hash_token(token)})
     return _checked(participant, token)
 
 
@@ -190,11 +200,7 @@ def find_participant_and_archive(s: Session, token: str) -> tuple[Participant, d
     """:func:`find_participant`, with when its study was archived (None: it is not), read
     fresh in the same statement (archiving happens while sessions go on, possibly
     through another server process)."""
-    row = s.execute(
-        select(Participant, Study.archived_at)
-        .join(Study, Study.id == Participant.study_id)
-        .where(Participant.token_hash == hash_token(token))
-    ).first()
+    row = s.execute(_PARTICIPANT_AND_ARCHIVE, {"token_hash": hash_token(token)}).first()
     if row is None:
         return _checked(None, token), None
     participant, archived_at = row

@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from datetime import datetime
 from typing import Any, TypeVar
 
-from sqlalchemy import insert, select
+from sqlalchemy import bindparam, insert, select
 from sqlalchemy.orm import Session
 
 from preflab.api.schemas.participant import (
@@ -89,6 +89,13 @@ def finish_instructions(*, ctx: ServerContext, token: str) -> SessionDocument:
     return run_action(ctx, token, prepare)
 
 
+# A ranking's resend is found by its client event id (built once: every ranking asks).
+_EARLIER_RANKING = select(Ranking).where(
+    Ranking.participant_id == bindparam("participant_id"),
+    Ranking.client_event_id == bindparam("client_event_id"),
+)
+
+
 def submit_ranking(
     *,
     ctx: ServerContext,
@@ -106,10 +113,8 @@ def submit_ranking(
 
     def prepare(s: Session, snap: Snapshot) -> Plan | SessionDocument:
         earlier = s.scalar(
-            select(Ranking).where(
-                Ranking.participant_id == snap.participant.id,
-                Ranking.client_event_id == client_event_id,
-            )
+            _EARLIER_RANKING,
+            {"participant_id": snap.participant.id, "client_event_id": client_event_id},
         )
         if earlier is not None:
             if earlier.query_id == query_id and earlier.ranking == ranking:

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import bindparam, select
 from sqlalchemy.orm import Session
 
 from preflab.db.models import (
@@ -83,28 +83,33 @@ class Snapshot:
         return [t for t in self.trials if t.block_position == block_position]
 
 
+# The statements every action's read runs, built once and executed with parameters.
+_TRIALS = (
+    select(Trial)
+    .where(Trial.participant_id == bindparam("participant_id"))
+    .order_by(Trial.position)
+)
+# The pending query and its candidates in one statement (one round trip fewer on every
+# request at the ranking step).
+_PENDING_QUERY = (
+    select(Query, Candidate)
+    .join(Candidate, Candidate.query_id == Query.id)
+    .where(Query.trial_id == bindparam("trial_id"), Query.status == QueryStatus.pending)
+    .order_by(Candidate.position)
+)
+
+
 def read_snapshot(s: Session, ctx: ServerContext, *, token: str) -> Snapshot:
     """The participant with this link token and everything its current step shows."""
     # The archive mark is read fresh, not from the study cached in the process.
     participant, archived_at = find_participant_and_archive(s, token)
     study = ctx.study(s, participant.study_id)
-    trials = list(
-        s.scalars(
-            select(Trial).where(Trial.participant_id == participant.id).order_by(Trial.position)
-        )
-    )
+    trials = list(s.scalars(_TRIALS, {"participant_id": participant.id}))
     query = None
     candidates: list[Candidate] = []
     if participant.step == Step.ranking:
         trial = trials[participant.trial_position]
-        # The pending query and its candidates in one statement (one round trip fewer
-        # on every request at the ranking step).
-        rows = s.execute(
-            select(Query, Candidate)
-            .join(Candidate, Candidate.query_id == Query.id)
-            .where(Query.trial_id == trial.id, Query.status == QueryStatus.pending)
-            .order_by(Candidate.position)
-        ).all()
+        rows = s.execute(_PENDING_QUERY, {"trial_id": trial.id}).all()
         assert rows, f"trial {trial.id} is active without a pending query"
         query = rows[0][0]
         candidates = [candidate for _, candidate in rows]
