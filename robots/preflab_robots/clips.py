@@ -498,7 +498,8 @@ def worker_threads(jobs: int, cores: int) -> int:
     The pool runs one clip per worker, so with as many workers as cores every
     core is already drawing a clip; then llvmpipe's rasterizer threads and
     x264's frame threads only add hand-offs (on 2 cores with 2 workers, about
-    10% fewer clips a second). With cores to spare they shorten each clip.
+    6% fewer clips a second; ``benchmarks/render.py --throughput``). With cores
+    to spare they shorten each clip.
     """
     return max(0, cores // max(1, jobs) - 1)
 

@@ -182,8 +182,11 @@ def encode_mp4(
     preset = "medium" if settings.quality == "high" else "veryfast"
     # x264's threads ("0": its own choice, about 1.5 per core). A clip-service worker
     # sets one when the pool already keeps every core busy with a clip each (see
-    # ``preflab_robots.clips.worker_threads``); the encoded pixels do not depend on it.
+    # ``preflab_robots.clips.worker_threads``). The clip cache's key leaves it out: it
+    # changes how the encoder splits its work, not what is drawn.
     threads = os.environ.get(ENCODER_THREADS, "0")
+    if not threads.isdigit():
+        raise ValueError(f"{ENCODER_THREADS} must be a whole number of threads, not {threads!r}")
     command = [
         ffmpeg_exe(), "-y", "-nostdin", "-loglevel", "error",
         "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{settings.width}x{settings.height}",

@@ -99,6 +99,21 @@ def test_settings_refuse_what_the_encoder_cannot_do() -> None:
         RenderSettings(fps=0)
 
 
+def test_encoder_threads_must_be_a_number(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    from preflab_robots.render import ENCODER_THREADS, RenderTiming, encode_mp4
+
+    frames = iter([np.zeros((16, 16, 3), np.uint8)] * 4)
+    settings = RenderSettings(width=16, height=16)
+    out = tmp_path / "clip.mp4"
+    monkeypatch.setenv(ENCODER_THREADS, "two")
+    with pytest.raises(ValueError, match=f"{ENCODER_THREADS} must be a whole number"):
+        encode_mp4(frames, out, settings=settings, timing=RenderTiming())
+    assert not out.exists()
+    monkeypatch.setenv(ENCODER_THREADS, "1")
+    encode_mp4(frames, out, settings=settings, timing=RenderTiming())
+    assert out.stat().st_size > 0
+
+
 def test_rendering_works_whatever_imported_mujoco_first(tmp_path: Path) -> None:
     """Without MUJOCO_GL, compiling a scene first must not bind MuJoCo to a window back end."""
     import os
