@@ -133,9 +133,12 @@ def test_clip_urls_and_prefetch_follow_the_queries(clips_client) -> None:
     ahead = p.session()["prefetch_urls"]
     assert len(ahead) == 3
     # Fetched ahead, a clip renders behind those someone waits for; on the screen, first.
-    first = int(ahead[0].split("?")[0].rsplit("/", 1)[1].split(".")[0])
-    assert client.get(ahead[0] + "&ahead=true").status_code == 200
-    assert client.get(ahead[0]).status_code == 200
+    # (The toy protocol sets no seed, so each run's study draws its own and shows other
+    # items: the clip tried is any but 39, which the toy provider refuses.)
+    ids = [int(url.split("?")[0].rsplit("/", 1)[1].split(".")[0]) for url in ahead]
+    first, url = next((i, u) for i, u in zip(ids, ahead, strict=True) if i != 39)
+    assert client.get(url + "&ahead=true").status_code == 200
+    assert client.get(url).status_code == 200
     assert provider.rendered[-2:] == [(first, 1), (first, 0)]
     p.instructions_done()
     variant = p.doc["trial"]["variant"]
