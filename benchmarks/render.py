@@ -112,7 +112,9 @@ def _cpu_s(pid: int) -> float:
     return sum(int(v) for v in fields[11:15]) / os.sysconf("SC_CLK_TCK")
 
 
-def _service_run(args: argparse.Namespace, name: str, ids: list[int], own: bool) -> tuple:
+def _service_run(
+    args: argparse.Namespace, name: str, ids: list[int], own: bool
+) -> tuple[float, float]:
     """One pool of workers rendering ``ids`` of ``name``: (clips/s, CPU s per clip)."""
     import time
 

@@ -7,12 +7,23 @@ import subprocess
 import sys
 import threading
 import time
+from concurrent.futures import Future
 from pathlib import Path
 
 import pytest
 
 from preflab_robots.clips import ClipService
 from preflab_robots.render import RenderSettings
+
+
+def _render_noting_when_done(
+    s: ClipService, variant: str, trajectory_id: int, priority: int, finished: list[int]
+) -> Future:
+    """Ask for a clip that is not cached; its id goes into ``finished`` when it is rendered."""
+    _, future = s.render_clip("blossom-gesture", variant, trajectory_id, priority=priority)
+    assert future is not None
+    future.add_done_callback(lambda _: finished.append(trajectory_id))
+    return future
 
 
 @pytest.fixture
@@ -186,14 +197,9 @@ def test_a_clip_someone_waits_for_renders_before_queued_background_work(
     finished: list[int] = []
     with ClipService(cache_dir=tmp_path / "clips", domains_dir=domains_dir, jobs=1) as s:
         for i in range(10, 16):
-            _, f = s.render_clip("blossom-gesture", "happy", i, priority=2)
-            assert f is not None
-            f.add_done_callback(lambda _, i=i: finished.append(i))
+            _render_noting_when_done(s, "happy", i, 2, finished)
         s.prefetch("blossom-gesture", "happy", [20, 21], priority=1)
-        _, urgent = s.render_clip("blossom-gesture", "happy", 3, priority=0)
-        assert urgent is not None
-        urgent.add_done_callback(lambda _: finished.append(3))
-        urgent.result(timeout=120)
+        _render_noting_when_done(s, "happy", 3, 0, finished).result(timeout=120)
         # A background render asked for again at a higher priority moves up too.
         _, again = s.render_clip("blossom-gesture", "happy", 15, priority=0)
         assert again is not None
@@ -218,12 +224,8 @@ def test_clips_waited_for_go_in_the_order_their_queries_were_asked_for(
         assert busy is not None  # holds the one worker while the rest is queued
         s.prefetch("blossom-gesture", "happy", [35, 36], priority=1)  # A's query
         s.prefetch("blossom-gesture", "happy", [37, 38], priority=1)  # B's query
-        waits = []
-        for i in (37, 38, 35, 36):  # B's browser first, then A's
-            _, f = s.render_clip("blossom-gesture", "happy", i, priority=0)
-            assert f is not None
-            f.add_done_callback(lambda _, i=i: finished.append(i))
-            waits.append(f)
+        # B's browser first, then A's.
+        waits = [_render_noting_when_done(s, "happy", i, 0, finished) for i in (37, 38, 35, 36)]
         for f in waits:
             f.result(timeout=120)
     assert finished == [35, 36, 37, 38]
@@ -274,9 +276,7 @@ def test_prerendering_starts_only_when_no_other_render_is_queued(
         assert s._running == 1 and s._running_idle == 0  # the worker is busy
         s.prefetch("blossom-gesture", "sad", [33, 34], priority=1)
         for i in (33, 34):
-            _, f = s.render_clip("blossom-gesture", "sad", i, priority=1)
-            assert f is not None
-            f.add_done_callback(lambda _, i=i: finished.append(i))
+            _render_noting_when_done(s, "sad", i, 1, finished)
         first.result(timeout=120)
         deadline = time.monotonic() + 120
         while (s.prerender_pending() or s._running) and time.monotonic() < deadline:
