@@ -209,7 +209,7 @@ def flow_figure(analysis: dict[str, Any]) -> Figure:
 def _unit_algorithms(analysis: dict[str, Any], unit: str) -> list[str]:
     if unit == POOLED:
         return list(analysis["design"]["algorithms"])
-    return next(b["algorithms"] for b in analysis["design"]["blocks"] if b["name"] == unit)
+    return list(next(b["algorithms"] for b in analysis["design"]["blocks"] if b["name"] == unit))
 
 
 def write_figures(analysis: dict[str, Any], scores: Scores, out: Path) -> dict[str, Path]:

@@ -312,7 +312,7 @@ def _rank_g(
     for a, c in pairs:
         x, y = pooled[:, names.index(a)], pooled[:, names.index(c)]
         out.append((x.mean() - y.mean()) / math.sqrt((x.var(ddof=1) + y.var(ddof=1)) / 2))
-    return np.array(out) * hedges_correction(n)
+    return np.array(out, dtype=np.float64) * hedges_correction(n)
 
 
 # ------------------------------------------------------------------ simulated studies
