@@ -25,12 +25,14 @@ RUN apt-get update \
  && rm -rf /var/lib/apt/lists/*
 WORKDIR /app
 COPY pyproject.toml README.md alembic.ini ./
+COPY requirements/ requirements/
 COPY backend/ backend/
 COPY robots/ robots/
 COPY migrations/ migrations/
 COPY study_protocols/ study_protocols/
-# Editable, so the package finds migrations/ beside its sources in /app.
-RUN pip install -e .
+# Editable, so the package finds migrations/ beside its sources in /app; the
+# versions are the locked ones (requirements/constraints.txt, scripts/lock).
+RUN pip install -c requirements/constraints.txt -e .
 COPY --from=frontend /src/frontend/dist frontend/dist
 RUN useradd --create-home --uid 10001 preflab \
  && mkdir -p /data/domains /data/clips \

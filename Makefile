@@ -20,13 +20,19 @@ help:
 
 # --- set-up ---------------------------------------------------------------
 
-# The stamp holds a hash of pyproject.toml, so an edited dependency list
-# reinstalls and an unchanged one costs nothing.
-$(VENV)/.stamp: pyproject.toml
+# Every install goes through requirements/constraints.txt (scripts/lock writes it),
+# so the versions are the ones the suite last passed with, not the newest of the day.
+# An edited dependency list or constraints file reinstalls; an unchanged one costs nothing.
+CONSTRAINTS := requirements/constraints.txt
+PIP_INSTALL := $(BIN)/python -m pip install --quiet -c $(CONSTRAINTS)
+# pip itself is pinned here: it resolves everything else.
+PIP_VERSION := 26.3.1
+
+$(VENV)/.stamp: pyproject.toml $(CONSTRAINTS)
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; PrefLab needs Python 3.11 (set PYTHON=...)"; exit 1; }
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet 'pip==$(PIP_VERSION)'
+	$(PIP_INSTALL) -e '.[dev]'
 	@touch $@
 
 python-env: $(VENV)/.stamp
@@ -37,8 +43,8 @@ python-env: $(VENV)/.stamp
 # comparison). torch is the pinned CPU build, installed on its own first so
 # that nothing that depends on it pulls another build.
 $(VENV)/.stamp-extras: $(VENV)/.stamp
-	$(BIN)/python -m pip install --quiet 'torch==2.13.0'
-	$(BIN)/python -m pip install --quiet -e '.[dev,rq2,cluster,peers]'
+	$(PIP_INSTALL) torch
+	$(PIP_INSTALL) -e '.[dev,rq2,cluster,peers]'
 	@touch $@
 
 extras: $(VENV)/.stamp-extras

@@ -179,14 +179,17 @@ def test_dockerfile_is_multi_stage_and_renders_nothing_at_build_time() -> None:
     assert re.match(r"FROM python:3\.11\S* AS \w+", stages[-1], re.IGNORECASE)
     runs = [ln for ln in lines if ln.upper().startswith("RUN ")]
     assert any("npm ci" in r for r in runs) and any("npm run build" in r for r in runs)
-    assert any(re.search(r"pip install (-e )?\.", r) for r in runs)
+    # the image installs the locked versions, as the Makefile does
+    assert any(
+        re.search(r"pip install -c requirements/constraints\.txt (-e )?\.", r) for r in runs
+    )
     for r in runs:  # rendering happens in the running container, never in the image
         assert not re.search(r"\bpreflab\s+(robots|clips|serve|pilot|study|db)\b", r), r
     copies = [ln for ln in lines if ln.upper().startswith("COPY --FROM=FRONTEND")]
     assert copies and copies[0].split()[-1] == "frontend/dist"
     user = [ln for ln in lines if ln.upper().startswith("USER ")]
     assert user and user[-1].split()[1] not in ("root", "0")
-    for needed in ("migrations/", "study_protocols/", "backend/", "robots/"):
+    for needed in ("migrations/", "study_protocols/", "backend/", "robots/", "requirements/"):
         assert any(ln.startswith("COPY") and needed in ln for ln in lines), needed
     ignored = DOCKERIGNORE.read_text().split()
     for entry in (".venv", "var", "frontend/node_modules", ".git"):
