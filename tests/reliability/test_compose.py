@@ -180,9 +180,7 @@ def test_dockerfile_is_multi_stage_and_renders_nothing_at_build_time() -> None:
     runs = [ln for ln in lines if ln.upper().startswith("RUN ")]
     assert any("npm ci" in r for r in runs) and any("npm run build" in r for r in runs)
     # the image installs the locked versions, as the Makefile does
-    assert any(
-        re.search(r"pip install -c requirements/constraints\.txt (-e )?\.", r) for r in runs
-    )
+    assert any(re.search(r"pip install -c requirements/constraints\.txt (-e )?\.", r) for r in runs)
     for r in runs:  # rendering happens in the running container, never in the image
         assert not re.search(r"\bpreflab\s+(robots|clips|serve|pilot|study|db)\b", r), r
     copies = [ln for ln in lines if ln.upper().startswith("COPY --FROM=FRONTEND")]
