@@ -8,7 +8,9 @@ what is wrong with it.
 Protocol text may be pasted by anyone holding a researcher token, so it is
 parsed as untrusted input: anchors and aliases (``&a`` / ``*a``) are refused,
 because a few kilobytes of nested aliases expand to gigabytes once validated
-or printed; nesting is limited; and values quoted in messages are shortened.
+or printed; nesting is limited; integers are limited in length; a key written
+twice in one mapping is refused (YAML would keep the last silently); and values
+quoted in messages are shortened.
 """
 
 from __future__ import annotations
@@ -35,6 +37,15 @@ _MAX_BYTES = 512 * 1024
 # depth 5), far shallower than the parser's recursion would survive.
 MAX_DEPTH = 32
 
+# Most digits of an integer literal. No protocol field takes a number near this
+# long (the largest, a seed, has 19 digits), and it is far below Python's limit
+# on converting integers to and from text (4300 digits), past which PyYAML's
+# int() -- or any later str() of the number, e.g. in an error message -- raises.
+MAX_INT_DIGITS = 100
+# An integer's sign and base prefix (YAML 1.1: 0x hex, 0b binary, 0 octal); the
+# rest of its characters, but for '_' and ':' (60-base), are digits.
+_INT_PREFIX = re.compile(r"^[-+]?(0[xXbB])?")
+
 # Longest message of one problem (a message may quote the input, e.g. an unknown name).
 MAX_MESSAGE = 300
 
@@ -60,7 +71,8 @@ class _Refused(yaml.YAMLError):
 
 
 class _ProtocolLoader(yaml.SafeLoader):
-    """PyYAML's safe loader without anchors and aliases, and with bounded nesting."""
+    """PyYAML's safe loader without anchors and aliases, with bounded nesting and integer
+    length, and without repeated keys."""
 
     def __init__(self, stream: str) -> None:
         super().__init__(stream)
@@ -89,6 +101,57 @@ class _ProtocolLoader(yaml.SafeLoader):
             return super().compose_node(parent, index)
         finally:
             self._depth -= 1
+
+    def construct_object(self, node: yaml.Node, deep: bool = False) -> Any:
+        # PyYAML's scalar constructors raise a bare ValueError for text that looks like a
+        # date but is none (2020-13-45) or a tagged scalar that is not one (!!int abc).
+        try:
+            return super().construct_object(node, deep=deep)
+        except ValueError as exc:
+            value = node.value if isinstance(node, yaml.ScalarNode) else "a value"
+            raise _Refused(
+                f"{_SHOWN.repr(value)} cannot be read as a {node.tag.rsplit(':', 1)[-1]} "
+                f"({exc}); put quotes around it if it is meant as text",
+                node.start_mark.line + 1,
+            ) from None
+
+    def construct_yaml_int(self, node: yaml.ScalarNode) -> int:
+        # Counted on the text, before int() is called: converting thousands of digits
+        # raises (and the time is quadratic in the length).
+        text = str(self.construct_scalar(node))
+        digits = sum(ch not in "_:" for ch in _INT_PREFIX.sub("", text, count=1))
+        if digits > MAX_INT_DIGITS:
+            raise _Refused(
+                f"an integer has more than {MAX_INT_DIGITS} digits ({digits}); no protocol "
+                "field takes a number that long",
+                node.start_mark.line + 1,
+            )
+        return int(super().construct_yaml_int(node))
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        # PyYAML keeps the last of a repeated key without a word, so the researcher's
+        # first value is dropped silently. Merged-in keys (<<: {...}) count as written.
+        self.flatten_mapping(node)
+        first_line: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            line = key_node.start_mark.line + 1
+            try:
+                first = first_line.get(key)
+            except TypeError:
+                continue  # an unhashable key: PyYAML's own error names it
+            if first is not None:
+                where = f" on line {line}" if first == line else f", on lines {first} and {line}"
+                raise _Refused(
+                    f"key {_SHOWN.repr(key)} appears twice{where}; keep one (otherwise the "
+                    "second would silently replace the first)",
+                    line,
+                )
+            first_line[key] = line
+        return super().construct_mapping(node, deep=deep)
+
+
+_ProtocolLoader.add_constructor("tag:yaml.org,2002:int", _ProtocolLoader.construct_yaml_int)
 
 
 def _load(text: str) -> tuple[Any, yaml.Node | None]:
