@@ -7,7 +7,8 @@ float64 (absent for domains whose items are not motions), optional
 metadata), optional further per-item arrays (``extras``: e.g. a replayable
 action sequence; any numeric dtype, first axis n) and ``metadata``, a 0-d
 unicode array holding one JSON object (see :data:`REQUIRED_METADATA`).
-Reading needs numpy only.
+Reading needs numpy and the server's check of a file's array sizes
+(:func:`preflab.domains.files.check_npz`), which runs before any array is read.
 
 ``metadata["format_version"]`` is written as :data:`FORMAT_VERSION`. Version 1
 files without extras or ``stimulus`` metadata are still version 1: every
@@ -26,9 +27,12 @@ import os
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
+
+from preflab.domains.files import check_npz
+from preflab.errors import DomainError
 
 FORMAT_VERSION = 1
 REQUIRED_METADATA = (
@@ -140,19 +144,27 @@ def read(path: Path, *, trajectories: bool = True) -> Domain:
     if not path.is_file():
         raise DomainFileError(f"no domain file at {path}")
     try:
-        with np.load(path, allow_pickle=False) as npz:
-            meta = json.loads(str(npz["metadata"][()]))
-            features = np.asarray(npz["features"])
-            traj = (
-                np.asarray(npz["trajectories"]) if trajectories and "trajectories" in npz else None
-            )
-            params = np.asarray(npz["parameters"]) if "parameters" in npz else None
-            # Extras can be as large as the trajectories, so they load with them.
-            extras = {
-                key.removesuffix(".npy"): np.asarray(npz[key])
-                for key in (npz.files if trajectories else ())
-                if key not in CORE_ARRAYS
-            }
+        # One open file for the check and the read: a file swapped in between is not read.
+        with path.open("rb") as handle:
+            _check_sizes(handle, path)
+            handle.seek(0)
+            with np.load(handle, allow_pickle=False) as npz:
+                meta = json.loads(str(npz["metadata"][()]))
+                features = np.asarray(npz["features"])
+                traj = (
+                    np.asarray(npz["trajectories"])
+                    if trajectories and "trajectories" in npz
+                    else None
+                )
+                params = np.asarray(npz["parameters"]) if "parameters" in npz else None
+                # Extras can be as large as the trajectories, so they load with them.
+                extras = {
+                    key.removesuffix(".npy"): np.asarray(npz[key])
+                    for key in (npz.files if trajectories else ())
+                    if key not in CORE_ARRAYS
+                }
+    except DomainFileError:
+        raise
     except (OSError, ValueError, KeyError, zipfile.BadZipFile) as error:
         raise DomainFileError(f"{path} is not a readable domain file: {error}") from error
     check_format_version(meta, path)
@@ -164,6 +176,16 @@ def read(path: Path, *, trajectories: bool = True) -> Domain:
     except DomainFileError as error:
         raise DomainFileError(f"{path}: {error}") from error
     return domain
+
+
+def _check_sizes(handle: BinaryIO, path: Path) -> None:
+    """The server's check of a domain file's arrays before any is read (their sizes and
+    dtypes): a .npz is a zip archive, where a few megabytes can inflate to gigabytes."""
+    try:
+        check_npz(handle, str(path))
+    except DomainError as error:
+        why = error.message.removeprefix(f"{path}: ")
+        raise DomainFileError(f"{path} is not a readable domain file: {why}") from None
 
 
 def check_format_version(meta: dict[str, Any], path: Path) -> None:

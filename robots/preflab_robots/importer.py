@@ -22,10 +22,17 @@ Every problem of the input is collected and reported at once
 (:class:`DomainImportError`), and nothing is written unless there is none:
 missing, extra, ambiguous or unreadable media, a wrong row count, duplicate
 or unusable ids, joints the model lacks.
+
+The input may be a download, so it is read as untrusted: array headers are
+checked before numpy allocates what they declare (the limits of domain files,
+:func:`preflab.domains.files.read_npy_header`), running out of memory is a
+problem like any other, and a symbolic link that leads out of the folder being
+imported is refused rather than followed.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import re
@@ -33,12 +40,15 @@ import shutil
 import subprocess
 import wave
 from collections import Counter
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
+from preflab.domains import files as domain_limits
+from preflab.errors import DomainError
 from preflab_robots import domain as domain_file
 from preflab_robots import representation
 
@@ -82,6 +92,65 @@ def _listing(items: list[str]) -> str:
     return shown + (f" and {len(items) - SHOWN} more" if len(items) > SHOWN else "")
 
 
+_Import = TypeVar("_Import", bound=Callable[..., "Imported"])
+
+
+def _out_of_memory_is_a_problem(function: _Import) -> _Import:
+    """Running out of memory anywhere in an import (``function(name, ...)``) is reported
+    like any problem of the input, not as a traceback: the input is simply too large."""
+
+    @functools.wraps(function)
+    def guarded(name: str, *args: Any, **kwargs: Any) -> Imported:
+        try:
+            return function(name, *args, **kwargs)
+        except MemoryError:
+            raise DomainImportError(
+                name,
+                ["the input is too large to import: this machine ran out of memory reading "
+                 "or learning from it"],
+            ) from None  # fmt: skip
+
+    return guarded  # type: ignore[return-value]
+
+
+def _too_large(path: Path) -> ValueError:
+    return ValueError(f"{path}: too large to read: this machine ran out of memory reading it")
+
+
+def load_npy(path: Path) -> np.ndarray:
+    """A .npy array, its header checked before numpy allocates what it declares (the
+    limits of domain files); every problem is a ValueError naming ``path``."""
+    try:
+        with path.open("rb") as handle:
+            domain_limits.read_npy_header(
+                handle, str(path), stored_bytes=os.fstat(handle.fileno()).st_size
+            )
+            handle.seek(0)
+            array: np.ndarray = np.load(handle, allow_pickle=False)
+            return array
+    except DomainError as exc:
+        raise ValueError(exc.message) from None
+    except (ValueError, OSError) as exc:
+        raise ValueError(f"{path}: not a readable .npy array ({exc})") from None
+    except MemoryError:
+        raise _too_large(path) from None
+
+
+def links_leaving(folder: Path, paths: Iterable[Path]) -> list[str]:
+    """The ``paths`` (inside ``folder``) that are symbolic links leading out of it.
+
+    A downloaded folder could link ``take-3.png`` to any file of the researcher's (a
+    private photo, a key): following it would copy that file into the domain, where
+    participants are served it. A link to a file within the folder is the lab's own
+    (two items sharing one recording) and is followed."""
+    root = folder.resolve()
+    return [
+        str(path.relative_to(folder))
+        for path in paths
+        if path.is_symlink() and not path.resolve().is_relative_to(root)
+    ]
+
+
 # -------------------------------------------------------------------- inputs
 
 
@@ -95,12 +164,22 @@ def read_table(path: Path) -> tuple[np.ndarray, list[str] | None]:
     suffix = path.suffix.lower()
     if not path.is_file():
         raise ValueError(f"no features file {path}")
+    try:
+        table, ids = _read_table(path, suffix)
+    except MemoryError:
+        raise _too_large(path) from None
+    if table.ndim != 2 or table.dtype.kind not in "biuf":
+        raise ValueError(
+            f"{path}: features must be a 2-D numeric table (items x columns), got "
+            f"{table.dtype} {table.shape}"
+        )
+    return table.astype(np.float64), ids
+
+
+def _read_table(path: Path, suffix: str) -> tuple[np.ndarray, list[str] | None]:
     ids: list[str] | None = None
     if suffix == ".npy":
-        try:
-            table = np.load(path, allow_pickle=False)
-        except (ValueError, OSError) as exc:
-            raise ValueError(f"{path}: not a readable .npy array ({exc})") from None
+        table = load_npy(path)
     elif suffix == ".csv":
         import csv
 
@@ -132,6 +211,15 @@ def read_table(path: Path) -> tuple[np.ndarray, list[str] | None]:
                 f"{path}: reading .parquet needs pyarrow (pip install pyarrow), "
                 "or give the features as .npy or .csv"
             ) from None
+        # The footer declares the table's size; like a zip, a parquet file can inflate
+        # a few kilobytes of repeated values to gigabytes, so it is judged first.
+        footer = pq.read_metadata(path)
+        if footer.num_rows * footer.num_columns * 8 > domain_limits.MAX_ARRAY_BYTES:
+            raise ValueError(
+                f"{path}: {footer.num_rows} rows of {footer.num_columns} columns are more "
+                f"than the {domain_limits.byte_size(domain_limits.MAX_ARRAY_BYTES)} of "
+                "features a domain may hold"
+            )
         frame = pq.read_table(path)
         columns = []
         for name in frame.column_names:
@@ -146,12 +234,7 @@ def read_table(path: Path) -> tuple[np.ndarray, list[str] | None]:
         table = np.column_stack(columns) if columns else np.empty((0, 0))
     else:
         raise ValueError(f"{path}: features must be .npy, .csv or .parquet, not {suffix or '?'}")
-    if table.ndim != 2 or table.dtype.kind not in "biuf":
-        raise ValueError(
-            f"{path}: features must be a 2-D numeric table (items x columns), got "
-            f"{table.dtype} {table.shape}"
-        )
-    return table.astype(np.float64), ids
+    return table, ids
 
 
 def read_ids(path: Path) -> list[str]:
@@ -231,6 +314,12 @@ def match_media(
         problems.append(f"no media folder {media_dir}")
         return kind, {}
     files = sorted(p for p in media_dir.iterdir() if p.is_file() and not p.name.startswith("."))
+    leaving = links_leaving(media_dir, files)
+    if leaving:
+        problems.append(
+            "media file(s) that are links to files outside the media folder (copy the "
+            f"recordings in instead): {_listing(leaving)}"
+        )
     by_stem: dict[str, list[Path]] = {}
     for path in files:
         by_stem.setdefault(path.stem, []).append(path)
@@ -272,6 +361,8 @@ def match_media(
     if kind is not None:
         unreadable = []
         for path in matched.values():
+            if path.name in leaving:
+                continue  # not opened: what it leads to is none of the import's business
             why = readable(path, kind)
             if why is not None:
                 unreadable.append(f"{path.name} ({why})")
@@ -383,6 +474,7 @@ def _write(
     return path, media_dir, metadata
 
 
+@_out_of_memory_is_a_problem
 def import_recordings(
     name: str,
     *,
@@ -488,6 +580,7 @@ class Camera:
         return cls(tuple(values[:3]), values[3], values[4], values[5])  # type: ignore[arg-type]
 
 
+@_out_of_memory_is_a_problem
 def import_mujoco(
     name: str,
     *,
@@ -523,9 +616,9 @@ def import_mujoco(
     states: np.ndarray | None = None
     path = Path(trajectories)
     try:
-        states = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        problems.append(f"{path}: not a readable .npy array ({exc})")
+        states = load_npy(path)
+    except ValueError as exc:
+        problems.append(str(exc))
     if states is not None and (states.ndim != 3 or states.dtype.kind not in "biuf"):
         problems.append(
             f"{path.name}: trajectories must be numeric (items, states, joints), got "
@@ -589,6 +682,12 @@ def import_mujoco(
             for p in sorted(folder.rglob("*"))
             if p.is_file() and not any(part.startswith(".") for part in p.relative_to(folder).parts)
         }
+        leaving = links_leaving(folder, model_files.values())
+        if leaving:
+            problems.append(
+                f"file(s) in the model's folder {folder} that are links to files outside it "
+                f"(copy them in instead): {_listing(leaving)}"
+            )
         size = sum(p.stat().st_size for p in model_files.values())
         if size > MAX_MODEL_BYTES:
             problems.append(

@@ -6,15 +6,24 @@ JACO and Blossom domains) and the server (which only reads ``features``,
 ``trajectories`` and never imports MuJoCo). A domain with media files keeps
 them in a folder beside the file (``metadata["media"]``, see
 :mod:`preflab.domains.stimuli`).
+
+A domain file may come from anywhere (a download, a colleague) and every server
+worker reads every one at start, so a file is judged before numpy reads it: a
+``.npz`` is a zip archive, where a few megabytes can inflate to gigabytes, and
+a ``.npy`` header alone decides how much numpy allocates (:func:`check_npz`,
+:func:`read_npy_header`; ``preflab domains import`` checks its inputs with
+them too).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
@@ -29,51 +38,161 @@ _FORMAT_VERSION = 1
 # Features are scaled into the unit ball; allow for float rounding of the scaling.
 _BALL_TOLERANCE = 1e-6
 
+# The most one array of a domain file may hold once read, and all of them together.
+# The largest domain PrefLab builds, lunar-lander at its default 1000 items, holds
+# 38 MB of trajectories (1000 x 600 states x 8 float64) and about 45 MB in all; the
+# limits leave room for builds ten times larger, and keep a hostile file (the attack
+# report's: 3.2 GB inflated from 3.2 MB) from taking a worker's memory. Read when a
+# file is checked, so a test may lower them.
+MAX_ARRAY_BYTES = 512 * 2**20
+MAX_DOMAIN_BYTES = 2**30
+# Room for a .npy header (numpy refuses headers over 10,000 bytes) beside its data.
+_NPY_HEADER_ROOM = 16 * 1024
+# bool, integers, floats and text (the metadata): no Python objects (numpy would
+# unpickle them), records or dates, which no domain array is.
+_PLAIN_KINDS = "biufSU"
+
+
+@dataclass(frozen=True)
+class ArrayHeader:
+    """What a .npy header declares: enough to judge an array before numpy allocates it."""
+
+    shape: tuple[int, ...]
+    dtype: np.dtype[Any]
+
+    @property
+    def nbytes(self) -> int:
+        return math.prod(self.shape) * self.dtype.itemsize
+
+
+def byte_size(n: int) -> str:
+    """``n`` bytes for a researcher: 3.2 GB, 512 MiB (the limits are powers of two)."""
+    for unit, binary in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if n >= binary:
+            if n % binary == 0:
+                return f"{n // binary} {unit}"
+            break
+    for unit, scale in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= scale:
+            return f"{n / scale:.1f} {unit}"
+    return f"{n} B"
+
+
+def read_npy_header(stream: IO[bytes], where: str, *, stored_bytes: int) -> ArrayHeader:
+    """The header of the .npy array at the start of ``stream`` (``stored_bytes`` long in
+    all), checked: a plain dtype, at most :data:`MAX_ARRAY_BYTES` of data, and no more
+    data than the stream holds. Raises :class:`DomainError` naming ``where``."""
+    try:
+        version = np.lib.format.read_magic(stream)
+        if version == (1, 0):
+            shape, _, dtype = np.lib.format.read_array_header_1_0(stream)
+        elif version == (2, 0):
+            shape, _, dtype = np.lib.format.read_array_header_2_0(stream)
+        else:
+            # Version 3.0 exists only for records with non-ASCII field names.
+            raise DomainError(
+                f"{where}: .npy format version {version[0]}.{version[1]} is not one a domain "
+                "array is written in (1.0 or 2.0)"
+            )
+    except (ValueError, EOFError) as exc:
+        raise DomainError(f"{where}: not a .npy array ({exc})") from None
+    header = ArrayHeader(tuple(int(n) for n in shape), dtype)
+    if dtype.hasobject:
+        raise DomainError(f"{where}: holds Python objects; a domain array holds plain numbers")
+    if dtype.fields is not None or dtype.subdtype is not None:
+        raise DomainError(f"{where}: holds records ({dtype}); a domain array holds plain numbers")
+    if dtype.kind not in _PLAIN_KINDS:
+        kind = "datetime" if dtype.kind in "mM" else "unsupported"
+        raise DomainError(
+            f"{where}: holds {kind} values ({dtype}); a domain array holds plain numbers, "
+            "true/false or text"
+        )
+    if any(n < 0 for n in header.shape):
+        raise DomainError(f"{where}: not a .npy array (negative shape {header.shape})")
+    declared = f"a {header.shape} {dtype} array of {byte_size(header.nbytes)}"
+    if header.nbytes > MAX_ARRAY_BYTES:
+        raise DomainError(
+            f"{where}: declares {declared}, more than the {byte_size(MAX_ARRAY_BYTES)} one "
+            "domain array may hold"
+        )
+    data = stored_bytes - stream.tell()
+    if header.nbytes > data:
+        raise DomainError(
+            f"{where}: declares {declared} but holds only {byte_size(max(data, 0))} of data "
+            "(a damaged or forged file)"
+        )
+    return header
+
+
+def check_npz(stream: IO[bytes], where: str) -> dict[str, ArrayHeader]:
+    """Each array's checked header (by name) in the .npz archive ``stream``, before any is
+    read: every member is a .npy array (:func:`read_npy_header`), none inflates to more
+    than :data:`MAX_ARRAY_BYTES` and all together to no more than :data:`MAX_DOMAIN_BYTES`
+    (sizes as the archive declares them, which is all a reader inflates). Raises
+    :class:`DomainError` naming ``where`` and the member."""
+    headers: dict[str, ArrayHeader] = {}
+    try:
+        with zipfile.ZipFile(stream) as archive:
+            members = archive.infolist()
+            for info in members:
+                member = f"{where}: {info.filename}"
+                if not info.filename.endswith(".npy"):
+                    raise DomainError(
+                        f"{member} is not a .npy array; a domain file holds only arrays"
+                    )
+                if info.file_size > MAX_ARRAY_BYTES + _NPY_HEADER_ROOM:
+                    raise DomainError(
+                        f"{member} inflates to {byte_size(info.file_size)}, more than the "
+                        f"{byte_size(MAX_ARRAY_BYTES)} one domain array may hold"
+                    )
+                if info.flag_bits & 0x1:
+                    raise DomainError(f"{member} is encrypted; a domain file cannot be")
+            total = sum(info.file_size for info in members)
+            if total > MAX_DOMAIN_BYTES:
+                raise DomainError(
+                    f"{where}: its arrays inflate to {byte_size(total)} in all, more than the "
+                    f"{byte_size(MAX_DOMAIN_BYTES)} a domain file may hold"
+                )
+            for info in members:
+                with archive.open(info) as data:
+                    header = read_npy_header(
+                        data, f"{where}: {info.filename}", stored_bytes=info.file_size
+                    )
+                headers[info.filename.removesuffix(".npy")] = header
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, NotImplementedError) as exc:
+        raise DomainError(f"{where}: not a readable .npz file ({exc})") from None
+    return headers
+
 
 def read_domain_file(path: Path) -> Domain:
-    """Read and check one domain file; every problem raises :class:`DomainError` naming it."""
+    """Read and check one domain file; every problem raises :class:`DomainError` naming it.
+
+    The arrays' headers are checked first, then the metadata, then the features'
+    declared shape against it, so a bad file is refused before its features are read."""
     try:
-        with np.load(path, allow_pickle=False) as npz:
-            if "features" not in npz.files or "metadata" not in npz.files:
-                missing = [k for k in ("features", "metadata") if k not in npz.files]
-                raise DomainError(f"{path}: missing array(s) {missing} (has {npz.files})")
-            features = npz["features"]
-            raw_metadata = npz["metadata"]
-            parameters = npz["parameters"] if "parameters" in npz.files else None
+        # One open file for the check and the read: a file swapped in between is not read.
+        with path.open("rb") as handle:
+            headers = check_npz(handle, str(path))
+            if "features" not in headers or "metadata" not in headers:
+                missing = [k for k in ("features", "metadata") if k not in headers]
+                raise DomainError(f"{path}: missing array(s) {missing} (has {list(headers)})")
+            raw = headers["metadata"]
+            if raw.shape != () or raw.dtype.kind != "U":
+                raise DomainError(
+                    f"{path}: metadata must be a 0-d unicode array holding JSON, "
+                    f"got dtype {raw.dtype} shape {raw.shape}"
+                )
+            handle.seek(0)
+            with np.load(handle, allow_pickle=False) as npz:
+                metadata = _metadata(str(npz["metadata"][()]), path)
+                _check_features_header(headers["features"], metadata, path)
+                features = npz["features"]
+                parameters = npz["parameters"] if "parameters" in headers else None
     except DomainError:
         raise
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
         raise DomainError(f"{path}: not a readable .npz file ({exc})") from None
 
-    if raw_metadata.shape != () or raw_metadata.dtype.kind != "U":
-        raise DomainError(
-            f"{path}: metadata must be a 0-d unicode array holding JSON, "
-            f"got dtype {raw_metadata.dtype} shape {raw_metadata.shape}"
-        )
-    try:
-        metadata = json.loads(str(raw_metadata[()]))
-    except json.JSONDecodeError as exc:
-        raise DomainError(f"{path}: metadata is not valid JSON ({exc})") from None
-    if not isinstance(metadata, dict):
-        raise DomainError(f"{path}: metadata must be a JSON object")
-    version = metadata.get("format_version", 1)
-    if not isinstance(version, int) or version > _FORMAT_VERSION:
-        raise DomainError(
-            f"{path}: domain-file format version {version!r} is newer than this server reads "
-            f"(up to {_FORMAT_VERSION}); update PrefLab or rebuild the domain with it"
-        )
-    missing = [key for key in _REQUIRED_METADATA if key not in metadata]
-    if missing:
-        raise DomainError(f"{path}: metadata lacks {missing}")
-
-    if features.ndim != 2 or features.dtype.kind != "f":
-        raise DomainError(
-            f"{path}: features must be a 2-D float array (n, d), "
-            f"got dtype {features.dtype} shape {features.shape}"
-        )
-    n, d = features.shape
-    if n < 2 or d < 1:
-        raise DomainError(f"{path}: features shape {features.shape} is too small")
     if not np.all(np.isfinite(features)):
         raise DomainError(f"{path}: features hold NaN or infinite values")
     norms = np.linalg.norm(features, axis=1)
@@ -83,13 +202,6 @@ def read_domain_file(path: Path) -> Domain:
             f"{path}: features must lie in the unit ball; row {row} has norm {norms[row]:.6f}"
         )
     name = metadata["name"]
-    if name != path.stem:
-        raise DomainError(f"{path}: metadata name {name!r} differs from the file name")
-    if metadata["dim"] != d or metadata["n_items"] != n:
-        raise DomainError(
-            f"{path}: metadata says dim={metadata['dim']}, n_items={metadata['n_items']} "
-            f"but features have shape {features.shape}"
-        )
     variants = metadata["variants"]
     if not isinstance(variants, list) or not all(isinstance(v, str) for v in variants):
         raise DomainError(f"{path}: metadata variants must be a list of strings")
@@ -108,6 +220,45 @@ def read_domain_file(path: Path) -> Domain:
         parameters=parameters.astype(np.float64) if live and parameters is not None else None,
         media_dir=media_dir,
     )
+
+
+def _metadata(text: str, path: Path) -> dict[str, Any]:
+    """The metadata JSON of the domain file at ``path``, checked on its own."""
+    try:
+        metadata = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise DomainError(f"{path}: metadata is not valid JSON ({exc})") from None
+    if not isinstance(metadata, dict):
+        raise DomainError(f"{path}: metadata must be a JSON object")
+    version = metadata.get("format_version", 1)
+    if not isinstance(version, int) or version > _FORMAT_VERSION:
+        raise DomainError(
+            f"{path}: domain-file format version {version!r} is newer than this server reads "
+            f"(up to {_FORMAT_VERSION}); update PrefLab or rebuild the domain with it"
+        )
+    missing = [key for key in _REQUIRED_METADATA if key not in metadata]
+    if missing:
+        raise DomainError(f"{path}: metadata lacks {missing}")
+    if metadata["name"] != path.stem:
+        raise DomainError(f"{path}: metadata name {metadata['name']!r} differs from the file name")
+    return metadata
+
+
+def _check_features_header(header: ArrayHeader, metadata: dict[str, Any], path: Path) -> None:
+    """The features' declared dtype and shape, against the metadata, before they are read."""
+    if len(header.shape) != 2 or header.dtype.kind != "f":
+        raise DomainError(
+            f"{path}: features must be a 2-D float array (n, d), "
+            f"got dtype {header.dtype} shape {header.shape}"
+        )
+    n, d = header.shape
+    if n < 2 or d < 1:
+        raise DomainError(f"{path}: features shape {header.shape} is too small")
+    if metadata["dim"] != d or metadata["n_items"] != n:
+        raise DomainError(
+            f"{path}: metadata says dim={metadata['dim']}, n_items={metadata['n_items']} "
+            f"but features have shape {header.shape}"
+        )
 
 
 def check_live_parameters(metadata: dict[str, Any], parameters: Any, where: str) -> None:
