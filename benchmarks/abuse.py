@@ -24,6 +24,7 @@ import argparse
 import contextlib
 import os
 import platform
+import secrets
 import socket
 import statistics
 import sys
@@ -37,7 +38,7 @@ from typing import Any
 import httpx
 
 ROOT = Path(__file__).resolve().parents[1]
-ADMIN = "abuse-benchmark-researcher-Tk7q2"
+ADMIN = "abuse-" + secrets.token_urlsafe(32)
 BLOSSOM = "blossom-gesture"
 
 PROTOCOL = """\
@@ -299,6 +300,182 @@ def attack_huge_numbers(ctx: dict[str, Any]) -> str:
     )
 
 
+ONLINE = """
+entry: {parameters: [PROLIFIC_PID, STUDY_ID, SESSION_ID], external_id: PROLIFIC_PID}
+device_check: {min_width: 1024, min_height: 600, pointer: [mouse]}
+outcomes: {screened_out: {code: SCREENED}}
+"""
+
+
+def _online_study(ctx: dict[str, Any]) -> str:
+    """A study taking panel participants; its public link's key."""
+    auth = {"Authorization": f"Bearer {ADMIN}"}
+    text = PROTOCOL.format(particles=2000, extra="", domain=BLOSSOM) + ONLINE
+    study = httpx.post(f"{ctx['url']}/api/v1/studies", json={"protocol": text}, headers=auth)
+    detail = httpx.get(f"{ctx['url']}/api/v1/studies/{study.json()['id']}", headers=auth).json()
+    return str(detail["join_url"].rsplit("/", 1)[1])
+
+
+def _join(ctx: dict[str, Any], key: str, client: httpx.Client, **params: str) -> httpx.Response:
+    return client.get(f"{ctx['url']}/join/{key}", params=params, follow_redirects=False)
+
+
+def attack_takeover(ctx: dict[str, Any]) -> str:
+    """The victim joins; a fresh client sends the victim's PROLIFIC_PID, another SESSION_ID."""
+    key = _online_study(ctx)
+    with httpx.Client() as victim, httpx.Client() as attacker:
+        mine = _join(ctx, key, victim, PROLIFIC_PID="victim-pid", SESSION_ID="v1")
+        token = mine.headers["location"].rsplit("/", 1)[1]
+        theirs = _join(ctx, key, attacker, PROLIFIC_PID="victim-pid", SESSION_ID="other")
+        got = token in theirs.headers.get("location", "") + theirs.text
+        back = _join(ctx, key, victim, PROLIFIC_PID="victim-pid", SESSION_ID="v1")
+    return (
+        f"attacker: {theirs.status_code}, victim's token handed out: {'yes' if got else 'no'}; "
+        f"victim's browser again: {back.status_code} to its own page "
+        f"{'yes' if back.headers.get('location', '').endswith(token) else 'no'}"
+    )
+
+
+def attack_squat(ctx: dict[str, Any]) -> str:
+    """Claim an id before its owner, leave at the device screen; then the owner arrives."""
+    key = _online_study(ctx)
+    with httpx.Client() as squatter, httpx.Client() as owner:
+        squat = _join(ctx, key, squatter, PROLIFIC_PID="owner-pid")
+        token = squat.headers["location"].rsplit("/", 1)[1]
+        report = {"viewport_width": 300, "viewport_height": 500, "pointer": ["touch"]}
+        left = squatter.post(
+            f"{ctx['url']}/api/v1/session/device-check",
+            json={**report, "can_play": True, "clip_loaded": True, "leave": True},
+            headers={"X-Participant-Token": token},
+        )
+        arrived = _join(ctx, key, owner, PROLIFIC_PID="owner-pid", SESSION_ID="real")
+    shown = "the squatter's ending" if "SCREENED" in arrived.text else "no session"
+    return (
+        f"squatter left: {left.json().get('step')}; owner: {arrived.status_code}, "
+        f"shown {shown}{' (conflict page)' if 'already started' in arrived.text else ''}"
+    )
+
+
+def attack_expired_links(ctx: dict[str, Any]) -> str:
+    """A participant's page fetching 40 of its own expired clip links, then its session."""
+    from preflab.services.clips import signed_clip_url
+
+    token = ctx["clip_token"]
+    statuses = []
+    for i in range(40):
+        link = signed_clip_url(BLOSSOM, "happy", i, token=token, now=time.time() - 7200, ttl_s=60)
+        statuses.append(httpx.get(f"{ctx['url']}{link}").status_code)
+    after = httpx.get(f"{ctx['url']}/api/v1/session", headers={"X-Participant-Token": token})
+    return f"40 expired links: {sorted(set(statuses))}; then its own session: {after.status_code}"
+
+
+def attack_guesses(ctx: dict[str, Any]) -> str:
+    """200 researcher-token guesses from one address, the researcher's own token beside them."""
+    counts: dict[int, int] = {}
+    with httpx.Client(base_url=ctx["url"]) as client:
+        for i in range(200):
+            bad = {"Authorization": f"Bearer guess-{i}-{secrets.token_hex(8)}"}
+            status = client.get("/api/v1/studies", headers=bad).status_code
+            counts[status] = counts.get(status, 0) + 1
+        good = client.get("/api/v1/studies", headers={"Authorization": f"Bearer {ADMIN}"})
+    listed = ", ".join(f"{n} x {status}" for status, n in sorted(counts.items()))
+    return f"guesses: {listed}; the right token meanwhile: {good.status_code}"
+
+
+def attack_long_integer(ctx: dict[str, Any]) -> str:
+    text = PROTOCOL.format(particles=2000, extra="", domain=BLOSSOM).replace(
+        "k: 3", "k: 1" + "0" * 4500
+    )
+    r = httpx.post(
+        f"{ctx['url']}/api/v1/protocols/validate",
+        json={"protocol": text},
+        headers={"Authorization": f"Bearer {ADMIN}"},
+    )
+    body = r.json()
+    said = (body.get("problems") or [{}])[0].get("message", body.get("detail", ""))
+    return f"a 4,501-digit k: {r.status_code}, {str(said)[:70]!r}"
+
+
+def attack_hidden_text(ctx: dict[str, Any]) -> str:
+    """A client event whose message holds a right-to-left override (U+202E)."""
+    r = httpx.post(
+        f"{ctx['url']}/api/v1/session/client-events",
+        json={
+            "client_event_id": secrets.token_hex(8),
+            "kind": "clip_error",
+            "message": "fine\u202egnp.exe",
+        },
+        headers={"X-Participant-Token": ctx["clip_token"]},
+    )
+    export = httpx.get(
+        f"{ctx['url']}/api/v1/studies/{ctx['study_id']}/export/client_events.csv",
+        headers={"Authorization": f"Bearer {ADMIN}"},
+    ).text
+    stored = (
+        "as an escape (\\u202e)"
+        if "\\u202e" in export
+        else "as sent"
+        if "\u202e" in export
+        else "not"
+    )
+    return f"U+202E in a client event: {r.status_code}, stored {stored}"
+
+
+def attack_weak_token(ctx: dict[str, Any]) -> str:
+    """A server started with PREFLAB_ADMIN_TOKEN=password12345678 (outside --dev)."""
+    from preflab.pilot.local import LocalServer, PilotError
+
+    work = Path(ctx["work"]) / "weak-token"
+    server = LocalServer(
+        database_url=f"sqlite:///{work / 'weak.db'}", workdir=work, admin_token="password12345678"
+    )
+    try:
+        server.start(timeout=60)
+    except PilotError as exc:
+        said = next((ln for ln in str(exc).splitlines() if "PREFLAB_ADMIN_TOKEN" in ln), "")
+        return f"refused to start: {said.strip()[:90]!r}"
+    server.stop()
+    return "started"
+
+
+def attack_zip_bomb(ctx: dict[str, Any]) -> str:
+    """A 1.6 kB domain file whose features.npy declares 3.2 GB, read by `preflab domains
+    list` (as every server worker reads its domains at start)."""
+    import resource
+    import subprocess
+    import zipfile
+
+    import numpy as np
+
+    folder = Path(ctx["work"]) / "bomb-domains"
+    folder.mkdir(parents=True, exist_ok=True)
+    header = {"descr": "<f8", "fortran_order": False, "shape": (100_000_000, 4)}
+    with (
+        zipfile.ZipFile(folder / "bomb.npz", "w", zipfile.ZIP_DEFLATED) as z,
+        z.open("features.npy", "w", force_zip64=True) as member,
+    ):
+        np.lib.format.write_array_header_1_0(member, header)
+        zero = bytes(2**20)
+        for _ in range(3200):
+            member.write(zero)
+    size_kib = (folder / "bomb.npz").stat().st_size / 1024
+    start = time.monotonic()
+    done = subprocess.run(
+        [sys.executable, "-m", "preflab.cli", "domains", "list"],
+        env={**os.environ, "PREFLAB_DOMAINS_DIR": str(folder)},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    took = time.monotonic() - start
+    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    said = (done.stdout + done.stderr).strip().splitlines()[-1:] or [""]
+    return (
+        f"a {size_kib:.0f} kB file: exit {done.returncode} after {took:.1f} s, child peak "
+        f"{peak:.0f} MiB; {said[0][:80]!r}"
+    )
+
+
 ATTACKS: dict[str, tuple[str, Callable[[dict[str, Any]], str]]] = {
     "headers": ("a 20 MB header, unauthenticated", attack_huge_header),
     "unterminated": ("4 unterminated 100 MB headers", attack_unterminated),
@@ -307,6 +484,14 @@ ATTACKS: dict[str, tuple[str, Callable[[dict[str, Any]], str]]] = {
     "clips": ("40 anonymous renders, then a participant's clips", attack_anonymous_clips),
     "alias-bomb": ("a protocol of nested YAML aliases (depth 8)", attack_alias_bomb),
     "numbers": ("a protocol with n_samples = 2,000,000", attack_huge_numbers),
+    "takeover": ("the victim's PROLIFIC_PID from another browser", attack_takeover),
+    "squat": ("a PID claimed before its owner, then screened out", attack_squat),
+    "expired-links": ("a participant's own 40 expired clip links", attack_expired_links),
+    "guesses": ("200 researcher-token guesses from one address", attack_guesses),
+    "long-integer": ("a protocol integer of 4,501 digits", attack_long_integer),
+    "hidden-text": ("a client event with U+202E", attack_hidden_text),
+    "weak-token": ("PREFLAB_ADMIN_TOKEN=password12345678", attack_weak_token),
+    "zip-bomb": ("a domain .npz declaring 3.2 GB", attack_zip_bomb),
 }
 
 
@@ -328,13 +513,10 @@ def run_attack(name: str, args: argparse.Namespace, work: Path, domains: Path) -
     from preflab.pilot.local import LocalServer
 
     label, attack = ATTACKS[name]
-    env = {
-        "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
-        # Attackers and the honest participant all connect from 127.0.0.1 here; the
-        # limit on failed authentications per address (tested on its own) would
-        # otherwise refuse the honest participant with the attacker.
-        "PREFLAB_AUTH_FAILURE_LIMIT": "1000000",
-    }
+    # Attackers and the honest participant all connect from 127.0.0.1 here, under the
+    # default limits: a valid credential is never refused for another's failures (a
+    # tree from before that, run with --code, refuses the honest participant too).
+    env = {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     if args.code:
         code = Path(args.code).resolve()
         env["PYTHONPATH"] = f"{code / 'backend'}{os.pathsep}{code / 'robots'}"
@@ -375,6 +557,8 @@ def run_attack(name: str, args: argparse.Namespace, work: Path, domains: Path) -
             "port": server.port,
             "hold_s": args.hold,
             "clip_token": clip_p["token"],
+            "work": str(work),
+            "study_id": study["id"],
         }
         try:
             outcome = attack(ctx)

@@ -49,6 +49,7 @@ import json
 import os
 import platform
 import resource
+import secrets
 import subprocess
 import sys
 import tempfile
@@ -61,7 +62,7 @@ from typing import Any
 import httpx
 
 ROOT = Path(__file__).resolve().parents[1]
-ADMIN = "load-benchmark-researcher-token"
+ADMIN = "load-" + secrets.token_urlsafe(32)
 POSTGRES = "postgresql+psycopg://postgres@127.0.0.1:5432"
 
 PROTOCOL = """\

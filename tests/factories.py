@@ -26,7 +26,8 @@ import httpx
 
 REPO = Path(__file__).resolve().parents[1]
 PROTOCOLS_DIR = REPO / "study_protocols"
-ADMIN_TOKEN = "test-researcher-token"
+# Random, as a real one must be outside --dev (services.auth.MIN_TOKEN_BITS).
+ADMIN_TOKEN = "tests-9QxV2mK7rTfL3wZs8YbN4cHd6JpE1uGa5oRi0Xk"
 # The PostgreSQL server the tests use: the machine's on 5432, or the throwaway one
 # that scripts/with-test-postgres starts when none answers there.
 POSTGRES_PORT = int(os.environ.get("PREFLAB_TEST_PG_PORT", "5432"))
@@ -113,6 +114,9 @@ def make_settings(database_url: str, workdir: Path, **overrides: Any) -> Any:
         # Tests send many failed authentications on purpose, from one address; the
         # limit itself is tested with its own settings (tests/api/test_hardening.py).
         "auth_failure_limit": 1_000_000,
+        # Likewise for enrolments through public links: the limits count per network in the
+        # database, which a module's tests share.
+        "join_limit": 1_000_000,
         # TestClient's requests name the host "testserver".
         "allowed_hosts": "testserver,127.0.0.1,localhost",
     }

@@ -16,7 +16,6 @@ from pydantic import SecretStr
 from preflab import __version__
 from preflab.api.errors import install_error_handlers
 from preflab.api.middleware import (
-    AuthFailures,
     BodySizeLimit,
     InternalErrors,
     RequestLimits,
@@ -32,9 +31,16 @@ from preflab.api.schemas.researcher import Health
 from preflab.db.engine import Database
 from preflab.db.migrate import ensure_schema
 from preflab.domains import DomainRegistry
-from preflab.services.auth import FailureLimiter, check_admin_token, count_active_tokens
-from preflab.services.clips import ClipProvider, load_clip_service
+from preflab.enums import ClipsState
+from preflab.services.auth import check_admin_token, count_active_tokens
+from preflab.services.clips import (
+    CachedClipsOnly,
+    ClipProvider,
+    checking_the_cache,
+    load_clip_service,
+)
 from preflab.services.context import ServerContext
+from preflab.services.limits import RateKind, SharedLimit
 from preflab.services.optimizer import OptimizerCache
 from preflab.settings import Settings
 
@@ -76,6 +82,10 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
             domains_dir=settings.domains_dir,
             jobs=settings.clip_jobs,
         )
+    if clips_service is not None:
+        # Degraded rather than refusing to start: a study of images, sounds or clips
+        # already rendered still runs (docs/deployment.md, "Where the clip cache lives").
+        clips_service = checking_the_cache(clips_service, settings.clip_cache_dir)
     context = ServerContext(
         settings=settings,
         db=db,
@@ -118,28 +128,25 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
 
     @app.get("/api/v1/health", response_model=Health, tags=["meta"])
     def health() -> dict[str, object]:
-        """Liveness: the server answers and knows its database."""
-        return {
-            "status": "ok",
-            "version": __version__,
-            "database": db.dialect,
-            "clips": context.clips is not None,
-        }
+        """Liveness: the server answers and knows its database; whether it serves clips."""
+        state = ClipsState.off
+        if context.clips is not None:
+            degraded = isinstance(context.clips, CachedClipsOnly)
+            state = ClipsState.degraded if degraded else ClipsState.ok
+        return {"status": "ok", "version": __version__, "database": db.dialect, "clips": state}
 
-    app.state.join_limiter = FailureLimiter(
-        limit=settings.join_limit, window_s=settings.join_window_s
+    # Shared by every server process of the database (services.limits).
+    app.state.join_limit = SharedLimit(
+        RateKind.enrolment, limit=settings.join_limit, window_s=settings.join_window_s
+    )
+    app.state.guess_limit = SharedLimit(
+        RateKind.guess, limit=settings.auth_failure_limit, window_s=settings.auth_failure_window_s
     )
     mount_api_docs(app, mode=settings.api_docs_mode, dist=settings.frontend_dist)
     mount_vendor(app)
     mount_frontend(app, settings.frontend_dist, dev=settings.dev)
     app.add_middleware(InternalErrors)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
-    app.add_middleware(
-        AuthFailures,
-        limiter=FailureLimiter(
-            limit=settings.auth_failure_limit, window_s=settings.auth_failure_window_s
-        ),
-    )
     app.add_middleware(
         RequestLimits,
         max_headers=settings.max_header_count,

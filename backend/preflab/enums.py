@@ -102,6 +102,16 @@ class ParticipantSource(StrEnum):
     enrol = "enrol"  # the researcher API's enrol endpoint (e.g. a panel integration)
 
 
+class ArrivalOutcome(StrEnum):
+    """What one visit to the public study link came to (see ``db.models.Arrival``)."""
+
+    enrolled = "enrolled"  # a new participant was made
+    resumed = "resumed"  # the same browser, or the panel attempt already on record
+    # The panel id of an existing participant from another browser and another panel
+    # attempt: refused, and nothing of that participant's was shown.
+    conflict = "conflict"
+
+
 class ViewEventKind(StrEnum):
     """What the clip player reports."""
 
@@ -133,6 +143,15 @@ class ApiDocs(StrEnum):
     off = "off"  # neither is served
     researcher = "researcher"  # the schema needs the researcher token
     open = "open"  # anyone (the default in development mode)
+
+
+class ClipsState(StrEnum):
+    """Whether the server serves rendered clips (the health check's ``clips``)."""
+
+    ok = "ok"
+    # The clip cache cannot be written: clips already in it are served, others answer 503.
+    degraded = "degraded"
+    off = "off"  # no clip renderer (clips disabled, or the robots package missing)
 
 
 def values(enum: type[StrEnum]) -> tuple[str, ...]:

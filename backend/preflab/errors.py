@@ -17,6 +17,9 @@ class PrefLabError(Exception):
 
     status_code: ClassVar[int] = 400
     code: ClassVar[str] = "bad_request"
+    # A credential that was tried and is unknown or forged: counted by the limit on
+    # failed authentications (services.limits). A missing or expired one is not a guess.
+    counts_as_guess: ClassVar[bool] = False
 
     def __init__(self, message: str, *, extra: dict[str, Any] | None = None) -> None:
         super().__init__(message)
@@ -52,9 +55,26 @@ class ClipFailed(PrefLabError):
     code = "clip_failed"
 
 
+class ClipCacheUnwritable(PrefLabError):
+    """A clip not rendered yet, on a server that cannot write its clip cache (checked at
+    start): nothing is rendered until the cache is fixed and the server restarted, so
+    asking again does not help (no Retry-After)."""
+
+    status_code = 503
+    code = "clip_cache_unwritable"
+
+
 class Unauthorized(PrefLabError):
+    """No credential where one is needed."""
+
     status_code = 401
     code = "unauthorized"
+
+
+class UnknownCredential(Unauthorized):
+    """A participant or researcher token that is not (or no longer) valid."""
+
+    counts_as_guess = True
 
 
 class ClipLinkInvalid(PrefLabError):
@@ -62,12 +82,17 @@ class ClipLinkInvalid(PrefLabError):
 
     status_code = 403
     code = "clip_link_invalid"
+    counts_as_guess = True
 
 
 class ClipLinkExpired(ClipLinkInvalid):
-    """A clip link whose signature is valid but whose time is up: fetch the session again."""
+    """A clip link whose signature is valid but whose time is up: fetch the session again.
+
+    Not a guess: the participant's own page holds links that expire while it is open.
+    """
 
     code = "clip_link_expired"
+    counts_as_guess = False
 
 
 class TooManyEnrolments(PrefLabError):
@@ -81,7 +106,8 @@ class TooManyEnrolments(PrefLabError):
 
 
 class TooManyFailures(PrefLabError):
-    """Too many failed authentications from one address: wait ``retry_after`` seconds."""
+    """Too many unknown or forged credentials from one network: wait ``retry_after`` seconds
+    (a valid credential is still accepted meanwhile)."""
 
     status_code = 429
     code = "too_many_failures"

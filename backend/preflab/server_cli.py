@@ -58,6 +58,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
     admin = subparsers.add_parser("admin", help="researcher tokens")
     admin_sub = admin.add_subparsers(dest="admin_command", metavar="ACTION", required=True)
+    admin_sub.add_parser(
+        "token",
+        help="print a new random token for PREFLAB_ADMIN_TOKEN (256 bits; nothing is stored)",
+    ).set_defaults(handler=_print_token)
     create = admin_sub.add_parser("create-token", help="create a researcher token (printed once)")
     create.add_argument("--name", default="researcher", help="who or what the token is for")
     create.set_defaults(handler=_create_token)
@@ -364,6 +368,13 @@ def _verify(args: argparse.Namespace) -> int:
             print(f"    {problem}")
     print(f"{len(reports) - len(bad)} of {len(reports)} trials reproduce their stored state")
     return 1 if bad else 0
+
+
+def _print_token(args: argparse.Namespace) -> int:
+    from preflab.services.auth import generated_admin_token
+
+    print(generated_admin_token())
+    return 0
 
 
 @_guard

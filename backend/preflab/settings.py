@@ -124,8 +124,10 @@ class Settings(BaseSettings):
     auth_failure_limit: int = Field(
         default=20,
         ge=1,
-        description="Failed authentications (401, 403) from one address within the window "
-        "after which its requests get 429",
+        description="Unknown or forged credentials (participant or researcher tokens, clip "
+        "link signatures) from one network (an IPv4 address, an IPv6 /64) within the window, "
+        "counted across every server process, after which further ones get 429; a valid "
+        "credential is never refused",
     )
     auth_failure_window_s: float = Field(
         default=300.0, gt=0, description="Seconds over which failed authentications count"
@@ -133,8 +135,9 @@ class Settings(BaseSettings):
     join_limit: int = Field(
         default=30,
         ge=1,
-        description="New participants one address may enrol through public links within the "
-        "window (a returning participant always gets back in); beyond it 429",
+        description="New participants (and refused identity conflicts) one network may make "
+        "through public links within the window, counted across every server process (a "
+        "returning participant always gets back in); beyond it 429",
     )
     join_window_s: float = Field(
         default=600.0, gt=0, description="Seconds over which new enrolments per address count"

@@ -403,6 +403,14 @@ class ClipService:
                 return path, None
             return path, self._submit(domain, variant, path, item, loaded, priority)
 
+    def cached_clip(self, domain: str, variant: str, trajectory_id: int | str) -> Path | None:
+        """The clip's file if it is rendered already, else None; never renders.
+
+        Raises :class:`KeyError` for an unknown domain, variant or trajectory id.
+        """
+        path = self._job(domain, variant, trajectory_id)[0]
+        return path if path.is_file() else None
+
     def prefetch(
         self, domain: str, variant: str, trajectory_ids: Any, *, priority: int = LIVE
     ) -> None:

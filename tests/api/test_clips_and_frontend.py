@@ -342,7 +342,7 @@ def test_without_a_clip_service_clip_urls_are_null(tmp_path: Path, sqlite_databa
         assert p.view_predicted_best()["clip_url"] is None
         auth = researcher.headers
         assert client.get("/clips/toy-clips/red/1.mp4", headers=auth).status_code == 404
-        assert client.get("/api/v1/health").json()["clips"] is False
+        assert client.get("/api/v1/health").json()["clips"] == "off"
 
 
 @pytest.mark.slow
@@ -570,3 +570,75 @@ def test_pylips_face_code_is_served_from_the_installed_package(clips_client) -> 
     # Only the named files: nothing else of the package, nothing outside it.
     for name in ("facecontrol.js", "..%2F__init__.py", "FacePresets.py"):
         assert client.get(f"/vendor/pylips/{name}").status_code == 404
+
+
+class RenderedOnlySome(FileClips):
+    """Clips 0-4 are in the cache already; any other would need a render (never finished)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        for i in range(5):
+            super().clip_path("toy-clips", "red", i)  # writes the file
+
+    def cached_clip(self, domain: str, variant: str, trajectory_id: int) -> Path | None:
+        path = self.folder / f"{domain}-{variant}-{trajectory_id}.mp4"
+        if domain != "toy-clips" or variant not in self.variants:
+            raise KeyError((domain, variant, trajectory_id))
+        return path if path.is_file() else None
+
+    def render_clip(self, domain: str, variant: str, trajectory_id: int, *, priority: int):
+        self.rendered.append((trajectory_id, priority))
+        return self.folder / f"{domain}-{variant}-{trajectory_id}.mp4", Future()
+
+
+def test_an_unwritable_clip_cache_is_reported_and_clips_it_lacks_are_503(
+    tmp_path: Path, fresh_database_url: str, caplog: pytest.LogCaptureFixture
+) -> None:
+    """The cache folder is a path below a regular file, so making it (or anything in it)
+    fails with ENOTDIR, which holds for root too (the tests run as root, and root ignores
+    permission bits; that is also why the server probes by writing a file)."""
+    (tmp_path / "domains").mkdir()
+    write_toy_domain(tmp_path / "domains")
+    (tmp_path / "a-file").write_text("not a folder")
+    cache = tmp_path / "a-file" / "clips"
+    provider = RenderedOnlySome(tmp_path, 40, ("red", "blue"))
+    settings = make_settings(fresh_database_url, tmp_path, clip_cache_dir=cache)
+    with (
+        caplog.at_level("WARNING", logger="preflab"),
+        app_client(settings, clip_provider=provider) as client,
+    ):
+        warned = [r.getMessage() for r in caplog.records if "clip cache" in r.getMessage()]
+        assert len(warned) == 1, warned
+        assert str(cache) in warned[0] and "Not a directory" in warned[0]
+        assert client.get("/api/v1/health").json()["clips"] == "degraded"
+
+        auth = Researcher(client).headers
+        cached = client.get("/clips/toy-clips/red/3.mp4", headers=auth)
+        assert cached.status_code == 200
+        assert cached.content == (tmp_path / "toy-clips-red-3.mp4").read_bytes()
+        for _ in range(2):  # the same clear answer every time, not a render that fails
+            missing = client.get("/clips/toy-clips/red/7.mp4", headers=auth)
+            assert missing.status_code == 503, missing.text
+            assert missing.json()["code"] == "clip_cache_unwritable"
+            assert "clip cache" in missing.json()["detail"]
+            assert "retry-after" not in missing.headers  # asking again will not help
+        assert client.get("/clips/toy-clips/red/40.mp4", headers=auth).status_code == 404
+
+        # A study still runs (its clips' links are handed out), but nothing is queued
+        # to render into a cache that cannot take it.
+        researcher = Researcher(client)
+        study = researcher.create_study(TOY_PROTOCOL)
+        (created,) = researcher.add_participants(study["id"], count=1)
+        p = start_participant(client, created["token"])
+        p.consent()
+        p.instructions_done()
+        client.app.state.context.background_done()
+        assert all(c["clip_url"] for c in p.doc["query"]["candidates"])
+        assert provider.prefetched == [] and provider.prerendered == []
+        assert provider.rendered == []
+    assert provider.closed
+
+
+def test_health_says_whether_clips_are_served(clips_client) -> None:
+    client, _ = clips_client
+    assert client.get("/api/v1/health").json()["clips"] == "ok"

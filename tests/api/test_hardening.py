@@ -305,17 +305,22 @@ def test_forwarded_headers_count_only_from_trusted_proxies(tmp_path: Path, trust
             headers={**auth, "X-Forwarded-Proto": "https"},
         ).json()
         assert p["url"].startswith("https://" if trusted else "http://")
-        # Three failures from "one client", then that client is refused; another is not.
+        # Three guesses from "one client", then its guesses are refused; another's are not.
         one = {"X-Forwarded-For": "203.0.113.7"}
         other = {"X-Forwarded-For": "198.51.100.2"}
+        bad = {"Authorization": "Bearer wrong-token-guess"}
         for _ in range(3):
-            bad = {**one, "Authorization": "Bearer wrong-token-guess"}
-            assert httpx.get(f"{base}/api/v1/studies", headers=bad).status_code == 401
-        assert httpx.get(f"{base}/api/v1/studies", headers={**one, **auth}).status_code == 429
-        after = httpx.get(f"{base}/api/v1/studies", headers={**other, **auth}).status_code
+            assert httpx.get(f"{base}/api/v1/studies", headers={**one, **bad}).status_code == 401
+        assert httpx.get(f"{base}/api/v1/studies", headers={**one, **bad}).status_code == 429
+        after = httpx.get(f"{base}/api/v1/studies", headers={**other, **bad}).status_code
         # Behind a trusted proxy the other client is someone else; without one, every
         # request comes from 127.0.0.1 and X-Forwarded-For cannot dodge the limit.
-        assert after == (200 if trusted else 429)
+        assert after == (401 if trusted else 429)
+        # A valid credential is never refused, from either.
+        for client in (one, other):
+            assert (
+                httpx.get(f"{base}/api/v1/studies", headers={**client, **auth}).status_code == 200
+            )
 
 
 def test_repeated_failed_authentications_from_one_address_get_429(tmp_path: Path) -> None:
@@ -335,15 +340,17 @@ def test_repeated_failed_authentications_from_one_address_get_429(tmp_path: Path
                 == 401
             )
         assert c.get("/api/v1/health").status_code == 200
-        refused = researcher.get("/api/v1/studies")  # even with the right token
+        refused = c.get("/api/v1/studies", headers={"Authorization": "Bearer x9"})
         assert refused.status_code == 429 and refused.json()["code"] == "too_many_failures"
         assert 1 <= int(refused.headers["retry-after"]) <= 60
         assert refused.headers["x-content-type-options"] == "nosniff"
+        assert researcher.get("/api/v1/studies").status_code == 200  # the right token gets in
         assert c.get("/api/v1/health").status_code == 200
 
 
 @pytest.mark.parametrize(
-    "token", ["aaaaaaaaaaaaaaaa", "abababababababab", "abcdefghijklmnopq", "1234567890123456"]
+    "token",
+    ["aaaaaaaaaaaaaaaa", "abababababababab", "abcdefghijklmnopq", "1234567890123456", "x" * 200],
 )
 def test_a_low_variety_researcher_token_is_refused_outside_dev(tmp_path: Path, token: str) -> None:
     from preflab.app import create_app
@@ -358,10 +365,13 @@ def test_a_generated_researcher_token_is_accepted(tmp_path: Path) -> None:
 
     from preflab.services.auth import weak_token_reason
 
+    # 32 random bytes, as `preflab admin token` and docs/deployment.md make them. (16 bytes
+    # hold 128 bits, but the estimate cannot know a string is random and prices the
+    # words and digit runs it finds in one by their guesses; 24 bytes always pass.)
     for _ in range(200):
-        assert weak_token_reason(secrets.token_urlsafe(16)) is None
+        assert weak_token_reason(secrets.token_urlsafe(24)) is None
         assert weak_token_reason(secrets.token_urlsafe(32)) is None
-        assert weak_token_reason(secrets.token_hex(16)) is None
+        assert weak_token_reason(secrets.token_hex(32)) is None
 
 
 @pytest.mark.parametrize("label", ["Ann\u202egpj.exe", "P\u200b001", "\ufeffP002", "a\u2066b"])
@@ -446,3 +456,79 @@ def test_plays_and_browser_reports_are_capped_and_reports_end_with_the_study(
         late = q.post("/api/v1/session/client-events", body)
         assert late.status_code == 409 and late.json()["code"] == "wrong_step"
         assert len(researcher.export_rows(study["id"], "client_events")) == 2
+
+
+@pytest.fixture
+def client_on_both(fresh_database_url: str, tmp_path: Path):
+    with app_client(make_settings(fresh_database_url, tmp_path)) as c:
+        yield c
+
+
+def test_browser_reports_keep_hidden_characters_only_as_visible_escapes(client_on_both) -> None:
+    researcher = Researcher(client_on_both)
+    study = researcher.create_study(protocol_yaml())
+    (created,) = researcher.add_participants(study["id"], count=1)
+    p = start_participant(client_on_both, created["token"])
+
+    def report(event_id: str, message: str) -> int:
+        body = {"client_event_id": event_id, "kind": "clip_error", "message": message}
+        return int(p.post("/api/v1/session/client-events", body).status_code)
+
+    assert report("e1", "HTTP 503 \u202egpj.exe") == 201
+    assert report("e1", "HTTP 503 \u202egpj.exe") == 201  # a resend is the same event
+    assert report("e2", "\u2066" * 500) == 201  # six times longer escaped: cut, not a 500
+    assert report("e3", "\u05e9\u05d2\u05d9\u05d0\u05d4\u200f 404") == 201  # Hebrew, with RLM
+    rows = researcher.export_rows(study["id"], "client_events")
+    messages = [r["message"] for r in rows]
+    assert messages[0] == "HTTP 503 \\u202egpj.exe"
+    assert messages[1].startswith("\\u2066\\u2066") and len(messages[1]) <= 500
+    assert "\u2066" not in messages[1]
+    assert messages[2] == "\u05e9\u05d2\u05d9\u05d0\u05d4\u200f 404"
+    assert len(rows) == 3
+
+
+SURVEY_FIRST = """survey:
+  when: before_trials
+  items:
+    - {id: note, kind: text, text: "Anything else?", max_length: 200}
+"""
+
+
+def test_survey_text_refuses_direction_changing_characters_but_not_rtl_writing(
+    client_on_both,
+) -> None:
+    researcher = Researcher(client_on_both)
+    study = researcher.create_study(protocol_yaml(extra=SURVEY_FIRST))
+    (created,) = researcher.add_participants(study["id"], count=1)
+    p = start_participant(client_on_both, created["token"])
+    p.consent()
+    assert p.doc["step"] == "survey"
+    for hidden, name in [
+        ("\u202e", "U+202E RIGHT-TO-LEFT OVERRIDE"),
+        ("\u2067", "U+2067 RIGHT-TO-LEFT ISOLATE"),
+        ("\u200b", "U+200B ZERO WIDTH SPACE"),
+    ]:
+        r = p.post("/api/v1/session/survey", {"answers": {"note": f"fine{hidden}txt.exe"}})
+        assert r.status_code == 422 and r.json()["code"] == "invalid_answers", r.text
+        assert r.json()["detail"].startswith("survey: note: ") and name in r.json()["detail"]
+    assert researcher.export_rows(study["id"], "survey") == []
+    # Persian with a zero-width non-joiner, Hebrew with a right-to-left mark, an emoji
+    # sequence with a zero-width joiner, two lines.
+    persian = "\u0645\u06cc\u200c\u062e\u0648\u0627\u0647\u0645"
+    note = f"{persian} \u05db\u05df\u200f \U0001f469\u200d\U0001f4bb\nok"
+    assert p.answer_survey({"note": note})["step"] == "instructions"
+    (row,) = researcher.export_rows(study["id"], "survey")
+    assert row["value"] == note
+
+
+def test_a_right_to_left_title_with_its_marks_names_the_study(client) -> None:
+    # The study's name defaults to the protocol's title, so it follows the title's rule:
+    # the marks of right-to-left writing pass, direction overrides do not.
+    title = "\u05e0\u05d9\u05e1\u05d5\u05d9 \u200fPrefLab\u200f"
+    protocol = protocol_yaml().replace("title: Test protocol", f'title: "{title}"')
+    study = Researcher(client).create_study(protocol)
+    assert study["name"] == title
+    r = Researcher(client).post(
+        "/api/v1/studies", json={"protocol": protocol_yaml(), "name": "a\u202eb"}
+    )
+    assert r.status_code == 422 and "U+202E" in r.json()["detail"]

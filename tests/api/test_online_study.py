@@ -465,18 +465,22 @@ def test_a_late_event_for_a_query_that_moved_on_is_refused(client, researcher) -
     assert researcher.export_rows(study["id"], "plays") == []
 
 
-def test_one_address_cannot_flood_a_public_link(database_url: str, tmp_path) -> None:
-    settings = make_settings(database_url, tmp_path, join_limit=3, join_window_s=600)
+def test_one_address_cannot_flood_a_public_link(fresh_database_url: str, tmp_path) -> None:
+    # A database of its own: the limit counts what every test of the module enrolled.
+    settings = make_settings(fresh_database_url, tmp_path, join_limit=3, join_window_s=600)
     with app_client(settings) as c:
         researcher = Researcher(c)
         study = _study(researcher)
-        made = [_join(c, study, PROLIFIC_PID=f"f{i}") for i in range(3)]
+        made = [_join(c, study, PROLIFIC_PID=f"f{i}", SESSION_ID=f"s{i}") for i in range(3)]
         assert all(r.status_code == 303 for r in made)
         flood = _join(c, study, PROLIFIC_PID="f3")
         assert flood.status_code == 429 and "try again" in flood.text
         assert int(flood.headers["retry-after"]) > 0
-        # Someone already enrolled still gets back in.
-        assert _join(c, study, PROLIFIC_PID="f0").headers["location"] == made[0].headers["location"]
+        # Someone already enrolled still gets back in (here by their panel attempt).
+        back = _join(c, study, PROLIFIC_PID="f0", SESSION_ID="s0")
+        assert back.headers["location"] == made[0].headers["location"]
+        # Trying enrolled ids from elsewhere counts too: a list of ids cannot be walked.
+        assert _join(c, study, PROLIFIC_PID="f1", SESSION_ID="other").status_code == 429
         listed = researcher.get(f"/api/v1/studies/{study['id']}/participants").json()
         assert len(listed) == 3
 

@@ -31,7 +31,7 @@ CHROMIUM_ARGS = [
     "--disable-sync",
     "--no-first-run",
 ]
-ADMIN_TOKEN = "e2e-researcher-token"
+ADMIN_TOKEN = "e2e-Wm3Zq8Lr5Tx1Vb7Nk2Hs9Fd4Jc6Gp0Ya8Ue5Ro1Qt"
 # Screenshots and the server log. pytest-playwright empties test-results/ when a session
 # starts, so these are the latest run's; PREFLAB_E2E_ARTIFACTS puts them elsewhere.
 ARTIFACTS = Path(os.environ.get("PREFLAB_E2E_ARTIFACTS", REPO / "test-results" / "e2e"))

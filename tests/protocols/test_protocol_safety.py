@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 import pytest
-from factories import Researcher, app_client, make_settings, protocol_yaml
+from factories import Researcher, app_client, make_settings, protocol_yaml, start_participant
 
 from preflab.algorithms.base import QueryGenerator
 from preflab.algorithms.options import Option
@@ -196,3 +196,91 @@ def test_a_study_is_accepted_only_after_a_dry_run_of_each_algorithm(
     assert body["code"] == "invalid_protocol" and "dry run" in body["detail"]
     assert broken_generator in body["detail"] and "b1" in body["detail"]
     assert researcher.get("/api/v1/studies").json() == []
+
+
+SURVEY = """survey:
+  items:
+    - {id: lang, kind: single, text: Your language, options: [English, "Fran\\u00e7ais"]}
+"""
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field", "character"),
+    [
+        ("title: Test protocol", 'title: "Test \\u202eprotocol"', "title", "U+202E RIGHT-TO-LEFT"),
+        ("text: Please agree.", 'text: "Please\\u2066 agree."', "consent.text", "U+2066"),
+        ("text: It adapted.", 'text: "It\\u200b adapted."', "questionnaire.items.0.text", "U+200B"),
+        ("message: Done.", 'message: "Done.\\u202a"', "completion.message", "U+202A"),
+        ("code: TEST-CODE", 'code: "TEST\\u00adCODE"', "completion.code", "U+00AD SOFT HYPHEN"),
+        (
+            "{0: disagree",
+            '{0: "dis\\u2060agree"',
+            "questionnaire.scale.labels.0.label",
+            "U+2060 WORD JOINER",
+        ),
+        ("Fran\\u00e7ais", "Fran\\u00e7ais\\u202d", "survey.items.0.options", "U+202D"),
+        ("title: Block b1", 'title: "Block\\x07 b1"', "blocks.0.title", "U+0007"),
+    ],
+)
+def test_protocol_texts_refuse_invisible_and_direction_changing_characters(
+    old: str, new: str, field: str, character: str
+) -> None:
+    text = BASE + SURVEY
+    assert old in text
+    with pytest.raises(ProtocolError) as info:
+        parse_protocol(text.replace(old, new), source="hidden.yaml")
+    (problem,) = info.value.problems
+    assert problem["field"] == field, info.value.message
+    assert character in problem["message"] and problem["line"], problem
+
+
+def test_protocol_texts_keep_line_breaks_and_the_marks_of_right_to_left_writing() -> None:
+    # Hebrew with a right-to-left mark, Persian with a zero-width non-joiner, Arabic with
+    # an Arabic letter mark, an emoji sequence with a zero-width joiner, left-to-right
+    # marks around a Latin name, and a paragraph of several lines.
+    texts = [
+        "\u05e9\u05dc\u05d5\u05dd\u200f!",
+        "\u0645\u06cc\u200c\u062e\u0648\u0627\u0647\u0645",
+        "\u061c\u0661\u0662",
+        "\U0001f469\u200d\U0001f4bb",
+        "\u200ePrefLab\u200e",
+        "First line.\nSecond line.\tTabbed.",
+    ]
+    for value in texts:
+        yaml_value = value.encode("unicode_escape").decode().replace('"', '\\"')
+        text = BASE.replace("text: Please agree.", f'text: "{yaml_value}"')
+        assert parse_protocol(text, source="rtl.yaml").consent.text == value
+
+
+def test_a_protocol_text_with_a_direction_override_is_refused_over_the_api(
+    researcher: Researcher,
+) -> None:
+    protocol = BASE.replace("title: Test protocol", 'title: "Test \\u202eprotocol"')
+    r = researcher.post("/api/v1/studies", json={"protocol": protocol})
+    assert r.status_code == 422 and r.json()["code"] == "invalid_protocol", r.text
+    (problem,) = r.json()["problems"]
+    assert problem["field"] == "title" and "U+202E RIGHT-TO-LEFT OVERRIDE" in problem["message"]
+    assert researcher.get("/api/v1/studies").json() == []
+
+
+def test_a_stored_protocol_from_before_the_text_rules_still_runs(researcher: Researcher) -> None:
+    # A study created before these characters were refused keeps running: its protocol is
+    # validated again by every server process, and must not stop its sessions.
+    from sqlalchemy import update
+
+    from preflab.db.models import Study
+
+    study = researcher.create_study(BASE)
+    ctx = researcher.client.app.state.context
+    with ctx.db.write() as s:
+        stored = dict(s.get(Study, study["id"]).protocol)
+        s.execute(
+            update(Study)
+            .where(Study.id == study["id"])
+            .values(protocol={**stored, "title": "Old \u202estudy"})
+        )
+    ctx._protocols.clear()
+    ctx._studies.clear()
+    (created,) = researcher.add_participants(study["id"], count=1)
+    p = start_participant(researcher.client, created["token"])
+    assert p.doc["study"]["title"] == "Old \u202estudy"

@@ -152,6 +152,21 @@ print("ok")
     assert done.stdout.strip() == "ok"
 
 
+def test_cached_clip_names_a_rendered_clip_and_never_renders(
+    domains_dir: Path, tmp_path: Path
+) -> None:
+    # What a server whose clip cache cannot be written serves (services.clips.CachedClipsOnly).
+    s = ClipService(cache_dir=tmp_path / "clips", domains_dir=domains_dir)
+    assert s.cached_clip("blossom-gesture", "happy", 3) is None
+    path = s._job("blossom-gesture", "happy", 3)[0]
+    path.parent.mkdir(parents=True)
+    path.write_bytes(b"rendered before")
+    assert s.cached_clip("blossom-gesture", "happy", "3") == path
+    with pytest.raises(KeyError):
+        s.cached_clip("blossom-gesture", "happy", 40)
+    assert s.stats.renders_submitted == 0 and s._pool is None  # no worker was started
+
+
 def test_a_closed_service_refuses_work(domains_dir: Path, tmp_path: Path) -> None:
     s = ClipService(cache_dir=tmp_path, domains_dir=domains_dir)
     s.close()

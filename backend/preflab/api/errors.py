@@ -7,9 +7,11 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from preflab.errors import ClipNotReady, PrefLabError, TooManyFailures, Unauthorized
+from preflab.services.limits import SharedLimit, network_of
 
 _HTTP_CODES = {
     400: "bad_request",
@@ -26,9 +28,36 @@ def _location(loc: tuple[Any, ...]) -> str:
     return ".".join(str(part) for part in loc)
 
 
+def _count_guess(request: Request) -> int:
+    """Count an unknown or forged credential against the client's network; the seconds it
+    must wait when it already had its share (then this one is not counted: the wait does
+    not grow while it lasts).
+
+    Only failures are counted and answered 429, so a valid credential from the same
+    network (a participant behind one NAT with a guesser) always gets in. That leaves a
+    guesser an answer during the wait, which is harmless: participant tokens carry 256
+    random bits and researcher tokens at least 128 (services.auth).
+    """
+    limit: SharedLimit = request.app.state.guess_limit
+    network = network_of(request.client.host if request.client else "unknown")
+    with request.app.state.context.db.write() as s:
+        wait = limit.retry_after(s, network)
+        if not wait:
+            limit.count(s, network)
+        return wait
+
+
 def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(PrefLabError)
     async def _preflab_error(request: Request, exc: PrefLabError) -> JSONResponse:
+        if exc.counts_as_guess:
+            wait = await run_in_threadpool(_count_guess, request)
+            if wait:
+                exc = TooManyFailures(
+                    "too many unknown or forged credentials from this network; try again in "
+                    f"{wait} s",
+                    retry_after=wait,
+                )
         headers = None
         if isinstance(exc, Unauthorized):
             headers = {"WWW-Authenticate": "Bearer"}

@@ -4,14 +4,11 @@ and a JSON 500 for unexpected errors."""
 from __future__ import annotations
 
 import json
-import math
 import time
 from collections.abc import Awaitable, Callable, MutableMapping
 from typing import Any
 
 from fastapi import HTTPException
-
-from preflab.services.auth import FailureLimiter
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]
@@ -86,54 +83,6 @@ class RequestLimits:
                     await send(message)
                 return
         await self.app(scope, receive, send)
-
-
-# Where credentials are checked (the participant and researcher APIs, clips, the
-# schema); the health check and the pages need none.
-_GUARDED_PREFIXES = ("/api/", "/clips/", "/openapi.json")
-_UNGUARDED = frozenset({"/api/v1/health"})
-
-
-class AuthFailures:
-    """429 for an address with too many failed authentications (401 or 403) recently.
-
-    The address is the client's as the HTTP server sees it: with a reverse proxy
-    in front, uvicorn takes it from X-Forwarded-For only when the proxy is in
-    PREFLAB_TRUSTED_PROXIES (else every client would share the proxy's address).
-    A refused address is refused before its credentials are looked at, so
-    during the wait a guess cannot be tested at all.
-    """
-
-    def __init__(self, app: ASGIApp, *, limiter: FailureLimiter) -> None:
-        self.app = app
-        self.limiter = limiter
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        path = scope.get("path", "")
-        if scope["type"] != "http" or not path.startswith(_GUARDED_PREFIXES) or path in _UNGUARDED:
-            await self.app(scope, receive, send)
-            return
-        client = scope.get("client")
-        address = str(client[0]) if client else "unknown"
-        wait = self.limiter.retry_after(address, now=time.monotonic())
-        if wait > 0:
-            seconds = max(1, math.ceil(wait))
-            start, body = _json_answer(
-                429,
-                f"too many failed authentications from this address; try again in {seconds} s",
-                "too_many_failures",
-            )
-            start["headers"] = [*start["headers"], (b"retry-after", str(seconds).encode())]
-            await send(start)
-            await send(body)
-            return
-
-        async def watched(message: Message) -> None:
-            if message["type"] == "http.response.start" and message["status"] in (401, 403):
-                self.limiter.failed(address, now=time.monotonic())
-            await send(message)
-
-        await self.app(scope, receive, watched)
 
 
 def _too_large(limit: int) -> str:

@@ -33,6 +33,7 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 from preflab.db.types import UTCDateTime, utcnow
 from preflab.enums import (
+    ArrivalOutcome,
     ClientEventKind,
     EnrolmentStatus,
     FinishReason,
@@ -153,8 +154,8 @@ class Participant(Base):
     __table_args__ = (
         UniqueConstraint("study_id", "label"),
         UniqueConstraint("study_id", "number"),
-        # One participant per person of a panel and study: a returning id resumes.
-        UniqueConstraint("study_id", "external_id"),
+        # One participant per person of a panel and study, compared in canonical form.
+        UniqueConstraint("study_id", "external_key"),
         one_of("step", Step, name="step"),
         one_of("source", ParticipantSource, name="source"),
         one_of("outcome", Outcome, name="outcome", nullable=True),
@@ -192,8 +193,12 @@ class Participant(Base):
     source: Mapped[str] = mapped_column(
         String(16), default=ParticipantSource.researcher, server_default="researcher"
     )
-    # The panel's id of the person (e.g. PROLIFIC_PID) and every captured entry parameter.
+    # The panel's id of the person (e.g. PROLIFIC_PID) as it first arrived, and the
+    # parameters captured on that first visit (later visits: ``Arrival``).
     external_id: Mapped[str | None] = mapped_column(String(128))
+    # The id in canonical form (services.enrolment.canonical_id), which identifies the
+    # person: "ABC" and "abc" are one participant.
+    external_key: Mapped[str | None] = mapped_column(String(128))
     entry_params: Mapped[dict[str, Any] | None]
     # How the session ended (None while it goes on); see preflab.enums.Outcome.
     outcome: Mapped[str | None] = mapped_column(String(16))
@@ -331,6 +336,43 @@ class Withdrawal(Base):
     withdrawn_by: Mapped[str] = mapped_column(String(100))  # the researcher token's name
     reason: Mapped[str | None] = mapped_column(String(500))
     rows_deleted: Mapped[dict[str, Any]]  # table -> rows deleted
+
+
+class Arrival(Base):
+    """One visit to the public study link that enrolled, resumed or was refused a participant.
+
+    Kept for every enrolment, for every resume that brings a panel attempt id
+    (Prolific's SESSION_ID) not yet on record, and for every conflict: a visit
+    with the panel id of an existing participant from another browser and
+    another attempt, which was shown a page saying so and nothing else. The
+    export's ``arrivals.csv`` lists them; a conflict is also a quality flag.
+    """
+
+    __tablename__ = "arrivals"
+    __table_args__ = (one_of("outcome", ArrivalOutcome, name="outcome"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    outcome: Mapped[str] = mapped_column(String(16))
+    attempt_id: Mapped[str | None] = mapped_column(String(200))
+    entry_params: Mapped[dict[str, Any]]
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class RateEvent(Base):
+    """One counted event of a client network for the limits all server processes share: a
+    failed authentication (an unknown or forged credential) or a new enrolment through the
+    public link. ``network`` is a hash of the address (IPv6: of its /64), so no address is
+    stored; rows older than the window are deleted as new ones come."""
+
+    __tablename__ = "rate_events"
+    __table_args__ = (Index("ix_rate_events_kind_network_at", "kind", "network", "at"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    kind: Mapped[str] = mapped_column(String(16))
+    network: Mapped[str] = mapped_column(String(64))
+    # Seconds since the epoch: the one clock every server process reads alike.
+    at: Mapped[float]
 
 
 class PlayEvent(Base):

@@ -14,9 +14,18 @@ Attention checks are questionnaire items with ``attention_check`` (see ``schema.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+
+from preflab.text import FREE_TEXT, hidden_characters
 
 # A query-parameter name as panels use them (PROLIFIC_PID, workerId, id, ...).
 ParamName = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_.-]{0,63}$")]
@@ -24,8 +33,50 @@ Text = Annotated[str, Field(min_length=1)]
 ItemId = Annotated[str, Field(pattern=r"^[a-z0-9][a-z0-9_.-]*$", max_length=64)]
 
 
+# The validation context of a protocol read back from a study (schema.Protocol.from_study).
+STORED_PROTOCOL = "stored_protocol"
+# Fields whose text is copied, not read (a panel's completion code, a link): no invisible
+# character at all, not even the marks of right-to-left writing.
+_VERBATIM_FIELDS = frozenset({"code", "redirect_url"})
+
+
+def _hidden_in(value: Any, *, allow: frozenset[str]) -> str | None:
+    """What is hidden in a field's value (a string, or strings in lists and mappings)."""
+    if isinstance(value, str):
+        return hidden_characters(value, allow=allow)
+    if isinstance(value, list | tuple):
+        for index, item in enumerate(value):
+            problem = _hidden_in(item, allow=allow)
+            if problem:
+                return f"item {index} {problem}"
+    if isinstance(value, dict):
+        for key, item in value.items():
+            problem = _hidden_in(key, allow=allow) or _hidden_in(item, allow=allow)
+            if problem:
+                return f"{key!r}: {problem}"
+    return None  # numbers, and nested sections, which check their own fields
+
+
+def shown_text(cls: type[BaseModel], value: Any, info: ValidationInfo) -> Any:
+    """Every text of a protocol reaches participants or the exports: refuse the characters
+    that hide text or change its direction (the rule is preflab.text's, for free text).
+
+    One validator of every field of every section, so a field added later is checked too.
+    A protocol stored with a study is not checked again: the study was accepted by the
+    rules of its day, and must keep running.
+    """
+    if info.context and info.context.get(STORED_PROTOCOL):
+        return value
+    allow = frozenset() if info.field_name in _VERBATIM_FIELDS else FREE_TEXT
+    problem = _hidden_in(value, allow=allow)
+    if problem:
+        raise ValueError(problem)
+    return value
+
+
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
+    _shown_text = field_validator("*")(classmethod(shown_text))
 
 
 def _http_url(value: str | None) -> str | None:
@@ -47,9 +98,25 @@ class Entry(_Model):
         description="the parameter that identifies a person: the same value coming back "
         "resumes the same participant (null: a browser cookie is the only way back)",
     )
+    attempt_id: ParamName | None = Field(
+        default="SESSION_ID",
+        description="the parameter naming the panel's attempt (Prolific's SESSION_ID): a "
+        "returning external id from another browser resumes only with an attempt id already "
+        "on record (null, or a parameter not listed: only the same browser resumes)",
+    )
     require_external_id: bool = Field(
         default=False, description="refuse a visit without the external id parameter"
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _default_attempt(cls, data: Any) -> Any:
+        # The default names Prolific's parameter; a panel whose link lacks it has none.
+        if isinstance(data, dict) and "attempt_id" not in data and "parameters" in data:
+            parameters = data["parameters"]
+            if isinstance(parameters, list) and "SESSION_ID" not in parameters:
+                return {**data, "attempt_id": None}
+        return data
 
     @model_validator(mode="after")
     def _listed(self) -> Entry:
@@ -57,6 +124,12 @@ class Entry(_Model):
             raise ValueError(
                 f"external_id {self.external_id!r} must be one of the parameters {self.parameters}"
             )
+        if self.attempt_id is not None and self.attempt_id not in self.parameters:
+            raise ValueError(
+                f"attempt_id {self.attempt_id!r} must be one of the parameters {self.parameters}"
+            )
+        if self.attempt_id is not None and self.attempt_id == self.external_id:
+            raise ValueError("attempt_id must be another parameter than external_id")
         if len(set(self.parameters)) != len(self.parameters):
             raise ValueError("parameters: each name may appear once")
         return self
@@ -119,6 +192,8 @@ class Outcomes(_Model):
     screened_out: OutcomePage = OutcomePage()
     timed_out: OutcomePage = OutcomePage()
     no_places: OutcomePage = OutcomePage()
+    # A visit with the panel id of a participant who started in another browser.
+    started_elsewhere: OutcomePage = OutcomePage()
 
 
 Pointer = Literal["mouse", "touch"]

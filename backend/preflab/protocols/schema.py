@@ -25,6 +25,7 @@ from preflab.algorithms.options import Option
 from preflab.algorithms.registry import GENERATORS, algorithm_names, protocol_options
 from preflab.enums import Correction, ZeroMethod
 from preflab.protocols.online import (
+    STORED_PROTOCOL,
     Assignment,
     Comprehension,
     DeviceCheck,
@@ -33,6 +34,7 @@ from preflab.protocols.online import (
     Quality,
     Survey,
     Viewing,
+    shown_text,
 )
 
 
@@ -81,6 +83,7 @@ class _Model(BaseModel):
     # Every number must be finite: a protocol with `.inf` or `.nan` would be
     # accepted and then fail for every participant at the first trial.
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    _shown_text = field_validator("*")(classmethod(shown_text))
 
 
 class Page(_Model):
@@ -489,6 +492,12 @@ class Protocol(_Model):
             if block.pairing == "same_variant" and len(set(variants)) != 1:
                 return f"block {name}: one variant for every trial (pairing same_variant)"
         return None
+
+    @classmethod
+    def from_study(cls, data: dict[str, Any]) -> Protocol:
+        """The protocol stored with a study, validated without the rules for its texts
+        (``online.shown_text``): they may be newer than the study, which must keep running."""
+        return cls.model_validate(data, context={STORED_PROTOCOL: True})
 
     @property
     def n_trials(self) -> int:

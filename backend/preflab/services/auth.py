@@ -5,10 +5,8 @@ from __future__ import annotations
 
 import hashlib
 import hmac
-import itertools
+import math
 import secrets
-import threading
-from collections import OrderedDict, deque
 from datetime import datetime
 from typing import Any
 
@@ -18,7 +16,7 @@ from sqlalchemy.orm import Session
 from preflab.db.engine import Database
 from preflab.db.models import AdminToken, Participant, Study
 from preflab.db.types import utcnow
-from preflab.errors import ConfigurationError, NotFound, Unauthorized
+from preflab.errors import ConfigurationError, NotFound, Unauthorized, UnknownCredential
 from preflab.settings import Settings
 
 TOKEN_PREFIX = "pfl_"
@@ -60,12 +58,52 @@ def revoke_admin_token(*, db: Database, token_id: int) -> None:
             row.revoked_at = utcnow()
 
 
-MIN_TOKEN_LENGTH = 16
-# A random token of 16 characters has about 14 different ones (64 symbols) or
-# 10 (hex, where fewer than 6 has a chance of 1 in 20,000); fewer was typed.
-MIN_DISTINCT_CHARACTERS = 6
+# A researcher token guards every study's data, so a guess must be hopeless: at least
+# 128 bits, as much as 22 random characters of Base64 (secrets.token_urlsafe(16)) or 32
+# random hex digits. `preflab admin token` prints a 256-bit one.
+MIN_TOKEN_BITS = 128
 # Values that appear in examples and templates; a study must not be guarded by one.
 _DEFAULTS = {"admin", "secret", "password", "token", "default", "preflab", "test", "example"}
+# zxcvbn judges at most 72 characters (its matching is quadratic in the length); a longer
+# token is judged by its start, which is enough when that start alone holds MIN_TOKEN_BITS.
+_ESTIMATE_CHARS = 72
+
+
+def _alphabet_bits(run: str) -> float:
+    """Bits per character of a stretch no pattern explains, by the alphabet it draws from.
+
+    A stretch of hex digits counts 4 bits a character, not the log2(36) of
+    letters and digits, so 32 hex digits (128 random bits) count as 128.
+    """
+    hexdigits = set("0123456789abcdef")
+    if set(run.lower()) <= hexdigits and (run.islower() or run.isupper() or run.isdigit()):
+        return 3.32 if run.isdigit() else 4.0
+    size = 0
+    size += 26 if any(c.islower() for c in run) else 0
+    size += 26 if any(c.isupper() for c in run) else 0
+    size += 10 if any(c.isdigit() for c in run) else 0
+    size += 2 if any(c in "-_" for c in run) else 0  # Base64url's two symbols
+    size += 31 if any(not c.isalnum() and c not in "-_" for c in run) else 0
+    return math.log2(max(size, 2))
+
+
+def estimated_entropy_bits(token: str) -> float:
+    """How many bits a guesser must search to find ``token``, estimated.
+
+    zxcvbn splits the token into the patterns a guesser tries first (dictionary
+    and common words, keyboard walks, repeats, sequences, years and dates) and
+    prices each by its guesses; what no pattern explains counts as random
+    characters of its alphabet. Words, walks and years so count for little.
+    """
+    from zxcvbn import zxcvbn
+
+    bits = 0.0
+    for match in zxcvbn(token[:_ESTIMATE_CHARS])["sequence"]:
+        if match["pattern"] == "bruteforce":
+            bits += len(match["token"]) * _alphabet_bits(match["token"])
+        else:
+            bits += math.log2(max(float(match["guesses"]), 1.0))
+    return bits
 
 
 def weak_token_reason(token: str) -> str | None:
@@ -74,62 +112,21 @@ def weak_token_reason(token: str) -> str | None:
     if "changeme" in normalised or normalised in _DEFAULTS:
         return "a default placeholder value"
     stripped = token.strip()
-    if len(stripped) < MIN_TOKEN_LENGTH:
-        return f"shorter than {MIN_TOKEN_LENGTH} characters"
-    distinct = len(set(stripped))
-    if distinct < MIN_DISTINCT_CHARACTERS:
-        return f"made of only {distinct} different characters"
-    steps = [ord(b) - ord(a) for a, b in itertools.pairwise(stripped)]
-    if sum(1 for d in steps if d in (-1, 0, 1)) >= 0.7 * len(steps):
-        return "mostly a run of neighbouring characters (like 'abcd...' or '1234...')"
+    if not stripped:
+        return "empty"
+    bits = estimated_entropy_bits(stripped)
+    if bits < MIN_TOKEN_BITS:
+        return (
+            f"guessable: about {bits:.0f} bits of estimated entropy, where at least "
+            f"{MIN_TOKEN_BITS} are needed (dictionary words, keyboard walks, years and "
+            "repeats count for little)"
+        )
     return None
 
 
-class FailureLimiter:
-    """Counts failed authentications per client address over a sliding window.
-
-    After ``limit`` failures within ``window_s`` seconds an address is refused
-    (429) until its oldest counted failure leaves the window: a guessing client
-    gets ``limit`` guesses per window, where it could otherwise try hundreds a
-    second. Per process, in memory; at most ``max_addresses`` are tracked (the
-    least recently failing are forgotten first).
-    """
-
-    def __init__(self, *, limit: int, window_s: float, max_addresses: int = 10_000) -> None:
-        self.limit = limit
-        self.window_s = window_s
-        self.max_addresses = max_addresses
-        self._failures: OrderedDict[str, deque[float]] = OrderedDict()
-        self._lock = threading.Lock()
-
-    def _recent(self, address: str, now: float) -> deque[float] | None:
-        times = self._failures.get(address)
-        if times is None:
-            return None
-        while times and times[0] <= now - self.window_s:
-            times.popleft()
-        if not times:
-            del self._failures[address]
-            return None
-        return times
-
-    def retry_after(self, address: str, *, now: float) -> float:
-        """Seconds until ``address`` may try again (0: it may now)."""
-        with self._lock:
-            times = self._recent(address, now)
-            if times is None or len(times) < self.limit:
-                return 0.0
-            return times[-self.limit] + self.window_s - now
-
-    def failed(self, address: str, *, now: float) -> None:
-        with self._lock:
-            times = self._recent(address, now)
-            if times is None:
-                times = self._failures[address] = deque(maxlen=self.limit)
-            self._failures.move_to_end(address)
-            times.append(now)
-            while len(self._failures) > self.max_addresses:
-                self._failures.popitem(last=False)
+def generated_admin_token() -> str:
+    """A token for PREFLAB_ADMIN_TOKEN: 256 random bits (``preflab admin token``)."""
+    return secrets.token_urlsafe(32)
 
 
 def check_admin_token(settings: Settings, *, stored_tokens: int) -> None:
@@ -140,10 +137,9 @@ def check_admin_token(settings: Settings, *, stored_tokens: int) -> None:
         reason = weak_token_reason(settings.admin_token.get_secret_value())
         if reason:
             raise ConfigurationError(
-                f"PREFLAB_ADMIN_TOKEN is {reason}, like a default secret: it would let anyone "
-                "in. Set a random one (e.g. `python -c 'import secrets; "
-                "print(secrets.token_urlsafe(32))'`), create one with `preflab admin "
-                "create-token`, or start in development mode (--dev)"
+                f"PREFLAB_ADMIN_TOKEN is {reason}: it would let a guesser in. Set a "
+                "generated one (`preflab admin token` prints one), create a stored one with "
+                "`preflab admin create-token`, or start in development mode (--dev)"
             )
     elif stored_tokens == 0:
         raise ConfigurationError(
@@ -173,7 +169,7 @@ def verify_researcher(*, db: Database, settings: Settings, token: str | None) ->
             )
         )
     if found is None:
-        raise Unauthorized("the researcher token is not valid (unknown or revoked)")
+        raise UnknownCredential("the researcher token is not valid (unknown or revoked)")
 
 
 # Every participant request looks its participant up: built once, executed with the
@@ -209,7 +205,7 @@ def find_participant_and_archive(s: Session, token: str) -> tuple[Participant, d
 
 def _checked(participant: Participant | None, token: str) -> Participant:
     if participant is None or not hmac.compare_digest(participant.token, token):
-        raise Unauthorized("unknown participant token; use the link you were given")
+        raise UnknownCredential("unknown participant token; use the link you were given")
     return participant
 
 

@@ -32,12 +32,16 @@ import hashlib
 import hmac
 import logging
 import math
+import os
+import tempfile
 from collections.abc import Sequence
 from concurrent.futures import Future
 from enum import IntEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 from urllib.parse import urlencode
+
+from preflab.errors import ClipCacheUnwritable
 
 if TYPE_CHECKING:
     from preflab.services.context import ServerContext
@@ -80,7 +84,75 @@ class ClipProvider(Protocol):
         waits, never on every worker at once. Returns how many were not cached yet."""
         ...
 
+    def cached_clip(self, domain: str, variant: str, trajectory_id: int) -> Path | None:
+        """The clip's file if it is rendered already, else None; never renders. KeyError for
+        unknown ids. (Needed only on a server whose clip cache cannot be written.)"""
+        ...
+
     def close(self) -> None: ...
+
+
+def cache_write_problem(cache_dir: Path) -> OSError | None:
+    """Why clips cannot be written into ``cache_dir`` (made if missing), or None if they can.
+
+    A real probe, a small file created and removed: permission bits do not say it (root
+    ignores them; a read-only mount or an immutable folder refuses root too).
+    """
+    try:
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".write-probe-", dir=cache_dir)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        return exc
+    return None
+
+
+class CachedClipsOnly:
+    """The clip provider of a server that cannot write its clip cache: it serves the clips
+    already there and renders nothing.
+
+    Every render would fail (and a study's pre-render would fail thousands of times), and
+    a participant would get a 500 for each clip; instead a clip not in the cache answers
+    503 ``clip_cache_unwritable`` at once, naming the cause, while studies of images,
+    sounds or pre-rendered clips go on. The cache is probed once, at start: fixing it
+    takes a restart.
+    """
+
+    def __init__(self, provider: ClipProvider) -> None:
+        self.provider = provider
+
+    def _cached(self, domain: str, variant: str, trajectory_id: int) -> Path:
+        path = self.provider.cached_clip(domain, variant, trajectory_id)
+        if path is None:
+            raise ClipCacheUnwritable(
+                f"clip {domain}/{variant}/{trajectory_id} is not rendered yet, and cannot be: "
+                "the server cannot write to its clip cache (its log says why; a restart "
+                "after fixing it renders clips again)"
+            )
+        return path
+
+    def clip_path(self, domain: str, variant: str, trajectory_id: int) -> Path:
+        return self._cached(domain, variant, trajectory_id)
+
+    def render_clip(
+        self, domain: str, variant: str, trajectory_id: int, *, priority: int
+    ) -> tuple[Path, Future[Any] | None]:
+        return self._cached(domain, variant, trajectory_id), None
+
+    def prefetch(
+        self, domain: str, variant: str, trajectory_ids: Sequence[int], *, priority: int
+    ) -> None:
+        return None
+
+    def prerender(self, domain: str, variant: str, trajectory_ids: Sequence[int]) -> int:
+        return 0
+
+    def cached_clip(self, domain: str, variant: str, trajectory_id: int) -> Path | None:
+        return self.provider.cached_clip(domain, variant, trajectory_id)
+
+    def close(self) -> None:
+        self.provider.close()
 
 
 def clip_path(domain: str, variant: str, trajectory_id: int, extension: str = "mp4") -> str:
@@ -143,6 +215,23 @@ def load_clip_service(*, cache_dir: Path, domains_dir: Path, jobs: int) -> ClipP
         return None
     service: ClipProvider = ClipService(cache_dir=cache_dir, domains_dir=domains_dir, jobs=jobs)
     return service
+
+
+def checking_the_cache(provider: ClipProvider, cache_dir: Path) -> ClipProvider:
+    """``provider``, or (with a warning in the log) :class:`CachedClipsOnly` around it when
+    clips cannot be written into ``cache_dir``."""
+    problem = cache_write_problem(cache_dir)
+    if problem is None:
+        return provider
+    log.warning(
+        "the clip cache %s cannot be written (%s: %s): clips already in it are served, any "
+        "other answers 503 clip_cache_unwritable and nothing is rendered; make the folder "
+        "(PREFLAB_CLIP_CACHE_DIR) writable for the server's user and restart the server",
+        cache_dir,
+        type(problem).__name__,
+        problem,
+    )
+    return CachedClipsOnly(provider)
 
 
 INVALID_LINK = (

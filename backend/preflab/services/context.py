@@ -100,7 +100,7 @@ class ServerContext:
             for name, option in protocol_options().items():
                 optimizer.setdefault(name, option.replay_value)
             stored["optimizer"] = optimizer
-            protocol = Protocol.model_validate(stored)
+            protocol = Protocol.from_study(stored)
             self._protocols[study.id] = protocol
         return protocol
 

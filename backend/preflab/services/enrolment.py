@@ -1,15 +1,26 @@
 """The public study link: people arriving from a panel, enrolment, and places per condition.
 
 A visit to ``/join/<study_key>?PROLIFIC_PID=...`` either resumes the
-participant that person already is (the same external id, or this browser's
-earlier visit) or enrols a new one, assigned the condition order with the
-fewest participants holding a place (``services.activity``). Enrolment can be
-paused or closed, and a protocol can cap participants per condition order and
-in total; a visit that finds no place gets the protocol's ``no_places`` page.
+participant that person already is or enrols a new one, assigned the
+condition order with the fewest participants holding a place
+(``services.activity``). Enrolment can be paused or closed, and a protocol can
+cap participants per condition order and in total; a visit that finds no place
+gets the protocol's ``no_places`` page.
+
+A panel id is no secret (it appears in messages, screenshots and shared
+links), so it alone never hands out an existing participant's link: a visit
+with the id of someone already enrolled resumes only from the same browser
+(the cookie ``/join`` set) or with a panel attempt id (Prolific's
+``SESSION_ID``) already on record for them. Any other such visit is a
+conflict: it is recorded (``Arrival``), flagged for the researcher, and shown
+a page that says the study was started elsewhere, with nothing of the
+participant's. An id not yet enrolled is taken by whoever arrives with it
+first (docs/prolific.md says what a researcher can check afterwards).
 """
 
 from __future__ import annotations
 
+import hmac
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -19,9 +30,9 @@ from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from preflab.db.models import Participant, Study
+from preflab.db.models import Arrival, Participant, Study
 from preflab.db.types import utcnow
-from preflab.enums import EnrolmentStatus, ParticipantSource
+from preflab.enums import ArrivalOutcome, EnrolmentStatus, ParticipantSource
 from preflab.errors import EnrolmentClosed, InvalidInput, NotFound, StudyFull
 from preflab.protocols import Protocol
 from preflab.protocols.online import OutcomePage
@@ -29,6 +40,7 @@ from preflab.services.auth import hash_token
 from preflab.services.context import ServerContext
 from preflab.services.lookups import study_or_404
 from preflab.services.participants import (
+    canonical_id,
     choose_condition,
     claim_study,
     mark_timed_out,
@@ -50,6 +62,21 @@ class Enrolled:
     participant_id: int
     token: str
     resumed: bool
+
+
+@dataclass(frozen=True)
+class StartedElsewhere:
+    """A visit refused because its panel id belongs to a participant who started in another
+    browser with another attempt. ``reference`` names the recorded conflict, for the visitor
+    to quote to the researcher."""
+
+    reference: str
+    page: OutcomePage
+
+
+# Called with the enrolment's transaction before a new participant is made or a conflict
+# recorded (not for one who comes back); raises to refuse, e.g. one network enrolling too many.
+Gate = Callable[[Session], None]
 
 
 def study_by_key(s: Session, study_key: str) -> Study:
@@ -81,14 +108,12 @@ def join(
     study_key: str,
     query: Mapping[str, str],
     returning_token: str | None = None,
-    may_enrol: Callable[[], None] | None = None,
-) -> Enrolled:
+    may_enrol: Gate | None = None,
+) -> Enrolled | StartedElsewhere:
     """Resume or enrol the person visiting the public link with these query parameters.
 
     ``returning_token`` is the participant token this browser was given on an
-    earlier visit (a cookie), used when the link carries no external id.
-    ``may_enrol`` is called before a new participant is made (not for one who
-    comes back) and raises to refuse it, e.g. when one address enrols too many.
+    earlier visit (the link's cookie).
     """
     with ctx.db.read() as s:
         study = study_by_key(s, study_key)
@@ -122,7 +147,8 @@ def enrol(
     simulated: bool = False,
 ) -> Enrolled:
     """The researcher API's enrolment (a panel integration, ``preflab pilot``): as a visit to
-    the public link with these parameters would."""
+    the public link with these parameters would, except that the researcher's program is
+    trusted with an existing id (it is given that participant's link)."""
     with ctx.db.read() as s:
         protocol = ctx.protocol_of(study_or_404(s, study_id))
     params = entry_parameters(protocol, parameters)
@@ -130,7 +156,7 @@ def enrol(
         len(external_id) > MAX_PARAM_LENGTH or not _PARAM_VALUE.match(external_id)
     ):
         raise InvalidInput(f"external_id {external_id[:40]!r} is not a valid id")
-    return _enrol(
+    enrolled = _enrol(
         ctx,
         study_id,
         external_id=external_id,
@@ -139,6 +165,8 @@ def enrol(
         source=ParticipantSource.enrol,
         simulated=simulated,
     )
+    assert isinstance(enrolled, Enrolled)  # a trusted enrolment has no conflicts
+    return enrolled
 
 
 def _enrol(
@@ -150,8 +178,9 @@ def _enrol(
     returning_token: str | None,
     source: ParticipantSource,
     simulated: bool,
-    may_enrol: Callable[[], None] | None = None,
-) -> Enrolled:
+    may_enrol: Gate | None = None,
+) -> Enrolled | StartedElsewhere:
+    trusted = source == ParticipantSource.enrol
     for _ in range(2):
         try:
             with ctx.db.write() as s:
@@ -159,12 +188,27 @@ def _enrol(
                 # place counted are current, and two arrivals never take one last place.
                 study = claim_study(s, study_id)
                 protocol = ctx.protocol_of(study)
-                earlier = _returning(s, study, external_id, returning_token)
-                if earlier is not None:
-                    return Enrolled(earlier.id, earlier.token, resumed=True)
+                attempt = params.get(protocol.entry.attempt_id or "") or None
+                key = canonical_id(external_id) if external_id is not None else None
+                same_browser = _by_token(s, study, returning_token)
+                holder = _holder(s, study, key) if key is not None else same_browser
+                if holder is not None:
+                    attempts = _attempts(s, holder, protocol)
+                    if (
+                        trusted
+                        or holder is same_browser
+                        or (attempt is not None and attempt in attempts)
+                    ):
+                        if attempt is not None and attempt not in attempts:
+                            _arrive(s, holder, ArrivalOutcome.resumed, attempt, params)
+                        return Enrolled(holder.id, holder.token, resumed=True)
+                    if may_enrol is not None:
+                        may_enrol(s)
+                    conflict = _arrive(s, holder, ArrivalOutcome.conflict, attempt, params)
+                    return StartedElsewhere(f"C{conflict.id}", protocol.outcomes.started_elsewhere)
                 _check_accepting(study)
                 if may_enrol is not None:
-                    may_enrol()
+                    may_enrol(s)
                 now = utcnow()
                 mark_timed_out(s, study, protocol, now)
                 number = next_number(s, study.id)
@@ -184,31 +228,67 @@ def _enrol(
                     external_id=external_id,
                     entry_params=params,
                 )
-                s.flush()
+                _arrive(s, p, ArrivalOutcome.enrolled, attempt, params)
                 return Enrolled(p.id, p.token, resumed=False)
         except IntegrityError:
             # The same external id enrolled by another server process in the meantime
-            # (the unique constraint caught it): the next round finds and resumes it.
+            # (the unique constraint caught it): the next round finds it.
             continue
     raise StudyFull("could not enrol: the study was changing too fast; try the link again")
 
 
-def _returning(
-    s: Session, study: Study, external_id: str | None, returning_token: str | None
-) -> Participant | None:
-    if external_id is not None:
-        return s.scalar(
-            select(Participant).where(
-                Participant.study_id == study.id, Participant.external_id == external_id
+def _holder(s: Session, study: Study, key: str) -> Participant | None:
+    """The participant of this study whose panel id is ``key`` (canonical form)."""
+    return s.scalar(
+        select(Participant).where(Participant.study_id == study.id, Participant.external_key == key)
+    )
+
+
+def _by_token(s: Session, study: Study, token: str | None) -> Participant | None:
+    """The participant of this study whose link token this browser holds, if any."""
+    if not token:
+        return None
+    p = s.scalar(select(Participant).where(Participant.token_hash == hash_token(token)))
+    if p is None or p.study_id != study.id or not hmac.compare_digest(p.token, token):
+        return None
+    return p
+
+
+def _attempts(s: Session, p: Participant, protocol: Protocol) -> set[str]:
+    """The panel attempt ids ``p`` arrived with (a conflict's do not count)."""
+    found = set(
+        s.scalars(
+            select(Arrival.attempt_id).where(
+                Arrival.participant_id == p.id,
+                Arrival.outcome != ArrivalOutcome.conflict,
+                Arrival.attempt_id.is_not(None),
             )
         )
-    if returning_token:
-        p = s.scalar(
-            select(Participant).where(Participant.token_hash == hash_token(returning_token))
-        )
-        if p is not None and p.study_id == study.id and p.token == returning_token:
-            return p
-    return None
+    )
+    # Participants enrolled before arrivals were kept have their first one here.
+    first = (p.entry_params or {}).get(protocol.entry.attempt_id or "")
+    if first:
+        found.add(first)
+    return {a for a in found if a}
+
+
+def _arrive(
+    s: Session,
+    p: Participant,
+    outcome: ArrivalOutcome,
+    attempt: str | None,
+    params: Mapping[str, str],
+) -> Arrival:
+    arrival = Arrival(
+        participant_id=p.id,
+        outcome=outcome,
+        attempt_id=attempt,
+        entry_params=dict(params),
+        created_at=utcnow(),
+    )
+    s.add(arrival)
+    s.flush()
+    return arrival
 
 
 def _check_accepting(study: Study) -> None:

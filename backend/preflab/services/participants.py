@@ -8,7 +8,6 @@ completed participants stay balanced however many drop out.
 from __future__ import annotations
 
 import secrets
-import unicodedata
 from collections.abc import Mapping, Sequence
 from datetime import datetime, timedelta
 from typing import Any
@@ -28,6 +27,7 @@ from preflab.services.lookups import participants_of, study_or_404, trials_of
 from preflab.services.optimizer import trial_seed
 from preflab.services.quality import flags_by_participant, study_flags
 from preflab.services.session.flow import TRIAL_STEPS, first_step
+from preflab.text import hidden_characters
 
 MAX_PARTICIPANTS_PER_REQUEST = 1000
 
@@ -121,6 +121,15 @@ def choose_condition(
     return min(open_orders, key=lambda o: (places.held(o.key), places.completed[o.key], o.index))
 
 
+def canonical_id(external_id: str) -> str:
+    """A panel id in the form that identifies the person: "5F3A…" and "5f3a…" are one.
+
+    Panel ids are letters, digits and a few symbols (services.enrolment checks
+    them); no panel issues two ids that differ only in case.
+    """
+    return external_id.strip().lower()
+
+
 def new_participant(
     s: Session,
     study: Study,
@@ -154,6 +163,7 @@ def new_participant(
         version=0,
         source=source,
         external_id=external_id,
+        external_key=canonical_id(external_id) if external_id is not None else None,
         entry_params=dict(entry_params) if entry_params is not None else None,
     )
     s.add(p)
@@ -376,22 +386,6 @@ def _wanted_labels(count: int | None, labels: Sequence[str] | None) -> list[str 
     if count is not None and count != len(cleaned):
         raise InvalidInput(f"count ({count}) differs from the number of labels ({len(cleaned)})")
     return list(cleaned)
-
-
-def hidden_characters(text: str) -> str | None:
-    """What is wrong with ``text`` as a name shown to people, or None.
-
-    Control characters, and format characters (Unicode category Cf): bidi overrides
-    such as U+202E, which make a label display reversed, and zero-width ones,
-    which make two different labels look the same on the dashboard and in exports.
-    """
-    for ch in text:
-        category = unicodedata.category(ch)
-        if category in ("Cc", "Cf"):
-            kind = "a control" if category == "Cc" else "an invisible or direction-changing"
-            name = unicodedata.name(ch, "unnamed")
-            return f"contains {kind} character (U+{ord(ch):04X} {name})"
-    return None
 
 
 def _next_free_label(existing: Mapping[str, Participant], number: int) -> str:

@@ -17,6 +17,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from preflab.db.models import (
+    Arrival,
     BlockRankingAnswer,
     ComprehensionAttempt,
     FavoriteEvent,
@@ -29,7 +30,7 @@ from preflab.db.models import (
     Trial,
     ViewEvent,
 )
-from preflab.enums import PlayKind, ViewEventKind
+from preflab.enums import ArrivalOutcome, PlayKind, ViewEventKind
 from preflab.protocols import Protocol
 
 # Flag name -> what it means (also the data dictionary's text).
@@ -46,6 +47,10 @@ FLAGS: dict[str, str] = {
     "checks aside) got the same answer",
     "idle_gap": "the participant paused longer than the protocol's quality.idle_gap_minutes "
     "between two recorded actions",
+    "started_elsewhere": "a visit to the public link carried this participant's panel id from "
+    "another browser and another panel attempt, and was refused (arrivals.csv, outcome "
+    "conflict): compare the panel's own submission list with the export to see which "
+    "attempt was the person's",
 }
 MIN_STRAIGHT_LINE_ITEMS = 3
 
@@ -79,6 +84,7 @@ def study_flags(
     flags += _rankings(s, protocol, trial_ids, by_id, domains_with_clips)
     flags += _straight_lines(s, protocol, trial_ids)
     flags += _idle_gaps(s, protocol, participants, trial_ids)
+    flags += _conflicts(s, people)
     order = {pid: i for i, pid in enumerate(people)}
     kinds = list(FLAGS)
     flags.sort(key=lambda f: (order.get(f.participant_id, 0), kinds.index(f.flag)))
@@ -126,6 +132,19 @@ def _comprehension(s: Session, people: list[int]) -> list[Flag]:
         Flag(a.participant_id, None, "comprehension_failed",
              f"attempt {a.attempt}: wrong on {', '.join(a.wrong)}")
         for a in attempts
+    ]  # fmt: skip
+
+
+def _conflicts(s: Session, people: list[int]) -> list[Flag]:
+    arrivals = s.scalars(
+        select(Arrival)
+        .where(Arrival.participant_id.in_(people), Arrival.outcome == ArrivalOutcome.conflict)
+        .order_by(Arrival.id)
+    )
+    return [
+        Flag(a.participant_id, None, "started_elsewhere",
+             f"conflict C{a.id}: attempt {a.attempt_id or '(none)'} refused")
+        for a in arrivals
     ]  # fmt: skip
 
 

@@ -26,7 +26,8 @@ from preflab.services.context import ServerContext
 from preflab.services.enrolment import enrolment_state, join_path
 from preflab.services.lookups import study_or_404
 from preflab.services.optimizer import TrialOptimizer, trial_seed
-from preflab.services.participants import hidden_characters, list_participants_in, places_of
+from preflab.services.participants import list_participants_in, places_of
+from preflab.text import WRITING_MARKS, hidden_characters
 
 MAX_PARTICIPANTS_PER_REQUEST = 1000
 
@@ -192,7 +193,9 @@ def create_study(
     study_name = (name or p.title).strip()
     if not study_name or len(study_name) > 200:
         raise InvalidInput("name must have 1 to 200 characters")
-    problem = hidden_characters(study_name)
+    # A name, but by default the protocol's title: the marks of right-to-left writing pass
+    # as in the title (preflab.text), line breaks and everything else hidden do not.
+    problem = hidden_characters(study_name, allow=WRITING_MARKS)
     if problem:
         raise InvalidInput(f"name: {problem}")
     if not allow_duplicate_name:

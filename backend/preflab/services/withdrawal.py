@@ -18,6 +18,7 @@ from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
 from preflab.db.models import (
+    Arrival,
     BlockRankingAnswer,
     Candidate,
     ClientEvent,
@@ -115,6 +116,7 @@ def exclude_participant(
 
 # Every table with rows of one participant, children before the rows they refer to.
 _BY_PARTICIPANT = (
+    Arrival,
     ViewEvent,
     PlayEvent,
     FavoriteEvent,

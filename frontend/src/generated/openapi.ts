@@ -806,7 +806,7 @@ export interface paths {
         };
         /**
          * Health
-         * @description Liveness: the server answers and knows its database.
+         * @description Liveness: the server answers and knows its database; whether it serves clips.
          */
         get: operations["health_api_v1_health_get"];
         put?: never;
@@ -1053,7 +1053,7 @@ export interface components {
             kind: components["schemas"]["ClientEventKind"];
             /**
              * Message
-             * @description what the client saw, e.g. 'HTTP 503'
+             * @description what the client saw, e.g. 'HTTP 503'; invisible and direction-changing characters are stored as escapes (\u202e)
              */
             message: string;
             /**
@@ -1086,6 +1086,12 @@ export interface components {
              */
             created_at: string;
         };
+        /**
+         * ClipsState
+         * @description Whether the server serves rendered clips (the health check's ``clips``).
+         * @enum {string}
+         */
+        ClipsState: "ok" | "degraded" | "off";
         /** Comparison */
         Comparison: {
             /** Measure */
@@ -1629,8 +1635,8 @@ export interface components {
             version: string;
             /** Database */
             database: string;
-            /** Clips */
-            clips: boolean;
+            /** @description ok: clips are rendered and served; degraded: the clip cache cannot be written, so only clips already in it are served (the others answer 503 clip_cache_unwritable; the server's log says why); off: no clip renderer */
+            clips: components["schemas"]["ClipsState"];
         };
         /** IterationReward */
         IterationReward: {
@@ -2699,6 +2705,7 @@ export type ChoiceQuestionOut = components['schemas']['ChoiceQuestionOut'];
 export type ClientEventIn = components['schemas']['ClientEventIn'];
 export type ClientEventKind = components['schemas']['ClientEventKind'];
 export type ClientEventOut = components['schemas']['ClientEventOut'];
+export type ClipsState = components['schemas']['ClipsState'];
 export type Comparison = components['schemas']['Comparison'];
 export type Completion = components['schemas']['Completion'];
 export type ComprehensionIn = components['schemas']['ComprehensionIn'];
@@ -5171,8 +5178,8 @@ export interface operations {
             path: {
                 /** @description the study's id */
                 study_id: number;
-                /** @description one of: participants, trials, queries, rankings, plays, favorites, predicted_best, client_events, questionnaire, block_rankings, views, device_checks, comprehension, survey, quality_flags, withdrawals */
-                table: "participants" | "trials" | "queries" | "rankings" | "plays" | "favorites" | "predicted_best" | "client_events" | "questionnaire" | "block_rankings" | "views" | "device_checks" | "comprehension" | "survey" | "quality_flags" | "withdrawals";
+                /** @description one of: participants, trials, queries, rankings, plays, favorites, predicted_best, client_events, questionnaire, block_rankings, arrivals, views, device_checks, comprehension, survey, quality_flags, withdrawals */
+                table: "participants" | "trials" | "queries" | "rankings" | "plays" | "favorites" | "predicted_best" | "client_events" | "questionnaire" | "block_rankings" | "arrivals" | "views" | "device_checks" | "comprehension" | "survey" | "quality_flags" | "withdrawals";
             };
             cookie?: never;
         };
@@ -5701,7 +5708,7 @@ export interface operations {
                 };
                 content?: never;
             };
-            /** @description the clip is still rendering; ask again after Retry-After seconds */
+            /** @description the clip is still rendering: ask again after Retry-After seconds (clip_not_ready); or it is not rendered and the server cannot write its clip cache (clip_cache_unwritable, no Retry-After) */
             503: {
                 headers: {
                     [name: string]: unknown;
@@ -5767,8 +5774,9 @@ type ReadonlyArray<T> = [
     unknown[]
 ] ? Readonly<Exclude<T, undefined>> : Readonly<Exclude<T, undefined>[]>;
 export const pathsApiV1StudiesStudy_idSummaryGetParametersQueryParticipantsValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/summary"]["get"]["parameters"]["query"]["participants"]> = ["all", "real", "simulated"];
-export const pathsApiV1StudiesStudy_idExportTableCsvGetParametersPathTableValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/export/{table}.csv"]["get"]["parameters"]["path"]["table"]> = ["participants", "trials", "queries", "rankings", "plays", "favorites", "predicted_best", "client_events", "questionnaire", "block_rankings", "views", "device_checks", "comprehension", "survey", "quality_flags", "withdrawals"];
+export const pathsApiV1StudiesStudy_idExportTableCsvGetParametersPathTableValues: ReadonlyArray<FlattenedDeepRequired<paths>["/api/v1/studies/{study_id}/export/{table}.csv"]["get"]["parameters"]["path"]["table"]> = ["participants", "trials", "queries", "rankings", "plays", "favorites", "predicted_best", "client_events", "questionnaire", "block_rankings", "arrivals", "views", "device_checks", "comprehension", "survey", "quality_flags", "withdrawals"];
 export const clientEventKindValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ClientEventKind"]> = ["clip_error"];
+export const clipsStateValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["ClipsState"]> = ["ok", "degraded", "off"];
 export const comparisonP_methodAnyOf0Values: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Comparison"]["p_method"]> = ["exact", "normal"];
 export const correctionValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["Correction"]> = ["holm", "bonferroni", "fdr_bh", "none"];
 export const deviceCheckInPointerValues: ReadonlyArray<FlattenedDeepRequired<components>["schemas"]["DeviceCheckIn"]["pointer"]> = ["mouse", "touch"];

@@ -176,6 +176,26 @@ describe("ClipStore", () => {
     expect(errors).toEqual(["/slow.mp4: the clip is still being prepared (HTTP 503)"]);
   });
 
+  it("does not wait for a clip the server cannot render (its clip cache is unwritable)", async () => {
+    const errors: string[] = [];
+    let calls = 0;
+    const store = new ClipStore({
+      fetchFn: async () => {
+        calls += 1;
+        const body = { detail: "cannot write its clip cache", code: "clip_cache_unwritable" };
+        return new Response(JSON.stringify(body), { status: 503 });
+      },
+      sleep: async () => {},
+      onError: (url, message) => errors.push(`${url}: ${message}`),
+    });
+    store.preload(["/stuck.mp4"]);
+    await settle(store, ["/stuck.mp4"]);
+    const message = "the server cannot prepare this clip (HTTP 503 clip_cache_unwritable)";
+    expect(store.get("/stuck.mp4")).toEqual({ status: "error", message });
+    expect(errors).toEqual([`/stuck.mp4: ${message}`]);
+    expect(calls).toBe(1);
+  });
+
   it("reads Retry-After as seconds or a date, within bounds", () => {
     expect(retryAfterMs("3")).toBe(3000);
     expect(retryAfterMs(null)).toBe(2000);

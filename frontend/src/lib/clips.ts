@@ -41,6 +41,17 @@ export interface ClipStoreOptions {
   sleep?: (ms: number, signal: AbortSignal) => Promise<void>;
 }
 
+/** The `code` of a JSON error answer (read from a copy, so the answer stays unread), or null. */
+async function errorCode(response: Response): Promise<string | null> {
+  try {
+    const body: unknown = await response.clone().json();
+    const code = (body as { code?: unknown } | null)?.code;
+    return typeof code === "string" ? code : null;
+  } catch {
+    return null;
+  }
+}
+
 /** Milliseconds a Retry-After header asks for (seconds, or an HTTP date); 2 s if absent. */
 export function retryAfterMs(header: string | null, now: number = Date.now()): number {
   const fallback = 2000;
@@ -213,6 +224,10 @@ export class ClipStore {
       const target = this.ahead.has(url) ? `${url}${url.includes("?") ? "&" : "?"}ahead=true` : url;
       let response = await this.fetchFn(target, { signal: controller.signal });
       while (response.status === 503 && waited < this.maxRenderWaitMs) {
+        // Not rendering, and never will until the server is fixed: asking again cannot help.
+        if ((await errorCode(response)) === "clip_cache_unwritable") {
+          throw new Error("the server cannot prepare this clip (HTTP 503 clip_cache_unwritable)");
+        }
         const pause = retryAfterMs(response.headers.get("Retry-After"));
         await this.sleep(pause, controller.signal);
         waited += pause;

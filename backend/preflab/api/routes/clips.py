@@ -49,7 +49,11 @@ _EXTENSIONS = "|".join(sorted({e for types in MEDIA_TYPES.values() for e in type
         403: {"description": "no valid link signature (or researcher token), or it expired"},
         404: {"description": "no such clip"},
         500: {"description": "rendering the clip failed"},
-        503: {"description": "the clip is still rendering; ask again after Retry-After seconds"},
+        503: {
+            "description": "the clip is still rendering: ask again after Retry-After seconds "
+            "(clip_not_ready); or it is not rendered and the server cannot write its clip "
+            "cache (clip_cache_unwritable, no Retry-After)"
+        },
     },
 )
 async def get_clip(

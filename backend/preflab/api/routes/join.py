@@ -2,19 +2,20 @@
 the participant page ``/p/<token>``; a study that takes nobody shows a page that says why.
 
 This is the URL a researcher gives a panel (Prolific appends ``PROLIFIC_PID``,
-``STUDY_ID`` and ``SESSION_ID``). Without an external id in the link, a cookie
-scoped to this link brings a reload or a second tab back to the same
-participant.
+``STUDY_ID`` and ``SESSION_ID``). A cookie scoped to this link (httpOnly,
+SameSite=Lax) brings a reload or a second tab back to the same participant;
+a visit with an enrolled panel id from elsewhere is refused with a page that
+says so (services.enrolment).
 """
 
 from __future__ import annotations
 
 import html
-import time
 from typing import Annotated
 
 from fastapi import APIRouter, Cookie, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from sqlalchemy.orm import Session
 
 from preflab.api.deps import ContextDep
 from preflab.errors import (
@@ -26,7 +27,7 @@ from preflab.errors import (
     TooManyEnrolments,
 )
 from preflab.services import enrolment
-from preflab.services.auth import FailureLimiter
+from preflab.services.limits import SharedLimit, network_of
 
 router = APIRouter(include_in_schema=False)
 
@@ -34,6 +35,12 @@ COOKIE = "preflab_participant"
 COOKIE_DAYS = 30
 DEFAULT_NO_PLACES = (
     "This study is not taking new participants at the moment. Thank you for your interest."
+)
+DEFAULT_STARTED_ELSEWHERE = (
+    "This study was already started with your panel id in another browser or on another "
+    "device. To keep your answers safe it cannot be opened here. Please go back to the "
+    "browser where you started it. If you did not start it, or cannot go back, message the "
+    "researcher through your panel's messaging and quote the reference below."
 )
 
 
@@ -45,21 +52,21 @@ def join_study(
     returning: Annotated[str | None, Cookie(alias=COOKIE)] = None,
 ) -> Response:
     """Resume or enrol the visitor, then redirect to their participant page."""
-    limiter: FailureLimiter = request.app.state.join_limiter
-    address = request.client.host if request.client else "unknown"
+    limit: SharedLimit = request.app.state.join_limit
+    network = network_of(request.client.host if request.client else "unknown")
 
-    def may_enrol() -> None:
-        # An anonymous link invites floods of new "participants" holding places; one
-        # address gets join_limit new ones per window (people behind one NAT included).
-        now = time.monotonic()
-        wait = limiter.retry_after(address, now=now)
-        if wait > 0:
+    def may_enrol(s: Session) -> None:
+        # An anonymous link invites floods of new "participants" holding places, and a
+        # list of panel ids invites trying each: one network gets join_limit new
+        # participants or refused conflicts per window (people behind one NAT included).
+        wait = limit.retry_after(s, network)
+        if wait:
             raise TooManyEnrolments(
                 "too many new participants from this network just now; please try again in "
-                f"{int(wait) + 1} seconds",
-                retry_after=int(wait) + 1,
+                f"{wait} seconds",
+                retry_after=wait,
             )
-        limiter.failed(address, now=now)  # counted as one enrolment
+        limit.count(s, network)
 
     try:
         enrolled = enrolment.join(
@@ -89,6 +96,18 @@ def join_study(
             status=409,
             detail=exc.message,
         )
+    if isinstance(enrolled, enrolment.StartedElsewhere):
+        page = enrolled.page
+        return _page(
+            "Already started elsewhere",
+            page.message or DEFAULT_STARTED_ELSEWHERE,
+            code=page.code,
+            redirect=page.redirect_url.replace("{code}", page.code or "")
+            if page.redirect_url
+            else None,
+            status=409,
+            reference=enrolled.reference,
+        )
     response = RedirectResponse(f"/p/{enrolled.token}", status_code=303)
     response.set_cookie(
         COOKIE,
@@ -110,6 +129,7 @@ def _page(
     code: str | None = None,
     redirect: str | None = None,
     detail: str | None = None,
+    reference: str | None = None,
 ) -> HTMLResponse:
     """A small self-contained page (no script) for the visitor."""
     parts = [
@@ -128,6 +148,11 @@ def _page(
     ]
     if detail:
         parts.append(f"<p><small>{html.escape(detail[0].upper() + detail[1:])}.</small></p>")
+    if reference:
+        parts.append(
+            f'<p>Reference: <code data-testid="conflict-reference">{html.escape(reference)}'
+            "</code></p>"
+        )
     if code:
         parts.append(
             f'<p>Your code: <code data-testid="outcome-code">{html.escape(code)}</code></p>'

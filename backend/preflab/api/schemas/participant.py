@@ -349,7 +349,10 @@ class ClientEventIn(_In):
     kind: ClientEventKind = Field(description="clip_error: a clip failed to load")
     message: Annotated[
         StrictStr, StringConstraints(min_length=1, max_length=500, pattern=NO_CONTROL)
-    ] = Field(description="what the client saw, e.g. 'HTTP 503'")
+    ] = Field(
+        description="what the client saw, e.g. 'HTTP 503'; invisible and direction-changing "
+        "characters are stored as escapes (\\u202e)"
+    )
     clip_url: ClipUrl | None = Field(default=None, description="the clip concerned")
 
 

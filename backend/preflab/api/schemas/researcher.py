@@ -18,6 +18,7 @@ from pydantic import (
 
 from preflab.api.schemas.common import Label, Name
 from preflab.enums import (
+    ClipsState,
     Correction,
     EnrolmentStatus,
     Outcome,
@@ -333,7 +334,11 @@ class Health(_Out):
     status: str
     version: str
     database: str
-    clips: bool
+    clips: ClipsState = Field(
+        description="ok: clips are rendered and served; degraded: the clip cache cannot be "
+        "written, so only clips already in it are served (the others answer 503 "
+        "clip_cache_unwritable; the server's log says why); off: no clip renderer"
+    )
 
 
 # ------------------------------------------------------------------ analysis

@@ -5,6 +5,7 @@ from __future__ import annotations
 from sqlalchemy import select
 
 from preflab.db.models import (
+    Arrival,
     ComprehensionAttempt,
     DeviceCheckResult,
     SurveyAnswer,
@@ -21,6 +22,29 @@ _ID = "participant_id"
 
 
 ONLINE_TABLES: tuple[Table, ...] = (
+    Table(
+        "arrivals",
+        "One row per visit to the public study link that enrolled a participant, resumed one "
+        "with a panel attempt id not seen before, or was refused as a conflict.",
+        lambda data: data.of_participants(Arrival),
+        (
+            attr("id", "Arrival id; a conflict's reference is C followed by it."),
+            _PARTICIPANT_ID,
+            attr(
+                "outcome",
+                "enrolled (a new participant), resumed (the same browser, or an attempt id on "
+                "record, with a new attempt id) or conflict (this participant's panel id from "
+                "another browser and another attempt: refused, shown nothing of theirs).",
+            ),
+            attr(
+                "attempt_id",
+                "The panel's attempt id of the visit (the protocol's entry.attempt_id, e.g. "
+                "Prolific's SESSION_ID), if any.",
+            ),
+            attr("entry_params", "The visit's captured query parameters (JSON)."),
+            attr("created_at", "When the visit arrived (UTC)."),
+        ),
+    ),
     Table(
         "views",
         "One row per event of the clip player (play, pause, seek, ended).",

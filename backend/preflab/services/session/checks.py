@@ -4,7 +4,6 @@ questions and the survey (demographics, free text)."""
 from __future__ import annotations
 
 import math
-import unicodedata
 from collections.abc import Mapping, Sequence
 from datetime import datetime
 from typing import Any
@@ -20,6 +19,7 @@ from preflab.services.session import flow
 from preflab.services.session.engine import Plan, plan_transition, require_allowed, run_action
 from preflab.services.session.flow import Action
 from preflab.services.session.snapshot import Snapshot
+from preflab.text import FREE_TEXT, hidden_characters
 
 _POINTER_NAMES = {"mouse": "a mouse or trackpad", "touch": "a touch screen"}
 
@@ -217,6 +217,10 @@ def _survey_problem(item: SurveyItem, value: Any) -> str | None:
             return "the answer must be text"
         if len(value) > item.max_length:
             return f"the answer has {len(value)} characters; at most {item.max_length} are kept"
-        if any(unicodedata.category(ch) == "Cc" and ch not in "\n\t" for ch in value):
-            return "the answer contains control characters"
+        # Typed by the participant, so refused (the participant app shows why) rather than
+        # changed behind their back; right-to-left writing keeps its marks (preflab.text).
+        hidden = hidden_characters(value, allow=FREE_TEXT)
+        if hidden:
+            # Invisible, so it cannot be found and deleted: say where it likely came from.
+            return f"the answer {hidden}, likely pasted with the text; please type it instead"
     return None

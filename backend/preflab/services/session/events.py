@@ -51,8 +51,11 @@ from preflab.services.session.engine import (
 )
 from preflab.services.session.flow import Action
 from preflab.services.session.snapshot import Snapshot, read_snapshot
+from preflab.text import WRITING_MARKS, neutralised
 
 T = TypeVar("T")
+# The length of a browser report's message (the column, db.models.ClientEvent.message).
+MAX_MESSAGE = 500
 
 
 def record_event(
@@ -343,6 +346,13 @@ def log_client_event(
         raise InvalidInput(f"kind must be one of {list(values(ClientEventKind))}, got {kind!r}")
     if clip_url is not None:
         clip_url = clip_url.partition("?")[0]  # the clip, not its link's signature
+    # Neutralised, not refused: the report is the participant app's evidence of what went
+    # wrong (often the browser's own error text, in the browser's language), not something
+    # the participant typed and can correct; a refusal would lose it. Kept with its hidden
+    # characters as visible escapes, it cannot reorder or hide text in the exports.
+    message = neutralised(message, allow=WRITING_MARKS)
+    if len(message) > MAX_MESSAGE:  # six characters per escape
+        message = message[: MAX_MESSAGE - 1] + "\u2026"
 
     def write(s: Session, snap: Snapshot, now: datetime) -> tuple[ClientEventOut, bool]:
         event = _resent(s, snap, client_event_id)
