@@ -26,12 +26,12 @@ from preflab.api.routes import clips, join, participant, researcher
 from preflab.api.routes.docs import mount_api_docs
 from preflab.api.routes.frontend import mount_frontend
 from preflab.api.routes.vendor import mount_vendor
-from preflab.api.schemas.participant import ErrorBody
-from preflab.api.schemas.researcher import Health
 from preflab.db.engine import Database
 from preflab.db.migrate import ensure_schema
 from preflab.domains import DomainRegistry
 from preflab.enums import ClipsState
+from preflab.schemas.participant import ErrorBody
+from preflab.schemas.researcher import Health
 from preflab.services.auth import check_admin_token, count_active_tokens
 from preflab.services.clips import (
     CachedClipsOnly,

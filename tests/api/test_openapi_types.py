@@ -68,7 +68,7 @@ def test_the_committed_types_are_what_the_document_gives(document: dict[str, Any
 def test_a_renamed_schema_field_fails_the_check_and_names_the_field(
     document: dict[str, Any],
 ) -> None:
-    # What renaming `Progress.trials_completed` in api/schemas/participant.py gives.
+    # What renaming `Progress.trials_completed` in schemas/participant.py gives.
     renamed = copy.deepcopy(document)
     progress = renamed["components"]["schemas"]["Progress"]
     progress["properties"]["trials_done"] = progress["properties"].pop("trials_completed")

@@ -17,13 +17,13 @@ import numpy as np
 from sqlalchemy.orm import Session
 
 from preflab.algorithms.registry import protocol_options
-from preflab.api.schemas.participant import StimulusOut
 from preflab.db.engine import Database
 from preflab.db.models import Study
 from preflab.domains import Domain, DomainRegistry
 from preflab.enums import StimulusKind
 from preflab.errors import DomainChanged
 from preflab.protocols import Protocol
+from preflab.schemas.participant import StimulusOut
 from preflab.services.clips import ClipProvider, RenderPriority, signed_clip_url
 from preflab.services.lookups import study_or_404
 from preflab.services.optimizer import OptimizerCache

@@ -12,7 +12,7 @@ from fastapi import APIRouter, Response
 
 from preflab.api.deps import ContextDep, ParticipantToken
 from preflab.api.responses import answer
-from preflab.api.schemas.participant import (
+from preflab.schemas.participant import (
     BlockRankingIn,
     ClientEventIn,
     ClientEventOut,

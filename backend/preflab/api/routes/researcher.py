@@ -9,8 +9,9 @@ from fastapi.responses import Response
 
 from preflab.analysis.analyze import Options
 from preflab.api.deps import BaseUrl, ContextDep, ResearcherName, require_researcher
-from preflab.api.schemas.participant import ErrorBody
-from preflab.api.schemas.researcher import (
+from preflab.enums import Correction
+from preflab.schemas.participant import ErrorBody
+from preflab.schemas.researcher import (
     ArchiveIn,
     DomainDetail,
     DomainPublic,
@@ -37,7 +38,6 @@ from preflab.api.schemas.researcher import (
     WithdrawalOut,
     WithdrawIn,
 )
-from preflab.enums import Correction
 from preflab.services import (
     analysis,
     enrolment,

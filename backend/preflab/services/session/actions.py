@@ -16,9 +16,6 @@ from typing import Any, TypeVar
 from sqlalchemy import bindparam, insert, select
 from sqlalchemy.orm import Session
 
-from preflab.api.schemas.participant import (
-    SessionDocument,
-)
 from preflab.db.models import (
     BlockRankingAnswer,
     FavoriteEvent,
@@ -34,6 +31,9 @@ from preflab.errors import (
     InvalidRanking,
     StaleQuery,
     TooEarlyToFinish,
+)
+from preflab.schemas.participant import (
+    SessionDocument,
 )
 from preflab.services.context import ServerContext
 from preflab.services.session import flow

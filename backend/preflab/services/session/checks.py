@@ -10,10 +10,10 @@ from typing import Any
 
 from sqlalchemy.orm import Session
 
-from preflab.api.schemas.participant import SessionDocument
 from preflab.db.models import ComprehensionAttempt, DeviceCheckResult, SurveyAnswer
 from preflab.errors import InvalidAnswers
 from preflab.protocols.online import DeviceCheck, Survey, SurveyItem
+from preflab.schemas.participant import SessionDocument
 from preflab.services.context import ServerContext
 from preflab.services.session import flow
 from preflab.services.session.engine import Plan, plan_transition, require_allowed, run_action

@@ -8,7 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from preflab.api.schemas.participant import (
+from preflab.db.models import Participant, Trial
+from preflab.enums import Outcome, Step, TrialStatus
+from preflab.protocols import Protocol
+from preflab.protocols.online import OutcomePage
+from preflab.protocols.schema import Item
+from preflab.schemas.participant import (
     CLIP_TYPE,
     DEVICE_TEST_CLIP,
     BlockInfo,
@@ -34,11 +39,6 @@ from preflab.api.schemas.participant import (
     SurveyOut,
     TrialInfo,
 )
-from preflab.db.models import Participant, Trial
-from preflab.enums import Outcome, Step, TrialStatus
-from preflab.protocols import Protocol
-from preflab.protocols.online import OutcomePage
-from preflab.protocols.schema import Item
 from preflab.services.context import ServerContext
 from preflab.services.session.snapshot import Snapshot
 from preflab.services.session.warm import prefetch_urls

@@ -33,13 +33,13 @@ from sqlalchemy import bindparam, insert, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from preflab.api.schemas.participant import SessionDocument
 from preflab.db.models import Candidate, Participant, Query, Ranking, Trial, table_of
 from preflab.db.types import utcnow
 from preflab.domains import Domain
 from preflab.enums import FinishReason, Outcome, QueryStatus, Step, TrialStatus
 from preflab.errors import ConcurrentUpdate, PrefLabError, StudyArchived, WrongStep
 from preflab.protocols import Protocol
+from preflab.schemas.participant import SessionDocument
 from preflab.services.context import ServerContext
 from preflab.services.optimizer import CachedOptimizer, TrialOptimizer, split_parts
 from preflab.services.session.document import build_document

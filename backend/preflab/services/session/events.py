@@ -13,13 +13,6 @@ from sqlalchemy import Insert, Select, Table, bindparam, func, insert, select, u
 from sqlalchemy.orm import Session
 from sqlalchemy.orm.attributes import set_committed_value
 
-from preflab.api.schemas.participant import (
-    ClientEventOut,
-    EventBatchOut,
-    PlayOut,
-    PredictedBestOut,
-    ViewEventOut,
-)
 from preflab.db.models import (
     Candidate,
     ClientEvent,
@@ -40,6 +33,13 @@ from preflab.errors import (
     NoPredictionYet,
     StaleQuery,
     WrongStep,
+)
+from preflab.schemas.participant import (
+    ClientEventOut,
+    EventBatchOut,
+    PlayOut,
+    PredictedBestOut,
+    ViewEventOut,
 )
 from preflab.services.context import ServerContext
 from preflab.services.session.document import predicted_best_available

@@ -16,7 +16,6 @@ from pydantic import (
     WithJsonSchema,
 )
 
-from preflab.api.schemas.common import Label, Name
 from preflab.enums import (
     ClipsState,
     Correction,
@@ -26,6 +25,7 @@ from preflab.enums import (
     StimulusKind,
     ZeroMethod,
 )
+from preflab.schemas.common import Label, Name
 from preflab.services.export import TABLE_NAMES
 
 # A table of the study export, listed in the OpenAPI document as an enum of the

@@ -7,7 +7,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictStr, StringConstraints
 
-from preflab.api.schemas.common import (
+from preflab.enums import ClientEventKind, Outcome, PlayKind, Step, StimulusKind, ViewEventKind
+from preflab.schemas.common import (
     NO_CONTROL,
     Answer,
     EventId,
@@ -16,7 +17,6 @@ from preflab.api.schemas.common import (
     PlayCount,
     TrajectoryId,
 )
-from preflab.enums import ClientEventKind, Outcome, PlayKind, Step, StimulusKind, ViewEventKind
 
 # A clip link as the session document gives it (/clips/...?p=...&exp=...&sig=...), never a
 # full URL; stored without its query (the signature is a short-lived secret).
