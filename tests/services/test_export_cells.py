@@ -44,6 +44,7 @@ def test_every_table_explains_every_column() -> None:
         "client_events",
         "questionnaire",
         "block_rankings",
+        "arrivals",
         "views",
         "device_checks",
         "comprehension",
