@@ -11,8 +11,10 @@ Import from a test module with ``from factories import ...`` (``tests/`` is on
 
 from __future__ import annotations
 
+import functools
 import os
 import socket
+import tempfile
 import threading
 import time
 import uuid
@@ -45,6 +47,43 @@ POSTGRES_DOWN = (
 
 def sqlite_url(path: Path) -> str:
     return f"sqlite:///{path}"
+
+
+# A fresh database costs about a second of migrations, and the suite makes dozens: each
+# test process migrates one template per backend and copies it (a SQLite backup, a
+# PostgreSQL CREATE DATABASE ... TEMPLATE), which takes milliseconds. Tests of the
+# migrations themselves ask for an empty database instead.
+
+
+def _migrations_digest() -> str:
+    import hashlib
+
+    digest = hashlib.sha256()
+    for path in sorted((REPO / "migrations" / "versions").glob("*.py")):
+        digest.update(path.name.encode() + path.read_bytes())
+    return digest.hexdigest()[:12]
+
+
+@functools.cache
+def _sqlite_template() -> Path:
+    from preflab.db.migrate import upgrade
+
+    path = Path(tempfile.mkdtemp(prefix="preflab-template-")) / "template.db"
+    upgrade(sqlite_url(path))
+    return path
+
+
+def migrated_sqlite(path: Path) -> str:
+    """The URL of a new SQLite file at ``path`` that holds the migrated schema."""
+    import sqlite3
+
+    source, target = sqlite3.connect(_sqlite_template()), sqlite3.connect(path)
+    try:
+        source.backup(target)
+    finally:
+        source.close()
+        target.close()
+    return sqlite_url(path)
 
 
 def postgres_available() -> bool:
@@ -80,15 +119,58 @@ def require_postgres() -> None:
     pytest.skip(POSTGRES_DOWN)
 
 
+_MAINTENANCE_DSN = (
+    f"host=127.0.0.1 port={POSTGRES_PORT} user=postgres dbname={POSTGRES_MAINTENANCE_DB}"
+)
+# Any number: the advisory lock under which one test process builds the template.
+_TEMPLATE_LOCK = 0x5052_4546_5445_5354
+
+
+@functools.cache
+def _postgres_template() -> str:
+    """The name of a migrated database to copy, built once per set of migrations (by
+    whichever test process gets there first) and kept on the server for later runs."""
+    import psycopg
+
+    from preflab.db.migrate import upgrade
+
+    name = f"preflab_template_{_migrations_digest()}"
+    with psycopg.connect(_MAINTENANCE_DSN, autocommit=True) as conn:
+        conn.execute("SELECT pg_advisory_lock(%s)", (_TEMPLATE_LOCK,))
+        try:
+            found = conn.execute("SELECT 1 FROM pg_database WHERE datname = %s", (name,))
+            if found.fetchone() is None:
+                building = f"{name}_building"
+                conn.execute(f'DROP DATABASE IF EXISTS "{building}" WITH (FORCE)')
+                conn.execute(f'CREATE DATABASE "{building}"')
+                upgrade(f"{POSTGRES_SERVER}/{building}")
+                conn.execute(f'ALTER DATABASE "{building}" RENAME TO "{name}"')
+                # Templates of older migrations are of no further use.
+                stale = conn.execute(
+                    "SELECT datname FROM pg_database WHERE datname LIKE 'preflab_template_%%' "
+                    "AND datname <> %s",
+                    (name,),
+                ).fetchall()
+                for (old,) in stale:
+                    conn.execute(f'DROP DATABASE IF EXISTS "{old}" WITH (FORCE)')
+        finally:
+            conn.execute("SELECT pg_advisory_unlock(%s)", (_TEMPLATE_LOCK,))
+    return name
+
+
 @contextmanager
-def temporary_postgres_database(prefix: str = "preflab_test") -> Iterator[str]:
-    """A fresh database on the local PostgreSQL server, dropped (forcibly) on exit."""
+def temporary_postgres_database(
+    prefix: str = "preflab_test", *, migrated: bool = True
+) -> Iterator[str]:
+    """A fresh database on the local PostgreSQL server (holding the migrated schema unless
+    ``migrated`` is false), dropped (forcibly) on exit."""
     import psycopg
 
     name = f"{prefix}_{uuid.uuid4().hex[:12]}"
-    dsn = f"host=127.0.0.1 port={POSTGRES_PORT} user=postgres dbname={POSTGRES_MAINTENANCE_DB}"
+    template = f' TEMPLATE "{_postgres_template()}"' if migrated else ""
+    dsn = _MAINTENANCE_DSN
     with psycopg.connect(dsn, autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
+        conn.execute(f'CREATE DATABASE "{name}"{template}')
     try:
         yield f"{POSTGRES_SERVER}/{name}"
     finally:
@@ -500,6 +582,26 @@ class Participant:
                 self.rank_block(reverse=len(self.block_rankings) % 2 == 1)
             else:
                 raise AssertionError(f"unexpected step {step}")
+
+
+def age_participant(client: Any, token: str, minutes: float) -> None:
+    """Make a participant's arrival and latest action ``minutes`` older, as if they went
+    quiet then: an activity timeout tested without waiting for it."""
+    from sqlalchemy import text
+
+    ctx = client.app.state.context
+    postgres = ctx.db.dialect == "postgresql"
+    with ctx.db.write() as s:
+        s.execute(
+            text(
+                "UPDATE participants SET created_at = created_at - make_interval(mins => :m), "
+                "last_seen_at = last_seen_at - make_interval(mins => :m) WHERE token = :t"
+                if postgres
+                else "UPDATE participants SET created_at = datetime(created_at, :d), "
+                "last_seen_at = datetime(last_seen_at, :d) WHERE token = :t"
+            ),
+            {"m": minutes, "t": token} if postgres else {"d": f"-{minutes} minutes", "t": token},
+        )
 
 
 def start_participant(client: Any, token: str) -> Participant:

@@ -12,6 +12,9 @@ from typing import Any
 import pytest
 from factories import Researcher, app_client, make_settings, protocol_yaml, start_participant
 
+# The database matters here: every test runs on SQLite and on PostgreSQL.
+pytestmark = pytest.mark.both_backends
+
 BATCH = "/api/v1/session/events"
 
 

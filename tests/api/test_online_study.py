@@ -11,8 +11,17 @@ import uuid
 from typing import Any
 
 import pytest
-from factories import Participant, Researcher, app_client, make_settings, protocol_yaml
-from sqlalchemy import text
+from factories import (
+    Participant,
+    Researcher,
+    age_participant,
+    app_client,
+    make_settings,
+    protocol_yaml,
+)
+
+# The database matters here: every test runs on SQLite and on PostgreSQL.
+pytestmark = pytest.mark.both_backends
 
 ONLINE = """
 entry:
@@ -329,21 +338,7 @@ def test_each_way_of_ending_has_its_code(client, researcher) -> None:
 
 
 def _age(client, participant_token: str, minutes: float) -> None:
-    """Make a participant's latest action ``minutes`` old (as if they went quiet then)."""
-    ctx = client.app.state.context
-    with ctx.db.write() as s:
-        s.execute(
-            text(
-                "UPDATE participants SET created_at = created_at - make_interval(mins => :m), "
-                "last_seen_at = last_seen_at - make_interval(mins => :m) WHERE token = :t"
-                if ctx.db.dialect == "postgresql"
-                else "UPDATE participants SET created_at = datetime(created_at, :d), "
-                "last_seen_at = datetime(last_seen_at, :d) WHERE token = :t"
-            ),
-            {"m": minutes, "t": participant_token}
-            if ctx.db.dialect == "postgresql"
-            else {"d": f"-{minutes} minutes", "t": participant_token},
-        )
+    age_participant(client, participant_token, minutes)
 
 
 def test_idle_participants_time_out_give_their_place_back_and_may_resume(

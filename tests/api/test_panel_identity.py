@@ -26,6 +26,9 @@ from factories import (
 )
 from fastapi.testclient import TestClient
 
+# The database matters here: every test runs on SQLite and on PostgreSQL.
+pytestmark = pytest.mark.both_backends
+
 ONLINE = """
 entry:
   parameters: [PROLIFIC_PID, STUDY_ID, SESSION_ID]

@@ -21,6 +21,9 @@ from factories import (
     start_participant,
 )
 
+# The database matters here: every test runs on SQLite and on PostgreSQL.
+pytestmark = pytest.mark.both_backends
+
 
 @pytest.fixture(scope="module")
 def client(database_url: str, tmp_path_factory: pytest.TempPathFactory):
@@ -404,6 +407,12 @@ def test_export_cli_writes_the_same_files(researcher: Researcher, client, tmp_pa
 
 
 def test_simulated_participants_are_flagged_and_kept_apart(researcher: Researcher, client) -> None:
+    """Simulated participants are balanced, exported and summarised apart from real ones.
+
+    The paper's synthetic protocol gives the design (6 condition orders); one pilot
+    participant ranks once, which is enough for the summary to tell the kinds apart
+    (a whole participant of that protocol, 6 trials of Infogain and CMA-ES, took 45 s
+    and is walked by the pilot and load tests)."""
     study = researcher.create_study("dennler2025-handover-gesture-synthetic")
     r = researcher.post(
         f"/api/v1/studies/{study['id']}/participants",
@@ -428,7 +437,10 @@ def test_simulated_participants_are_flagged_and_kept_apart(researcher: Researche
     assert again == [pilots[0]]
     rows = {row["label"]: row for row in researcher.export_rows(study["id"], "participants")}
     assert rows["pilot-2"]["simulated"] == "true" and rows[real[0]["label"]]["simulated"] == "false"
-    start_participant(client, pilots[0]["token"]).complete()
+    pilot = start_participant(client, pilots[0]["token"])
+    pilot.consent()
+    pilot.instructions_done()
+    pilot.rank()
     for whose, n, n_sim in (("all", 6, 3), ("real", 3, 0), ("simulated", 3, 3)):
         got = researcher.get(
             f"/api/v1/studies/{study['id']}/summary", params={"participants": whose}

@@ -13,6 +13,9 @@ from factories import Researcher, app_client, make_settings, protocol_yaml, star
 
 from preflab.services.export import TABLE_NAMES
 
+# The database matters here: every test runs on SQLite and on PostgreSQL.
+pytestmark = pytest.mark.both_backends
+
 
 @pytest.fixture(scope="module")
 def client(database_url: str, tmp_path_factory: pytest.TempPathFactory):

@@ -15,6 +15,9 @@ from typing import Any
 import pytest
 from factories import Researcher, app_client, make_settings, protocol_yaml, start_participant
 
+# The database matters here: every test runs on SQLite and on PostgreSQL.
+pytestmark = pytest.mark.both_backends
+
 
 def race(calls: list[tuple[Any, dict[str, Any], dict[str, str]]]) -> list[Any]:
     """POST each (client, ranking body, headers) from its own thread, all at once."""
@@ -80,6 +83,9 @@ def test_restart_mid_trial_resumes_the_same_pending_query(
 def test_replay_from_the_seed_equals_the_stored_state_for_every_algorithm(
     sqlite_database_url: str, tmp_path: Path
 ) -> None:
+    """Every algorithm's stored state is what a replay from its seed gives, and a tampered
+    ranking is caught. 300 particles instead of 2,000: replay re-runs Infogain's search,
+    whose cost is in the particles; exactness does not depend on their number."""
     proto = protocol_yaml(
         blocks=[
             {
@@ -91,6 +97,7 @@ def test_replay_from_the_seed_equals_the_stored_state_for_every_algorithm(
         ],
         min_iterations=2,
         max_iterations=4,
+        n_particles=300,
     )
     with app_client(make_settings(sqlite_database_url, tmp_path)) as client:
         researcher = Researcher(client)

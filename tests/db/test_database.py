@@ -16,10 +16,13 @@ from preflab.db.migrate import current_revision, ensure_schema, head_revision
 from preflab.db.models import AdminToken, Base
 from preflab.errors import DatabaseNotReady
 
+# The database matters here: every test runs on SQLite and on PostgreSQL.
+pytestmark = pytest.mark.both_backends
+
 
 @pytest.fixture
-def db(fresh_database_url: str):
-    database = Database(fresh_database_url)
+def db(empty_database_url: str):
+    database = Database(empty_database_url)
     yield database
     database.dispose()
 

@@ -33,7 +33,7 @@ from reliability_support import create_study, pilot_config, two_trial_protocol
 
 from preflab.services.export import TABLE_NAMES as TABLES
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.both_backends]
 
 
 def _preflab(server: Any, *args: str, database_url: str | None = None) -> Any:

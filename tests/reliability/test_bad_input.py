@@ -16,6 +16,9 @@ from factories import Researcher, make_settings, start_participant
 
 from preflab.services.export import TABLE_NAMES as TABLES
 
+# The database matters here: every test runs on SQLite and on PostgreSQL.
+pytestmark = pytest.mark.both_backends
+
 
 @pytest.fixture(scope="module")
 def client(database_url: str, tmp_path_factory: pytest.TempPathFactory) -> Any:

@@ -23,7 +23,7 @@ import pytest
 from factories import ADMIN_TOKEN
 from reliability_support import create_study, pilot_config, two_trial_protocol
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.both_backends]
 
 PARTICIPANTS = 8
 KILL_AFTER_ACKS = 20  # of 8 x 2 trials x 6 rankings = 96

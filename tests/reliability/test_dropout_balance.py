@@ -3,10 +3,11 @@ abandoning at a random point, arriving two at a time; the participants who compl
 up balanced across the condition orders within 1. On SQLite and PostgreSQL.
 
 Abandoned sessions give their place back once they are idle past the protocol's activity
-timeout, here 0.6 s (0.01 minutes) so that the test runs in seconds. As in a real study,
-whose timeout (say 30 minutes) is short beside its weeks of recruitment, the people keep
-arriving for longer than that: each pair arrives after the last pair's abandoned places
-were freed, so only abandoners among the very last arrivals leave a place empty. (With
+timeout (30 minutes). As in a real study, whose timeout is short beside its weeks of
+recruitment, the people keep arriving for longer than that: each pair arrives after the
+last pair's abandoned places were freed (the abandoners' last actions are moved 31
+minutes into the past instead of waiting for them), so only abandoners among the very
+last arrivals leave a place empty. (With
 more people at once, balance within 1 holds in most runs, not all: benchmarks/balance.py;
 that two arrivals at once never take one last place is tested in test_online_study.py.)
 """
@@ -14,20 +15,26 @@ that two arrivals at once never take one last place is tested in test_online_stu
 from __future__ import annotations
 
 import threading
-import time
 from collections import Counter
 from typing import Any
 
 import numpy as np
 import pytest
-from factories import Participant, Researcher, app_client, make_settings, protocol_yaml
+from factories import (
+    Participant,
+    Researcher,
+    age_participant,
+    app_client,
+    make_settings,
+    protocol_yaml,
+)
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.both_backends]
 
 ARRIVALS = 50
 ABANDON_SHARE = 0.3
 AT_ONCE = 2
-TIMEOUT_MINUTES = 0.01
+TIMEOUT_MINUTES = 30
 
 PROTOCOL = protocol_yaml(
     name="dropouts",
@@ -81,6 +88,7 @@ def test_completed_participants_stay_balanced_when_30_percent_abandon(
         study = researcher.create_study(PROTOCOL)
         n_orders = len(researcher.get(f"/api/v1/studies/{study['id']}").json()["conditions"])
         outcomes: dict[int, bool] = {}
+        tokens: dict[int, str] = {}
         errors: list[BaseException] = []
         lock = threading.Lock()
 
@@ -90,6 +98,7 @@ def test_completed_participants_stay_balanced_when_30_percent_abandon(
                     f"/api/v1/studies/{study['id']}/enrol", json={"external_id": f"panel-{i}"}
                 )
                 assert r.status_code == 201, r.text
+                tokens[i] = r.json()["token"]
                 done = _walk(
                     Participant(client, r.json()["token"]), stops[i] if abandons[i] else None
                 )
@@ -107,9 +116,11 @@ def test_completed_participants_stay_balanced_when_30_percent_abandon(
                 t.start()
             for t in threads:
                 t.join(120)
-            time.sleep(TIMEOUT_MINUTES * 60 + 0.2)  # the next people arrive later
+            # The next people arrive after this wave's abandoners went quiet for good.
+            for i in range(wave, min(wave + AT_ONCE, ARRIVALS)):
+                if abandons[i] and i in tokens:
+                    age_participant(client, tokens[i], TIMEOUT_MINUTES + 1)
         assert not errors, errors
-        time.sleep(TIMEOUT_MINUTES * 60 + 0.5)
 
         rows = researcher.export_rows(study["id"], "participants")
         completed = Counter(r["condition_key"] for r in rows if r["outcome"] == "completed")

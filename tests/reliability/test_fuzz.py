@@ -18,7 +18,7 @@ import httpx
 import pytest
 from factories import ADMIN_TOKEN, make_settings, serve_in_thread
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.both_backends]
 
 # Per operation and mode: bounded so the suite stays fast. For a deeper local run:
 #   PREFLAB_FUZZ_EXAMPLES=500 PREFLAB_FUZZ_RANDOM=1 pytest tests/reliability/test_fuzz.py

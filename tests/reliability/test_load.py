@@ -20,7 +20,7 @@ from reliability_support import create_study, pilot_config, single_trial_protoco
 PARTICIPANTS = 50
 ITERATIONS = 10
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.both_backends]
 
 
 def test_fifty_concurrent_participants_lose_and_double_nothing(

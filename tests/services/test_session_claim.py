@@ -18,7 +18,11 @@ from factories import Researcher, app_client, make_settings, protocol_yaml, star
 
 from preflab.errors import StaleQuery
 from preflab.services import session
-from preflab.services.session import engine, events
+from preflab.services.session import events
+from preflab.services.session.ranking import RankingStep
+
+# The database matters here: every test runs on SQLite and on PostgreSQL.
+pytestmark = pytest.mark.both_backends
 
 
 def _at_first_query(client):
@@ -48,7 +52,7 @@ def test_a_step_computed_from_an_old_snapshot_is_never_stored(
 
         computing = threading.Event()
         b_done = threading.Event()
-        real_compute = engine.RankingStep.compute
+        real_compute = RankingStep.compute
         calls: list[str] = []
 
         def slow_compute(self, lap) -> None:
@@ -58,7 +62,7 @@ def test_a_step_computed_from_an_old_snapshot_is_never_stored(
                 computing.set()
                 assert b_done.wait(30)
 
-        monkeypatch.setattr(engine.RankingStep, "compute", slow_compute)
+        monkeypatch.setattr(RankingStep, "compute", slow_compute)
         event_a = str(uuid.uuid4())
         event_b = event_a if same_event else str(uuid.uuid4())
         order_b = [0, 1, 2] if same_event else [2, 1, 0]
