@@ -43,7 +43,7 @@ import os
 import re
 import threading
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -127,13 +127,21 @@ class ClipService:
         domains_dir: Path | str,
         jobs: int = 2,
         settings: RenderSettings | None = None,
+        render_job: Callable[..., dict[str, float]] | None = None,
+        idle_workers: bool = True,
     ) -> None:
+        """``render_job`` replaces the function a worker runs per clip (a module-level
+        function with ``_render_job``'s arguments; tests of the queue's order pass one that
+        writes a placeholder file at once), and ``idle_workers=False`` keeps the workers at
+        normal priority (a test beside a busy job must not starve)."""
         if jobs < 1:
             raise ValueError(f"jobs must be at least 1, not {jobs}")
         self.cache_dir = Path(cache_dir)
         self.domains_dir = Path(domains_dir)
         self.jobs = jobs
         self.settings = settings or RenderSettings()
+        self._render_job = render_job or _render_job
+        self._idle_workers = idle_workers
         self.stats = ClipStats()
         self._lock = threading.Lock()
         self._inflight: dict[Path, _Render] = {}
@@ -257,7 +265,7 @@ class ClipService:
                 max_workers=self.jobs,
                 mp_context=multiprocessing.get_context("spawn"),
                 initializer=_worker_init,
-                initargs=(worker_threads(self.jobs, os.cpu_count() or 1),),
+                initargs=(worker_threads(self.jobs, os.cpu_count() or 1), self._idle_workers),
             )
         return self._pool
 
@@ -329,7 +337,7 @@ class ClipService:
     def _launch(self, path: Path, render: _Render) -> None:
         """Start ``render`` in the pool. Call with the lock held."""
         args = (
-            _render_job,
+            self._render_job,
             render.domain,
             render.variant,
             render.item,
@@ -512,11 +520,12 @@ def worker_threads(jobs: int, cores: int) -> int:
     return max(0, cores // max(1, jobs) - 1)
 
 
-def _worker_init(threads: int) -> None:
+def _worker_init(threads: int, idle: bool = True) -> None:
     from preflab_robots.gl import configure_headless_gl
     from preflab_robots.render import ENCODER_THREADS
 
-    lower_priority()
+    if idle:
+        lower_priority()
     # Before the GL context exists (llvmpipe reads it once); an explicit setting wins.
     # 0 rasterizer threads: the worker's own thread draws.
     os.environ.setdefault("LP_NUM_THREADS", str(threads))

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from factories import ADMIN_TOKEN, PROTOCOLS_DIR, sqlite_url
+from factories import ADMIN_TOKEN, PROTOCOLS_DIR, migrated_sqlite
 
 from preflab.pilot.local import LocalServer
 
@@ -26,9 +26,12 @@ BODY_TIMEOUT_S = 2.0
 BOUND_S = 15.0
 
 
-@pytest.fixture
-def server(tmp_path: Path) -> Iterator[Callable[..., LocalServer]]:
-    started: list[LocalServer] = []
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[..., LocalServer]]:
+    """A ``preflab serve`` with these settings, started once per module and settings: a
+    test only opens and closes connections, which leave nothing behind for the next."""
+    started: dict[tuple[tuple[str, str], ...], LocalServer] = {}
+    tmp_path = tmp_path_factory.mktemp("limits")
 
     def start(**env: str) -> LocalServer:
         values = {
@@ -36,18 +39,20 @@ def server(tmp_path: Path) -> Iterator[Callable[..., LocalServer]]:
             "PREFLAB_BODY_TIMEOUT_S": str(BODY_TIMEOUT_S),
             **env,
         }
-        s = LocalServer(
-            database_url=sqlite_url(tmp_path / f"limits{len(started)}.db"),
-            workdir=tmp_path / f"server{len(started)}",
-            admin_token=ADMIN_TOKEN,
-            protocols_dir=PROTOCOLS_DIR,
-            env=values,
-        )
-        started.append(s)
-        return s.start()
+        key = tuple(sorted(values.items()))
+        if key not in started:
+            n = len(started)
+            started[key] = LocalServer(
+                database_url=migrated_sqlite(tmp_path / f"limits{n}.db"),
+                workdir=tmp_path / f"server{n}",
+                admin_token=ADMIN_TOKEN,
+                protocols_dir=PROTOCOLS_DIR,
+                env=values,
+            ).start()
+        return started[key]
 
     yield start
-    for s in started:
+    for s in started.values():
         s.stop()
 
 

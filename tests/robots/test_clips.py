@@ -1,4 +1,10 @@
-"""The clip service: render once, cache by content, refuse unknown ids, stay MuJoCo-free."""
+"""The clip service: render once, cache by content, refuse unknown ids, stay MuJoCo-free.
+
+Real MuJoCo renders where the render itself is the point (one clip rendered once
+for eight askers, the render workers' idle priority, a cached JACO clip, the
+prerender command); the queue's order and bookkeeping with ``fake_render``'s
+stand-in job at normal priority, so they show in seconds on a busy machine.
+"""
 
 from __future__ import annotations
 
@@ -30,6 +36,19 @@ def _render_noting_when_done(
 def service(domains_dir: Path, tmp_path: Path) -> ClipService:
     with ClipService(cache_dir=tmp_path / "clips", domains_dir=domains_dir, jobs=2) as s:
         yield s
+
+
+def _queue(domains_dir: Path, cache_dir: Path, jobs: int) -> ClipService:
+    """A clip service whose workers run the stand-in render job (fake_render)."""
+    from fake_render import fake_render_job
+
+    return ClipService(
+        cache_dir=cache_dir,
+        domains_dir=domains_dir,
+        jobs=jobs,
+        render_job=fake_render_job,
+        idle_workers=False,
+    )
 
 
 def test_concurrent_requests_render_a_clip_once(service: ClipService) -> None:
@@ -121,7 +140,12 @@ def test_unknown_ids_raise_key_error(
     assert service.stats.renders_submitted == 0
 
 
-def test_prefetch_returns_at_once_and_the_clips_appear(service: ClipService) -> None:
+def test_prefetch_returns_at_once_and_the_clips_appear(domains_dir: Path, tmp_path: Path) -> None:
+    with _queue(domains_dir, tmp_path / "clips", 2) as service:
+        _prefetch_then_ask(service)
+
+
+def _prefetch_then_ask(service: ClipService) -> None:
     started = time.perf_counter()
     service.prefetch("blossom-gesture", "sad", [0, 1, 2])
     assert time.perf_counter() - started < 0.5
@@ -210,7 +234,7 @@ def test_a_clip_someone_waits_for_renders_before_queued_background_work(
     # One render process, six background renders queued, then a clip a participant
     # waits for: it is rendered next, right after the one already running.
     finished: list[int] = []
-    with ClipService(cache_dir=tmp_path / "clips", domains_dir=domains_dir, jobs=1) as s:
+    with _queue(domains_dir, tmp_path / "clips", 1) as s:
         for i in range(10, 16):
             _render_noting_when_done(s, "happy", i, 2, finished)
         s.prefetch("blossom-gesture", "happy", [20, 21], priority=1)
@@ -234,7 +258,7 @@ def test_clips_waited_for_go_in_the_order_their_queries_were_asked_for(
     # Two participants' next queries are queued as they are created (A's first). B's
     # browser then asks for its clips before A's does: A's query still goes first.
     finished: list[int] = []
-    with ClipService(cache_dir=tmp_path / "clips", domains_dir=domains_dir, jobs=1) as s:
+    with _queue(domains_dir, tmp_path / "clips", 1) as s:
         _, busy = s.render_clip("blossom-gesture", "happy", 34, priority=2)
         assert busy is not None  # holds the one worker while the rest is queued
         s.prefetch("blossom-gesture", "happy", [35, 36], priority=1)  # A's query
@@ -258,7 +282,7 @@ def test_render_workers_add_threads_only_with_cores_to_spare() -> None:
 def test_prerendering_keeps_a_worker_free_for_a_querys_clips(
     domains_dir: Path, tmp_path: Path
 ) -> None:
-    with ClipService(cache_dir=tmp_path / "clips", domains_dir=domains_dir, jobs=2) as s:
+    with _queue(domains_dir, tmp_path / "clips", 2) as s:
         assert s.prerender("blossom-gesture", "happy", range(10, 16)) == 6
         # One pre-render at a time on two workers: the other stays free.
         assert s._running == 1 and s._running_idle == 1
@@ -284,7 +308,7 @@ def test_prerendering_starts_only_when_no_other_render_is_queued(
     domains_dir: Path, tmp_path: Path
 ) -> None:
     finished: list[int] = []
-    with ClipService(cache_dir=tmp_path / "clips", domains_dir=domains_dir, jobs=1) as s:
+    with _queue(domains_dir, tmp_path / "clips", 1) as s:
         _, first = s.render_clip("blossom-gesture", "sad", 30, priority=2)
         assert first is not None
         assert s.prerender("blossom-gesture", "sad", [31, 32]) == 2
