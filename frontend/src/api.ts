@@ -43,12 +43,6 @@ import {
 // names of the Python schemas.
 export type * from "./generated/openapi";
 
-/** The participant's step, as the session document names it. */
-export type Step = SessionDocument["step"];
-
-/** What a play is of: a candidate, the favorite or the predicted best. */
-export type PlayKind = PlayIn["kind"];
-
 /** A play names its item by candidate id or by trajectory id (the server needs one). */
 export type PlayEvent = PlayIn & ({ candidate_id: string } | { trajectory_id: number });
 

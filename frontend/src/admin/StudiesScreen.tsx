@@ -8,7 +8,14 @@ import {
   problemPlace,
   sortProblems,
 } from "../lib/protocolProblems";
-import { type AdminContext, type ApiCall, failureOf, useApi, usePolling } from "./context";
+import {
+  type AdminContext,
+  type ApiCall,
+  type RequestError,
+  failureOf,
+  useApi,
+  usePolling,
+} from "./context";
 import { formatTime } from "./format";
 
 export function StudiesScreen({ ctx }: { ctx: AdminContext }) {
@@ -164,7 +171,6 @@ function CreateStudy({
     };
   }, [listProtocols]);
 
-  const selectedProtocol = protocols?.find((p) => p.file === file) ?? null;
   // The folder the server reads protocol files from, as it says (the validation says it too).
   const folder = protocols?.[0]?.directory ?? validation?.result.protocols_dir ?? null;
   const protocol = source === "file" ? file.trim() : yaml;
@@ -223,84 +229,15 @@ function CreateStudy({
           void create(false);
         }}
       >
-        <fieldset className="inline-radios">
-          <legend>Protocol</legend>
-          <label>
-            <input
-              type="radio"
-              name="source"
-              checked={source === "file"}
-              onChange={() => setSource("file")}
-            />{" "}
-            A file in{" "}
-            {folder ? (
-              <code data-testid="protocols-dir">{folder}</code>
-            ) : (
-              "the server's protocols folder"
-            )}
-          </label>
-          <label>
-            <input
-              type="radio"
-              name="source"
-              checked={source === "yaml"}
-              onChange={() => setSource("yaml")}
-              data-testid="protocol-source-yaml"
-            />{" "}
-            Paste YAML
-          </label>
-        </fieldset>
+        <ProtocolSourceChoice source={source} folder={folder} onChange={setSource} />
         {source === "file" ? (
-          <div className="field">
-            <label htmlFor="protocol-file">Protocol file</label>
-            {protocols === null ? (
-              <select id="protocol-file" disabled data-testid="protocol-file">
-                <option>Loading the protocol files…</option>
-              </select>
-            ) : protocols.length > 0 ? (
-              <select
-                id="protocol-file"
-                value={file}
-                onChange={(e) => setFile(e.target.value)}
-                data-testid="protocol-file"
-              >
-                {protocols.map((p) => (
-                  <option key={p.file} value={p.file}>
-                    {p.file}
-                    {p.title ? ` — ${p.title}` : ""}
-                    {p.error ? " (cannot be used now)" : ""}
-                  </option>
-                ))}
-              </select>
-            ) : (
-              <input
-                id="protocol-file"
-                value={file}
-                placeholder="quick-pilot.yaml"
-                onChange={(e) => setFile(e.target.value)}
-                data-testid="protocol-file"
-              />
-            )}
-            {listError && (
-              <p className="hint">
-                The protocol files could not be listed ({listError.message}); type a file name
-                instead.
-              </p>
-            )}
-            {protocols && protocols.length === 0 && !listError && (
-              <p className="hint">
-                The protocols folder has no .yaml files; type a file name or paste YAML.
-              </p>
-            )}
-            {selectedProtocol?.error && !shown && (
-              <p className="error" data-testid="protocol-file-error">
-                {selectedProtocol.error}
-              </p>
-            )}
-            {selectedProtocol?.description && !selectedProtocol.error && (
-              <p className="hint">{selectedProtocol.description}</p>
-            )}
-          </div>
+          <ProtocolFileField
+            protocols={protocols}
+            file={file}
+            onChange={setFile}
+            listError={listError}
+            validated={shown !== null}
+          />
         ) : (
           <div className="field">
             <label htmlFor="protocol-yaml">Protocol (YAML)</label>
@@ -377,6 +314,120 @@ function CreateStudy({
         )}
       </form>
     </section>
+  );
+}
+
+/** Where the protocol comes from: a file in the server's protocols folder, or pasted YAML. */
+function ProtocolSourceChoice({
+  source,
+  folder,
+  onChange,
+}: {
+  source: "file" | "yaml";
+  /** The folder the server reads protocol files from, once it has said. */
+  folder: string | null;
+  onChange: (source: "file" | "yaml") => void;
+}) {
+  return (
+    <fieldset className="inline-radios">
+      <legend>Protocol</legend>
+      <label>
+        <input
+          type="radio"
+          name="source"
+          checked={source === "file"}
+          onChange={() => onChange("file")}
+        />{" "}
+        A file in{" "}
+        {folder ? (
+          <code data-testid="protocols-dir">{folder}</code>
+        ) : (
+          "the server's protocols folder"
+        )}
+      </label>
+      <label>
+        <input
+          type="radio"
+          name="source"
+          checked={source === "yaml"}
+          onChange={() => onChange("yaml")}
+          data-testid="protocol-source-yaml"
+        />{" "}
+        Paste YAML
+      </label>
+    </fieldset>
+  );
+}
+
+/**
+ * The protocol file: chosen from the server's list (while it loads, a disabled list), or
+ * typed when there is no list; with what the list says of the file chosen.
+ */
+function ProtocolFileField({
+  protocols,
+  file,
+  onChange,
+  listError,
+  validated,
+}: {
+  protocols: ProtocolFile[] | null;
+  file: string;
+  onChange: (file: string) => void;
+  listError: RequestError | null;
+  /** A validation of it is shown (which says more than the list's error). */
+  validated: boolean;
+}) {
+  const selectedProtocol = protocols?.find((p) => p.file === file) ?? null;
+  return (
+    <div className="field">
+      <label htmlFor="protocol-file">Protocol file</label>
+      {protocols === null ? (
+        <select id="protocol-file" disabled data-testid="protocol-file">
+          <option>Loading the protocol files…</option>
+        </select>
+      ) : protocols.length > 0 ? (
+        <select
+          id="protocol-file"
+          value={file}
+          onChange={(e) => onChange(e.target.value)}
+          data-testid="protocol-file"
+        >
+          {protocols.map((p) => (
+            <option key={p.file} value={p.file}>
+              {p.file}
+              {p.title ? ` — ${p.title}` : ""}
+              {p.error ? " (cannot be used now)" : ""}
+            </option>
+          ))}
+        </select>
+      ) : (
+        <input
+          id="protocol-file"
+          value={file}
+          placeholder="quick-pilot.yaml"
+          onChange={(e) => onChange(e.target.value)}
+          data-testid="protocol-file"
+        />
+      )}
+      {listError && (
+        <p className="hint">
+          The protocol files could not be listed ({listError.message}); type a file name instead.
+        </p>
+      )}
+      {protocols && protocols.length === 0 && !listError && (
+        <p className="hint">
+          The protocols folder has no .yaml files; type a file name or paste YAML.
+        </p>
+      )}
+      {selectedProtocol?.error && !validated && (
+        <p className="error" data-testid="protocol-file-error">
+          {selectedProtocol.error}
+        </p>
+      )}
+      {selectedProtocol?.description && !selectedProtocol.error && (
+        <p className="hint">{selectedProtocol.description}</p>
+      )}
+    </div>
   );
 }
 

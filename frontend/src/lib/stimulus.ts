@@ -13,30 +13,29 @@
  * ones) have none and are shown by their item number.
  */
 
-export type StimulusKind = "video" | "image" | "audio" | "live";
+import type { CandidateOut, StimulusKind, StimulusOut } from "../api";
 
-/** The API's StimulusOut (the session document's, the favorite's and the predicted best's). */
-export interface Stimulus {
-  kind: StimulusKind;
-  url: string | null;
-  mime_type: string | null;
-  renderer?: string | null;
-  parameters?: number[] | null;
-  parameter_names?: string[] | null;
-  renderer_options?: { [key: string]: unknown } | null;
-}
-
-/** Anything of the session document that shows an item (candidate, favorite, predicted best). */
-export interface Shown {
-  clip_url: string | null;
-  stimulus?: Stimulus | null;
-}
+/**
+ * Anything of the session document that shows an item (candidate, favorite, predicted
+ * best); an older server sends its `clip_url` only.
+ */
+export type Shown = Pick<CandidateOut, "clip_url"> & Partial<Pick<CandidateOut, "stimulus">>;
 
 /** The item's stimulus; a bare `clip_url` (an older server) is a video. */
-export function stimulusOf(item: Shown | null | undefined): Stimulus | null {
+export function stimulusOf(item: Shown | null | undefined): StimulusOut | null {
   if (!item) return null;
   if (item.stimulus) return item.stimulus;
-  return item.clip_url ? { kind: "video", url: item.clip_url, mime_type: "video/mp4" } : null;
+  return item.clip_url
+    ? {
+        kind: "video",
+        url: item.clip_url,
+        mime_type: "video/mp4",
+        renderer: null,
+        parameters: null,
+        parameter_names: null,
+        renderer_options: null,
+      }
+    : null;
 }
 
 /** The file to preload for the item, or null (live drawings and items without a stimulus). */

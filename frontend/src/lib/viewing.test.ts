@@ -170,8 +170,25 @@ describe("full-view gating", () => {
   });
 
   it("counts an item by its stimulus, whatever its kind", () => {
-    const image = { kind: "image" as const, url: "/clips/d/v/1.png", mime_type: "image/png" };
-    const live = { kind: "live" as const, url: null, mime_type: null, renderer: "pylips-face" };
+    const none = {
+      renderer: null,
+      parameters: null,
+      parameter_names: null,
+      renderer_options: null,
+    };
+    const image = {
+      ...none,
+      kind: "image" as const,
+      url: "/clips/d/v/1.png",
+      mime_type: "image/png",
+    };
+    const live = {
+      ...none,
+      kind: "live" as const,
+      url: null,
+      mime_type: null,
+      renderer: "pylips-face",
+    };
     expect(
       unwatchedCandidates(
         [

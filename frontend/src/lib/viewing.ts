@@ -62,7 +62,8 @@ export function watchedFraction(intervals: readonly Interval[], durationS: numbe
   return Math.min(1, Math.max(0, covered / durationS));
 }
 
-import { type Shown, type StimulusKind, stimulusOf } from "./stimulus";
+import type { StimulusKind } from "../api";
+import { type Shown, stimulusOf } from "./stimulus";
 
 /** The key of an item's viewing record: what the clip was of, and which one. */
 export function viewKey(

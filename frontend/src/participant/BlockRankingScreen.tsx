@@ -8,6 +8,7 @@
 import { useEffect, useMemo, useState, useSyncExternalStore } from "react";
 import type { BlockRankingTrial, SessionDocument } from "../api";
 import { Viewer, type ViewerItem, syntheticName, viewerUrl } from "../components/Viewer";
+import { FormFooter } from "../components/FormFooter";
 import { DragBoard } from "../components/dnd";
 import { useAnnounce } from "../components/LiveRegion";
 import { type BoardItem, RankBoardView, applyDrop } from "../components/RankBoardView";
@@ -187,37 +188,29 @@ export function BlockRankingScreen({
         Keyboard: Tab to a trial, <kbd>1</kbd>–<kbd>{board.slots.length}</kbd> give it that rank (1
         = most preferred), <kbd>0</kbd> takes it out, <kbd>←</kbd> <kbd>→</kbd> shift it.
       </p>
-      {error && (
-        <p className="error" role="alert">
-          {error}
-        </p>
-      )}
-      <div className="actions">
-        <button
-          type="button"
-          className="secondary"
-          data-testid="reset"
-          disabled={busy || filledCount(board) === 0}
-          onClick={() => change(reset(board), "All trials are back in the unranked row.")}
-        >
-          Reset
-        </button>
-        <span className="submit-hint" id="block-submit-hint">
-          {complete
+      <FormFooter
+        error={error}
+        secondary={{
+          testId: "reset",
+          label: "Reset",
+          disabled: busy || filledCount(board) === 0,
+          onClick: () => change(reset(board), "All trials are back in the unranked row."),
+        }}
+        hint={{
+          id: "block-submit-hint",
+          text: complete
             ? "Ready to submit."
-            : `Fill every rank to submit (${filledCount(board)} of ${board.slots.length} filled).`}
-        </span>
-        <button
-          type="button"
-          className="primary"
-          data-testid="submit"
-          disabled={!complete || busy}
-          aria-describedby="block-submit-hint"
-          onClick={() => void submit()}
-        >
-          {busy ? "Sending…" : "Submit ranking"}
-        </button>
-      </div>
+            : `Fill every rank to submit (${filledCount(board)} of ${board.slots.length} filled).`,
+        }}
+        primary={{
+          testId: "submit",
+          label: "Submit ranking",
+          busyLabel: "Sending…",
+          busy,
+          disabled: !complete || busy,
+          onClick: () => void submit(),
+        }}
+      />
     </main>
   );
 }

@@ -11,6 +11,7 @@
  */
 import { useEffect, useRef, useState } from "react";
 import type { SessionDocument } from "../api";
+import { FormFooter } from "../components/FormFooter";
 import { useAnnounce } from "../components/LiveRegion";
 import { TextBlock } from "../components/TextBlock";
 import { questionNumbers, restoreChoices } from "../lib/comprehension";
@@ -181,26 +182,19 @@ export function ComprehensionScreen({
             </fieldset>
           );
         })}
-        {error && (
-          <p className="error" role="alert">
-            {error}
-          </p>
-        )}
-        <div className="actions">
-          <span className="submit-hint" id="comprehension-progress">
-            {c.questions.length - missing.length} of {c.questions.length} answered
-            {c.max_attempts > 1 && ` · attempt ${c.attempt} of ${c.max_attempts}`}
-          </span>
-          <button
-            type="submit"
-            className="primary"
-            data-testid="submit"
-            disabled={busy}
-            aria-describedby="comprehension-progress"
-          >
-            {busy ? "Checking…" : "Check my answers"}
-          </button>
-        </div>
+        <FormFooter
+          error={error}
+          hint={{
+            id: "comprehension-progress",
+            text: (
+              <>
+                {c.questions.length - missing.length} of {c.questions.length} answered
+                {c.max_attempts > 1 && ` · attempt ${c.attempt} of ${c.max_attempts}`}
+              </>
+            ),
+          }}
+          primary={{ testId: "submit", label: "Check my answers", busyLabel: "Checking…", busy }}
+        />
       </form>
     </main>
   );

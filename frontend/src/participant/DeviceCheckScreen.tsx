@@ -13,6 +13,7 @@
 import { useCallback, useEffect, useRef, useState } from "react";
 import type { DeviceCheckIn, SessionDocument } from "../api";
 import { Confirm } from "../components/Confirm";
+import { FormFooter } from "../components/FormFooter";
 import { useAnnounce } from "../components/LiveRegion";
 import type { ClipStore } from "../lib/clips";
 import { POINTER_NAMES, browserEnv, deviceReport, requirementsMet } from "../lib/device";
@@ -257,14 +258,12 @@ export function DeviceCheckScreen({ doc, ctx }: { doc: SessionDocument; ctx: Par
           </p>
         </div>
       )}
-      {error && (
-        <p className="error" role="alert">
-          {error}
-        </p>
-      )}
-      {phase === "done" && (problems.length > 0 || error) && (
-        <>
-          {confirmLeave ? (
+      <FormFooter
+        error={error}
+        // The ways on are offered once the check is over and the device did not pass.
+        showActions={phase === "done" && (problems.length > 0 || Boolean(error))}
+        confirm={
+          confirmLeave && (
             <Confirm
               id="leave-q"
               question="Leave the study?"
@@ -279,30 +278,21 @@ export function DeviceCheckScreen({ doc, ctx }: { doc: SessionDocument; ctx: Par
             >
               It ends here for you; the next page shows the code to return, if the study has one.
             </Confirm>
-          ) : (
-            <div className="actions">
-              <button
-                type="button"
-                className="secondary"
-                data-testid="device-leave"
-                disabled={!report}
-                onClick={() => setConfirmLeave(true)}
-              >
-                I cannot meet these
-              </button>
-              <button
-                type="button"
-                className="primary"
-                data-testid="device-recheck"
-                disabled={busy}
-                onClick={() => void check()}
-              >
-                Check again
-              </button>
-            </div>
-          )}
-        </>
-      )}
+          )
+        }
+        secondary={{
+          testId: "device-leave",
+          label: "I cannot meet these",
+          disabled: !report,
+          onClick: () => setConfirmLeave(true),
+        }}
+        primary={{
+          testId: "device-recheck",
+          label: "Check again",
+          busy,
+          onClick: () => void check(),
+        }}
+      />
     </main>
   );
 }

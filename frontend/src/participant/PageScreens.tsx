@@ -2,6 +2,7 @@
 import { useEffect, useState } from "react";
 import type { SessionDocument } from "../api";
 import { Confirm } from "../components/Confirm";
+import { FormFooter } from "../components/FormFooter";
 import { useAnnounce } from "../components/LiveRegion";
 import { TextBlock } from "../components/TextBlock";
 import type { ParticipantContext } from "./context";
@@ -18,45 +19,36 @@ export function ConsentScreen({ doc, ctx }: { doc: SessionDocument; ctx: Partici
       <div className="prose">
         <TextBlock text={page?.text ?? ""} />
       </div>
-      {error && (
-        <p className="error" role="alert">
-          {error}
-        </p>
-      )}
-      {confirmDecline ? (
-        <Confirm
-          id="decline-q"
-          question="Not take part?"
-          backLabel="Back to the consent form"
-          onBack={() => setConfirmDecline(false)}
-          confirmLabel="Yes, I do not want to take part"
-          confirmTestId="consent-decline-confirm"
-          disabled={busy}
-          onConfirm={() => void run(() => ctx.api.consent(false))}
-        >
-          The study ends here and this link cannot be used again.
-        </Confirm>
-      ) : (
-        <div className="actions">
-          <button
-            type="button"
-            className="secondary"
-            data-testid="consent-decline"
-            onClick={() => setConfirmDecline(true)}
-          >
-            {declineLabel}
-          </button>
-          <button
-            type="button"
-            className="primary"
-            data-testid="consent-agree"
-            disabled={busy}
-            onClick={() => void run(() => ctx.api.consent(true))}
-          >
-            {page?.button_label || "I agree"}
-          </button>
-        </div>
-      )}
+      <FormFooter
+        error={error}
+        confirm={
+          confirmDecline && (
+            <Confirm
+              id="decline-q"
+              question="Not take part?"
+              backLabel="Back to the consent form"
+              onBack={() => setConfirmDecline(false)}
+              confirmLabel="Yes, I do not want to take part"
+              confirmTestId="consent-decline-confirm"
+              disabled={busy}
+              onConfirm={() => void run(() => ctx.api.consent(false))}
+            >
+              The study ends here and this link cannot be used again.
+            </Confirm>
+          )
+        }
+        secondary={{
+          testId: "consent-decline",
+          label: declineLabel,
+          onClick: () => setConfirmDecline(true),
+        }}
+        primary={{
+          testId: "consent-agree",
+          label: page?.button_label || "I agree",
+          busy,
+          onClick: () => void run(() => ctx.api.consent(true)),
+        }}
+      />
     </main>
   );
 }
@@ -102,22 +94,15 @@ export function InstructionsScreen({
           </li>
         </ul>
       </section>
-      {error && (
-        <p className="error" role="alert">
-          {error}
-        </p>
-      )}
-      <div className="actions">
-        <button
-          type="button"
-          className="primary"
-          data-testid="instructions-done"
-          disabled={busy}
-          onClick={() => void run(() => ctx.api.instructionsDone())}
-        >
-          {page?.button_label || "Start"}
-        </button>
-      </div>
+      <FormFooter
+        error={error}
+        primary={{
+          testId: "instructions-done",
+          label: page?.button_label || "Start",
+          busy,
+          onClick: () => void run(() => ctx.api.instructionsDone()),
+        }}
+      />
     </main>
   );
 }

@@ -4,6 +4,7 @@
  */
 import { useEffect, useMemo, useRef, useState } from "react";
 import type { SessionDocument } from "../api";
+import { FormFooter } from "../components/FormFooter";
 import { useAnnounce } from "../components/LiveRegion";
 import { loadAnswers, prune, saveAnswers } from "../lib/draft";
 import { anchorLabels, cleanAnswers, scaleValues, unanswered } from "../lib/likert";
@@ -132,25 +133,18 @@ export function QuestionnaireScreen({
             </fieldset>
           );
         })}
-        {error && (
-          <p className="error" role="alert">
-            {error}
-          </p>
-        )}
-        <div className="actions">
-          <span className="submit-hint" id="q-progress">
-            {q.items.length - missing.length} of {q.items.length} answered
-          </span>
-          <button
-            type="submit"
-            className="primary"
-            data-testid="submit"
-            disabled={busy}
-            aria-describedby="q-progress"
-          >
-            {busy ? "Sending…" : "Continue"}
-          </button>
-        </div>
+        <FormFooter
+          error={error}
+          hint={{
+            id: "q-progress",
+            text: (
+              <>
+                {q.items.length - missing.length} of {q.items.length} answered
+              </>
+            ),
+          }}
+          primary={{ testId: "submit", label: "Continue", busyLabel: "Sending…", busy }}
+        />
       </form>
     </main>
   );

@@ -7,6 +7,7 @@
  */
 import { useEffect, useState } from "react";
 import type { SessionDocument, SurveyItemOut } from "../api";
+import { FormFooter } from "../components/FormFooter";
 import { useAnnounce } from "../components/LiveRegion";
 import { loadAnswers, prune, saveAnswers } from "../lib/draft";
 import {
@@ -100,16 +101,11 @@ export function SurveyScreen({ doc, ctx }: { doc: SessionDocument; ctx: Particip
             setDeclined={setDeclined}
           />
         ))}
-        {error && (
-          <p className="error" role="alert" data-testid="error">
-            {error}
-          </p>
-        )}
-        <div className="actions">
-          <button type="submit" className="primary" data-testid="submit" disabled={busy}>
-            {busy ? "Sending…" : "Continue"}
-          </button>
-        </div>
+        <FormFooter
+          error={error}
+          errorTestId="error"
+          primary={{ testId: "submit", label: "Continue", busyLabel: "Sending…", busy }}
+        />
       </form>
     </main>
   );

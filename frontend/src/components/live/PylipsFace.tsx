@@ -11,7 +11,7 @@
  * (`parameters`, named by `parameter_names`, in PyLips' units) put over them.
  */
 import { useEffect, useMemo, useRef, useState } from "react";
-import type { Stimulus } from "../../lib/stimulus";
+import type { StimulusOut } from "../../api";
 import type { LiveRendererProps } from "./index";
 
 /** The screen PyLips' faces are designed for (its face-design page's default window). */
@@ -22,7 +22,7 @@ const PAGE = "/pylips-face.html";
 type FaceParameters = Record<string, number | string | boolean>;
 
 /** The PyLips parameter set of an item, or an error naming what is wrong with it. */
-export function faceParameters(stimulus: Stimulus): FaceParameters | string {
+export function faceParameters(stimulus: StimulusOut): FaceParameters | string {
   const names = stimulus.parameter_names ?? [];
   const values = stimulus.parameters ?? [];
   if (names.length === 0 || names.length !== values.length) {

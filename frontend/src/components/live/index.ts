@@ -5,11 +5,11 @@
  * keyboard's way (the candidate boxes keep the focus).
  */
 import type { ComponentType } from "react";
-import type { Stimulus } from "../../lib/stimulus";
+import type { StimulusOut } from "../../api";
 import { PylipsFace } from "./PylipsFace";
 
 export interface LiveRendererProps {
-  stimulus: Stimulus;
+  stimulus: StimulusOut;
   /** The accessible name of what is drawn, e.g. "Candidate A". */
   title: string;
   /** Changes on every show of an item (a replay of the same item too). */
