@@ -11,11 +11,12 @@ APT_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri ffmpeg espeak-ng n
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: help serve simulate test lint typecheck pytest frontend-test frontend-format api-types api-types-check setup python-env extras system-packages frontend robot-domains clean
+.PHONY: help serve simulate test test-fast lint typecheck pytest frontend-test frontend-format api-types api-types-check setup python-env extras system-packages frontend robot-domains clean
 
 help:
 	@echo "make serve     start the study server (SQLite, demo study) and print its links"
 	@echo "make test      lint, type-check and run the whole test suite"
+	@echo "make test-fast lint and the tests not marked slow or e2e (the inner loop)"
 	@echo "make simulate  run the paper's RQ1 simulation at a small size"
 
 # --- set-up ---------------------------------------------------------------
@@ -114,9 +115,20 @@ api-types-check:
 api-types: python-env frontend/node_modules/.stamp
 	cd frontend && PREFLAB=$(abspath $(BIN))/preflab node scripts/api-types.mjs
 
-# With the machine's PostgreSQL server, or a throwaway one when none answers.
+# With the machine's PostgreSQL server, or a throwaway one when none answers. Two
+# worker processes (pytest-xdist): much of the suite waits on servers, browsers and
+# PostgreSQL, and the other worker's tests fill that time; --dist loadfile keeps a
+# module's tests, and so its module fixtures, on one worker.
+PYTEST_WORKERS ?= 2
+PYTEST := scripts/with-test-postgres $(BIN)/pytest -n $(PYTEST_WORKERS) --dist loadfile
 pytest:
-	scripts/with-test-postgres $(BIN)/pytest
+	$(PYTEST)
+
+# The inner loop: lint and the tests not marked slow or e2e (docs/benchmarks.md, "The
+# test suite"); `make test` is the whole suite, as CI runs it.
+test-fast: python-env
+	$(BIN)/ruff check .
+	$(PYTEST) -q -m "not slow and not e2e"
 
 simulate: python-env
 	$(BIN)/preflab simulate --dims 4 8 --users 10 --iterations 30 --k 4 --jobs 2 --out var/simulate

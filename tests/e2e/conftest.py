@@ -29,11 +29,15 @@ def _frontend_is_stale(dist_index: Path) -> bool:
 @pytest.fixture(scope="session")
 def frontend_dist() -> Path:
     """The built front end; rebuilt here when a source is newer than the build."""
+    from filelock import FileLock
+
     index = FRONTEND / "dist" / "index.html"
-    if _frontend_is_stale(index):
-        if not (FRONTEND / "node_modules").exists():
-            pytest.fail("frontend/node_modules is missing: run `make frontend` (npm ci) first")
-        subprocess.run(["npm", "run", "build"], cwd=FRONTEND, check=True, capture_output=True)
+    # Test processes (pytest-xdist workers) build it one at a time, the first only.
+    with FileLock(FRONTEND / ".e2e-build.lock"):
+        if _frontend_is_stale(index):
+            if not (FRONTEND / "node_modules").exists():
+                pytest.fail("frontend/node_modules is missing: run `make frontend` (npm ci) first")
+            subprocess.run(["npm", "run", "build"], cwd=FRONTEND, check=True, capture_output=True)
     return index.parent
 
 
