@@ -149,7 +149,7 @@ def test_postgres_backup_with_pg_dump_and_restore(tmp_path: Path, start_server: 
         assert dump.stat().st_size > 0
         original = _exports(server.url, study["id"])
         server.stop()
-        with temporary_postgres_database("preflab_restored") as target:
+        with temporary_postgres_database("preflab_restored", migrated=False) as target:
             libpq = target.replace("postgresql+psycopg://", "postgresql://")
             restore = subprocess.run(
                 ["pg_restore", "--no-owner", "--exit-on-error", "--dbname", libpq, str(dump)],
