@@ -42,6 +42,7 @@ from preflab.services.clips import (
 from preflab.services.context import ServerContext
 from preflab.services.limits import RateKind, SharedLimit
 from preflab.services.optimizer import OptimizerCache
+from preflab.services.prerender import prerender_at_start
 from preflab.settings import Settings
 
 log = logging.getLogger(__name__)
@@ -97,7 +98,7 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         # Listing the studies reads the database: on the background thread, not the loop.
-        context.in_background(context.prerender_open_studies, "pre-rendering the studies' clips")
+        prerender_at_start(context)
         yield
         context.close()
         db.dispose()
@@ -127,13 +128,13 @@ def create_app(settings: Settings, *, clip_provider: ClipProvider | None = None)
     app.include_router(join.router)
 
     @app.get("/api/v1/health", response_model=Health, tags=["meta"])
-    def health() -> dict[str, object]:
+    def health() -> Health:
         """Liveness: the server answers and knows its database; whether it serves clips."""
         state = ClipsState.off
         if context.clips is not None:
             degraded = isinstance(context.clips, CachedClipsOnly)
             state = ClipsState.degraded if degraded else ClipsState.ok
-        return {"status": "ok", "version": __version__, "database": db.dialect, "clips": state}
+        return Health(status="ok", version=__version__, database=db.dialect, clips=state)
 
     # Shared by every server process of the database (services.limits).
     app.state.join_limit = SharedLimit(

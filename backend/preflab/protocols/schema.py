@@ -23,13 +23,14 @@ from pydantic import (
 
 from preflab.algorithms.options import Option
 from preflab.algorithms.registry import GENERATORS, algorithm_names, protocol_options
-from preflab.enums import Correction, ZeroMethod
+from preflab.enums import Correction, Outcome, ZeroMethod
 from preflab.protocols.online import (
     STORED_PROTOCOL,
     Assignment,
     Comprehension,
     DeviceCheck,
     Entry,
+    OutcomePage,
     Outcomes,
     Quality,
     Survey,
@@ -502,6 +503,21 @@ class Protocol(_Model):
     @property
     def n_trials(self) -> int:
         return sum(b.n_trials for b in self.blocks)
+
+    def completion_page(self, outcome: str) -> OutcomePage:
+        """The page this protocol gives a session that ended with ``outcome`` (an ``Outcome``):
+        its message, code and redirect as written, ``completed`` falling back to the
+        protocol's ``completion``. What the participant sees (default messages, the code in
+        the redirect) is the session document's ``completion``."""
+        kind = Outcome(outcome)
+        if kind == Outcome.completed:
+            return self.outcomes.completed or OutcomePage(
+                message=self.completion.message,
+                code=self.completion.code,
+                redirect_url=self.completion.redirect_url,
+            )
+        page: OutcomePage = getattr(self.outcomes, kind.value)
+        return page
 
     def block(self, name: str) -> Block:
         for block in self.blocks:

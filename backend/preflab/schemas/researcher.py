@@ -25,12 +25,12 @@ from preflab.enums import (
     StimulusKind,
     ZeroMethod,
 )
+from preflab.export_tables import TABLE_NAMES
 from preflab.schemas.common import Label, Name
-from preflab.services.export import TABLE_NAMES
 
 # A table of the study export, listed in the OpenAPI document as an enum of the
-# export's own table names (so clients get them from the schema). It is checked
-# by the export service, not here: an unknown name keeps its 404 that names the
+# export's table names (preflab.export_tables, so clients get them from the schema).
+# It is checked by the export service, not here: an unknown name keeps its 404 that names the
 # tables, rather than becoming a request-validation 422.
 ExportTable = Annotated[str, WithJsonSchema({"type": "string", "enum": list(TABLE_NAMES)})]
 

@@ -7,11 +7,10 @@ line give one study the same numbers.
 
 from __future__ import annotations
 
-from typing import Any
-
 from preflab.analysis.analyze import Options, analyse
 from preflab.analysis.data import StudyExport
 from preflab.errors import InvalidInput
+from preflab.schemas.researcher import StudyAnalysis
 from preflab.services import export
 from preflab.services.context import ServerContext
 
@@ -28,9 +27,10 @@ def _checked(options: Options) -> Options:
     return options
 
 
-def study_analysis(*, ctx: ServerContext, study_id: int, options: Options) -> dict[str, Any]:
-    """Every number of the analysis (the analysis.json document)."""
-    return analyse(_data(ctx, study_id), _checked(options))
+def study_analysis(*, ctx: ServerContext, study_id: int, options: Options) -> StudyAnalysis:
+    """Every number of the analysis (the analysis.json document, which `analyse` builds as
+    JSON for the file and the report)."""
+    return StudyAnalysis.model_validate(analyse(_data(ctx, study_id), _checked(options)))
 
 
 def study_analysis_zip(*, ctx: ServerContext, study_id: int, options: Options) -> bytes:

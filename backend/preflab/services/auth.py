@@ -8,7 +8,7 @@ import hmac
 import math
 import secrets
 from datetime import datetime
-from typing import Any
+from typing import TypedDict
 
 from sqlalchemy import bindparam, func, select
 from sqlalchemy.orm import Session
@@ -40,11 +40,20 @@ def create_admin_token(*, db: Database, name: str) -> tuple[int, str]:
         return row.id, token
 
 
-def list_admin_tokens(*, db: Database) -> list[dict[str, Any]]:
+class AdminTokenRow(TypedDict):
+    """A researcher token as `preflab admin list-tokens` shows it (never the token itself)."""
+
+    id: int
+    name: str
+    created_at: datetime
+    revoked_at: datetime | None
+
+
+def list_admin_tokens(*, db: Database) -> list[AdminTokenRow]:
     with db.read() as s:
         rows = s.scalars(select(AdminToken).order_by(AdminToken.id))
         return [
-            {"id": r.id, "name": r.name, "created_at": r.created_at, "revoked_at": r.revoked_at}
+            AdminTokenRow(id=r.id, name=r.name, created_at=r.created_at, revoked_at=r.revoked_at)
             for r in rows
         ]
 

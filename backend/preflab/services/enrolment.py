@@ -24,7 +24,6 @@ import hmac
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
@@ -36,6 +35,7 @@ from preflab.enums import ArrivalOutcome, EnrolmentStatus, ParticipantSource
 from preflab.errors import EnrolmentClosed, InvalidInput, NotFound, StudyFull
 from preflab.protocols import Protocol
 from preflab.protocols.online import OutcomePage
+from preflab.schemas.researcher import Enrolment
 from preflab.services.auth import hash_token
 from preflab.services.context import ServerContext
 from preflab.services.lookups import study_or_404
@@ -311,7 +311,7 @@ def _label(s: Session, study: Study, external_id: str | None, number: int) -> st
 # ------------------------------------------------------------------ researcher
 
 
-def set_enrolment(*, ctx: ServerContext, study_id: int, status: str) -> dict[str, Any]:
+def set_enrolment(*, ctx: ServerContext, study_id: int, status: str) -> Enrolment:
     if status not in EnrolmentStatus.__members__:
         raise InvalidInput(f"status must be one of {', '.join(EnrolmentStatus)}, not {status!r}")
     with ctx.db.write() as s:
@@ -321,7 +321,7 @@ def set_enrolment(*, ctx: ServerContext, study_id: int, status: str) -> dict[str
         return enrolment_state(ctx, s, study_or_404(s, study_id))
 
 
-def enrolment_state(ctx: ServerContext, s: Session, study: Study) -> dict[str, Any]:
+def enrolment_state(ctx: ServerContext, s: Session, study: Study) -> Enrolment:
     """Whether the public link takes people now, and if not, why."""
     protocol = ctx.protocol_of(study)
     places = places_of(s, study, protocol, simulated=False)
@@ -333,14 +333,14 @@ def enrolment_state(ctx: ServerContext, s: Session, study: Study) -> dict[str, A
             choose_condition(protocol, places, seed=study.seed, participant_number=0)
         except StudyFull as exc:
             reason = exc.message
-    return {
-        "status": study.enrolment,
-        "accepting": reason is None,
-        "reason": reason,
-        "held": places.total_held,
-        "total_cap": protocol.assignment.total_cap,
-        "per_condition_cap": protocol.assignment.per_condition_cap,
-    }
+    return Enrolment(
+        status=EnrolmentStatus(study.enrolment),
+        accepting=reason is None,
+        reason=reason,
+        held=places.total_held,
+        total_cap=protocol.assignment.total_cap,
+        per_condition_cap=protocol.assignment.per_condition_cap,
+    )
 
 
 def join_path(study: Study) -> str:

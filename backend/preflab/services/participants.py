@@ -10,7 +10,6 @@ from __future__ import annotations
 import secrets
 from collections.abc import Mapping, Sequence
 from datetime import datetime, timedelta
-from typing import Any
 
 from sqlalchemy import and_, func, select, update
 from sqlalchemy.orm import Session
@@ -20,6 +19,7 @@ from preflab.db.types import utcnow
 from preflab.enums import Outcome, ParticipantSource, Step, TrialStatus
 from preflab.errors import Conflict, InvalidInput, NotFound, StudyArchived, StudyFull
 from preflab.protocols import ConditionOrder, Protocol, assign_condition, condition_orders
+from preflab.schemas.researcher import ParticipantProgress, ParticipantPublic
 from preflab.services.activity import Places, count_places, effective_outcome
 from preflab.services.auth import hash_token
 from preflab.services.context import ServerContext
@@ -217,23 +217,23 @@ def participant_url(base_url: str, token: str) -> str:
     return f"{base_url.rstrip('/')}/p/{token}"
 
 
-def participant_public(p: Participant, *, base_url: str) -> dict[str, Any]:
-    return {
-        "id": p.id,
-        "label": p.label,
-        "simulated": p.simulated,
-        "token": p.token,
-        "url": participant_url(base_url, p.token),
-        "condition_index": p.condition_index,
-        "condition_key": p.condition_key,
-        "condition_order": p.condition_order,
-        "created_at": p.created_at,
-    }
+def participant_public(p: Participant, *, base_url: str) -> ParticipantPublic:
+    return ParticipantPublic(
+        id=p.id,
+        label=p.label,
+        simulated=p.simulated,
+        token=p.token,
+        url=participant_url(base_url, p.token),
+        condition_index=p.condition_index,
+        condition_key=p.condition_key,
+        condition_order=p.condition_order,
+        created_at=p.created_at,
+    )
 
 
 def list_participants_in(
     ctx: ServerContext, s: Session, study: Study, *, base_url: str
-) -> list[dict[str, Any]]:
+) -> list[ParticipantProgress]:
     protocol = ctx.protocol_of(study)
     participants = participants_of(s, study.id)
     trials = trials_of(s, study.id)
@@ -254,9 +254,10 @@ def list_participants_in(
     out = []
     for p in participants:
         mine = by_participant.get(p.id, [])
-        entry = participant_public(p, base_url=base_url)
         current = mine[p.trial_position] if p.step in TRIAL_STEPS and mine else None
-        entry.update(
+        outcome = effective_outcome(p, protocol, now)
+        entry = ParticipantProgress(
+            **dict(participant_public(p, base_url=base_url)),
             step=p.step,
             block_index=current.block_position if current else None,
             block_name=current.block_name if current else None,
@@ -275,9 +276,9 @@ def list_participants_in(
             consented_at=p.consented_at,
             completed_at=p.completed_at,
             last_seen_at=p.last_seen_at,
-            source=p.source,
+            source=ParticipantSource(p.source),
             external_id=p.external_id,
-            outcome=effective_outcome(p, protocol, now),
+            outcome=Outcome(outcome) if outcome is not None else None,
             quality_flags=flags.get(p.id, []),
             preview=p.preview,
             excluded_at=p.excluded_at,
@@ -299,7 +300,9 @@ def domains_with_clips(ctx: ServerContext, study: Study) -> set[str]:
     return names
 
 
-def list_participants(*, ctx: ServerContext, study_id: int, base_url: str) -> list[dict[str, Any]]:
+def list_participants(
+    *, ctx: ServerContext, study_id: int, base_url: str
+) -> list[ParticipantProgress]:
     with ctx.db.read() as s:
         return list_participants_in(ctx, s, study_or_404(s, study_id), base_url=base_url)
 
@@ -312,7 +315,7 @@ def create_participants(
     labels: Sequence[str] | None = None,
     simulated: bool = False,
     base_url: str,
-) -> list[dict[str, Any]]:
+) -> list[ParticipantPublic]:
     """Create participants (or return existing ones with the same labels), in request order.
 
     Each new participant gets the condition order with the fewest completed or

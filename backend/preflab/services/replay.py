@@ -8,7 +8,7 @@ reproduce every stored query and, bit for bit, the stored latest state.
 from __future__ import annotations
 
 import json
-from typing import Any
+from typing import TypedDict
 
 import numpy as np
 from sqlalchemy import select
@@ -22,7 +22,18 @@ from preflab.services.optimizer import TrialOptimizer, join_parts, replay
 from preflab.services.session.store import load_state_parts
 
 
-def verify_trial(*, ctx: ServerContext, trial_id: str) -> dict[str, Any]:
+class TrialReplay(TypedDict):
+    """What replaying one trial found (``preflab verify`` prints it)."""
+
+    trial_id: str
+    algorithm: str
+    n_queries: int
+    n_rankings: int
+    match: bool
+    problems: list[str]
+
+
+def verify_trial(*, ctx: ServerContext, trial_id: str) -> TrialReplay:
     """Replay one trial; report whether its queries and stored state match."""
     with ctx.db.read() as s:
         trial = s.get(Trial, trial_id)
@@ -58,15 +69,19 @@ def verify_trial(*, ctx: ServerContext, trial_id: str) -> dict[str, Any]:
             )
         )
         stored = load_state_parts(s, trial.id)
-    report: dict[str, Any] = {
-        "trial_id": trial_id,
-        "algorithm": trial.algorithm,
-        "n_queries": len(queries),
-        "n_rankings": len(rankings),
-    }
+
+    def report(problems: list[str]) -> TrialReplay:
+        return TrialReplay(
+            trial_id=trial_id,
+            algorithm=trial.algorithm,
+            n_queries=len(queries),
+            n_rankings=len(rankings),
+            match=not problems,
+            problems=problems,
+        )
+
     if not queries:
-        report.update(match=True, problems=[])
-        return report
+        return report([])
     domain = ctx.domain_of(study, trial.domain)
     replayed = replay(
         algorithm=trial.algorithm,
@@ -77,7 +92,7 @@ def verify_trial(*, ctx: ServerContext, trial_id: str) -> dict[str, Any]:
         rankings=[[positions[r.query_id][cid] for cid in r.ranking] for r in rankings],
         n_queries=len(queries),
     )
-    problems = []
+    problems: list[str] = []
     for q, items in zip(queries, replayed.queries, strict=True):
         if shown[q.id] != items:
             problems.append(f"query {q.iteration}: stored items {shown[q.id]}, replay {items}")
@@ -103,11 +118,10 @@ def verify_trial(*, ctx: ServerContext, trial_id: str) -> dict[str, Any]:
         for name in ("particles", "log_weights", "log_likelihood"):
             if not np.array_equal(getattr(decoded, name), getattr(live, name)):
                 problems.append(f"the stored belief decodes to different {name} than the replay")
-    report.update(match=not problems, problems=problems)
-    return report
+    return report(problems)
 
 
-def verify_study(*, ctx: ServerContext, study_id: int) -> list[dict[str, Any]]:
+def verify_study(*, ctx: ServerContext, study_id: int) -> list[TrialReplay]:
     with ctx.db.read() as s:
         study_or_404(s, study_id)
         trial_ids = [t.id for t in trials_of(s, study_id) if t.status != TrialStatus.pending]

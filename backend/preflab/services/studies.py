@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import secrets
-from typing import Any
 
 import numpy as np
 from sqlalchemy import func, select
@@ -22,11 +21,24 @@ from preflab.protocols import (
 )
 from preflab.protocols.counterbalance import describe_design
 from preflab.protocols.loader import protocol_error, suggestion
+from preflab.schemas.researcher import (
+    BlockSummary,
+    ConditionFill,
+    DomainDetail,
+    DomainPublic,
+    ProtocolFile,
+    ProtocolProblem,
+    ProtocolValidation,
+    StudyDetail,
+    StudyProtocol,
+    StudyPublic,
+)
 from preflab.services.context import ServerContext
 from preflab.services.enrolment import enrolment_state, join_path
 from preflab.services.lookups import study_or_404
 from preflab.services.optimizer import TrialOptimizer, trial_seed
 from preflab.services.participants import list_participants_in, places_of
+from preflab.services.prerender import prerender_new_study
 from preflab.text import WRITING_MARKS, hidden_characters
 
 MAX_PARTICIPANTS_PER_REQUEST = 1000
@@ -35,26 +47,33 @@ MAX_PARTICIPANTS_PER_REQUEST = 1000
 # ------------------------------------------------------------------ protocols
 
 
-def list_protocols(*, ctx: ServerContext) -> list[dict[str, Any]]:
+def list_protocols(*, ctx: ServerContext) -> list[ProtocolFile]:
     """The protocol files a study can be created from, each with its validation result."""
     out = []
+    directory = str(ctx.settings.protocols_dir)
     for path in list_protocol_files(ctx.settings.protocols_dir):
-        entry: dict[str, Any] = {
-            "file": path.name,
-            "directory": str(ctx.settings.protocols_dir),
-            "name": None,
-            "title": None,
-            "description": None,
-            "error": None,
-        }
         try:
             loaded = load_protocol_file(path)
             _check_domains(ctx, loaded)
         except PrefLabError as exc:
-            entry["error"] = exc.message
+            entry = ProtocolFile(
+                file=path.name,
+                directory=directory,
+                name=None,
+                title=None,
+                description=None,
+                error=exc.message,
+            )
         else:
             p = loaded.protocol
-            entry.update(name=p.name, title=p.title, description=p.description)
+            entry = ProtocolFile(
+                file=path.name,
+                directory=directory,
+                name=p.name,
+                title=p.title,
+                description=p.description,
+                error=None,
+            )
         out.append(entry)
     return out
 
@@ -147,11 +166,11 @@ def _dry_run(ctx: ServerContext, loaded: LoadedProtocol, seed: int) -> None:
 
 def validate_protocol(
     *, ctx: ServerContext, protocol: str, source_name: str | None = None
-) -> dict[str, Any]:
+) -> ProtocolValidation:
     """Every problem of a protocol (file name or YAML text), or how its design balances.
 
     ``source_name`` names pasted text in the messages (e.g. the file it came from)."""
-    base = {"protocols_dir": str(ctx.settings.protocols_dir)}
+    protocols_dir = str(ctx.settings.protocols_dir)
     try:
         loaded = resolve_protocol(
             protocol, protocols_dir=ctx.settings.protocols_dir, source_name=source_name
@@ -159,17 +178,23 @@ def validate_protocol(
         _check_domains(ctx, loaded)
         _dry_run(ctx, loaded, loaded.protocol.seed or 0)
     except ProtocolError as exc:
-        return {**base, "ok": False, "source": exc.source, "problems": exc.problems,
-                "design": [], "warnings": []}  # fmt: skip
+        return ProtocolValidation(
+            ok=False,
+            source=exc.source,
+            problems=[ProtocolProblem.model_validate(p) for p in exc.problems],
+            design=[],
+            warnings=[],
+            protocols_dir=protocols_dir,
+        )
     summary = describe_design(loaded.protocol)
-    return {
-        **base,
-        "ok": True,
-        "source": loaded.source,
-        "problems": [],
-        "design": summary.lines(),
-        "warnings": list(summary.warnings),
-    }
+    return ProtocolValidation(
+        ok=True,
+        source=loaded.source,
+        problems=[],
+        design=summary.lines(),
+        warnings=list(summary.warnings),
+        protocols_dir=protocols_dir,
+    )
 
 
 # -------------------------------------------------------------------- studies
@@ -182,7 +207,7 @@ def create_study(
     name: str | None = None,
     source_name: str | None = None,
     allow_duplicate_name: bool = True,
-) -> dict[str, Any]:
+) -> StudyPublic:
     """Validate the protocol (file name or YAML text) against the domains, dry-run it, then
     store the study. A name another study has needs ``allow_duplicate_name``."""
     loaded = resolve_protocol(
@@ -222,20 +247,11 @@ def create_study(
         s.add(study)
         s.flush()
         public = _study_public(ctx, s, study)
-    # Once a study exists its clips will be asked for: render them while nothing else waits.
-    study_id = int(public["id"])
-
-    def prerender() -> None:
-        with ctx.db.read() as s:
-            study = ctx.study(s, study_id)
-        ctx.prerender_study(study)
-
-    if ctx.clips is not None and ctx.settings.clip_prerender:
-        ctx.in_background(prerender, f"pre-rendering the clips of study {study_id}")
+    prerender_new_study(ctx, public.id)
     return public
 
 
-def _study_public(ctx: ServerContext, s: Session, study: Study) -> dict[str, Any]:
+def _study_public(ctx: ServerContext, s: Session, study: Study) -> StudyPublic:
     protocol = ctx.protocol_of(study)
     counts = s.execute(
         select(Participant.step, func.count(Participant.id))
@@ -243,74 +259,77 @@ def _study_public(ctx: ServerContext, s: Session, study: Study) -> dict[str, Any
         .group_by(Participant.step)
     ).all()
     by_step = {step: int(n) for step, n in counts}
-    return {
-        "id": study.id,
-        "name": study.name,
-        "protocol_name": study.protocol_name,
-        "protocol_source": study.protocol_source,
-        "title": protocol.title,
-        "description": protocol.description,
-        "seed": study.seed,
-        "created_at": study.created_at,
-        "counterbalancing": protocol.counterbalancing.method,
-        "blocks": [
-            {
-                "name": b.name,
-                "title": b.title,
-                "domain": b.domain,
-                "algorithms": list(b.algorithms),
-                "variants": [v.name for v in b.variants],
-            }
+    return StudyPublic(
+        id=study.id,
+        name=study.name,
+        protocol_name=study.protocol_name,
+        protocol_source=study.protocol_source,
+        title=protocol.title,
+        description=protocol.description,
+        seed=study.seed,
+        created_at=study.created_at,
+        counterbalancing=protocol.counterbalancing.method,
+        blocks=[
+            BlockSummary(
+                name=b.name,
+                title=b.title,
+                domain=b.domain,
+                algorithms=list(b.algorithms),
+                variants=[v.name for v in b.variants],
+            )
             for b in protocol.blocks
         ],
-        "domains": dict(study.domains),
-        "n_participants": sum(by_step.values()),
-        "participants_by_step": by_step,
-        "archived_at": study.archived_at,
-    }
+        domains=dict(study.domains),
+        n_participants=sum(by_step.values()),
+        participants_by_step=by_step,
+        archived_at=study.archived_at,
+    )
 
 
-def list_studies(*, ctx: ServerContext) -> list[dict[str, Any]]:
+def list_studies(*, ctx: ServerContext) -> list[StudyPublic]:
     with ctx.db.read() as s:
         return [_study_public(ctx, s, st) for st in s.scalars(select(Study).order_by(Study.id))]
 
 
-def get_study(*, ctx: ServerContext, study_id: int, base_url: str) -> dict[str, Any]:
+def get_study(*, ctx: ServerContext, study_id: int, base_url: str) -> StudyDetail:
     """The study with every participant's progress and the fill of each condition order."""
     with ctx.db.read() as s:
         study = study_or_404(s, study_id)
-        out = _study_public(ctx, s, study)
         participants = list_participants_in(ctx, s, study, base_url=base_url)
-        out["participants"] = participants
         protocol = ctx.protocol_of(study)
         filled: dict[str, int] = {}
         for p in participants:
             # A researcher's preview is not a participant of the study, even when assigned.
-            if not p["preview"]:
-                filled[p["condition_key"]] = filled.get(p["condition_key"], 0) + 1
+            if not p.preview:
+                filled[p.condition_key] = filled.get(p.condition_key, 0) + 1
         places = places_of(s, study, protocol, simulated=False)
 
-        def fill(index: int | None, key: str) -> dict[str, Any]:
-            return {
-                "index": index,
-                "key": key,
-                "participants": filled.get(key, 0),
-                "completed": places.completed[key],
-                "active": places.active[key],
-                "dropped": places.dropped[key],
-            }
+        def fill(index: int | None, key: str) -> ConditionFill:
+            return ConditionFill(
+                index=index,
+                key=key,
+                participants=filled.get(key, 0),
+                completed=places.completed[key],
+                active=places.active[key],
+                dropped=places.dropped[key],
+            )
 
         if protocol.counterbalancing.method == "balanced_latin_square":
-            out["conditions"] = [fill(o.index, o.key) for o in condition_orders(protocol)]
+            conditions = [fill(o.index, o.key) for o in condition_orders(protocol)]
         else:
-            out["conditions"] = [fill(None, key) for key in sorted(filled)]
-        out["join_url"] = base_url.rstrip("/") + join_path(study)
-        out["enrolment"] = enrolment_state(ctx, s, study)
-        return out
+            conditions = [fill(None, key) for key in sorted(filled)]
+        return StudyDetail(
+            **dict(_study_public(ctx, s, study)),
+            participants=participants,
+            conditions=conditions,
+            join_url=base_url.rstrip("/") + join_path(study),
+            enrolment=enrolment_state(ctx, s, study),
+        )
 
 
-def get_study_protocol(*, ctx: ServerContext, study_id: int) -> tuple[str, str]:
-    """(file name, YAML text) of the protocol a study was created with."""
+def get_study_protocol(*, ctx: ServerContext, study_id: int) -> StudyProtocol:
+    """The protocol a study was created with: its file name, its YAML text, and as the server
+    runs it (validated, every default filled in)."""
     with ctx.db.read() as s:
         study = study_or_404(s, study_id)
         file_name = (
@@ -318,57 +337,52 @@ def get_study_protocol(*, ctx: ServerContext, study_id: int) -> tuple[str, str]:
             if study.protocol_source.endswith((".yaml", ".yml"))
             else f"{study.protocol_name}.yaml"
         )
-        return file_name, study.protocol_yaml
+        return StudyProtocol(
+            file_name=file_name, yaml=study.protocol_yaml, protocol=dict(study.protocol)
+        )
 
 
 # -------------------------------------------------------------------- domains
 
 
-def _domain_public(ctx: ServerContext, domain: Domain) -> dict[str, Any]:
+def _domain_public(ctx: ServerContext, domain: Domain) -> DomainPublic:
     inspector = ctx.domains.inspector_of(domain) == "viser"
-    return {
-        "name": domain.name,
-        "dim": domain.dim,
-        "n_items": domain.n_items,
-        "variants": domain.variants,
-        "synthetic": domain.synthetic,
-        "has_clips": domain.has_clips,
-        "stimulus_kind": domain.stimulus_kind,
-        "live_renderer": domain.live_renderer,
+    return DomainPublic(
+        name=domain.name,
+        dim=domain.dim,
+        n_items=domain.n_items,
+        variants=domain.variants,
+        synthetic=domain.synthetic,
+        has_clips=domain.has_clips,
+        stimulus_kind=domain.stimulus_kind,
+        live_renderer=domain.live_renderer,
         # One inspector process shows one domain, started by the researcher (it loads
         # MuJoCo and the whole dataset, which the study server never does).
-        "inspector_url": ctx.settings.inspector_url if inspector else None,
-        "inspector_command": f"preflab inspect {domain.name}" if inspector else None,
-        "description": domain.description,
-        "source": domain.source,
-        "fingerprint": domain.fingerprint,
-    }
+        inspector_url=ctx.settings.inspector_url if inspector else None,
+        inspector_command=f"preflab inspect {domain.name}" if inspector else None,
+        description=domain.description,
+        source=domain.source,
+        fingerprint=domain.fingerprint,
+    )
 
 
-def list_domains(*, ctx: ServerContext) -> list[dict[str, Any]]:
+def list_domains(*, ctx: ServerContext) -> list[DomainPublic]:
     return [_domain_public(ctx, d) for d in ctx.domains.all()]
 
 
-def get_domain(*, ctx: ServerContext, name: str) -> dict[str, Any]:
+def get_domain(*, ctx: ServerContext, name: str) -> DomainDetail:
     domain = ctx.domains.get(name)
-    return {
-        **_domain_public(ctx, domain),
-        "metadata": domain.metadata,
-        "features": domain.features.tolist(),
-    }
+    return DomainDetail(
+        **dict(_domain_public(ctx, domain)),
+        metadata=domain.metadata,
+        features=domain.features.tolist(),
+    )
 
 
-def archive_study(*, ctx: ServerContext, study_id: int, archived: bool) -> dict[str, Any]:
+def archive_study(*, ctx: ServerContext, study_id: int, archived: bool) -> StudyPublic:
     """Archive a study (read-only: no new participants, sessions cannot go on) or restore it."""
     with ctx.db.write() as s:
         study = study_or_404(s, study_id)
         study.archived_at = (study.archived_at or utcnow()) if archived else None
         s.flush()
         return _study_public(ctx, s, study)
-
-
-def get_validated_protocol(*, ctx: ServerContext, study_id: int) -> dict[str, Any]:
-    """The study's protocol as the server runs it (validated, every default filled in)."""
-    with ctx.db.read() as s:
-        protocol: dict[str, Any] = dict(study_or_404(s, study_id).protocol)
-        return protocol

@@ -23,6 +23,16 @@ from preflab.db.models import (
     Trial,
 )
 from preflab.errors import InvalidInput, NotFound
+from preflab.schemas.researcher import (
+    AlgorithmSummary,
+    ConstructScore,
+    IterationReward,
+    MeanSE,
+    StudySummary,
+    SummaryScale,
+    Timeline,
+    TimelineEvent,
+)
 from preflab.services.context import ServerContext
 from preflab.services.lookups import study_or_404
 
@@ -34,17 +44,17 @@ REWARD_DEFINITION = (
 )
 
 
-def _mean_se(values: Iterable[float]) -> dict[str, Any]:
+def _mean_se(values: Iterable[float]) -> MeanSE:
     xs = [float(v) for v in values]
     n = len(xs)
     if n == 0:
-        return {"mean": None, "se": None, "n": 0}
+        return MeanSE(mean=None, se=None, n=0)
     mean = sum(xs) / n
     se = None
     if n > 1:
         var = sum((x - mean) ** 2 for x in xs) / (n - 1)
         se = math.sqrt(var / n)
-    return {"mean": mean, "se": se, "n": n}
+    return MeanSE(mean=mean, se=se, n=n)
 
 
 def _per_participant(values: dict[tuple[int, str], list[float]]) -> dict[str, list[float]]:
@@ -61,7 +71,7 @@ def study_summary(
     study_id: int,
     participants: str = "all",
     include_excluded: bool = False,
-) -> dict[str, Any]:
+) -> StudySummary:
     """``participants``: "all", "real" or "simulated" (whose data to summarise). Participants
     excluded from analysis are left out, as the analysis leaves them out, unless
     ``include_excluded``."""
@@ -151,42 +161,46 @@ def study_summary(
                     by_iteration[iteration].append(sum(rewards_at) / len(rewards_at))
             mine = [t for t in trials.values() if t.algorithm == algorithm]
             out_algorithms.append(
-                {
-                    "algorithm": algorithm,
-                    "n_trials_started": sum(1 for t in mine if t.status != "pending"),
-                    "n_trials_finished": sum(1 for t in mine if t.status == "finished"),
-                    "reward_by_iteration": [
-                        {"iteration": i, **_mean_se(by_iteration[i])} for i in sorted(by_iteration)
+                AlgorithmSummary(
+                    algorithm=algorithm,
+                    n_trials_started=sum(1 for t in mine if t.status != "pending"),
+                    n_trials_finished=sum(1 for t in mine if t.status == "finished"),
+                    reward_by_iteration=[
+                        IterationReward(iteration=i, **dict(_mean_se(by_iteration[i])))
+                        for i in sorted(by_iteration)
                     ],
-                    "likert": [
-                        {"construct": c, **_mean_se(likert_by.get(f"{algorithm}\x00{c}", []))}
+                    likert=[
+                        ConstructScore(
+                            construct=c,
+                            **dict(_mean_se(likert_by.get(f"{algorithm}\x00{c}", []))),
+                        )
                         for c in constructs
                     ],
-                    "block_rank": _mean_se(ranks_by.get(algorithm, [])),
-                }
+                    block_rank=_mean_se(ranks_by.get(algorithm, [])),
+                )
             )
-        return {
-            "study_id": study.id,
-            "participants": participants,
-            "n_participants": len(people),
-            "n_simulated": sum(1 for p in people if p.simulated),
-            "n_completed": sum(1 for p in people if p.completed_at is not None),
-            "n_excluded": n_excluded,
-            "include_excluded": include_excluded,
-            "scale": (
-                {"min": protocol.questionnaire.scale.min, "max": protocol.questionnaire.scale.max}
+        return StudySummary(
+            study_id=study.id,
+            participants=participants,
+            n_participants=len(people),
+            n_simulated=sum(1 for p in people if p.simulated),
+            n_completed=sum(1 for p in people if p.completed_at is not None),
+            n_excluded=n_excluded,
+            include_excluded=include_excluded,
+            scale=(
+                SummaryScale(
+                    min=protocol.questionnaire.scale.min, max=protocol.questionnaire.scale.max
+                )
                 if protocol.questionnaire
                 else None
             ),
-            "reward_definition": REWARD_DEFINITION,
-            "block_rank_coding": "paper coding: 0 = lowest ranked ... n-1 = highest ranked",
-            "algorithms": out_algorithms,
-        }
+            reward_definition=REWARD_DEFINITION,
+            block_rank_coding="paper coding: 0 = lowest ranked ... n-1 = highest ranked",
+            algorithms=out_algorithms,
+        )
 
 
-def participant_timeline(
-    *, ctx: ServerContext, study_id: int, participant_id: int
-) -> dict[str, Any]:
+def participant_timeline(*, ctx: ServerContext, study_id: int, participant_id: int) -> Timeline:
     """Everything a participant did, in time order (algorithm names included: researcher view)."""
     with ctx.db.read() as s:
         p = s.get(Participant, participant_id)
@@ -198,7 +212,7 @@ def participant_timeline(
                 select(Trial).where(Trial.participant_id == p.id).order_by(Trial.position)
             )
         }
-        events: list[dict[str, Any]] = []
+        events: list[TimelineEvent] = []
 
         def add(
             at: Any,
@@ -210,17 +224,17 @@ def participant_timeline(
             if at is None:
                 return
             events.append(
-                {
-                    "at": at,
-                    "kind": kind,
-                    "trial_id": trial.id if trial else None,
-                    "trial_label": trial.label if trial else None,
-                    "block_name": trial.block_name if trial else None,
-                    "algorithm": trial.algorithm if trial else None,
-                    "variant": trial.variant if trial else None,
-                    "iteration": iteration,
-                    "data": data,
-                }
+                TimelineEvent(
+                    at=at,
+                    kind=kind,
+                    trial_id=trial.id if trial else None,
+                    trial_label=trial.label if trial else None,
+                    block_name=trial.block_name if trial else None,
+                    algorithm=trial.algorithm if trial else None,
+                    variant=trial.variant if trial else None,
+                    iteration=iteration,
+                    data=data,
+                )
             )
 
         add(p.created_at, "created", condition_key=p.condition_key)
@@ -335,12 +349,12 @@ def participant_timeline(
             "ranking": 2,
             "trial_finished": 4,
         }
-        events.sort(key=lambda e: (e["at"], order.get(e["kind"], 5)))
-        return {
-            "participant_id": p.id,
-            "label": p.label,
-            "simulated": p.simulated,
-            "step": p.step,
-            "condition_key": p.condition_key,
-            "events": events,
-        }
+        events.sort(key=lambda e: (e.at, order.get(e.kind, 5)))
+        return Timeline(
+            participant_id=p.id,
+            label=p.label,
+            simulated=p.simulated,
+            step=p.step,
+            condition_key=p.condition_key,
+            events=events,
+        )

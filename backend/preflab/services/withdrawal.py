@@ -39,6 +39,7 @@ from preflab.db.models import (
 )
 from preflab.db.types import utcnow
 from preflab.errors import InvalidInput, NotFound
+from preflab.schemas.researcher import Exclusion, ParticipantPublic, WithdrawalOut
 from preflab.services.context import ServerContext
 from preflab.services.lookups import study_or_404
 from preflab.services.participants import (
@@ -69,7 +70,7 @@ def _reason(reason: str | None) -> str | None:
     return reason or None
 
 
-def create_preview(*, ctx: ServerContext, study_id: int, base_url: str) -> dict[str, Any]:
+def create_preview(*, ctx: ServerContext, study_id: int, base_url: str) -> ParticipantPublic:
     """A participant link for the researcher to try the study with (a preview)."""
     with ctx.db.write() as s:
         study = claim_study(s, study_id)
@@ -97,7 +98,7 @@ def create_preview(*, ctx: ServerContext, study_id: int, base_url: str) -> dict[
 
 def exclude_participant(
     *, ctx: ServerContext, study_id: int, participant_id: int, reason: str | None, excluded: bool
-) -> dict[str, Any]:
+) -> Exclusion:
     """Exclude a participant from analysis with a reason (``excluded=False`` takes it back)."""
     reason = _reason(reason)
     if excluded and not reason:
@@ -106,12 +107,12 @@ def exclude_participant(
         p = participant_in(s, study_id, participant_id)
         p.excluded_at = utcnow() if excluded else None
         p.exclusion_reason = reason if excluded else None
-        return {
-            "id": p.id,
-            "label": p.label,
-            "excluded_at": p.excluded_at,
-            "exclusion_reason": p.exclusion_reason,
-        }
+        return Exclusion(
+            id=p.id,
+            label=p.label,
+            excluded_at=p.excluded_at,
+            exclusion_reason=p.exclusion_reason,
+        )
 
 
 # Every table with rows of one participant, children before the rows they refer to.
@@ -139,7 +140,7 @@ def withdraw_participant(
     withdrawn_by: str,
     confirm_label: str,
     reason: str | None = None,
-) -> dict[str, Any]:
+) -> WithdrawalOut:
     """Delete every row of the participant, in one transaction, and record the deletion.
 
     ``confirm_label`` must be the participant's label: a deletion cannot be undone.
@@ -190,19 +191,19 @@ def withdraw_participant(
         return withdrawal_public(record)
 
 
-def withdrawal_public(w: Withdrawal) -> dict[str, Any]:
-    return {
-        "participant_id": w.participant_id,
-        "participant_label": w.participant_label,
-        "condition_key": w.condition_key,
-        "withdrawn_at": w.withdrawn_at,
-        "withdrawn_by": w.withdrawn_by,
-        "reason": w.reason,
-        "rows_deleted": w.rows_deleted,
-    }
+def withdrawal_public(w: Withdrawal) -> WithdrawalOut:
+    return WithdrawalOut(
+        participant_id=w.participant_id,
+        participant_label=w.participant_label,
+        condition_key=w.condition_key,
+        withdrawn_at=w.withdrawn_at,
+        withdrawn_by=w.withdrawn_by,
+        reason=w.reason,
+        rows_deleted=w.rows_deleted,
+    )
 
 
-def list_withdrawals(*, ctx: ServerContext, study_id: int) -> list[dict[str, Any]]:
+def list_withdrawals(*, ctx: ServerContext, study_id: int) -> list[WithdrawalOut]:
     with ctx.db.read() as s:
         study_or_404(s, study_id)
         rows = s.scalars(

@@ -71,20 +71,20 @@ IncludePreview = Annotated[
 
 
 @router.get("/protocols", response_model=list[ProtocolFile])
-def list_protocols(ctx: ContextDep) -> list[dict[str, Any]]:
+def list_protocols(ctx: ContextDep) -> list[ProtocolFile]:
     """Protocol files in the protocols folder, each with its validation result."""
     return studies.list_protocols(ctx=ctx)
 
 
 @router.post("/protocols/validate", response_model=ProtocolValidation)
-def validate_protocol(body: ProtocolIn, ctx: ContextDep) -> dict[str, Any]:
+def validate_protocol(body: ProtocolIn, ctx: ContextDep) -> ProtocolValidation:
     """Check a protocol as creating a study would, without creating it: every problem with
     its line, or the design's balance."""
     return studies.validate_protocol(ctx=ctx, protocol=body.protocol, source_name=body.source_name)
 
 
 @router.post("/studies", response_model=StudyPublic, status_code=201)
-def create_study(body: StudyCreate, ctx: ContextDep) -> dict[str, Any]:
+def create_study(body: StudyCreate, ctx: ContextDep) -> StudyPublic:
     """Create a study from a protocol file name or protocol YAML (validated first)."""
     return studies.create_study(
         ctx=ctx,
@@ -96,13 +96,13 @@ def create_study(body: StudyCreate, ctx: ContextDep) -> dict[str, Any]:
 
 
 @router.get("/studies", response_model=list[StudyPublic])
-def list_studies(ctx: ContextDep) -> list[dict[str, Any]]:
+def list_studies(ctx: ContextDep) -> list[StudyPublic]:
     """All studies, with participant counts per step."""
     return studies.list_studies(ctx=ctx)
 
 
 @router.get("/studies/{study_id}", response_model=StudyDetail)
-def get_study(study_id: StudyId, ctx: ContextDep, base: BaseUrl) -> dict[str, Any]:
+def get_study(study_id: StudyId, ctx: ContextDep, base: BaseUrl) -> StudyDetail:
     """A study with each participant's progress and the fill of each condition order."""
     return studies.get_study(ctx=ctx, study_id=study_id, base_url=base)
 
@@ -112,7 +112,7 @@ def get_study(study_id: StudyId, ctx: ContextDep, base: BaseUrl) -> dict[str, An
 )
 def create_participants(
     study_id: StudyId, body: ParticipantsCreate, ctx: ContextDep, base: BaseUrl
-) -> list[dict[str, Any]]:
+) -> list[ParticipantPublic]:
     """Create participants (counterbalanced, least-filled condition first); a label that
     already exists returns that participant."""
     return participants.create_participants(
@@ -126,14 +126,9 @@ def create_participants(
 
 
 @router.get("/studies/{study_id}/protocol", response_model=StudyProtocol)
-def get_protocol(study_id: StudyId, ctx: ContextDep) -> dict[str, Any]:
+def get_protocol(study_id: StudyId, ctx: ContextDep) -> StudyProtocol:
     """The protocol the study was created with: its file name, its YAML and as validated."""
-    file_name, yaml_text = studies.get_study_protocol(ctx=ctx, study_id=study_id)
-    return {
-        "file_name": file_name,
-        "yaml": yaml_text,
-        "protocol": studies.get_validated_protocol(ctx=ctx, study_id=study_id),
-    }
+    return studies.get_study_protocol(ctx=ctx, study_id=study_id)
 
 
 @router.post("/studies/{study_id}/enrol", response_model=Enrolled, status_code=201)
@@ -156,19 +151,19 @@ def enrol(study_id: StudyId, body: EnrolIn, ctx: ContextDep, base: BaseUrl) -> E
 
 
 @router.put("/studies/{study_id}/enrolment", response_model=Enrolment)
-def set_enrolment(study_id: StudyId, body: EnrolmentIn, ctx: ContextDep) -> dict[str, Any]:
+def set_enrolment(study_id: StudyId, body: EnrolmentIn, ctx: ContextDep) -> Enrolment:
     """Open, pause or close the study's public link (people already in it continue)."""
     return enrolment.set_enrolment(ctx=ctx, study_id=study_id, status=body.status)
 
 
 @router.put("/studies/{study_id}/archive", response_model=StudyPublic)
-def archive_study(study_id: StudyId, body: ArchiveIn, ctx: ContextDep) -> dict[str, Any]:
+def archive_study(study_id: StudyId, body: ArchiveIn, ctx: ContextDep) -> StudyPublic:
     """Archive a study (read-only, listed apart) or bring it back."""
     return studies.archive_study(ctx=ctx, study_id=study_id, archived=body.archived)
 
 
 @router.post("/studies/{study_id}/preview", response_model=ParticipantPublic, status_code=201)
-def create_preview(study_id: StudyId, ctx: ContextDep, base: BaseUrl) -> dict[str, Any]:
+def create_preview(study_id: StudyId, ctx: ContextDep, base: BaseUrl) -> ParticipantPublic:
     """A link to try the study as a participant; previews never count for balance and are
     left out of exports, plots and analyses unless asked for."""
     return withdrawal.create_preview(ctx=ctx, study_id=study_id, base_url=base)
@@ -177,7 +172,7 @@ def create_preview(study_id: StudyId, ctx: ContextDep, base: BaseUrl) -> dict[st
 @router.put("/studies/{study_id}/participants/{participant_id}/exclusion", response_model=Exclusion)
 def set_exclusion(
     study_id: StudyId, participant_id: ParticipantId, body: ExclusionIn, ctx: ContextDep
-) -> dict[str, Any]:
+) -> Exclusion:
     """Exclude a participant from analysis with a reason (their data stay), or take it back."""
     return withdrawal.exclude_participant(
         ctx=ctx,
@@ -197,7 +192,7 @@ def withdraw(
     body: WithdrawIn,
     ctx: ContextDep,
     who: ResearcherName,
-) -> dict[str, Any]:
+) -> WithdrawalOut:
     """Delete every row of the participant from every table (the deletion is recorded).
     ``confirm_label`` must repeat the participant's label."""
     return withdrawal.withdraw_participant(
@@ -211,13 +206,15 @@ def withdraw(
 
 
 @router.get("/studies/{study_id}/withdrawals", response_model=list[WithdrawalOut])
-def list_withdrawals(study_id: StudyId, ctx: ContextDep) -> list[dict[str, Any]]:
+def list_withdrawals(study_id: StudyId, ctx: ContextDep) -> list[WithdrawalOut]:
     """The participants whose data were withdrawn: who, when, by whom."""
     return withdrawal.list_withdrawals(ctx=ctx, study_id=study_id)
 
 
 @router.get("/studies/{study_id}/participants", response_model=list[ParticipantProgress])
-def list_participants(study_id: StudyId, ctx: ContextDep, base: BaseUrl) -> list[dict[str, Any]]:
+def list_participants(
+    study_id: StudyId, ctx: ContextDep, base: BaseUrl
+) -> list[ParticipantProgress]:
     """The study's participants with their links and progress."""
     return participants.list_participants(ctx=ctx, study_id=study_id, base_url=base)
 
@@ -225,7 +222,7 @@ def list_participants(study_id: StudyId, ctx: ContextDep, base: BaseUrl) -> list
 @router.get("/studies/{study_id}/participants/{participant_id}/timeline", response_model=Timeline)
 def participant_timeline(
     study_id: StudyId, participant_id: ParticipantId, ctx: ContextDep
-) -> dict[str, Any]:
+) -> Timeline:
     """Everything one participant did, in time order."""
     return summary.participant_timeline(ctx=ctx, study_id=study_id, participant_id=participant_id)
 
@@ -241,7 +238,7 @@ def study_summary(
     include_excluded: Annotated[
         bool, Query(description="summarise participants excluded from analysis too")
     ] = False,
-) -> dict[str, Any]:
+) -> StudySummary:
     """Per algorithm: estimated reward of ranked queries by iteration, questionnaire
     constructs and end-of-block rank (paper coding), each as mean, standard error and n."""
     return summary.study_summary(
@@ -310,7 +307,7 @@ AnalysisOptions = Annotated[Options, Depends(_analysis_options)]
 
 
 @router.get("/studies/{study_id}/analysis", response_model=StudyAnalysis)
-def study_analysis(study_id: StudyId, ctx: ContextDep, options: AnalysisOptions) -> dict[str, Any]:
+def study_analysis(study_id: StudyId, ctx: ContextDep, options: AnalysisOptions) -> StudyAnalysis:
     """The paper's RQ3 analysis of the study's data so far (what `preflab analyze` writes to
     analysis.json): reliability, Friedman and pairwise Wilcoxon tests with Hedges' g."""
     return analysis.study_analysis(ctx=ctx, study_id=study_id, options=options)
@@ -332,12 +329,12 @@ def study_analysis_zip(study_id: StudyId, ctx: ContextDep, options: AnalysisOpti
 
 
 @router.get("/domains", response_model=list[DomainPublic])
-def list_domains(ctx: ContextDep) -> list[dict[str, Any]]:
+def list_domains(ctx: ContextDep) -> list[DomainPublic]:
     """Registered domains (files and built-in synthetic ones)."""
     return studies.list_domains(ctx=ctx)
 
 
 @router.get("/domains/{name}", response_model=DomainDetail)
-def get_domain(name: str, ctx: ContextDep) -> dict[str, Any]:
+def get_domain(name: str, ctx: ContextDep) -> DomainDetail:
     """A domain with its feature matrix (row i = trajectory_id i)."""
     return studies.get_domain(ctx=ctx, name=name)

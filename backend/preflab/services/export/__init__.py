@@ -25,6 +25,7 @@ from preflab.db.models import (
     Study,
 )
 from preflab.errors import NotFound
+from preflab.export_tables import TABLE_NAMES
 from preflab.protocols import Protocol
 from preflab.services.context import ServerContext
 from preflab.services.export import items
@@ -35,7 +36,12 @@ from preflab.services.lookups import study_or_404
 from preflab.services.quality import FLAGS
 
 TABLES: tuple[Table, ...] = STUDY_TABLES + ONLINE_TABLES
-TABLE_NAMES = tuple(t.name for t in TABLES)
+# The names the API declares (preflab.export_tables) are the tables built here.
+if tuple(t.name for t in TABLES) != TABLE_NAMES:
+    raise RuntimeError(
+        f"preflab.export_tables.TABLE_NAMES {TABLE_NAMES} differs from the tables the export "
+        f"builds {tuple(t.name for t in TABLES)}"
+    )
 
 _FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
 

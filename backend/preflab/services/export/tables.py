@@ -112,11 +112,7 @@ def _item_texts(data: StudyData) -> dict[str, str]:
 
 
 def _outcome_code(data: StudyData, outcome: str | None) -> str | None:
-    if outcome is None:
-        return None
-    from preflab.services.session.document import completion
-
-    return completion(data.protocol, outcome).code
+    return None if outcome is None else data.protocol.completion_page(outcome).code
 
 
 def _attention(data: StudyData) -> dict[str, int]:

@@ -1,10 +1,12 @@
 """What a participant can do: the session's public actions.
 
 Each changes where the participant is (consent, rankings, finishing a
-trial, questionnaires, block rankings, the favorite): it is decided from a
-snapshot and stored under the participant's version claim
-(``engine.run_action``). Actions that only append an event row are in
-``events``.
+trial, questionnaires, block rankings, the favorite): it is checked and
+planned from a snapshot (a ``engine.Plan`` of steps: the action's own
+change, a ranking's ``ranking.RankingStep``, then the move the ``flow``
+names, see ``trial_start.plan_transition``) and stored under the
+participant's version claim (``engine.run_action``). Actions that only
+append an event row are in ``events``.
 """
 
 from __future__ import annotations
@@ -13,16 +15,9 @@ from collections.abc import Mapping, Sequence
 from datetime import datetime
 from typing import Any, TypeVar
 
-from sqlalchemy import bindparam, insert, select
 from sqlalchemy.orm import Session
 
-from preflab.db.models import (
-    BlockRankingAnswer,
-    FavoriteEvent,
-    QuestionnaireAnswer,
-    Ranking,
-    table_of,
-)
+from preflab.db.models import BlockRankingAnswer, QuestionnaireAnswer
 from preflab.enums import FinishReason, QueryStatus, TrialStatus
 from preflab.errors import (
     Conflict,
@@ -38,17 +33,12 @@ from preflab.schemas.participant import (
 from preflab.services.context import ServerContext
 from preflab.services.session import flow
 from preflab.services.session.document import build_document, questionnaire_items
-from preflab.services.session.engine import (
-    Plan,
-    RankingStep,
-    conflict,
-    plan_transition,
-    require_allowed,
-    run_action,
-)
+from preflab.services.session.engine import Change, Plan, conflict, require_allowed, run_action
 from preflab.services.session.flow import Action
+from preflab.services.session.ranking import ranking_step
 from preflab.services.session.snapshot import Snapshot, read_snapshot
-from preflab.services.session.store import load_state_parts, shown_item_sets
+from preflab.services.session.store import add_favorite_event, find_ranking
+from preflab.services.session.trial_start import plan_transition
 from preflab.services.session.warm import warm_first_query
 
 T = TypeVar("T")
@@ -89,13 +79,6 @@ def finish_instructions(*, ctx: ServerContext, token: str) -> SessionDocument:
     return run_action(ctx, token, prepare)
 
 
-# A ranking's resend is found by its client event id (built once: every ranking asks).
-_EARLIER_RANKING = select(Ranking).where(
-    Ranking.participant_id == bindparam("participant_id"),
-    Ranking.client_event_id == bindparam("client_event_id"),
-)
-
-
 def submit_ranking(
     *,
     ctx: ServerContext,
@@ -112,21 +95,9 @@ def submit_ranking(
     plays = dict(plays or {})
 
     def prepare(s: Session, snap: Snapshot) -> Plan | SessionDocument:
-        earlier = s.scalar(
-            _EARLIER_RANKING,
-            {"participant_id": snap.participant.id, "client_event_id": client_event_id},
-        )
-        if earlier is not None:
-            if earlier.query_id == query_id and earlier.ranking == ranking:
-                # The same request again: the same answer, applied once.
-                return SessionDocument.model_validate(earlier.answer)
-            raise conflict(
-                ctx,
-                snap,
-                Conflict,
-                f"client_event_id {client_event_id!r} was already used for a different ranking "
-                f"(query {earlier.query_id}); send a new id for a new ranking",
-            )
+        resent = _answer_of_resend(ctx, s, snap, client_event_id, query_id, ranking)
+        if resent is not None:
+            return resent
         require_allowed(ctx, snap, Action.submit_ranking)
         assert snap.query is not None
         trial = snap.current_trial()
@@ -140,38 +111,59 @@ def submit_ranking(
             )
         ids = [c.id for c in snap.candidates]
         check_ranking(ranking, ids, what="candidate")
-        unknown = sorted(set(plays) - set(ids))
-        if unknown:
-            raise InvalidInput(f"plays: {unknown} are not candidates of query {query_id}")
-        bad = {
-            cid: n
-            for cid, n in plays.items()
-            if isinstance(n, bool) or not isinstance(n, int) or n < 0
-        }
-        if bad:
-            raise InvalidInput(f"plays: counts must be non-negative integers, got {bad}")
-        cached = ctx.optimizers.take(trial.id, trial.state_version)
-        step = RankingStep(
-            ctx=ctx,
-            protocol=snap.protocol,
-            trial=trial,
-            domain=ctx.domain_of(snap.study, trial.domain),
-            query=snap.query,
-            candidates=snap.candidates,
+        _check_plays(plays, ids, query_id)
+        step = ranking_step(
+            ctx,
+            s,
+            snap,
             ranking=ranking,
             plays=plays,
             elapsed_ms=elapsed_ms,
-            client_timing=dict(client_timing) if client_timing is not None else None,
+            client_timing=client_timing,
             client_event_id=client_event_id,
-            cached=cached,
-            stored=None if cached is not None else load_state_parts(s, trial.id),
-            shown=cached.shown if cached is not None else shown_item_sets(s, trial.id),
         )
         if step.is_last:
             return plan_transition(ctx, snap, flow.after_finish(snap, trial.position), ranking=step)
-        return Plan(ranking=step)
+        return Plan([step])
 
     return run_action(ctx, token, prepare, timings)
+
+
+def _answer_of_resend(
+    ctx: ServerContext,
+    s: Session,
+    snap: Snapshot,
+    client_event_id: str,
+    query_id: str,
+    ranking: list[str],
+) -> SessionDocument | None:
+    """The stored answer when this ranking was stored before (None if it was not); a
+    different ranking sent with the same ``client_event_id`` is a conflict."""
+    earlier = find_ranking(s, snap.participant.id, client_event_id)
+    if earlier is None:
+        return None
+    if earlier.query_id == query_id and earlier.ranking == ranking:
+        # The same request again: the same answer, applied once.
+        return SessionDocument.model_validate(earlier.answer)
+    raise conflict(
+        ctx,
+        snap,
+        Conflict,
+        f"client_event_id {client_event_id!r} was already used for a different ranking "
+        f"(query {earlier.query_id}); send a new id for a new ranking",
+    )
+
+
+def _check_plays(plays: Mapping[str, Any], ids: Sequence[str], query_id: str) -> None:
+    """A ranking's play counts: of the query's candidates, non-negative integers."""
+    unknown = sorted(set(plays) - set(ids))
+    if unknown:
+        raise InvalidInput(f"plays: {unknown} are not candidates of query {query_id}")
+    bad = {
+        cid: n for cid, n in plays.items() if isinstance(n, bool) or not isinstance(n, int) or n < 0
+    }
+    if bad:
+        raise InvalidInput(f"plays: counts must be non-negative integers, got {bad}")
 
 
 def check_ranking(ranking: Sequence[Any], expected: Sequence[str], *, what: str) -> None:
@@ -225,9 +217,6 @@ def finish_trial(*, ctx: ServerContext, token: str) -> SessionDocument:
     return run_action(ctx, token, prepare)
 
 
-_INSERT_FAVORITE = insert(table_of(FavoriteEvent))
-
-
 def set_favorite(*, ctx: ServerContext, token: str, candidate_id: str | None) -> SessionDocument:
     def prepare(s: Session, snap: Snapshot) -> Plan | SessionDocument:
         require_allowed(ctx, snap, Action.set_favorite)
@@ -250,10 +239,8 @@ def set_favorite(*, ctx: ServerContext, token: str, candidate_id: str | None) ->
             assert snap.query is not None
             current.favorite_candidate_id = candidate_id
             current.favorite_trajectory_id = trajectory_id
-            # A plain insert, not the unit of work: the row is never changed again, and
-            # this runs inside the write transaction.
-            s.connection().execute(
-                _INSERT_FAVORITE,
+            add_favorite_event(
+                s,
                 {
                     "participant_id": snap.participant.id,
                     "trial_id": current.id,
@@ -265,7 +252,7 @@ def set_favorite(*, ctx: ServerContext, token: str, candidate_id: str | None) ->
                 },
             )
 
-        return Plan(mutate=mutate)
+        return Plan([Change(mutate)])
 
     return run_action(ctx, token, prepare)
 

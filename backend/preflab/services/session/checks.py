@@ -16,9 +16,10 @@ from preflab.protocols.online import DeviceCheck, Survey, SurveyItem
 from preflab.schemas.participant import SessionDocument
 from preflab.services.context import ServerContext
 from preflab.services.session import flow
-from preflab.services.session.engine import Plan, plan_transition, require_allowed, run_action
+from preflab.services.session.engine import Change, Plan, require_allowed, run_action
 from preflab.services.session.flow import Action
 from preflab.services.session.snapshot import Snapshot
+from preflab.services.session.trial_start import plan_transition
 from preflab.text import FREE_TEXT, hidden_characters
 
 _POINTER_NAMES = {"mouse": "a mouse or trackpad", "touch": "a touch screen"}
@@ -72,7 +73,7 @@ def check_device(
             snap.last_device_check = result  # the answer's document shows this run
 
         if not passed and not leave:
-            return Plan(mutate=mutate)  # stays at the device check, showing the reasons
+            return Plan([Change(mutate)])  # stays at the device check, showing the reasons
         reason = "; ".join(problems) if problems else None
         transition = flow.after_device_check(passed=passed, reason=reason)
         return plan_transition(ctx, snap, transition, mutate)

@@ -11,7 +11,6 @@ import numpy as np
 from preflab.db.models import Participant, Trial
 from preflab.enums import Outcome, Step, TrialStatus
 from preflab.protocols import Protocol
-from preflab.protocols.online import OutcomePage
 from preflab.protocols.schema import Item
 from preflab.schemas.participant import (
     CLIP_TYPE,
@@ -39,6 +38,7 @@ from preflab.schemas.participant import (
     SurveyOut,
     TrialInfo,
 )
+from preflab.services import stimuli
 from preflab.services.context import ServerContext
 from preflab.services.session.snapshot import Snapshot
 from preflab.services.session.warm import prefetch_urls
@@ -214,11 +214,19 @@ def _block_ranking_trial(
         favorite = FavoriteOut(
             candidate_id=None,
             trajectory_id=trial.favorite_trajectory_id,
-            clip_url=ctx.clip_url(
-                domain, trial.variant, trial.favorite_trajectory_id, token=snap.participant.token
+            clip_url=stimuli.clip_url(
+                ctx,
+                domain,
+                trial.variant,
+                trial.favorite_trajectory_id,
+                token=snap.participant.token,
             ),
-            stimulus=ctx.stimulus(
-                domain, trial.variant, trial.favorite_trajectory_id, token=snap.participant.token
+            stimulus=stimuli.stimulus(
+                ctx,
+                domain,
+                trial.variant,
+                trial.favorite_trajectory_id,
+                token=snap.participant.token,
             ),
         )
     return BlockRankingTrial(
@@ -248,11 +256,11 @@ def _add_query(ctx: ServerContext, snap: Snapshot, trial: Trial, doc: SessionDoc
             CandidateOut(
                 id=c.id,
                 trajectory_id=c.trajectory_id,
-                clip_url=ctx.clip_url(
-                    domain, trial.variant, c.trajectory_id, token=snap.participant.token
+                clip_url=stimuli.clip_url(
+                    ctx, domain, trial.variant, c.trajectory_id, token=snap.participant.token
                 ),
-                stimulus=ctx.stimulus(
-                    domain, trial.variant, c.trajectory_id, token=snap.participant.token
+                stimulus=stimuli.stimulus(
+                    ctx, domain, trial.variant, c.trajectory_id, token=snap.participant.token
                 ),
             )
             for c in snap.candidates
@@ -262,11 +270,19 @@ def _add_query(ctx: ServerContext, snap: Snapshot, trial: Trial, doc: SessionDoc
         doc.favorite = FavoriteOut(
             candidate_id=trial.favorite_candidate_id,
             trajectory_id=trial.favorite_trajectory_id,
-            clip_url=ctx.clip_url(
-                domain, trial.variant, trial.favorite_trajectory_id, token=snap.participant.token
+            clip_url=stimuli.clip_url(
+                ctx,
+                domain,
+                trial.variant,
+                trial.favorite_trajectory_id,
+                token=snap.participant.token,
             ),
-            stimulus=ctx.stimulus(
-                domain, trial.variant, trial.favorite_trajectory_id, token=snap.participant.token
+            stimulus=stimuli.stimulus(
+                ctx,
+                domain,
+                trial.variant,
+                trial.favorite_trajectory_id,
+                token=snap.participant.token,
             ),
         )
 
@@ -325,14 +341,7 @@ def _legacy_outcome(p: Participant) -> Outcome:
 def completion(protocol: Protocol, outcome: str, *, reason: str | None = None) -> Completion:
     """The end page of a session that ended with ``outcome``: message, code and redirect."""
     kind = Outcome(outcome)
-    if kind == Outcome.completed:
-        page = protocol.outcomes.completed or OutcomePage(
-            message=protocol.completion.message,
-            code=protocol.completion.code,
-            redirect_url=protocol.completion.redirect_url,
-        )
-    else:
-        page = getattr(protocol.outcomes, kind.value)
+    page = protocol.completion_page(kind)
     redirect = page.redirect_url.replace("{code}", page.code or "") if page.redirect_url else None
     message = page.message or DEFAULT_MESSAGES[kind]
     if reason and kind == Outcome.screened_out:

@@ -9,9 +9,8 @@ from datetime import datetime
 from functools import cache
 from typing import Any, TypeVar, cast
 
-from sqlalchemy import Insert, Select, Table, bindparam, func, insert, select, update
+from sqlalchemy import Select, Table, bindparam, func, select
 from sqlalchemy.orm import Session
-from sqlalchemy.orm.attributes import set_committed_value
 
 from preflab.db.models import (
     Candidate,
@@ -41,6 +40,7 @@ from preflab.schemas.participant import (
     PredictedBestOut,
     ViewEventOut,
 )
+from preflab.services import stimuli
 from preflab.services.context import ServerContext
 from preflab.services.session.document import predicted_best_available
 from preflab.services.session.engine import (
@@ -51,6 +51,7 @@ from preflab.services.session.engine import (
 )
 from preflab.services.session.flow import Action
 from preflab.services.session.snapshot import Snapshot, read_snapshot
+from preflab.services.session.store import append_event, append_events, mark_seen
 from preflab.text import WRITING_MARKS, neutralised
 
 T = TypeVar("T")
@@ -92,7 +93,8 @@ def record_event(
             now = utcnow()
             answer, stored = write(s, snap, now)
             if stored:
-                _touch(s, snap.participant, now)
+                # Seen now, and active again if it had timed out.
+                mark_seen(s, snap.participant, {"last_seen_at": now, **resumed(snap.participant)})
             return answer
     raise concurrent_update()
 
@@ -129,36 +131,6 @@ def _stored(table: Table) -> Select[str, int]:
         table.c.participant_id == bindparam("participant"),
         table.c.client_event_id.in_(bindparam("ids", expanding=True)),
     )
-
-
-@cache
-def _insert(table: Table) -> Insert:
-    """An insert of event rows returning their ids in the order given."""
-    return insert(table).returning(table.c.id, sort_by_parameter_order=True)
-
-
-def _touch(s: Session, participant: Participant, now: datetime) -> None:
-    """Mark the participant seen now (and active again if it had timed out).
-
-    One plain UPDATE, with the loaded row told the stored values: the unit of
-    work's flush of this one changed row was the largest single cost of an
-    event after the reads.
-    """
-    changes: dict[str, Any] = {"last_seen_at": now, **resumed(participant)}
-    table = table_of(Participant)
-    s.connection().execute(update(table).where(table.c.id == participant.id), changes)
-    for name, value in changes.items():
-        set_committed_value(participant, name, value)
-
-
-def _append(s: Session, row: type[Any], values: dict[str, Any]) -> int:
-    """Insert one event row and return its id.
-
-    A plain statement on the table, neither the unit of work nor the ORM's
-    bulk insert: an event row is never changed again, and a flush of a new
-    object was a fifth of an event's server time.
-    """
-    return int(s.connection().execute(_insert(table_of(row)), values).scalar_one())
 
 
 _EVENT_NAMES = {PlayEvent: "clip plays", ClientEvent: "browser reports", ViewEvent: "view events"}
@@ -237,7 +209,7 @@ def view_predicted_best(*, ctx: ServerContext, token: str) -> PredictedBestOut:
             )
         assert trial.predicted_best is not None
         domain = ctx.domain_of(snap.study, trial.domain)
-        _append(
+        append_event(
             s,
             PredictedBestView,
             {
@@ -250,11 +222,11 @@ def view_predicted_best(*, ctx: ServerContext, token: str) -> PredictedBestOut:
         )
         answer = PredictedBestOut(
             trajectory_id=trial.predicted_best,
-            clip_url=ctx.clip_url(
-                domain, trial.variant, trial.predicted_best, token=snap.participant.token
+            clip_url=stimuli.clip_url(
+                ctx, domain, trial.variant, trial.predicted_best, token=snap.participant.token
             ),
-            stimulus=ctx.stimulus(
-                domain, trial.variant, trial.predicted_best, token=snap.participant.token
+            stimulus=stimuli.stimulus(
+                ctx, domain, trial.variant, trial.predicted_best, token=snap.participant.token
             ),
         )
         return answer, True
@@ -389,7 +361,7 @@ def log_client_event(
                 "message": message,
                 "created_at": now,
             }
-            event_id = _append(s, ClientEvent, values)
+            event_id = append_event(s, ClientEvent, values)
             return ClientEventOut(id=event_id, **_fields(ClientEventOut, values)), True
         return ClientEventOut.model_validate(event, from_attributes=True), stored
 
@@ -558,9 +530,9 @@ class _ClipEvents:
         new: list[PlayOut | ViewEventOut] = []
         if rows:
             _within_limit(ctx, s, snap, self.row, self.limit(ctx), adding=len(rows))
-            stored_ids = s.connection().execute(_insert(table_of(self.row)), rows).scalars().all()
+            stored_ids = append_events(s, self.row, rows)
             new = [
-                self.answer(id=int(i), **_fields(self.answer, row))
+                self.answer(id=i, **_fields(self.answer, row))
                 for row, i in zip(rows, stored_ids, strict=True)
             ]
         answers = [

@@ -10,6 +10,13 @@ the last block [``survey`` when after the trials]; finally ``done``.
 A session ends (``done``) with an outcome: ``completed``; ``declined`` (consent
 declined); ``screened_out`` (a failing device check, or every comprehension
 attempt failed); ``timed_out`` (see ``services.enrolment``).
+
+The flow only names steps (``RULES``) and where each leads (a
+``Transition``), as oTree's ``page_sequence`` only lists pages; what an
+action does is a plan of steps (``engine.PlanStep``): a ranking is
+``ranking.RankingStep``, a transition becomes ``engine.Move`` or
+``trial_start.TrialStart`` (``trial_start.plan_transition``), and every write
+is in ``store``.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ A trial's first query depends only on its algorithm, seed and domain (a fresh
 optimizer asks it), so it is known before the trial starts. While the
 participant reads the consent and the instructions (or answers a trial's
 questionnaire before the next one), the server computes that query exactly as
-``engine.TrialStart`` will and queues its clips at ``live`` priority
+``trial_start.TrialStart`` will and queues its clips at ``live`` priority
 (``background`` while the current trial's own queries may still come), so
 they are rendered (and the browser can fetch them) by the time the ranking
 screen opens. Nothing is stored: the trial start computes the query again,
@@ -28,6 +28,7 @@ from preflab.services.clips import RenderPriority
 from preflab.services.context import ServerContext
 from preflab.services.optimizer import TrialOptimizer
 from preflab.services.session.snapshot import Snapshot
+from preflab.services.stimuli import media_url
 
 log = logging.getLogger(__name__)
 
@@ -77,9 +78,9 @@ def warm_first_query(ctx: ServerContext, snap: Snapshot) -> None:
         return
     # From the ranking screen, the current trial's next queries come first.
     priority = RenderPriority.background if snap.step == Step.ranking else RenderPriority.live
-    compute, requeue = ctx.claim_forecast(trial.id, priority)
+    compute, requeue = ctx.prerender.claim_forecast(trial.id, priority)
     if requeue is not None:
-        ctx.prefetch(domain, trial.variant, requeue, priority)
+        ctx.prerender.prefetch(domain, trial.variant, requeue, priority)
     if not compute:
         return
     protocol = snap.protocol
@@ -92,9 +93,9 @@ def warm_first_query(ctx: ServerContext, snap: Snapshot) -> None:
         )
         opt.estimate(domain.features)
         _, items = opt.ask(domain.features)
-        ctx.prefetch(domain, variant, items, RenderPriority(ctx.store_forecast(trial_id, items)))
+        ctx.prerender.store_forecast(trial_id, domain, variant, items)
 
-    ctx.in_background(forecast, f"the first query of trial {trial.id}")
+    ctx.prerender.in_background(forecast, f"the first query of trial {trial.id}")
 
 
 def prefetch_urls(ctx: ServerContext, snap: Snapshot) -> list[str]:
@@ -102,7 +103,7 @@ def prefetch_urls(ctx: ServerContext, snap: Snapshot) -> list[str]:
     trial = upcoming_trial(snap)
     if trial is None:
         return []
-    items = ctx.forecast(trial.id)
+    items = ctx.prerender.forecast(trial.id)
     if not items:
         return []
     try:
@@ -110,6 +111,6 @@ def prefetch_urls(ctx: ServerContext, snap: Snapshot) -> list[str]:
     except Exception:
         return []
     urls = [
-        ctx.media_url(domain, trial.variant, item, token=snap.participant.token) for item in items
+        media_url(ctx, domain, trial.variant, item, token=snap.participant.token) for item in items
     ]
     return [url for url in urls if url is not None]
