@@ -13,14 +13,8 @@ from factories import PROTOCOLS_DIR
 
 from preflab.analysis import paper
 from preflab.analysis.analyze import POOLED, RANK, Design, Options, analyse, collect_scores
-from preflab.analysis.plan import (
-    EffectModel,
-    expected_ranks,
-    paper_effects,
-    run_plan,
-    simulate_study,
-    solve_utilities,
-)
+from preflab.analysis.effects import EffectModel, expected_ranks, paper_effects, solve_utilities
+from preflab.analysis.plan import run_plan, simulate_study
 from preflab.analysis.stats import hedges_g_paired
 from preflab.cli import main
 from preflab.protocols import Protocol, load_protocol_file, parse_protocol

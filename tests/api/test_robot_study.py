@@ -106,7 +106,7 @@ def test_the_papers_study_runs_on_the_robot_domains_with_clips(
 def test_the_demo_is_a_robot_study_whose_first_clips_render_during_consent(
     robot_domains: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from preflab.server_cli import DEMO_ROBOTS_NAME, _ensure_demo
+    from preflab.cli.serve import DEMO_ROBOTS_NAME, ensure_demo
 
     settings = make_settings(
         sqlite_url(tmp_path / "preflab.db"),
@@ -117,7 +117,7 @@ def test_the_demo_is_a_robot_study_whose_first_clips_render_during_consent(
     )
     with app_client(settings) as client:
         ctx = client.app.state.context
-        _ensure_demo(ctx, "http://127.0.0.1:8000")
+        ensure_demo(ctx, "http://127.0.0.1:8000")
         out = capsys.readouterr().out
         assert "Created demo study 1 (robot-demo with clips)" in out
         (study,) = Researcher(client).get("/api/v1/studies").json()

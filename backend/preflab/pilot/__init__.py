@@ -1,6 +1,6 @@
 """Simulated-participant pilots: drive a study over HTTP with simulated people.
 
-``preflab pilot`` (see :mod:`preflab.pilot.cli`) creates participants through
+``preflab pilot`` (see :mod:`preflab.cli.pilot`) creates participants through
 the researcher API and walks each through the protocol with the participant
 API, as a person with a hidden reward would (:mod:`preflab.pilot.persona`);
 it prints what each algorithm learnt, the latencies seen, and a check that the

@@ -6,7 +6,14 @@ import argparse
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+from preflab.cli import common
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from preflab.simulation.experiment import ExperimentConfig, ItemSet, UserRun
 
 # Switches whose default depends on the preset (PrefLab's or --paper's), with their
 # ExperimentConfig field. None on the command line means "the preset's value".
@@ -26,7 +33,7 @@ def _default_jobs() -> int:
         return os.cpu_count() or 1
 
 
-def register(subparsers: Any) -> None:
+def register(subparsers: common.Subparsers) -> None:
     p = subparsers.add_parser(
         "simulate",
         help="run the paper's simulated evaluation (RQ1 parameter estimation, RQ2 domains)",
@@ -43,6 +50,15 @@ def register(subparsers: Any) -> None:
         "sampling, alignment cos(E[w], w*), quality mean cosine, regret curve without t = 0, "
         "Infogain's one-start search; switches given as well override single choices",
     )
+    _add_run_options(p)
+    _add_belief_and_measure_options(p)
+    _add_user_and_infogain_options(p)
+    _add_domain_and_worker_options(p)
+    p.set_defaults(handler=run)
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    """The sizes of the experiment and the generators' settings."""
     p.add_argument("--dims", type=int, nargs="+", default=None, help="default 4 8 16 32")
     p.add_argument("--users", type=int, default=100)
     p.add_argument("--iterations", type=int, default=30)
@@ -53,6 +69,10 @@ def register(subparsers: Any) -> None:
     p.add_argument("--n-samples", type=int, default=200, help="CMA-ES-IG samples per query")
     p.add_argument("--particles", type=int, default=5000)
     p.add_argument("--rationality", type=float, default=10.0, help="the belief's beta")
+
+
+def _add_belief_and_measure_options(p: argparse.ArgumentParser) -> None:
+    """How the belief learns and what is measured (the switches --paper presets)."""
     p.add_argument(
         "--ess-threshold",
         type=float,
@@ -92,6 +112,10 @@ def register(subparsers: Any) -> None:
         help="regret AUC over t = 0..T, the prior included (default), or t = 1..T (--paper)",
     )
     p.add_argument("--regret-points", type=int, default=5000)
+
+
+def _add_user_and_infogain_options(p: argparse.ArgumentParser) -> None:
+    """The simulated users' answers and Infogain's query search."""
     p.add_argument(
         "--user-noise", choices=["deterministic", "plackett-luce"], default="deterministic"
     )
@@ -111,6 +135,10 @@ def register(subparsers: Any) -> None:
         help="multi-start L-BFGS-B to convergence (default), one start (--paper), or the "
         "uncalibrated 4 x 60 Adam steps",
     )
+
+
+def _add_domain_and_worker_options(p: argparse.ArgumentParser) -> None:
+    """Where queries come from (RQ2's domains), where the runs run, where results go."""
     p.add_argument(
         "--domain",
         metavar="NAME",
@@ -143,17 +171,11 @@ def register(subparsers: Any) -> None:
         "instead of local processes; results are identical",
     )
     p.add_argument("--out", type=Path, default=Path("var/simulate"))
-    p.set_defaults(handler=run)
 
 
-def _error(message: str) -> int:
-    print(f"error: {message}", file=sys.stderr)
-    return 2
-
-
-def build_config(args: argparse.Namespace, **extra: Any) -> Any:
+def build_config(args: argparse.Namespace, **extra: Any) -> ExperimentConfig:
     """The ExperimentConfig the arguments describe (raises ValueError on bad values)."""
-    from .experiment import PAPER, PAPER_GENERATOR_OPTIONS, ExperimentConfig
+    from preflab.simulation.experiment import PAPER, PAPER_GENERATOR_OPTIONS, ExperimentConfig
 
     base: dict[str, Any] = dict(PAPER) if args.paper else {}
     options: dict[str, dict[str, Any]] = (
@@ -188,13 +210,12 @@ def build_config(args: argparse.Namespace, **extra: Any) -> Any:
     return ExperimentConfig(**{**settings, **extra})
 
 
-def load_items(name: str, domains_dir: Path) -> Any:
+def load_items(name: str, domains_dir: Path) -> ItemSet:
     """A domain's items, by name (a file in ``domains_dir`` or built-in) or .npz path."""
     from preflab.domains.files import read_domain_file
     from preflab.domains.registry import DomainRegistry
     from preflab.errors import DomainError, NotFound
-
-    from .experiment import ItemSet
+    from preflab.simulation.experiment import ItemSet
 
     path = Path(name)
     try:
@@ -210,53 +231,75 @@ def load_items(name: str, domains_dir: Path) -> Any:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from preflab.algorithms.registry import algorithm_names
+    from preflab.simulation.experiment import run_experiment
 
-    from .experiment import run_experiment
-    from .report import write_report
-
-    unknown = [a for a in args.algorithms if a not in algorithm_names()]
-    if unknown:
-        return _error(
-            f"unknown algorithm(s) {', '.join(unknown)}; choose from {', '.join(algorithm_names())}"
-        )
-    for name in ("users", "iterations", "particles", "regret_points", "jobs"):
-        if getattr(args, name) < 1:
-            return _error(f"--{name.replace('_', '-')} must be at least 1")
-    if args.rq2 and args.domain:
-        return _error("--rq2 runs its own domains (--rq2-domains); drop --domain")
+    problem = _problem(args)
+    if problem:
+        return common.fail(problem)
 
     def progress(it: Any, total: int) -> Any:
         return tqdm(it, total=total, desc="simulated users", unit="run", file=sys.stderr)
 
     try:
         if args.rq2:
-            from .rq2 import RQ2_DOMAINS, run_rq2
-
-            names = args.rq2_domains or list(RQ2_DOMAINS)
-            items = [load_items(n, args.domains_dir) for n in names]
-            configs = [build_config(args, dims=(i.dim,), domain=i) for i in items]
-            run_rq2(configs, args.out, jobs=args.jobs, cluster=args.cluster, progress=progress)
-            print((args.out / "rq2.md").read_text())
-            print(f"wrote {args.out}/: rq2.md, summary.csv, tests.csv, curves.csv, quality.png")
-            return 0
-        extra: dict[str, Any] = {}
-        if args.domain:
-            domain = load_items(args.domain, args.domains_dir)
-            if args.dims and tuple(args.dims) != (domain.dim,):
-                return _error(
-                    f"domain {domain.name!r} is {domain.dim}-dimensional; drop --dims or give "
-                    f"--dims {domain.dim}"
-                )
-            extra = {"domain": domain, "dims": (domain.dim,)}
-        config = build_config(args, **extra)
+            return _run_rq2(args, progress)
+        config = _experiment_config(args)
         runs = run_experiment(config, jobs=args.jobs, cluster=args.cluster, progress=progress)
     except ValueError as exc:
-        return _error(str(exc))
-    write_report(runs, config, args.out)
-    print((args.out / "table1.md").read_text())
+        return common.fail(str(exc))
+    _report(runs, config, args.out)
+    return 0
+
+
+def _problem(args: argparse.Namespace) -> str | None:
+    """What is wrong with the arguments, if anything."""
+    from preflab.algorithms.registry import algorithm_names
+
+    unknown = [a for a in args.algorithms if a not in algorithm_names()]
+    if unknown:
+        return (
+            f"unknown algorithm(s) {', '.join(unknown)}; choose from {', '.join(algorithm_names())}"
+        )
+    for name in ("users", "iterations", "particles", "regret_points", "jobs"):
+        if getattr(args, name) < 1:
+            return f"--{name.replace('_', '-')} must be at least 1"
+    if args.rq2 and args.domain:
+        return "--rq2 runs its own domains (--rq2-domains); drop --domain"
+    return None
+
+
+def _run_rq2(args: argparse.Namespace, progress: Any) -> int:
+    from preflab.simulation.rq2 import RQ2_DOMAINS, run_rq2
+
+    names = args.rq2_domains or list(RQ2_DOMAINS)
+    items = [load_items(n, args.domains_dir) for n in names]
+    configs = [build_config(args, dims=(i.dim,), domain=i) for i in items]
+    run_rq2(configs, args.out, jobs=args.jobs, cluster=args.cluster, progress=progress)
+    print((args.out / "rq2.md").read_text())
+    print(f"wrote {args.out}/: rq2.md, summary.csv, tests.csv, curves.csv, quality.png")
+    return 0
+
+
+def _experiment_config(args: argparse.Namespace) -> ExperimentConfig:
+    """RQ1's ExperimentConfig, on --domain's items if given (ValueError on bad values)."""
+    extra: dict[str, Any] = {}
+    if args.domain:
+        domain = load_items(args.domain, args.domains_dir)
+        if args.dims and tuple(args.dims) != (domain.dim,):
+            raise ValueError(
+                f"domain {domain.name!r} is {domain.dim}-dimensional; drop --dims or give "
+                f"--dims {domain.dim}"
+            )
+        extra = {"domain": domain, "dims": (domain.dim,)}
+    return build_config(args, **extra)
+
+
+def _report(runs: Sequence[UserRun], config: ExperimentConfig, out: Path) -> None:
+    from preflab.simulation.report import write_report
+
+    write_report(runs, config, out)
+    print((out / "table1.md").read_text())
     print(
-        f"wrote {args.out}/: summary.csv, curves.csv, runtime.csv, table1.md, config.json, "
+        f"wrote {out}/: summary.csv, curves.csv, runtime.csv, table1.md, config.json, "
         "quality.png, alignment.png"
     )
-    return 0

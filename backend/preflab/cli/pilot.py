@@ -5,11 +5,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+from preflab.cli import common
+
+if TYPE_CHECKING:
+    from preflab.pilot import PilotConfig
 
 
-def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def register(subparsers: common.Subparsers) -> None:
     p = subparsers.add_parser(
         "pilot",
         help="drive simulated participants through a study over HTTP (pilots, load tests)",
@@ -36,6 +41,15 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--rationality", type=float, default=10.0, help="Plackett-Luce rationality (beta)"
     )
     p.add_argument("--seed", type=int, default=0, help="seeds hidden rewards and choices")
+    _add_participant_options(p)
+    _add_traffic_options(p)
+    _add_population_options(p)
+    p.add_argument("--json", type=Path, default=None, help="also write the summary as JSON")
+    p.set_defaults(handler=run)
+
+
+def _add_participant_options(p: argparse.ArgumentParser) -> None:
+    """Who does the pilot: the token, and when a simulated person is done."""
     p.add_argument(
         "--token",
         default=None,
@@ -53,6 +67,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default=0.98,
         help="reward percentile of the best candidate seen that satisfies a person",
     )
+
+
+def _add_traffic_options(p: argparse.ArgumentParser) -> None:
+    """How the simulated people talk to the server: pace, retries, clips and batches."""
     p.add_argument(
         "--think-ms",
         type=float,
@@ -78,6 +96,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="send each play and viewing record alone instead of in batches as the "
         "participant app does",
     )
+
+
+def _add_population_options(p: argparse.ArgumentParser) -> None:
+    """How people arrive and leave, how careful they are, and which study they join."""
     p.add_argument(
         "--public-link",
         action="store_true",
@@ -103,48 +125,48 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="pilot the study itself (its simulated participants are exported with the real "
         "ones, flagged); by default a copy of the study is made and piloted",
     )
-    p.add_argument("--json", type=Path, default=None, help="also write the summary as JSON")
-    p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from preflab.pilot import PilotConfig, PilotError, format_summary, run_pilot, summarise
+    from preflab.pilot import PilotError, format_summary, run_pilot, summarise
 
     token = args.token or os.environ.get("PREFLAB_ADMIN_TOKEN")
     if not token:
-        print(
-            "error: pass --token or set PREFLAB_ADMIN_TOKEN (a researcher token)", file=sys.stderr
-        )
-        return 2
+        return common.fail("pass --token or set PREFLAB_ADMIN_TOKEN (a researcher token)")
     try:
-        config = PilotConfig(
-            url=args.url,
-            study_id=args.study,
-            researcher_token=token,
-            participants=args.participants,
-            concurrency=args.concurrency,
-            noise=args.noise,
-            rationality=args.rationality,
-            seed=args.seed,
-            finish=args.finish,
-            satisfaction=args.satisfaction,
-            think_ms=args.think_ms,
-            retry_for=args.retry_for,
-            timeout=args.timeout,
-            fetch_clips=args.fetch_clips,
-            batch_events=not args.events_one_by_one,
-            public_link=args.public_link,
-            abandon=args.abandon,
-            fail_checks=args.fail_checks,
-            into_study=args.into_study,
-        )
-        result = run_pilot(config)
+        result = run_pilot(_config(args, token))
         summary = summarise(result)
     except PilotError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return common.fail(str(exc))
     print(format_summary(summary))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return 0 if not summary["errors"] and summary["data_check"]["ok"] else 1
+
+
+def _config(args: argparse.Namespace, token: str) -> PilotConfig:
+    """The PilotConfig the arguments describe (PilotConfig raises PilotError on bad values)."""
+    from preflab.pilot import PilotConfig
+
+    return PilotConfig(
+        url=args.url,
+        study_id=args.study,
+        researcher_token=token,
+        participants=args.participants,
+        concurrency=args.concurrency,
+        noise=args.noise,
+        rationality=args.rationality,
+        seed=args.seed,
+        finish=args.finish,
+        satisfaction=args.satisfaction,
+        think_ms=args.think_ms,
+        retry_for=args.retry_for,
+        timeout=args.timeout,
+        fetch_clips=args.fetch_clips,
+        batch_events=not args.events_one_by_one,
+        public_link=args.public_link,
+        abandon=args.abandon,
+        fail_checks=args.fail_checks,
+        into_study=args.into_study,
+    )

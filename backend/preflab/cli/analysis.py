@@ -3,16 +3,26 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
+from preflab.cli import common
 from preflab.enums import Correction, ZeroMethod, values
+
+if TYPE_CHECKING:
+    from preflab.analysis.data import StudyExport
+    from preflab.analysis.plan import PlanResult
+    from preflab.protocols import Protocol
 
 CORRECTIONS = values(Correction)
 
 
-def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def register(subparsers: common.Subparsers) -> None:
+    register_analyze(subparsers)
+    register_plan(subparsers)
+
+
+def register_analyze(subparsers: common.Subparsers) -> None:
     a = subparsers.add_parser(
         "analyze",
         help="the paper's RQ3 statistics of a study: analysis.json, report, figures",
@@ -28,6 +38,20 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     a.add_argument("source", help="a study id, or an export folder or zip (preflab export)")
     a.add_argument("--out", type=Path, required=True, help="folder to write into")
+    _add_exclusion_options(a)
+    a.add_argument("--correction", choices=CORRECTIONS, default=None, help="[protocol: holm]")
+    a.add_argument("--alpha", type=float, default=None, help="significance level [protocol: 0.05]")
+    a.add_argument(
+        "--zero-method",
+        choices=values(ZeroMethod),
+        default=None,
+        help="zero differences in the signed-rank test [protocol: wilcox]",
+    )
+    a.set_defaults(handler=run_analyze)
+
+
+def _add_exclusion_options(a: argparse.ArgumentParser) -> None:
+    """Who is analysed: the protocol's exclusions, overridden."""
     a.add_argument(
         "--include-simulated",
         action=argparse.BooleanOptionalAction,
@@ -54,21 +78,6 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         metavar="ID[:REASON]",
         help="leave out a participant (by participant_id), with the reason to report",
     )
-    a.add_argument("--correction", choices=CORRECTIONS, default=None, help="[protocol: holm]")
-    a.add_argument("--alpha", type=float, default=None, help="significance level [protocol: 0.05]")
-    a.add_argument(
-        "--zero-method",
-        choices=values(ZeroMethod),
-        default=None,
-        help="zero differences in the signed-rank test [protocol: wilcox]",
-    )
-    a.set_defaults(handler=run_analyze)
-    register_plan(subparsers)
-
-
-def _fail(message: str) -> int:
-    print(f"error: {message}", file=sys.stderr)
-    return 2
 
 
 def _exclusions(specs: list[str]) -> dict[int, str]:
@@ -81,16 +90,16 @@ def _exclusions(specs: list[str]) -> dict[int, str]:
     return out
 
 
-def _load(source: str) -> Any:
+def _load(source: str) -> StudyExport:
+    """A study's export: from a folder or zip, or (a study id) from the database."""
     from preflab.analysis.data import StudyExport
 
     path = Path(source)
     if path.exists() or not source.isdigit():
         return StudyExport.from_path(path)
-    from preflab.server_cli import _context, _settings
     from preflab.services import export
 
-    ctx = _context(_settings())
+    ctx = common.context(common.settings())
     try:
         files = export.export_files(ctx=ctx, study_id=int(source))
     finally:
@@ -116,9 +125,9 @@ def run_analyze(args: argparse.Namespace) -> int:
         data = _load(args.source)
         analysis, paths = write_analysis(data, out=args.out, options=options)
     except PrefLabError as exc:
-        return _fail(exc.message)
+        return common.fail(exc.message)
     except ValueError as exc:
-        return _fail(str(exc))
+        return common.fail(str(exc))
     n = analysis["n"]
     print(
         f"study {analysis['study']['id']} ({analysis['study']['protocol_name']}): "
@@ -131,7 +140,7 @@ def run_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
-def register_plan(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def register_plan(subparsers: common.Subparsers) -> None:
     p = subparsers.add_parser(
         "plan",
         help="power of a protocol's planned comparisons by simulated participants",
@@ -173,21 +182,14 @@ def _sizes(text: str) -> list[int]:
 
 def run_plan(args: argparse.Namespace) -> int:
     from preflab.analysis.analyze import Options
-    from preflab.analysis.plan import EffectModel, paper_effects, power_table, write_plan
+    from preflab.analysis.effects import EffectModel, paper_effects
     from preflab.analysis.plan import run_plan as simulate
+    from preflab.analysis.plan import write_plan
     from preflab.errors import PrefLabError
-    from preflab.protocols import load_protocol_file, resolve_protocol
-    from preflab.settings import Settings
 
     try:
         sizes = _sizes(args.participants)
-        path = Path(args.protocol)
-        if path.is_file():
-            protocol = load_protocol_file(path).protocol
-        else:
-            protocol = resolve_protocol(
-                args.protocol, protocols_dir=Settings().protocols_dir
-            ).protocol
+        protocol = _protocol(args.protocol)
         model = paper_effects() if args.effect == "paper" else EffectModel.load(Path(args.effect))
         result = simulate(
             protocol,
@@ -200,9 +202,28 @@ def run_plan(args: argparse.Namespace) -> int:
         )
         paths = write_plan(result, args.out)
     except PrefLabError as exc:
-        return _fail(exc.message)
+        return common.fail(exc.message)
     except ValueError as exc:
-        return _fail(str(exc))
+        return common.fail(str(exc))
+    _print_power(result)
+    for p in paths:
+        print(p)
+    return 0
+
+
+def _protocol(spec: str) -> Protocol:
+    """A protocol file, or a file name in the protocols folder."""
+    from preflab.protocols import load_protocol_file, resolve_protocol
+
+    path = Path(spec)
+    if path.is_file():
+        return load_protocol_file(path).protocol
+    return resolve_protocol(spec, protocols_dir=common.settings().protocols_dir).protocol
+
+
+def _print_power(result: PlanResult) -> None:
+    from preflab.analysis.plan import power_table
+
     header, rows = power_table(result)
     print(
         f"protocol {result.protocol}, effect model {result.model.source}: {result.sims} "
@@ -212,6 +233,3 @@ def run_plan(args: argparse.Namespace) -> int:
     print("|" + "---|" * len(header))
     for row in rows:
         print("| " + " | ".join(row) + " |")
-    for p in paths:
-        print(p)
-    return 0

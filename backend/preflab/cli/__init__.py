@@ -1,25 +1,31 @@
 """The ``preflab`` command line.
 
-Each command group lives beside the code it drives and exposes
-``register(subparsers)``; this module only collects them, so that
-``preflab --help`` stays cheap (heavy imports happen inside the commands).
+Each command group is a module of this package (the robots' commands live in
+``preflab_robots.cli``) exposing ``register(subparsers)``; this module only
+collects them, so that ``preflab --help`` stays cheap (heavy imports happen
+inside the commands). What the modules share is in :mod:`preflab.cli.common`.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import sys
 from collections.abc import Sequence
 
 # Modules that contribute sub-commands, in the order ``--help`` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
-    "preflab.simulation.cli",
+    "preflab.cli.simulate",
     "preflab_robots.cli",
-    "preflab.server_cli",
-    "preflab.participant_cli",
-    "preflab.pilot.cli",
-    "preflab.analysis.cli",
+    "preflab.cli.serve",
+    "preflab.cli.data",
+    "preflab.cli.admin",
+    "preflab.cli.study",
+    "preflab.cli.domains",
+    "preflab.cli.openapi",
+    "preflab.cli.db",
+    "preflab.cli.participants",
+    "preflab.cli.pilot",
+    "preflab.cli.analysis",
 )
 
 
@@ -42,7 +48,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     result = args.handler(args)
     return int(result or 0)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

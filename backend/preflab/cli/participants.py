@@ -8,11 +8,15 @@ cannot be undone, so it asks for the label again unless ``--yes`` is given.
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
-from preflab.server_cli import _context, _guard, _settings
+from preflab.cli import common
+
+if TYPE_CHECKING:
+    from preflab.services.context import ServerContext
 
 
-def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def register(subparsers: common.Subparsers) -> None:
     p = subparsers.add_parser("participant", help="withdraw, exclude or include a participant")
     sub = p.add_subparsers(dest="participant_command", metavar="ACTION", required=True)
     withdraw = sub.add_parser(
@@ -37,14 +41,14 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     include.set_defaults(handler=_exclude, excluded=False, reason=None)
 
 
-def _participant_id(ctx: object, study_id: int, label: str) -> int:
+def _participant_id(ctx: ServerContext, study_id: int, label: str) -> int:
     from sqlalchemy import select
 
     from preflab.db.models import Participant
     from preflab.errors import NotFound
     from preflab.services.lookups import study_or_404
 
-    with ctx.db.read() as s:  # type: ignore[attr-defined]
+    with ctx.db.read() as s:
         study_or_404(s, study_id)
         pid = s.scalar(
             select(Participant.id).where(
@@ -56,11 +60,11 @@ def _participant_id(ctx: object, study_id: int, label: str) -> int:
     return int(pid)
 
 
-@_guard
+@common.guard
 def _withdraw(args: argparse.Namespace) -> int:
     from preflab.services import withdrawal
 
-    ctx = _context(_settings())
+    ctx = common.context(common.settings())
     pid = _participant_id(ctx, args.study_id, args.label)
     confirm = args.label
     if not args.yes:
@@ -77,16 +81,16 @@ def _withdraw(args: argparse.Namespace) -> int:
         confirm_label=confirm,
         reason=args.reason,
     )
-    rows = ", ".join(f"{n} {table}" for table, n in done["rows_deleted"].items())
-    print(f"withdrew {done['participant_label']!r} from study {args.study_id}: deleted {rows}")
+    rows = ", ".join(f"{n} {table}" for table, n in done.rows_deleted.items())
+    print(f"withdrew {done.participant_label!r} from study {args.study_id}: deleted {rows}")
     return 0
 
 
-@_guard
+@common.guard
 def _exclude(args: argparse.Namespace) -> int:
     from preflab.services import withdrawal
 
-    ctx = _context(_settings())
+    ctx = common.context(common.settings())
     pid = _participant_id(ctx, args.study_id, args.label)
     done = withdrawal.exclude_participant(
         ctx=ctx,
@@ -96,7 +100,7 @@ def _exclude(args: argparse.Namespace) -> int:
         excluded=args.excluded,
     )
     if args.excluded:
-        print(f"excluded {done['label']!r} from analyses: {done['exclusion_reason']}")
+        print(f"excluded {done.label!r} from analyses: {done.exclusion_reason}")
     else:
-        print(f"{done['label']!r} is analysed again")
+        print(f"{done.label!r} is analysed again")
     return 0
