@@ -117,8 +117,10 @@ def test_the_command_modules_import_no_private_names_of_other_modules() -> None:
         # The services use the analysis (services/analysis.py): the reverse would be a cycle.
         (PREFLAB / "analysis", (*ABOVE_THE_SERVICES, "preflab.services")),
         (ROBOTS, WEB_LAYERS),
+        # The wire models sit below the services that build them and the API that sends them.
+        (PREFLAB / "schemas", (*ABOVE_THE_SERVICES, "preflab.services", "preflab.db")),
     ],
-    ids=["services", "analysis", "robots"],
+    ids=["services", "analysis", "robots", "schemas"],
 )
 def test_lower_layers_do_not_import_the_upper_ones(layer: Path, forbidden: tuple[str, ...]) -> None:
     bad = [
