@@ -34,12 +34,6 @@ WEB_LAYERS = (
     "preflab.services",
 )
 MAX_LINES = 600
-# Files over MAX_LINES that are being split in their own change; each entry names why it
-# is allowed for now. Remove an entry once its file is under the limit.
-OVER_THE_LIMIT_FOR_NOW = {
-    # The pilot's runner (HTTP client of a whole session) is split in the pilot's refactor.
-    "preflab/pilot/runner.py",
-}
 
 
 def python_files(root: Path) -> list[Path]:
@@ -138,8 +132,7 @@ def test_no_python_file_under_backend_is_over_600_lines() -> None:
         for path in python_files(BACKEND)
     }
     over = {name: n for name, n in lengths.items() if n > MAX_LINES}
-    unexpected = {name: n for name, n in over.items() if name not in OVER_THE_LIMIT_FOR_NOW}
-    assert not unexpected, f"files over {MAX_LINES} lines (split them): {unexpected}"
+    assert not over, f"files over {MAX_LINES} lines (split them): {over}"
 
 
 def test_the_checks_see_what_they_check() -> None:

@@ -11,7 +11,8 @@ the reliability tests use it as their load generator.
 
 from preflab.pilot.http import LatencyLog, PilotError
 from preflab.pilot.persona import Persona
-from preflab.pilot.runner import PilotConfig, PilotResult, PilotRun, run_pilot
+from preflab.pilot.records import PilotConfig, PilotResult
+from preflab.pilot.runner import PilotRun, run_pilot
 from preflab.pilot.summary import format_summary, summarise
 
 __all__ = [

@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 
 from preflab.pilot.persona import Persona, percentiles
-from preflab.pilot.runner import PilotResult, export_rows
+from preflab.pilot.records import PilotResult
+from preflab.pilot.runner import export_rows
 from preflab.simulation.metrics import alignment, quality
 
 
