@@ -11,13 +11,28 @@ APT_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri ffmpeg espeak-ng n
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: help serve simulate test test-fast lint typecheck pytest frontend-test frontend-format api-types api-types-check setup python-env extras system-packages frontend robot-domains clean
+.PHONY: help serve simulate test test-fast lint typecheck pytest frontend-test frontend-format api-types api-types-check setup python-env extras system-packages frontend robot-domains dist clean
 
 help:
-	@echo "make serve     start the study server (SQLite, demo study) and print its links"
-	@echo "make test      lint, type-check and run the whole test suite"
-	@echo "make test-fast lint and the tests not marked slow or e2e (the inner loop)"
-	@echo "make simulate  run the paper's RQ1 simulation at a small size"
+	@echo "make serve          start the study server (SQLite, demo study) and print its links; PORT=, HOST="
+	@echo "make test           lint, type-check and run the whole test suite (what CI runs)"
+	@echo "make test-fast      lint and the tests not marked slow or e2e (the inner loop)"
+	@echo "make simulate       run the paper's RQ1 simulation at a small size"
+	@echo "make dist           build the wheel, front end and migrations inside (dist/)"
+	@echo "make setup          the virtual environment, Debian packages and the built front end"
+	@echo "make extras         the optional packages the tests and benchmarks need (torch CPU, ...)"
+	@echo "make robot-domains  build the JACO and Blossom domain files (var/domains)"
+	@echo "make lint           ruff check and ruff format --check"
+	@echo "make typecheck      mypy --strict over backend/preflab"
+	@echo "make pytest         the Python tests only (PYTEST_WORKERS=2)"
+	@echo "make frontend-test  the front end's vitest suite"
+	@echo "make frontend-format  prettier's check of the front end"
+	@echo "make api-types      regenerate the front end's API types from the server's schema"
+	@echo "make api-types-check  fail if they are stale"
+	@echo "make frontend       npm ci and build the front end"
+	@echo "make system-packages  the Debian packages for rendering, browsers and the proxy test"
+	@echo "make python-env     the virtual environment (.venv) with the locked packages"
+	@echo "make clean          remove .venv, node modules, builds and var/"
 
 # --- set-up ---------------------------------------------------------------
 
@@ -85,8 +100,11 @@ robot-domains: $(ROBOT_DOMAINS)
 
 # --- the two quick-start commands ---------------------------------------
 
+# `make serve PORT=8081` (or HOST=0.0.0.0) picks where the server listens.
+HOST ?= 127.0.0.1
+PORT ?= 8000
 serve: setup robot-domains
-	$(BIN)/preflab serve --dev --demo
+	$(BIN)/preflab serve --dev --demo --host $(HOST) --port $(PORT)
 
 test: setup extras
 	$(MAKE) --no-print-directory lint typecheck api-types-check frontend-format frontend-test pytest
@@ -133,5 +151,23 @@ test-fast: python-env
 simulate: python-env
 	$(BIN)/preflab simulate --dims 4 8 --users 10 --iterations 30 --k 4 --jobs 2 --out var/simulate
 
+# --- the wheel -----------------------------------------------------------
+
+# dist/preflab-<version>-py3-none-any.whl: the package with its migrations, shipped
+# protocols and built front end inside (setup.py copies them in as preflab/_data), so it
+# serves from any folder; its data go under PREFLAB_HOME (preflab/resources.py). Built
+# with the environment's locked setuptools (no build isolation: nothing is downloaded),
+# from a fresh build tree, with file times from the last commit (SOURCE_DATE_EPOCH).
+VERSION = $(shell sed -n 's/^version = "\(.*\)"/\1/p' pyproject.toml)
+WHEEL := dist/preflab-$(VERSION)-py3-none-any.whl
+dist: python-env frontend
+	@test -f frontend/dist/index.html || { echo "error: frontend/dist/index.html is missing (make frontend)"; exit 1; }
+	rm -rf build $(WHEEL)
+	SOURCE_DATE_EPOCH=$$(git log -1 --format=%ct 2>/dev/null || date +%s) \
+	  $(BIN)/python -m pip wheel --quiet --no-deps --no-build-isolation -w dist .
+	rm -rf build
+	@test -f $(WHEEL) || { echo "error: pip wheel did not write $(WHEEL) (not a pure wheel?)"; ls dist; exit 1; }
+	@echo "$(WHEEL): $$(du -h $(WHEEL) | cut -f1)"
+
 clean:
-	rm -rf $(VENV) frontend/node_modules frontend/dist var
+	rm -rf $(VENV) frontend/node_modules frontend/dist var build dist

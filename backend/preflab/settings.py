@@ -2,29 +2,59 @@
 
 A :class:`Settings` object is built explicitly (by ``preflab serve`` or a test)
 and handed to :func:`preflab.app.create_app`; nothing reads the environment at
-import time. The defaults run on a laptop: SQLite under ``var/``, protocols in
-``study_protocols/``, the front end from ``frontend/dist``. Relative paths are
-taken relative to the working directory the server starts in.
+import time. The defaults run on a laptop: SQLite, domains and clips under the data
+folder ``home`` (``PREFLAB_HOME``; in a checkout ``var/``, else the user's data
+folder), the shipped protocols and front end (``study_protocols/`` and
+``frontend/dist`` of the checkout, or a wheel's copies of them; see
+:mod:`preflab.resources`). A setting given explicitly always wins. Relative paths
+are taken relative to the working directory the server starts in.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from preflab import resources
 from preflab.enums import ApiDocs
 
-DEFAULT_DATABASE_URL = "sqlite:///var/preflab.db"
+
+def default_database_url(home: Path) -> str:
+    """The SQLite file under the data folder (``sqlite:///var/preflab.db`` in a checkout)."""
+    return f"sqlite:///{(home / 'preflab.db').as_posix()}"
+
+
+def _in_home(name: str) -> Any:
+    """A default factory: ``name`` under the data folder of the settings being built."""
+
+    def factory(data: dict[str, Any]) -> Path:
+        return _home(data) / name
+
+    return factory
+
+
+def _home(data: dict[str, Any]) -> Path:
+    home = data.get("home")  # absent only when the home setting itself was invalid
+    return home if isinstance(home, Path) else resources.data_home()
 
 
 class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="PREFLAB_", extra="ignore")
 
+    # First: the defaults of the fields below are made from it.
+    home: Path = Field(
+        default_factory=resources.data_home,
+        description="The data folder: the default SQLite database, domains folder, clip cache "
+        "and development token (default: var/ in a checkout, else the user's data folder, "
+        "e.g. ~/.local/share/preflab)",
+    )
     database_url: str = Field(
-        default=DEFAULT_DATABASE_URL,
-        description="SQLAlchemy URL: sqlite:///path.db or postgresql+psycopg://user@host/db",
+        default_factory=lambda data: default_database_url(_home(data)),
+        description="SQLAlchemy URL: sqlite:///path.db or postgresql+psycopg://user@host/db "
+        "(default: preflab.db in the data folder)",
     )
     admin_token: SecretStr | None = Field(
         default=None,
@@ -37,15 +67,23 @@ class Settings(BaseSettings):
         default=True,
         description="Apply Alembic migrations on start (else refuse an outdated database)",
     )
-    protocols_dir: Path = Field(default=Path("study_protocols"), description="Protocol YAML files")
-    domains_dir: Path = Field(
-        default=Path("var/domains"), description="Domain .npz files to register"
+    protocols_dir: Path = Field(
+        default_factory=lambda: resources.shipped("study_protocols"),
+        description="Protocol YAML files (default: the shipped ones)",
     )
-    frontend_dist: Path = Field(default=Path("frontend/dist"), description="The built front end")
+    domains_dir: Path = Field(
+        default_factory=_in_home("domains"), description="Domain .npz files to register"
+    )
+    frontend_dist: Path = Field(
+        default_factory=lambda: resources.shipped("frontend_dist"),
+        description="The built front end (default: the shipped one)",
+    )
     clips_enabled: bool = Field(
         default=True, description="Serve robot clips when the renderer is present"
     )
-    clip_cache_dir: Path = Field(default=Path("var/clips"), description="Rendered clip cache")
+    clip_cache_dir: Path = Field(
+        default_factory=_in_home("clips"), description="Rendered clip cache"
+    )
     clip_jobs: int = Field(default=2, ge=1, description="Clip rendering worker processes")
     clip_prerender: bool = Field(
         default=True,
@@ -160,10 +198,20 @@ class Settings(BaseSettings):
         "token) or open; default: open in development mode, else off",
     )
 
+    @field_validator("home")
+    @classmethod
+    def _expand_home(cls, value: Path) -> Path:
+        return value.expanduser()
+
     @field_validator("public_url")
     @classmethod
     def _strip_slash(cls, value: str | None) -> str | None:
         return value.rstrip("/") if value else value
+
+    @property
+    def dev_token_file(self) -> Path:
+        """Where ``preflab serve --dev`` keeps its generated researcher token."""
+        return self.home / "dev-admin-token"
 
     @property
     def allowed_host_names(self) -> set[str]:

@@ -11,8 +11,20 @@ import sys
 from pathlib import Path
 from typing import Any
 
-DEFAULT_DOMAINS_DIR = Path("var/domains")
-DEFAULT_CLIPS_DIR = Path("var/clips")
+
+def default_domains_dir() -> Path:
+    """The server's default domains folder: ``domains`` in the data folder (``var/domains``
+    in a checkout; see :func:`preflab.resources.data_home`)."""
+    from preflab.resources import data_home
+
+    return data_home() / "domains"
+
+
+def default_clips_dir() -> Path:
+    """The server's default clip cache: ``clips`` in the data folder (``var/clips``)."""
+    from preflab.resources import data_home
+
+    return data_home() / "clips"
 
 
 ROBOT_DOMAIN_NAMES = ("jaco-handover", "blossom-gesture")
@@ -24,7 +36,12 @@ def add_domain_build(domains_sub: Any) -> None:
     from preflab_robots.rq2 import DOMAINS as RQ2_DOMAINS
 
     dbuild = domains_sub.add_parser(
-        "build", help="generate one domain's items and features and write <name>.npz"
+        "build",
+        help="generate one domain's items and features and write <name>.npz",
+        description="Build one domain file reproducibly from --seed: one of the paper's RQ2 "
+        "domains (lunar-lander, driving, robot-face, robot-voice) or a robot (jaco-handover, "
+        "blossom-gesture: the build of `preflab robots build`). A progress bar per stage goes "
+        "to stderr, one summary line to stdout. See docs/rq2-domains.md.",
     )
     names = (*RQ2_DOMAINS, *ROBOT_DOMAIN_NAMES)
     dbuild.add_argument("name", choices=names, metavar="NAME", help=f"one of {', '.join(names)}")
@@ -38,8 +55,8 @@ def add_domain_build(domains_sub: Any) -> None:
     dbuild.add_argument(
         "--out",
         type=Path,
-        default=DEFAULT_DOMAINS_DIR,
-        help=f"folder for the domain file (default {DEFAULT_DOMAINS_DIR})",
+        default=default_domains_dir(),
+        help=f"folder for the domain file (default {default_domains_dir()})",
     )
     dbuild.add_argument(
         "--jobs", type=int, default=1, help="worker processes, where a build can use them"
@@ -93,13 +110,16 @@ def add_domain_import(domains_sub: Any) -> None:
         help="learn a --dim D representation from raw features (or trajectories)",
     )  # fmt: skip
     imp.add_argument("--dim", type=int, help="the representation's dimension")
-    imp.add_argument("--scaling", choices=SCALINGS, default=DEFAULT_SCALING)
+    imp.add_argument(
+        "--scaling", choices=SCALINGS, default=DEFAULT_SCALING,
+        help="how features are put into the unit ball (default %(default)s)",
+    )  # fmt: skip
     imp.add_argument("--seed", type=int, default=0, help="the representation's training seed")
     imp.add_argument("--description", default="", help="what researchers see about the domain")
     imp.add_argument("--replace", action="store_true", help="replace a domain of this name")
     imp.add_argument(
         "--out", type=Path, default=None,
-        help="the domains folder (default $PREFLAB_DOMAINS_DIR or var/domains)",
+        help=f"the domains folder (default $PREFLAB_DOMAINS_DIR or {default_domains_dir()})",
     )  # fmt: skip
     imp.set_defaults(handler=_domains_import)
 
@@ -109,7 +129,7 @@ def _domains_import(args: argparse.Namespace) -> int:
 
     from preflab_robots import importer
 
-    out = args.out or Path(os.environ.get("PREFLAB_DOMAINS_DIR") or DEFAULT_DOMAINS_DIR)
+    out = args.out or Path(os.environ.get("PREFLAB_DOMAINS_DIR") or default_domains_dir())
     recordings = args.features is not None and args.media is not None
     model = args.trajectories is not None or args.mjcf is not None
     if recordings == model or (model and (args.trajectories is None or args.mjcf is None)):
@@ -163,7 +183,12 @@ def register(subparsers: Any) -> None:
         dest="robots_command", metavar="ACTION", required=True
     )
     build = robots_sub.add_parser(
-        "build", help="generate trajectories, learn features and write <domain>.npz files"
+        "build",
+        help="generate trajectories, learn features and write <domain>.npz files",
+        description="Generate the JACO handover and Blossom gesture trajectory datasets in "
+        "MuJoCo, learn a low-dimensional representation of them, scale it into the unit ball "
+        "and write one domain file per robot into --out. The same seed writes byte-identical "
+        "files. See docs/robots.md.",
     )
     # The domains by the names every other command uses; jaco and blossom still work.
     domain_names = ("jaco-handover", "blossom-gesture")
@@ -184,11 +209,22 @@ def register(subparsers: Any) -> None:
     build.add_argument(
         "--out",
         type=Path,
-        default=DEFAULT_DOMAINS_DIR,
-        help=f"folder for the domain files (default {DEFAULT_DOMAINS_DIR})",
+        default=default_domains_dir(),
+        help=f"folder for the domain files (default {default_domains_dir()})",
     )
-    build.add_argument("--representation", choices=("autoencoder", "pca"), default="autoencoder")
-    build.add_argument("--scaling", choices=SCALINGS, default=DEFAULT_SCALING)
+    build.add_argument(
+        "--representation",
+        choices=("autoencoder", "pca"),
+        default="autoencoder",
+        help="how trajectories become features: an autoencoder's bottleneck, as in the paper, "
+        "or PCA (default %(default)s)",
+    )
+    build.add_argument(
+        "--scaling",
+        choices=SCALINGS,
+        default=DEFAULT_SCALING,
+        help="how features are put into the unit ball (default %(default)s)",
+    )
     build.add_argument(
         "--stills",
         type=Path,
@@ -199,7 +235,14 @@ def register(subparsers: Any) -> None:
 
     clips = subparsers.add_parser("clips", help="manage the rendered video clips")
     clips_sub = clips.add_subparsers(dest="clips_command", metavar="ACTION", required=True)
-    pre = clips_sub.add_parser("prerender", help="render clips into the cache ahead of a study")
+    pre = clips_sub.add_parser(
+        "prerender",
+        help="render clips into the cache ahead of a study",
+        description="Render a domain's trajectory clips (every variant, or one) into the clip "
+        "cache, so that no participant waits for a render; clips already cached are skipped. "
+        "A cached clip is keyed by everything that draws it, --size and --quality included: "
+        "the study server serves 320x240 clips of the default quality.",
+    )
     pre.add_argument(
         "--domain", required=True, help="a domain with rendered clips, e.g. jaco-handover"
     )
@@ -208,29 +251,67 @@ def register(subparsers: Any) -> None:
     pre.add_argument(
         "--ids", default=None, help="trajectory ids, e.g. '0-99,120' (default: every trajectory)"
     )
-    pre.add_argument("--quality", choices=("default", "high"), default="default")
+    pre.add_argument(
+        "--quality",
+        choices=("default", "high"),
+        default="default",
+        help="render quality; high adds shadows, 4x multisampling, finer tessellation and a "
+        "slower x264 preset (default %(default)r)",
+    )
     pre.add_argument("--size", default="320x240", help="WIDTHxHEIGHT (default 320x240)")
-    pre.add_argument("--domains-dir", type=Path, default=DEFAULT_DOMAINS_DIR)
-    pre.add_argument("--cache-dir", type=Path, default=DEFAULT_CLIPS_DIR)
+    pre.add_argument(
+        "--domains-dir",
+        type=Path,
+        default=default_domains_dir(),
+        help="folder of the domain files (default %(default)s)",
+    )
+    pre.add_argument(
+        "--cache-dir",
+        type=Path,
+        default=default_clips_dir(),
+        help="the clip cache, the study server's by default (default %(default)s)",
+    )
     pre.set_defaults(handler=_prerender)
 
     inspect = subparsers.add_parser(
-        "inspect", help="3-D inspector of a robot domain in the browser (viser)"
+        "inspect",
+        help="3-D inspector of a robot domain in the browser (viser)",
+        description="Serve a viser page showing the domain's MuJoCo scene, a trajectory with a "
+        "time slider, and a 3-D scatter of the items' features; with --study and "
+        "--participant, also that participant's recorded queries, read from the study "
+        "database. Runs until Ctrl-C. See docs/robots.md.",
     )
     inspect.add_argument(
         "domain", help="a domain with a MuJoCo scene: jaco-handover, blossom-gesture, an import"
     )
-    inspect.add_argument("--port", type=int, default=8080)
-    inspect.add_argument("--host", default="127.0.0.1")
+    inspect.add_argument(
+        "--port",
+        type=int,
+        default=8080,
+        help="port to listen on (default %(default)s, the dashboard's PREFLAB_INSPECTOR_URL)",
+    )
+    inspect.add_argument(
+        "--host", default="127.0.0.1", help="address to listen on (default %(default)s)"
+    )
     inspect.add_argument("--variant", default=None, help="scene variant (default: the first)")
-    inspect.add_argument("--domains-dir", type=Path, default=DEFAULT_DOMAINS_DIR)
+    inspect.add_argument(
+        "--domains-dir",
+        type=Path,
+        default=default_domains_dir(),
+        help="folder of the domain files (default %(default)s)",
+    )
     inspect.add_argument(
         "--study",
         type=int,
         default=None,
         help="overlay this study's recorded queries (needs --participant)",
     )
-    inspect.add_argument("--participant", type=int, default=None)
+    inspect.add_argument(
+        "--participant",
+        type=int,
+        default=None,
+        help="the participant (by participant_id) whose queries --study overlays",
+    )
     inspect.add_argument(
         "--database-url", default=None, help="the study server's database (default: its settings)"
     )

@@ -12,6 +12,8 @@ import argparse
 import importlib
 from collections.abc import Sequence
 
+from preflab import __version__
+
 # Modules that contribute sub-commands, in the order ``--help`` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
     "preflab.cli.simulate",
@@ -34,6 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="preflab",
         description="Run human-in-the-loop preference-learning user studies.",
     )
+    parser.add_argument("--version", action="version", version=f"preflab {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(subparsers)

@@ -21,7 +21,7 @@ def register(subparsers: common.Subparsers) -> None:
         handler=_list_tokens
     )
     revoke = admin_sub.add_parser("revoke-token", help="revoke a researcher token by id")
-    revoke.add_argument("token_id", type=int)
+    revoke.add_argument("token_id", type=int, help="the token's id (preflab admin list-tokens)")
     revoke.set_defaults(handler=_revoke_token)
 
 

@@ -9,8 +9,17 @@ from preflab.cli import common
 
 
 def register(subparsers: common.Subparsers) -> None:
-    export = subparsers.add_parser("export", help="write a study's CSV tables and dictionary")
-    export.add_argument("study_id", type=int)
+    export = subparsers.add_parser(
+        "export",
+        help="write a study's CSV tables and dictionary",
+        description="Write a study's data, derived from the stored events, into --out: one "
+        "UTF-8 CSV per table (participants, trials, queries, rankings, questionnaire, ...), "
+        "items-<domain>.csv of the items shown, data_dictionary.md describing every column, "
+        "the protocol's YAML and study.json; with --zip, all of it as one study-<id>.zip "
+        "instead. Preview participants are left out; existing files are overwritten. "
+        "The database is PREFLAB_DATABASE_URL's.",
+    )
+    export.add_argument("study_id", type=int, help="the study's id (preflab study list)")
     export.add_argument("--out", type=Path, required=True, help="folder to write into")
     export.add_argument("--zip", action="store_true", help="write one zip file into --out")
     export.set_defaults(handler=_export)
@@ -18,8 +27,12 @@ def register(subparsers: common.Subparsers) -> None:
     verify = subparsers.add_parser(
         "verify",
         help="replay every trial of a study from its seed and compare with the stored state",
+        description="Rebuild each started trial's generator and belief from its seed, tell "
+        "them the stored rankings in order, and check that this reproduces every stored query "
+        "and, bit for bit, the stored latest state. Prints one line per trial; the exit "
+        "status is 1 if any trial does not reproduce.",
     )
-    verify.add_argument("study_id", type=int)
+    verify.add_argument("study_id", type=int, help="the study's id (preflab study list)")
     verify.set_defaults(handler=_verify)
 
 

@@ -17,7 +17,9 @@ def register(subparsers: common.Subparsers) -> None:
         help="copy the database to OUT while the server runs (SQLite: online backup API; "
         "PostgreSQL: pg_dump, custom format); never overwrites",
     )
-    backup.add_argument("out", type=Path)
+    backup.add_argument(
+        "out", type=Path, help="the backup file to write; must not exist (its folder is made)"
+    )
     backup.set_defaults(handler=_db_backup)
     db_sub.add_parser("current", help="show the schema revision").set_defaults(handler=_db_current)
 

@@ -20,11 +20,20 @@ def register(subparsers: common.Subparsers) -> None:
         handler=_domains_list
     )
     synth = domains_sub.add_parser(
-        "synthetic", help="write a synthetic domain file (seeded points in the unit ball)"
+        "synthetic",
+        help="write a synthetic domain file (seeded points in the unit ball)",
+        description="Write <name>.npz: --n-items points drawn uniformly from the --dim-"
+        "dimensional unit ball with --seed, a domain without robot or clips (for trying "
+        "protocols and algorithms). Prints its path, name, dim, n_items and fingerprint "
+        "as JSON.",
     )
-    synth.add_argument("--dim", type=int, required=True)
-    synth.add_argument("--n-items", type=int, default=1500)
-    synth.add_argument("--seed", type=int, default=0)
+    synth.add_argument("--dim", type=int, required=True, help="dimension of the items, 1 to 99")
+    synth.add_argument(
+        "--n-items", type=int, default=1500, help="how many items (default %(default)s)"
+    )
+    synth.add_argument(
+        "--seed", type=int, default=0, help="seed of the items' points (default %(default)s)"
+    )
     synth.add_argument("--name", help="default: synthetic-d<dim>-n<n>-s<seed>")
     synth.add_argument("--out", type=Path, help="folder (default: the domains folder)")
     synth.set_defaults(handler=_domains_synthetic)

@@ -22,22 +22,32 @@ def register(subparsers: common.Subparsers) -> None:
     withdraw = sub.add_parser(
         "withdraw",
         help="delete every row of a participant (their consent promises it); recorded",
+        description="Delete every row of a participant from every table, in one transaction, "
+        "and record the withdrawal (label, condition order, when, by whom, why and the rows "
+        "deleted; none of the data). This cannot be undone, so the label is asked for again "
+        "unless --yes is given.",
     )
-    withdraw.add_argument("study_id", type=int)
+    withdraw.add_argument("study_id", type=int, help="the study's id (preflab study list)")
     withdraw.add_argument("label", help="the participant's label")
     withdraw.add_argument("--reason", default=None, help="why (kept with the record)")
     withdraw.add_argument(
         "--yes", action="store_true", help="do not ask for the label again (for scripts)"
     )
     withdraw.set_defaults(handler=_withdraw)
-    exclude = sub.add_parser("exclude", help="leave a participant out of analyses (data kept)")
-    exclude.add_argument("study_id", type=int)
-    exclude.add_argument("label")
+    exclude = sub.add_parser(
+        "exclude",
+        help="leave a participant out of analyses (data kept)",
+        description="Mark a participant excluded, with a reason: the export keeps their data "
+        "and says when and why, and analyses leave them out and report the reason. "
+        "`preflab participant include` takes it back.",
+    )
+    exclude.add_argument("study_id", type=int, help="the study's id (preflab study list)")
+    exclude.add_argument("label", help="the participant's label")
     exclude.add_argument("--reason", required=True, help="why (shown in every analysis)")
     exclude.set_defaults(handler=_exclude, excluded=True)
     include = sub.add_parser("include", help="take an exclusion back")
-    include.add_argument("study_id", type=int)
-    include.add_argument("label")
+    include.add_argument("study_id", type=int, help="the study's id (preflab study list)")
+    include.add_argument("label", help="the participant's label")
     include.set_defaults(handler=_exclude, excluded=False, reason=None)
 
 

@@ -24,19 +24,25 @@ DEMO_STUDY_NAME = "Demo: quick pilot (synthetic domain)"
 DEMO_ROBOTS_NAME = "Demo: two robots (JACO handover, Blossom gesture)"
 DEMO_ROBOT_DOMAINS = ("jaco-handover", "blossom-gesture")
 DEMO_LABELS = ("demo-1", "demo-2", "demo-3")
-DEV_TOKEN_FILE = Path("var/dev-admin-token")
 
 
 def register(subparsers: common.Subparsers) -> None:
-    serve = subparsers.add_parser("serve", help="run the study server (uvicorn)")
-    serve.add_argument("--host", default="127.0.0.1")
-    serve.add_argument("--port", type=int, default=8000)
+    serve = subparsers.add_parser(
+        "serve",
+        help="run the study server (uvicorn)",
+        description="Run the study server: the participant app, the researcher dashboard and "
+        "both APIs, on the database of PREFLAB_DATABASE_URL (SQLite by default).",
+    )
+    serve.add_argument(
+        "--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)"
+    )
+    serve.add_argument("--port", type=int, default=8000, help="port to listen on (default 8000)")
     serve.add_argument("--workers", type=int, default=1, help="server processes (default 1)")
     serve.add_argument(
         "--dev",
         action="store_true",
         help="development mode: without a configured researcher token, use a generated one "
-        f"(kept in {DEV_TOKEN_FILE})",
+        "(kept in dev-admin-token in the data folder: PREFLAB_HOME, in a checkout var/)",
     )
     serve.add_argument(
         "--demo",
@@ -44,7 +50,11 @@ def register(subparsers: common.Subparsers) -> None:
         help="ensure a demo study (two robots with clips when their domains are built, else "
         "quick-pilot on a synthetic domain) and print its links",
     )
-    serve.add_argument("--log-level", default="info")
+    serve.add_argument(
+        "--log-level",
+        default="info",
+        help="uvicorn's log level: debug, info, warning, ... (default info)",
+    )
     serve.set_defaults(handler=_serve)
 
 
@@ -79,7 +89,7 @@ def _announce(args: argparse.Namespace, settings: Settings, ctx: ServerContext) 
     """Check the researcher token, make the demo and print the addresses; 2: do not serve."""
     from preflab.errors import ConfigurationError
     from preflab.services.auth import check_admin_token, count_active_tokens
-    from preflab.settings import DEFAULT_DATABASE_URL
+    from preflab.settings import default_database_url
 
     stored = count_active_tokens(db=ctx.db)
     try:
@@ -89,13 +99,13 @@ def _announce(args: argparse.Namespace, settings: Settings, ctx: ServerContext) 
     configured = bool(settings.admin_token and settings.admin_token.get_secret_value())
     dev_token = None
     if not configured and stored == 0:
-        dev_token = _dev_token()
+        dev_token = _dev_token(settings.dev_token_file)
         # The worker processes read their settings from the environment.
         os.environ["PREFLAB_ADMIN_TOKEN"] = dev_token
     base = f"http://{'127.0.0.1' if args.host in ('0.0.0.0', '::') else args.host}:{args.port}"
     print(f"PrefLab study server on {base}  (database: {common.redacted(settings.database_url)})")
     if args.demo:
-        if settings.database_url != DEFAULT_DATABASE_URL:
+        if settings.database_url != default_database_url(settings.home):
             print("note: --demo uses the configured database, not the SQLite default")
         ensure_demo(ctx, base)
     if dev_token:
@@ -121,15 +131,15 @@ def _print_addresses(args: argparse.Namespace, settings: Settings, base: str) ->
         print(f"API docs:  {base}/docs")
 
 
-def _dev_token() -> str:
+def _dev_token(path: Path) -> str:
     """The development token: generated once, then reused so printed links stay valid."""
-    if DEV_TOKEN_FILE.is_file():
-        token = DEV_TOKEN_FILE.read_text().strip()
+    if path.is_file():
+        token = path.read_text().strip()
         if token:
             return token
-    DEV_TOKEN_FILE.parent.mkdir(parents=True, exist_ok=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
     token = "dev_" + secrets.token_urlsafe(24)
-    fd = os.open(DEV_TOKEN_FILE, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w") as f:
         f.write(token + "\n")
     return token

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from preflab.cli import common
+from preflab.resources import data_home
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -60,14 +61,39 @@ def register(subparsers: common.Subparsers) -> None:
 def _add_run_options(p: argparse.ArgumentParser) -> None:
     """The sizes of the experiment and the generators' settings."""
     p.add_argument("--dims", type=int, nargs="+", default=None, help="default 4 8 16 32")
-    p.add_argument("--users", type=int, default=100)
-    p.add_argument("--iterations", type=int, default=30)
+    p.add_argument(
+        "--users",
+        type=int,
+        default=100,
+        help="simulated users per dimension (per domain with --rq2), each met by every "
+        "algorithm (default %(default)s)",
+    )
+    p.add_argument(
+        "--iterations", type=int, default=30, help="queries per user (default %(default)s)"
+    )
     p.add_argument("--k", type=int, default=4, help="items per query")
-    p.add_argument("--algorithms", nargs="+", default=["cmaes-ig", "cmaes", "infogain"])
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--algorithms",
+        nargs="+",
+        default=["cmaes-ig", "cmaes", "infogain"],
+        help="query generators to compare, by registered name, e.g. also random "
+        "(default cmaes-ig cmaes infogain)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seeds every random stream: each user's w*, regret points and ranking noise, "
+        "the belief's particles and the generator (default %(default)s)",
+    )
     p.add_argument("--sigma", type=float, default=0.5, help="initial CMA-ES step size")
     p.add_argument("--n-samples", type=int, default=200, help="CMA-ES-IG samples per query")
-    p.add_argument("--particles", type=int, default=5000)
+    p.add_argument(
+        "--particles",
+        type=int,
+        default=5000,
+        help="particles of each user's belief (default %(default)s)",
+    )
     p.add_argument("--rationality", type=float, default=10.0, help="the belief's beta")
 
 
@@ -111,16 +137,37 @@ def _add_belief_and_measure_options(p: argparse.ArgumentParser) -> None:
         default=None,
         help="regret AUC over t = 0..T, the prior included (default), or t = 1..T (--paper)",
     )
-    p.add_argument("--regret-points", type=int, default=5000)
+    p.add_argument(
+        "--regret-points",
+        type=int,
+        default=5000,
+        help="N(0, I) points each user's regret is measured over; with --domain (or --rq2) "
+        "its items instead (default %(default)s)",
+    )
 
 
 def _add_user_and_infogain_options(p: argparse.ArgumentParser) -> None:
     """The simulated users' answers and Infogain's query search."""
     p.add_argument(
-        "--user-noise", choices=["deterministic", "plackett-luce"], default="deterministic"
+        "--user-noise",
+        choices=["deterministic", "plackett-luce"],
+        default="deterministic",
+        help="simulated users rank by true reward (default, as behind the paper's Table 1) "
+        "or sample the ranking from Plackett-Luce with --user-rationality",
     )
-    p.add_argument("--user-rationality", type=float, default=10.0)
-    p.add_argument("--infogain-objective", choices=["paper", "mutual-information"], default=None)
+    p.add_argument(
+        "--user-rationality",
+        type=float,
+        default=10.0,
+        help="the simulated users' beta under --user-noise plackett-luce (default %(default)s)",
+    )
+    p.add_argument(
+        "--infogain-objective",
+        choices=["paper", "mutual-information"],
+        default=None,
+        help="Infogain's eq. 5 as the paper writes it (default, also --paper), or with the "
+        "posterior-predictive entropy as first term: the exact mutual information",
+    )
     p.add_argument(
         "--infogain-omega-hat",
         choices=["mean", "map"],
@@ -157,7 +204,14 @@ def _add_domain_and_worker_options(p: argparse.ArgumentParser) -> None:
         default=None,
         help="domains for --rq2 (default: lunar-lander driving robot-face robot-voice)",
     )
-    p.add_argument("--domains-dir", type=Path, default=Path("var/domains"))
+    # The server's domains folder (var/domains in a checkout; preflab.resources.data_home).
+    p.add_argument(
+        "--domains-dir",
+        type=Path,
+        default=data_home() / "domains",
+        help="folder the names of --domain and --rq2-domains are looked up in "
+        "(default %(default)s)",
+    )
     p.add_argument(
         "--jobs",
         type=int,
@@ -170,7 +224,12 @@ def _add_domain_and_worker_options(p: argparse.ArgumentParser) -> None:
         help="run on the Dask cluster whose scheduler is at ADDRESS (e.g. tcp://10.0.0.5:8786) "
         "instead of local processes; results are identical",
     )
-    p.add_argument("--out", type=Path, default=Path("var/simulate"))
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("var/simulate"),
+        help="folder to write the tables, curves and plots into (default %(default)s)",
+    )
 
 
 def build_config(args: argparse.Namespace, **extra: Any) -> ExperimentConfig:

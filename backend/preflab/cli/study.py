@@ -16,9 +16,16 @@ if TYPE_CHECKING:
 def register(subparsers: common.Subparsers) -> None:
     study = subparsers.add_parser("study", help="create and list studies, add participants")
     study_sub = study.add_subparsers(dest="study_command", metavar="ACTION", required=True)
-    screate = study_sub.add_parser("create", help="create a study from a protocol")
+    screate = study_sub.add_parser(
+        "create",
+        help="create a study from a protocol",
+        description="Validate a protocol against the registered domains, dry-run its design "
+        "and store it as a new study in the database (PREFLAB_DATABASE_URL); prints the "
+        "study's id. A name another study has is refused unless --allow-duplicate-name. "
+        "Participants and their links come next: preflab study add-participants.",
+    )
     screate.add_argument("protocol", help="file name in study_protocols/ or a path to YAML")
-    screate.add_argument("--name")
+    screate.add_argument("--name", help="the study's name (default: the protocol's title)")
     screate.add_argument(
         "--allow-duplicate-name",
         action="store_true",
@@ -40,10 +47,20 @@ def register(subparsers: common.Subparsers) -> None:
 
 
 def _register_add_participants(study_sub: common.Subparsers) -> None:
-    padd = study_sub.add_parser("add-participants", help="create participants, print links")
-    padd.add_argument("study_id", type=int)
-    padd.add_argument("--count", type=int)
-    padd.add_argument("--labels", nargs="+")
+    padd = study_sub.add_parser(
+        "add-participants",
+        help="create participants, print links",
+        description="Create participants of a study, each given the condition order with "
+        "the fewest completed or active participants at that moment, and print each one's "
+        "label, personal link and condition order. Give --count (labelled P001, P002, ...), "
+        "--labels, or both (then they must agree); a label the study already has prints that "
+        "participant again. At most 1000 at a time.",
+    )
+    padd.add_argument("study_id", type=int, help="the study's id (preflab study list)")
+    padd.add_argument(
+        "--count", type=int, help="how many participants, labelled by the next free P<number>"
+    )
+    padd.add_argument("--labels", nargs="+", help="the participants' own labels, one each")
     padd.add_argument(
         "--base-url",
         default=None,

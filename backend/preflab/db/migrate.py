@@ -12,17 +12,22 @@ from alembic.script import ScriptDirectory
 from sqlalchemy import Engine
 from sqlalchemy.exc import SQLAlchemyError
 
+from preflab import resources
 from preflab.errors import DatabaseNotReady
 
 log = logging.getLogger(__name__)
 
-# The repository's migrations/ folder (this file is backend/preflab/db/migrate.py).
-MIGRATIONS_DIR = Path(__file__).resolve().parents[3] / "migrations"
+
+def migrations_dir() -> Path:
+    """The Alembic scripts: a wheel's copy (preflab/_data/migrations), else the checkout's
+    migrations/ folder (:func:`preflab.resources.shipped`)."""
+    return resources.shipped("migrations")
 
 
 def alembic_config(database_url: str) -> Config:
     config = Config()
-    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    # '%' is the ini interpolation character: a folder's name may hold one.
+    config.set_main_option("script_location", str(migrations_dir()).replace("%", "%%"))
     # Passed as an attribute, not an ini option, so '%' in a password needs no escaping.
     config.attributes["database_url"] = database_url
     return config
@@ -31,7 +36,7 @@ def alembic_config(database_url: str) -> Config:
 def head_revision() -> str:
     heads = ScriptDirectory.from_config(alembic_config("sqlite://")).get_heads()
     if len(heads) != 1:
-        raise DatabaseNotReady(f"migrations in {MIGRATIONS_DIR} have {len(heads)} heads: {heads}")
+        raise DatabaseNotReady(f"migrations in {migrations_dir()} have {len(heads)} heads: {heads}")
     return heads[0]
 
 
