@@ -10,6 +10,18 @@ import pytest
 from preflab.algorithms import ALGORITHMS, ParticleBelief, make_generator
 
 DIMS = (1, 4, 8)
+# Every registered generator with its defaults, and CMA-ES-IG with its belief slots on
+# (fixed from the second ranking; adaptive with a threshold low enough to start early).
+CONFIGS = [pytest.param(name, {}, id=name) for name in ALGORITHMS] + [
+    pytest.param(
+        "cmaes-ig", {"belief_slots": "fixed", "belief_slots_start": 2}, id="cmaes-ig-slots-fixed"
+    ),
+    pytest.param(
+        "cmaes-ig",
+        {"belief_slots": "adaptive", "belief_slots_threshold": 0.05},
+        id="cmaes-ig-slots-adaptive",
+    ),
+]
 
 
 def _session(gen, belief, n, seed=123):
@@ -26,11 +38,15 @@ def _session(gen, belief, n, seed=123):
     return asked
 
 
-@pytest.mark.parametrize("name", ALGORITHMS)
+@pytest.mark.parametrize(("name", "options"), CONFIGS)
 @pytest.mark.parametrize("dim", DIMS)
 @pytest.mark.parametrize("k", [2, 3, 4])
-def test_ask_returns_k_points_in_the_box(name, dim, k):
-    gen = make_generator(name, dim=dim, k=k, seed=0, bounds=(-0.5, 0.5))
+def test_ask_returns_k_points_in_the_box(name, options, dim, k):
+    if options.get("belief_slots") and k == 2:  # two belief slots leave no CMA-ES-IG item
+        with pytest.raises(ValueError, match=r"belief_slots '\w+' needs k >= 3"):
+            make_generator(name, dim=dim, k=k, seed=0, **options)
+        return
+    gen = make_generator(name, dim=dim, k=k, seed=0, bounds=(-0.5, 0.5), **options)
     belief = ParticleBelief(dim=dim, n_particles=300, seed=1)
     for q in _session(gen, belief, 3):
         assert q.shape == (k, dim)
@@ -39,16 +55,16 @@ def test_ask_returns_k_points_in_the_box(name, dim, k):
         assert np.all(np.isfinite(q))
 
 
-@pytest.mark.parametrize("name", ALGORITHMS)
-def test_state_dict_round_trip_continues_bit_identically(name):
+@pytest.mark.parametrize(("name", "options"), CONFIGS)
+def test_state_dict_round_trip_continues_bit_identically(name, options):
     dim, k = 5, 4
-    gen = make_generator(name, dim=dim, k=k, seed=7)
+    gen = make_generator(name, dim=dim, k=k, seed=7, **options)
     belief = ParticleBelief(dim=dim, n_particles=400, seed=8)
     _session(gen, belief, 4)
 
     gen_state = json.loads(json.dumps(gen.state_dict()))
     belief_state = json.loads(json.dumps(belief.state_dict()))
-    gen2 = make_generator(name, dim=dim, k=k, seed=7)
+    gen2 = make_generator(name, dim=dim, k=k, seed=7)  # the options come from the state
     gen2.load_state_dict(gen_state)
     belief2 = ParticleBelief.from_state_dict(belief_state)
 
@@ -59,19 +75,19 @@ def test_state_dict_round_trip_continues_bit_identically(name):
     np.testing.assert_array_equal(belief.mean(), belief2.mean())
 
 
-@pytest.mark.parametrize("name", ALGORITHMS)
-def test_same_seed_same_queries_other_seed_other_queries(name):
+@pytest.mark.parametrize(("name", "options"), CONFIGS)
+def test_same_seed_same_queries_other_seed_other_queries(name, options):
     def run(seed):
-        gen = make_generator(name, dim=3, k=3, seed=seed)
+        gen = make_generator(name, dim=3, k=3, seed=seed, **options)
         return _session(gen, ParticleBelief(dim=3, n_particles=200, seed=0), 3)
 
     np.testing.assert_array_equal(np.stack(run(1)), np.stack(run(1)))
     assert not np.array_equal(np.stack(run(1)), np.stack(run(2)))
 
 
-@pytest.mark.parametrize("name", ALGORITHMS)
-def test_tell_rejects_bad_input(name):
-    gen = make_generator(name, dim=3, k=3, seed=0)
+@pytest.mark.parametrize(("name", "options"), CONFIGS)
+def test_tell_rejects_bad_input(name, options):
+    gen = make_generator(name, dim=3, k=3, seed=0, **options)
     q = gen.ask(ParticleBelief(dim=3, n_particles=100, seed=0))
     with pytest.raises(ValueError, match="permutation"):
         gen.tell(q, [0, 0, 1])
@@ -87,10 +103,10 @@ def test_tell_rejects_bad_input(name):
         gen.tell(bad, [0, 1, 2])
 
 
-@pytest.mark.parametrize("name", ALGORITHMS)
-def test_load_state_dict_rejects_a_mismatched_state(name):
-    gen = make_generator(name, dim=3, k=3, seed=0)
-    other = make_generator(name, dim=4, k=3, seed=0)
+@pytest.mark.parametrize(("name", "options"), CONFIGS)
+def test_load_state_dict_rejects_a_mismatched_state(name, options):
+    gen = make_generator(name, dim=3, k=3, seed=0, **options)
+    other = make_generator(name, dim=4, k=3, seed=0, **options)
     with pytest.raises(ValueError, match="dim=3"):
         other.load_state_dict(gen.state_dict())
     wrong = "cmaes" if name != "cmaes" else "random"

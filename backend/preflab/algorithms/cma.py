@@ -5,11 +5,18 @@ its order (best first). The update is the tutorial's active CMA-ES with the
 default weights; equation numbers below refer to that tutorial. With
 population k = 3 there is a single positive weight (mu = 1), so the mean moves
 straight onto the best-ranked item, as in the paper's study.
+
+Solutions CMA-ES did not sample itself can be *injected* (``tell(...,
+injected=rows)``): their steps are first clipped in Mahalanobis norm, as
+Hansen (2011, "Injecting external solutions into CMA-ES", arXiv:1110.4181)
+prescribes, so that one far-away solution cannot drag the mean, the paths and
+the covariance further than a sample of the distribution could.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -79,6 +86,11 @@ class CMAES:
         self.cc = (4 + self.mu_eff / n) / (n + 4 + 2 * self.mu_eff / n)
         # E||N(0, I)||, the yardstick for the step-size path.
         self.chi_n = math.sqrt(n) * (1.0 - 1.0 / (4.0 * n) + 1.0 / (21.0 * n**2))
+        # Longest Mahalanobis step ||C^(-1/2) y|| an injected solution may make: Hansen's
+        # (2011, arXiv:1110.4181) c_y = sqrt(n) + 2n / (n + 2), a little above E||N(0, I)||
+        # (about sqrt(n)), so that only steps longer than almost any sample's are shortened
+        # (the same bound as pycma's repair_genotype).
+        self.injection_bound = math.sqrt(n) + 2.0 * n / (n + 2.0)
 
         self.mean: FloatArray = m
         self.C: FloatArray = np.eye(n)
@@ -105,9 +117,39 @@ class CMAES:
         z = rng.standard_normal((n, self.dim))
         return self.mean + self.sigma * (z @ (b * d).T)
 
+    def clip_injected(self, x: ArrayLike) -> FloatArray:
+        """``x`` as CMA-ES learns from it when it was not sampled from N(m, sigma^2 C).
+
+        Hansen (2011, "Injecting external solutions into CMA-ES", arXiv:1110.4181):
+        the step y = (x - m) / sigma is scaled by min(1, c_y / ||C^(-1/2) y||), so
+        that its Mahalanobis norm is at most c_y = ``injection_bound``. Without it,
+        one injected solution far from the mean (in units of the distribution)
+        moves the mean onto itself, lengthens the step-size path by its full
+        Mahalanobis length (sigma grows by exp of it) and stretches C along it.
+
+        >>> import numpy as np
+        >>> es = CMAES(mean=np.zeros(2), sigma=0.1, population_size=4)
+        >>> es.clip_injected([3.0, 4.0]).round(4).tolist()  # 50 sigmas away -> c_y = 2.4142
+        [0.1449, 0.1931]
+        """
+        b, d = self.eigen()
+        x = np.asarray(x, dtype=np.float64)
+        y = (x - self.mean) / self.sigma
+        length = float(np.linalg.norm(((b / d) @ b.T) @ y))  # ||C^(-1/2) y||, C^(-1/2) = B D^-1 B^T
+        if length <= self.injection_bound:
+            return x
+        return np.asarray(self.mean + self.sigma * (self.injection_bound / length) * y)
+
     # ------------------------------------------------------------- update
-    def tell(self, solutions: ArrayLike, ranking: ArrayLike) -> None:
-        """Update from a ranked population; ``ranking`` lists rows of ``solutions``, best first."""
+    def tell(
+        self, solutions: ArrayLike, ranking: ArrayLike, *, injected: Sequence[int] = ()
+    ) -> None:
+        """Update from a ranked population; ``ranking`` lists rows of ``solutions``, best first.
+
+        ``injected``: rows of ``solutions`` that were not sampled by ``sample``
+        (e.g. chosen by someone else); they are clipped by ``clip_injected``
+        first. Without it the update is the tutorial's, unchanged.
+        """
         x = np.asarray(solutions, dtype=np.float64)
         if x.shape != (self.population_size, self.dim):
             raise ValueError(
@@ -117,6 +159,15 @@ class CMAES:
         if not np.all(np.isfinite(x)):
             raise ValueError("solutions contain NaN or infinite values")
         order = check_ranking(ranking, self.population_size)
+        rows = [int(i) for i in injected]
+        if rows:
+            if len(set(rows)) != len(rows) or not all(0 <= i < len(x) for i in rows):
+                raise ValueError(
+                    f"injected must list distinct rows of the {len(x)} solutions, got {rows}"
+                )
+            x = x.copy()
+            for i in rows:
+                x[i] = self.clip_injected(x[i])
 
         self.generation += 1
         b, d = self.eigen()

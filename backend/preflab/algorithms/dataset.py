@@ -54,14 +54,19 @@ def _nearest_distinct(d2: FloatArray, k: int) -> IntArray:
     return chosen
 
 
-def _substitute(d2: FloatArray, chosen: IntArray, avoid: set[frozenset[int]]) -> IntArray:
+def _substitute(
+    d2: FloatArray,
+    chosen: IntArray,
+    avoid: set[frozenset[int]],
+    frozen: frozenset[int] = frozenset(),
+) -> IntArray:
     """The cheapest single substitution of ``chosen`` whose item set is not in ``avoid``.
 
     Each row's k + |avoid| + 1 nearest items hold at least |avoid| + 1 items
     outside ``chosen``, so one row alone offers more new sets than there are
     sets to avoid: a substitution is always found when the dataset has that
     many items. In a smaller dataset that has shown every set within reach,
-    ``chosen`` is returned as it is.
+    ``chosen`` is returned as it is. Rows in ``frozen`` keep their item.
     """
     k, n = d2.shape
     m = min(n, k + len(avoid) + 1)
@@ -72,7 +77,7 @@ def _substitute(d2: FloatArray, chosen: IntArray, avoid: set[frozenset[int]]) ->
     taken = set(chosen.tolist())
     for p in np.lexsort((items, rows, added)):
         row, item = int(rows[p]), int(items[p])
-        if item in taken:
+        if item in taken or row in frozen:
             continue
         trial = chosen.copy()
         trial[row] = item
@@ -113,3 +118,41 @@ def project_to_dataset(
     if shown and frozenset(chosen.tolist()) in shown:
         chosen = _substitute(d2, chosen, shown)
     return chosen
+
+
+def renew_shown_set(
+    query: ArrayLike,
+    features: ArrayLike,
+    chosen: ArrayLike,
+    *,
+    avoid: Iterable[Iterable[int]],
+    keep: Iterable[int] = (),
+) -> IntArray:
+    """``chosen`` (distinct rows of ``features`` shown for the rows of ``query``), made new.
+
+    When ``chosen`` is one of the ``avoid`` sets, the cheapest single
+    substitution that gives a set not in ``avoid`` is made, as
+    ``project_to_dataset`` does, but never in the query rows listed in ``keep``
+    (items placed there on purpose, e.g. CMA-ES-IG's belief slots). Otherwise
+    ``chosen`` is returned as it is.
+
+    >>> import numpy as np
+    >>> feats = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [2.0, 0.0]])
+    >>> q = [[0.1, 0.0], [0.9, 0.0]]
+    >>> renew_shown_set(q, feats, [0, 1], avoid=[[0, 1]]).tolist()  # cheapest: row 0 -> 2
+    [2, 1]
+    >>> renew_shown_set(q, feats, [0, 1], avoid=[[0, 1]], keep=[0]).tolist()  # row 1 -> 3
+    [0, 3]
+    """
+    f = check_features(features)
+    q = np.asarray(query, dtype=np.float64)
+    rows = np.asarray(chosen, dtype=np.intp)
+    if q.ndim != 2 or q.shape[1] != f.shape[1] or rows.shape != (q.shape[0],):
+        raise ValueError(
+            f"query must have shape (k, {f.shape[1]}) and chosen one row per query row, "
+            f"got {q.shape} and {rows.shape}"
+        )
+    shown = {frozenset(int(i) for i in s) for s in avoid}
+    if not shown or frozenset(rows.tolist()) not in shown:
+        return rows
+    return _substitute(_squared_distances(q, f), rows, shown, frozenset(int(i) for i in keep))

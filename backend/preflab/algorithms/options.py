@@ -114,3 +114,37 @@ OMEGA_HAT = Option(
     "(the reference code's) or the 'map' particle (the paper's text)",
     choices=("mean", "map"),
 )
+# CMA-ES-IG's top-two Thompson slots (see generators.CMAESIGGenerator and slots.py).
+# Off is spelt 'none' (as sigma_floor's), not 'off': YAML reads a bare `off` as false.
+# The defaults of start and threshold are placeholders until simulations choose them.
+BELIEF_SLOTS = Option(
+    "belief_slots",
+    "choice",
+    "none",
+    "CMA-ES-IG's belief slots (top-two Thompson sampling): 'none' (every item of a query is "
+    "CMA-ES-IG's, as in the paper), 'fixed' (from ranking belief_slots_start on, two of the k "
+    "items are the belief's recommendation and a challenger drawn from the belief) or "
+    "'adaptive' (the same, from the first query at which the belief's probability that its "
+    "recommendation is the best item reaches belief_slots_threshold; then for the rest of the "
+    "trial); needs k >= 3",
+    choices=("none", "fixed", "adaptive"),
+)
+BELIEF_SLOTS_START = Option(
+    "belief_slots_start",
+    "int",
+    6,
+    "with belief_slots 'fixed': the first ranking (counted from 1) whose query has the belief "
+    "slots, 1 to 200",
+    ge=1,
+    le=200,
+)
+BELIEF_SLOTS_THRESHOLD = Option(
+    "belief_slots_threshold",
+    "float",
+    0.5,
+    "with belief_slots 'adaptive': the probability (above 0, at most 1) that the belief's "
+    "recommendation is the best item, estimated from its particles, at which the belief "
+    "slots start",
+    gt=0.0,
+    le=1.0,
+)
