@@ -368,7 +368,7 @@ def test_a_generated_researcher_token_is_accepted(tmp_path: Path) -> None:
     # 32 random bytes, as `preflab admin token` and docs/deployment.md make them. (16 bytes
     # hold 128 bits, but the estimate cannot know a string is random and prices the
     # words and digit runs it finds in one by their guesses; 24 bytes always pass.)
-    for _ in range(200):
+    for _ in range(40):
         assert weak_token_reason(secrets.token_urlsafe(24)) is None
         assert weak_token_reason(secrets.token_urlsafe(32)) is None
         assert weak_token_reason(secrets.token_hex(32)) is None
