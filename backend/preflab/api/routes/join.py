@@ -26,6 +26,7 @@ from preflab.errors import (
     StudyFull,
     TooManyEnrolments,
 )
+from preflab.protocols.online import OutcomePage
 from preflab.services import enrolment
 from preflab.services.limits import SharedLimit, network_of
 
@@ -86,26 +87,12 @@ def join_study(
         return _page("This link is incomplete", exc.message, status=400)
     except (EnrolmentClosed, StudyFull, StudyArchived) as exc:
         page = enrolment.no_places_page(ctx=ctx, study_key=study_key)
-        return _page(
-            "No places",
-            page.message or DEFAULT_NO_PLACES,
-            code=page.code,
-            redirect=page.redirect_url.replace("{code}", page.code or "")
-            if page.redirect_url
-            else None,
-            status=409,
-            detail=exc.message,
-        )
+        return _outcome_page("No places", page, DEFAULT_NO_PLACES, detail=exc.message)
     if isinstance(enrolled, enrolment.StartedElsewhere):
-        page = enrolled.page
-        return _page(
+        return _outcome_page(
             "Already started elsewhere",
-            page.message or DEFAULT_STARTED_ELSEWHERE,
-            code=page.code,
-            redirect=page.redirect_url.replace("{code}", page.code or "")
-            if page.redirect_url
-            else None,
-            status=409,
+            enrolled.page,
+            DEFAULT_STARTED_ELSEWHERE,
             reference=enrolled.reference,
         )
     response = RedirectResponse(f"/p/{enrolled.token}", status_code=303)
@@ -119,6 +106,27 @@ def join_study(
         secure=request.url.scheme == "https",
     )
     return response
+
+
+def _outcome_page(
+    title: str,
+    page: OutcomePage,
+    default_message: str,
+    *,
+    detail: str | None = None,
+    reference: str | None = None,
+) -> HTMLResponse:
+    """A refused visit's page (409) as the protocol words it: its message, code, redirect."""
+    redirect = page.redirect_url.replace("{code}", page.code or "") if page.redirect_url else None
+    return _page(
+        title,
+        page.message or default_message,
+        code=page.code,
+        redirect=redirect,
+        status=409,
+        detail=detail,
+        reference=reference,
+    )
 
 
 def _page(
