@@ -8,6 +8,7 @@ context says whether this server renders clips and how long a signed link lasts.
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 from preflab.domains import Domain
 from preflab.enums import StimulusKind
@@ -38,24 +39,23 @@ def media_url(
     )
 
 
-def clip_url(
-    ctx: ServerContext, domain: Domain, variant: str, trajectory_id: int, *, token: str
-) -> str | None:
-    """The item's video clip link (the ``clip_url`` of the session document), else None."""
-    if domain.stimulus_kind != StimulusKind.video:
-        return None
-    return media_url(ctx, domain, variant, trajectory_id, token=token)
+class Shown(NamedTuple):
+    """One item as the session document shows it: the video clip link (``clip_url``, kept
+    for clients that read only that) and the stimulus, both from one signed link."""
+
+    clip_url: str | None
+    stimulus: StimulusOut | None
 
 
-def stimulus(
+def shown(
     ctx: ServerContext, domain: Domain, variant: str, trajectory_id: int, *, token: str
-) -> StimulusOut | None:
-    """What the participant with ``token`` is shown for one item; None without stimuli."""
+) -> Shown:
+    """What the participant with ``token`` is shown for one item (None parts: no stimuli)."""
     kind = domain.stimulus_kind
     if kind is None:
-        return None
+        return Shown(None, None)
     if kind == StimulusKind.live:
-        return StimulusOut(
+        live = StimulusOut(
             kind=kind,
             url=None,
             mime_type=None,
@@ -64,10 +64,12 @@ def stimulus(
             parameter_names=domain.live_parameter_names,
             renderer_options=domain.live_options,
         )
+        return Shown(None, live)
+    # Signed once: the clip link and the stimulus's link are the same link.
     url = media_url(ctx, domain, variant, trajectory_id, token=token)
     if url is None:
-        return None  # rendered clips, and no renderer on this server
-    return StimulusOut(
+        return Shown(None, None)  # rendered clips, and no renderer on this server
+    media = StimulusOut(
         kind=kind,
         url=url,
         mime_type=domain.mime_type,
@@ -76,3 +78,4 @@ def stimulus(
         parameter_names=None,
         renderer_options=None,
     )
+    return Shown(url if kind == StimulusKind.video else None, media)

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from preflab.db.models import Participant, Trial
+from preflab.db.models import Candidate, Participant, Trial
+from preflab.domains import Domain
 from preflab.enums import Outcome, Step, TrialStatus
 from preflab.protocols import Protocol
 from preflab.protocols.schema import Item
@@ -211,23 +212,14 @@ def _block_ranking_trial(
     favorite = None
     if trial.favorite_trajectory_id is not None:
         domain = ctx.domain_of(snap.study, trial.domain)
+        media = stimuli.shown(
+            ctx, domain, trial.variant, trial.favorite_trajectory_id, token=snap.participant.token
+        )
         favorite = FavoriteOut(
             candidate_id=None,
             trajectory_id=trial.favorite_trajectory_id,
-            clip_url=stimuli.clip_url(
-                ctx,
-                domain,
-                trial.variant,
-                trial.favorite_trajectory_id,
-                token=snap.participant.token,
-            ),
-            stimulus=stimuli.stimulus(
-                ctx,
-                domain,
-                trial.variant,
-                trial.favorite_trajectory_id,
-                token=snap.participant.token,
-            ),
+            clip_url=media.clip_url,
+            stimulus=media.stimulus,
         )
     return BlockRankingTrial(
         id=trial.id,
@@ -252,39 +244,27 @@ def _add_query(ctx: ServerContext, snap: Snapshot, trial: Trial, doc: SessionDoc
         id=snap.query.id,
         require_full_view=snap.protocol.viewing.require_full_view,
         min_watched_fraction=snap.protocol.viewing.min_watched_fraction,
-        candidates=[
-            CandidateOut(
-                id=c.id,
-                trajectory_id=c.trajectory_id,
-                clip_url=stimuli.clip_url(
-                    ctx, domain, trial.variant, c.trajectory_id, token=snap.participant.token
-                ),
-                stimulus=stimuli.stimulus(
-                    ctx, domain, trial.variant, c.trajectory_id, token=snap.participant.token
-                ),
-            )
-            for c in snap.candidates
-        ],
+        candidates=[_candidate(ctx, snap, domain, trial, c) for c in snap.candidates],
     )
     if trial.favorite_trajectory_id is not None:
+        media = stimuli.shown(
+            ctx, domain, trial.variant, trial.favorite_trajectory_id, token=snap.participant.token
+        )
         doc.favorite = FavoriteOut(
             candidate_id=trial.favorite_candidate_id,
             trajectory_id=trial.favorite_trajectory_id,
-            clip_url=stimuli.clip_url(
-                ctx,
-                domain,
-                trial.variant,
-                trial.favorite_trajectory_id,
-                token=snap.participant.token,
-            ),
-            stimulus=stimuli.stimulus(
-                ctx,
-                domain,
-                trial.variant,
-                trial.favorite_trajectory_id,
-                token=snap.participant.token,
-            ),
+            clip_url=media.clip_url,
+            stimulus=media.stimulus,
         )
+
+
+def _candidate(
+    ctx: ServerContext, snap: Snapshot, domain: Domain, trial: Trial, c: Candidate
+) -> CandidateOut:
+    media = stimuli.shown(ctx, domain, trial.variant, c.trajectory_id, token=snap.participant.token)
+    return CandidateOut(
+        id=c.id, trajectory_id=c.trajectory_id, clip_url=media.clip_url, stimulus=media.stimulus
+    )
 
 
 def _questionnaire(protocol: Protocol, trial: Trial) -> QuestionnaireOut:

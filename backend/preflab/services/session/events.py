@@ -220,14 +220,11 @@ def view_predicted_best(*, ctx: ServerContext, token: str) -> PredictedBestOut:
                 "created_at": now,
             },
         )
+        media = stimuli.shown(
+            ctx, domain, trial.variant, trial.predicted_best, token=snap.participant.token
+        )
         answer = PredictedBestOut(
-            trajectory_id=trial.predicted_best,
-            clip_url=stimuli.clip_url(
-                ctx, domain, trial.variant, trial.predicted_best, token=snap.participant.token
-            ),
-            stimulus=stimuli.stimulus(
-                ctx, domain, trial.variant, trial.predicted_best, token=snap.participant.token
-            ),
+            trajectory_id=trial.predicted_best, clip_url=media.clip_url, stimulus=media.stimulus
         )
         return answer, True
 
